@@ -1,0 +1,223 @@
+"""ALIP model, DCM and the step-to-step map of the initial DCM (paper Section II, Appendix).
+
+Conventions used throughout the package
+---------------------------------------
+* Frames: every contact frame is world-aligned (no yaw) with its origin at the centre of
+  the stance foot. x forward, y left, z up. Units are metres, seconds, kilograms.
+* Step k (k = 1, 2, ...) is the k-th step from now: its swing foot touches down at
+  ``u^k`` (relative to the stance foot of step k) after a duration ``T^k``.
+* Swing side: ``+1`` when the *left* foot swings (the right foot is the stance foot) and
+  ``-1`` when the right foot swings. The lateral step is ``u_y = side * w + W``.
+* ``sigma = exp(lambda * T)``.
+* ``z^k`` is the initial DCM of step k+1 (in the contact frame of step k+1), so
+  ``z^k = sigma^k z^(k-1) - u^k`` (10) with ``z^0`` the initial DCM of the current step.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+GRAVITY = 9.81
+"""Gravitational acceleration, m/s^2."""
+
+
+@dataclass(frozen=True)
+class ALIPParams:
+    """Physical and gait parameters of the ALIP model.
+
+    Parameters
+    ----------
+    mass : float
+        Robot mass, kg (Digit v3: about 48 kg).
+    height : float
+        Constant CoM height above the contact point ``z_0``, m.
+    g : float
+        Gravity, m/s^2.
+    step_width : float
+        In-place step width ``w`` (distance between foot centres), m (paper: 0.28).
+    T_des, T_min, T_max : float
+        Desired step duration and its bounds (21), s.
+    L_min, L_max : float
+        Mechanical limits of the forward step (22), m.
+    W_l_min, W_l_max : float
+        Mechanical limits of the lateral deviation of a *left* swing step (23), m;
+        the right swing limits are mirrored: ``[-W_l_max, -W_l_min]``.
+    """
+
+    mass: float = 48.0
+    height: float = 0.9
+    g: float = GRAVITY
+    step_width: float = 0.28
+    T_des: float = 0.5
+    T_min: float = 0.35
+    T_max: float = 0.65
+    L_min: float = -0.5
+    L_max: float = 0.5
+    W_l_min: float = -0.18
+    W_l_max: float = 0.22
+
+    def __post_init__(self) -> None:
+        if not (self.mass > 0 and self.height > 0 and self.g > 0):
+            raise ValueError("mass, height and g must be positive")
+        if not (0 < self.T_min <= self.T_des <= self.T_max):
+            raise ValueError("need 0 < T_min <= T_des <= T_max")
+        if not (self.L_min < self.L_max and self.W_l_min < self.W_l_max):
+            raise ValueError("step limits must satisfy min < max")
+
+    @property
+    def lam(self) -> float:
+        """lambda = sqrt(g / z_0), 1/s."""
+        return float(np.sqrt(self.g / self.height))
+
+    def sigma(self, T: float | np.ndarray) -> float | np.ndarray:
+        """sigma = exp(lambda T) for a step duration T (s)."""
+        return np.exp(self.lam * np.asarray(T, dtype=float)) if np.ndim(T) else float(
+            np.exp(self.lam * T)
+        )
+
+    def duration(self, sigma: float | np.ndarray) -> float | np.ndarray:
+        """Step duration T = ln(sigma) / lambda (s)."""
+        return np.log(sigma) / self.lam
+
+    @property
+    def sigma_min(self) -> float:
+        return float(np.exp(self.lam * self.T_min))
+
+    @property
+    def sigma_max(self) -> float:
+        return float(np.exp(self.lam * self.T_max))
+
+    @property
+    def sigma_des(self) -> float:
+        return float(np.exp(self.lam * self.T_des))
+
+    def W_limits(self, side: int) -> tuple[float, float]:
+        """Lateral deviation limits ``[W_min, W_max]`` (m) for a swing ``side`` (+1 left)."""
+        _check_side(side)
+        return (self.W_l_min, self.W_l_max) if side > 0 else (-self.W_l_max, -self.W_l_min)
+
+
+def _check_side(side: int) -> None:
+    if side not in (1, -1):
+        raise ValueError(f"swing side must be +1 (left) or -1 (right), got {side!r}")
+
+
+# ---------------------------------------------------------------------------------------
+# Continuous ALIP (1) and DCM (2), (4)
+# ---------------------------------------------------------------------------------------
+
+
+def alip_matrix(params: ALIPParams) -> np.ndarray:
+    """State matrix A of (1) for the state ``[x_c, y_c, L_x, L_y]`` (m, m, kg m^2/s, ...)."""
+    m, H, g = params.mass, params.height, params.g
+    A = np.zeros((4, 4))
+    A[0, 3] = 1.0 / (m * H)
+    A[1, 2] = -1.0 / (m * H)
+    A[2, 1] = -m * g
+    A[3, 0] = m * g
+    return A
+
+
+def alip_flow(params: ALIPParams, state: np.ndarray, t: float) -> np.ndarray:
+    """Closed-form solution of (1) after time ``t`` (s) from ``state`` (contact frame).
+
+    Uses cosh/sinh of ``lambda t``; exact, no integration error.
+    """
+    lam = params.lam
+    m, H = params.mass, params.height
+    c, s = np.cosh(lam * t), np.sinh(lam * t)
+    x, y, Lx, Ly = np.asarray(state, dtype=float)
+    mHl = m * H * lam
+    return np.array(
+        [
+            c * x + s * Ly / mHl,
+            c * y - s * Lx / mHl,
+            c * Lx - s * mHl * y,
+            c * Ly + s * mHl * x,
+        ]
+    )
+
+
+def dcm_from_state(params: ALIPParams, state: np.ndarray) -> np.ndarray:
+    """DCM (2) in the contact frame, m, from ``[x_c, y_c, L_x, L_y]``."""
+    x, y, Lx, Ly = np.asarray(state, dtype=float)[..., 0:4].T
+    k = 1.0 / (params.lam * params.mass * params.height)
+    return np.stack([x + k * Ly, y - k * Lx], axis=-1)
+
+
+def dcm_at(params: ALIPParams, xi0: np.ndarray, t: float) -> np.ndarray:
+    """DCM after time ``t`` (s) from its initial value ``xi0`` (4)."""
+    return np.asarray(xi0, dtype=float) * np.exp(params.lam * t)
+
+
+def initial_dcm_estimate(params: ALIPParams, xi_measured: np.ndarray, t: float) -> np.ndarray:
+    """Backward estimate (12) of the current step's initial DCM ``z^0`` (m).
+
+    Parameters
+    ----------
+    xi_measured : array (2,)
+        DCM measured at relative time ``t`` in the current contact frame, m.
+    t : float
+        Time since the start of the current step, s (``t >= 0``).
+    """
+    if t < 0:
+        raise ValueError("relative time t must be >= 0")
+    return np.asarray(xi_measured, dtype=float) * np.exp(-params.lam * t)
+
+
+def step_map(z_prev: np.ndarray, sigma: float, u: np.ndarray) -> np.ndarray:
+    """Step-to-step map (10): ``z^k = sigma^k z^(k-1) - u^k``."""
+    return sigma * np.asarray(z_prev, dtype=float) - np.asarray(u, dtype=float)
+
+
+def rollout(z0: np.ndarray, sigma: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """Apply (10) for every step: returns ``z`` with shape (N, 2)."""
+    z = np.empty((len(sigma), 2))
+    prev = np.asarray(z0, dtype=float)
+    for k, (s, uk) in enumerate(zip(sigma, u, strict=True)):
+        prev = s * prev - uk
+        z[k] = prev
+    return z
+
+
+# ---------------------------------------------------------------------------------------
+# Nominal initial DCM (6), (7) and viability bounds (24)-(26)
+# ---------------------------------------------------------------------------------------
+
+
+def nominal_dcm_x(L: float | np.ndarray, sigma: float | np.ndarray) -> float | np.ndarray:
+    """Nominal initial DCM (6) of a periodic gait with step length ``L`` (m)."""
+    return L / (sigma - 1.0)
+
+
+def nominal_dcm_y(
+    side: int | np.ndarray, W: float | np.ndarray, sigma: float | np.ndarray, width: float
+) -> float | np.ndarray:
+    """Nominal initial lateral DCM (7) of a step whose swing foot is ``side``.
+
+    ``side`` is the swing side of the step that *starts* with this DCM (+1: left swings,
+    so the step lands at ``+width + W``). For the periodic gait with alternating sides and
+    constant ``W`` this is the fixed point of two applications of (10).
+    """
+    return side * width / (sigma + 1.0) + W / (sigma - 1.0)
+
+
+def z_bounds_x(params: ALIPParams) -> tuple[float, float]:
+    """Forward viability bounds (24) on the initial DCM, m."""
+    zmax = params.L_max / (params.sigma_min - 1.0)
+    return -zmax, zmax
+
+
+def z_bounds_y(params: ALIPParams, side: int) -> tuple[float, float]:
+    """Lateral viability bounds (25), (26) of the initial DCM of a ``side``-swing step, m.
+
+    ``side`` is the swing side of the step that starts with this DCM.
+    """
+    _check_side(side)
+    s = params.sigma_min
+    w = params.step_width
+    lo = w / (s + 1.0) + (-params.W_l_max + params.W_l_min * s) / (s * s - 1.0)
+    hi = w / (s + 1.0) + (-params.W_l_min + params.W_l_max * s) / (s * s - 1.0)
+    return (lo, hi) if side > 0 else (-hi, -lo)

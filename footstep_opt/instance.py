@@ -1,0 +1,223 @@
+"""Problem instances of the N-step MPC (13)-(17): the numbers one solve needs.
+
+The JSON schema is fixed by DESIGN.md (arrays have N rows)::
+
+    {"horizon": N, "lambda": l, "z0": [x, y], "u_des": [[x, y]...], "z_des": [[x, y]...],
+     "sigma_des": [...], "u_min": [[x, y]...], "u_max": [[x, y]...], "z_min": [[x, y]...],
+     "z_max": [[x, y]...], "sigma_min": s, "sigma_max": s,
+     "alpha": [[a1, a2, a3, a4, a5]...], "beta": [...]}
+
+All positions are in the current contact frame (world-aligned, origin at the stance foot),
+metres; ``u^k`` is the k-th touchdown relative to the stance foot of step k.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+PAPER_ALPHA = (1e4, 2e4, 1.0, 1e4, 2e4)
+"""Paper weights alpha^k for (z_x, z_y, sigma, u_x, u_y)."""
+
+
+class InstanceError(ValueError):
+    """A malformed problem instance; the message names the offending field."""
+
+
+def paper_beta(N: int) -> np.ndarray:
+    """Paper step weights beta^k = 10^(4-k), k = 1..N."""
+    return 10.0 ** (4 - np.arange(1, N + 1, dtype=float))
+
+
+@dataclass
+class ProblemInstance:
+    """Everything (13)-(17) needs for one solve.
+
+    Attributes
+    ----------
+    horizon : int
+        N, number of steps ahead.
+    lam : float
+        lambda = sqrt(g / z_0), 1/s.
+    z0 : (2,) array
+        Initial DCM of the current step, contact frame, m.
+    u_des, z_des : (N, 2) arrays
+        Desired step positions (11) and initial-DCM targets (6), (7), m.
+    sigma_des : (N,) array
+        Desired exp(lambda T), dimensionless.
+    u_min, u_max : (N, 2) arrays
+        Step-position box (15) of each step, m (in `paper` stone mode, bounds on u^k;
+        in `exact` mode, the box offsets are applied to the touchdown world position).
+    z_min, z_max : (N, 2) arrays
+        Viability bounds (17), m (may be +/-inf).
+    sigma_min, sigma_max : float
+        Bounds (16) on sigma.
+    alpha : (N, 5) array
+        Weights for (z_x, z_y, sigma, u_x, u_y).
+    beta : (N,) array
+        Step weights.
+    """
+
+    horizon: int
+    lam: float
+    z0: np.ndarray
+    u_des: np.ndarray
+    z_des: np.ndarray
+    sigma_des: np.ndarray
+    u_min: np.ndarray
+    u_max: np.ndarray
+    z_min: np.ndarray
+    z_max: np.ndarray
+    sigma_min: float
+    sigma_max: float
+    alpha: np.ndarray
+    beta: np.ndarray
+    meta: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        self.validate()
+
+    # -- validation -----------------------------------------------------------------
+    def validate(self) -> None:
+        """Check shapes, finiteness and ordering; raise :class:`InstanceError`."""
+        N = self.horizon
+        if isinstance(N, bool) or not isinstance(N, int | np.integer) or N < 1:
+            raise InstanceError(f"'horizon' must be a positive integer, got {N!r}")
+        self.horizon = int(N)
+        self.lam = _scalar("lambda", self.lam)
+        if self.lam <= 0:
+            raise InstanceError(f"'lambda' must be positive, got {self.lam}")
+        self.z0 = _array("z0", self.z0, (2,))
+        for name, shape in (
+            ("u_des", (N, 2)),
+            ("z_des", (N, 2)),
+            ("sigma_des", (N,)),
+            ("u_min", (N, 2)),
+            ("u_max", (N, 2)),
+            ("alpha", (N, 5)),
+            ("beta", (N,)),
+        ):
+            setattr(self, name, _array(name, getattr(self, name), shape))
+        for name in ("z_min", "z_max"):
+            setattr(self, name, _array(name, getattr(self, name), (N, 2), allow_inf=True))
+        self.sigma_min = _scalar("sigma_min", self.sigma_min)
+        self.sigma_max = _scalar("sigma_max", self.sigma_max)
+        if self.sigma_min <= 1.0:
+            raise InstanceError(f"'sigma_min' must exceed 1 (T > 0), got {self.sigma_min}")
+        if self.sigma_min > self.sigma_max:
+            raise InstanceError(
+                f"'sigma_min' ({self.sigma_min}) is greater than 'sigma_max' ({self.sigma_max})"
+            )
+        _ordered("u_min", "u_max", self.u_min, self.u_max)
+        _ordered("z_min", "z_max", self.z_min, self.z_max)
+        if np.any(self.alpha < 0) or np.any(self.beta < 0):
+            raise InstanceError("'alpha' and 'beta' must be non-negative")
+
+    # -- conversion ------------------------------------------------------------------
+    @property
+    def T_bounds(self) -> tuple[float, float]:
+        """Step-duration bounds (s) implied by the sigma bounds."""
+        return math.log(self.sigma_min) / self.lam, math.log(self.sigma_max) / self.lam
+
+    def to_dict(self) -> dict[str, Any]:
+        def lst(a: np.ndarray) -> Any:
+            return [[_num(v) for v in row] for row in a] if a.ndim == 2 else [_num(v) for v in a]
+
+        d: dict[str, Any] = {"horizon": self.horizon, "lambda": self.lam, "z0": lst(self.z0)}
+        for name in ("u_des", "z_des", "sigma_des", "u_min", "u_max", "z_min", "z_max"):
+            d[name] = lst(getattr(self, name))
+        d["sigma_min"] = self.sigma_min
+        d["sigma_max"] = self.sigma_max
+        d["alpha"] = lst(self.alpha)
+        d["beta"] = lst(self.beta)
+        return d
+
+    @classmethod
+    def from_dict(cls, d: Any) -> ProblemInstance:
+        """Build from a decoded JSON object; every problem raises :class:`InstanceError`."""
+        if not isinstance(d, dict):
+            raise InstanceError("instance must be a JSON object")
+        required = (
+            "horizon", "lambda", "z0", "u_des", "z_des", "sigma_des", "u_min", "u_max",
+            "z_min", "z_max", "sigma_min", "sigma_max", "alpha", "beta",
+        )  # fmt: skip
+        missing = [k for k in required if k not in d]
+        if missing:
+            raise InstanceError(f"missing key(s): {', '.join(repr(k) for k in missing)}")
+        unknown = sorted(set(d) - set(required) - {"meta"})
+        if unknown:
+            raise InstanceError(f"unknown key(s): {', '.join(repr(k) for k in unknown)}")
+        return cls(
+            horizon=d["horizon"],
+            lam=d["lambda"],
+            z0=d["z0"],
+            u_des=d["u_des"],
+            z_des=d["z_des"],
+            sigma_des=d["sigma_des"],
+            u_min=d["u_min"],
+            u_max=d["u_max"],
+            z_min=d["z_min"],
+            z_max=d["z_max"],
+            sigma_min=d["sigma_min"],
+            sigma_max=d["sigma_max"],
+            alpha=d["alpha"],
+            beta=d["beta"],
+            meta=dict(d.get("meta") or {}),
+        )
+
+    @classmethod
+    def load(cls, path: str | Path) -> ProblemInstance:
+        path = Path(path)
+        try:
+            text = path.read_text()
+        except OSError as exc:
+            raise InstanceError(f"cannot read instance file {str(path)!r}: {exc.strerror}") from None
+        try:
+            d = json.loads(text)
+        except json.JSONDecodeError as exc:
+            raise InstanceError(f"{path}: not valid JSON ({exc.msg}, line {exc.lineno})") from None
+        return cls.from_dict(d)
+
+    def save(self, path: str | Path) -> None:
+        Path(path).write_text(json.dumps(self.to_dict(), indent=1))
+
+
+def _num(v: float) -> float | str:
+    return float(v)
+
+
+def _scalar(name: str, v: Any) -> float:
+    if isinstance(v, bool) or not isinstance(v, int | float | np.floating | np.integer):
+        raise InstanceError(f"'{name}' must be a number, got {v!r}")
+    v = float(v)
+    if not math.isfinite(v):
+        raise InstanceError(f"'{name}' must be finite, got {v}")
+    return v
+
+
+def _array(name: str, v: Any, shape: tuple[int, ...], allow_inf: bool = False) -> np.ndarray:
+    try:
+        a = np.array(v, dtype=float)
+    except (TypeError, ValueError):
+        raise InstanceError(f"'{name}' must be numeric with shape {list(shape)}") from None
+    if a.shape != shape:
+        raise InstanceError(f"'{name}' has shape {list(a.shape)}, expected {list(shape)}")
+    if np.any(np.isnan(a)):
+        raise InstanceError(f"'{name}' contains NaN")
+    if not allow_inf and not np.all(np.isfinite(a)):
+        raise InstanceError(f"'{name}' contains an infinite value")
+    return a
+
+
+def _ordered(lo_name: str, hi_name: str, lo: np.ndarray, hi: np.ndarray) -> None:
+    bad = np.argwhere(lo > hi)
+    if bad.size:
+        k, d = bad[0]
+        raise InstanceError(
+            f"'{lo_name}' exceeds '{hi_name}' at step {k + 1}, {'xy'[d]}: {lo[k, d]} > {hi[k, d]}"
+        )
