@@ -1,0 +1,19 @@
+"""Reduced-order closed loop: the exact ALIP (1) with resets (5), pushes and stone checks."""
+
+from footstep_opt.rom.simulator import (
+    PlannerLike,
+    ROMOptions,
+    ROMSimulator,
+    force_matrix,
+    run_episode,
+    transition_matrices,
+)
+
+__all__ = [
+    "PlannerLike",
+    "ROMOptions",
+    "ROMSimulator",
+    "force_matrix",
+    "run_episode",
+    "transition_matrices",
+]

@@ -1,0 +1,318 @@
+"""Simulator-agnostic episode results: per-step records, summary, ``summary.json``/``steps.csv``.
+
+Both closed loops (the reduced-order ALIP loop in :mod:`footstep_opt.rom` and the MuJoCo
+loop) fill :class:`StepRecord` objects, call :func:`build_summary` and return an
+:class:`EpisodeResult`; :meth:`EpisodeResult.write` produces the files DESIGN.md fixes.
+
+Definitions (DESIGN.md)
+-----------------------
+* Step position error ``err_m``: distance between the touchdown foot centre and its stone
+  centre (world frame, m). ``rmse_m`` and ``max_err_m`` are over the stones *reached*:
+  the stone touchdowns that did not fail (a failed touchdown is not a reached stone).
+* ``violations``: stone touchdowns outside their 0.2 x 0.1 box beyond 1 mm (not checked on
+  continuous ground, i.e. profile ``flat``).
+* ``tracking_rmse_m`` / ``duration_err_max_s``: every stone touchdown (failed one included)
+  against the last plan before it (position; duration).
+* ``failure``: ``null`` or ``{"step": k, "reason": text}`` with ``k`` the stone number
+  (1-based) of the step in progress when the episode failed, ``0`` when it failed during
+  the approach steps.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+STEPS_COLUMNS: tuple[str, ...] = (
+    "step",
+    "stone_x",
+    "stone_y",
+    "touchdown_x",
+    "touchdown_y",
+    "planned_x",
+    "planned_y",
+    "planned_T",
+    "actual_T",
+    "z0_x",
+    "z0_y",
+    "err_m",
+    "failed",
+)
+"""Columns of ``steps.csv`` (world frame, m and s; one row per stone reached or failed)."""
+
+SUMMARY_FIELDS: tuple[str, ...] = (
+    "sim",
+    "profile",
+    "planner",
+    "backend",
+    "horizon",
+    "seed",
+    "completed",
+    "steps_total",
+    "steps_completed",
+    "failure",
+    "rmse_m",
+    "max_err_m",
+    "violations",
+    "tracking_rmse_m",
+    "duration_err_max_s",
+    "solve_ms",
+    "solver_failures",
+    "sim_s",
+    "wall_s",
+    "realtime_factor",
+)
+"""Fields of ``summary.json``, in order."""
+
+
+@dataclass
+class StepRecord:
+    """One completed (or failed) touchdown.
+
+    Attributes
+    ----------
+    course_step : int
+        0-based course step (approach included), as in ``PlannerInput.step``.
+    stone : int or None
+        Stone number (1-based), None for approach steps.
+    side : int
+        Swing side (+1: left foot landed).
+    stone_x, stone_y : float
+        Target (stone or approach box) centre, world, m.
+    touchdown_x, touchdown_y : float
+        Actual touchdown foot centre, world, m.
+    planned_x, planned_y, planned_T : float
+        Last plan before touchdown: world position (m) and step duration (s).
+    actual_T : float
+        Actual step duration, s.
+    z0_x, z0_y : float
+        Initial DCM of this step (at its start, in its contact frame: relative to the
+        stance foot), m.
+    err_m : float
+        ``|touchdown - stone centre|``, m.
+    failed : bool
+        This touchdown failed the episode (outside its stone box beyond 1 mm).
+    stance_x, stance_y : float
+        Stance foot centre during the step, world, m.
+    t_start : float
+        Episode time at the start of the step, s.
+    """
+
+    course_step: int
+    stone: int | None
+    side: int
+    stone_x: float
+    stone_y: float
+    touchdown_x: float
+    touchdown_y: float
+    planned_x: float
+    planned_y: float
+    planned_T: float
+    actual_T: float
+    z0_x: float
+    z0_y: float
+    err_m: float
+    failed: bool = False
+    stance_x: float = math.nan
+    stance_y: float = math.nan
+    t_start: float = math.nan
+
+    @property
+    def is_stone(self) -> bool:
+        """True for stone steps (approach steps excluded)."""
+        return self.stone is not None
+
+    def csv_row(self) -> list[Any]:
+        """The ``steps.csv`` row (``step`` = stone number)."""
+        vals: list[Any] = [self.stone]
+        for c in STEPS_COLUMNS[1:-1]:
+            vals.append(float(getattr(self, c)))
+        vals.append(int(bool(self.failed)))
+        return vals
+
+
+@dataclass
+class EpisodeResult:
+    """Outcome of one episode.
+
+    Attributes
+    ----------
+    summary : dict
+        The ``summary.json`` fields (:data:`SUMMARY_FIELDS`).
+    steps : list[StepRecord]
+        Every touchdown, approach steps included (``steps.csv`` keeps the stones).
+    trace : dict[str, numpy.ndarray] or None
+        Decimated time trace for figures (keys depend on the simulator; the ROM gives
+        ``t``, ``com`` (n, 2), ``dcm`` (n, 2), ``stance`` (n, 2), ``step`` (n,), world, m).
+    errors : list[str]
+        Messages of planner exceptions caught in the loop (counted as solver failures).
+    """
+
+    summary: dict[str, Any]
+    steps: list[StepRecord] = field(default_factory=list)
+    trace: dict[str, np.ndarray] | None = None
+    errors: list[str] = field(default_factory=list)
+
+    @property
+    def stone_steps(self) -> list[StepRecord]:
+        """Records of the stone steps only."""
+        return [s for s in self.steps if s.is_stone]
+
+    @property
+    def completed(self) -> bool:
+        """True when every stone was reached without a failed step."""
+        return bool(self.summary["completed"])
+
+    def write(self, out_dir: str | Path) -> tuple[Path, Path]:
+        """Write ``summary.json`` and ``steps.csv`` into ``out_dir`` (created if needed).
+
+        Returns
+        -------
+        (summary_path, steps_path)
+        """
+        out = Path(out_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        sp = out / "summary.json"
+        cp = out / "steps.csv"
+        with sp.open("w", encoding="utf-8") as f:
+            json.dump(json_safe(self.summary), f, indent=2, allow_nan=False)
+            f.write("\n")
+        with cp.open("w", encoding="utf-8", newline="") as f:
+            wr = csv.writer(f)
+            wr.writerow(STEPS_COLUMNS)
+            for s in self.stone_steps:
+                wr.writerow([_fmt(v) for v in s.csv_row()])
+        return sp, cp
+
+
+def planner_identity(planner: Any) -> tuple[str, str | None, int | None]:
+    """``(name, backend, horizon)`` from ``planner.name``, ``.backend_name``, ``.horizon``.
+
+    Missing attributes give the class name, None and None.
+    """
+    name = getattr(planner, "name", None) or type(planner).__name__
+    backend = getattr(planner, "backend_name", None)
+    horizon = getattr(planner, "horizon", None)
+    return (
+        str(name),
+        None if backend is None else str(backend),
+        None if horizon is None else int(horizon),
+    )
+
+
+def build_summary(
+    *,
+    sim: str,
+    profile: str,
+    planner: Any,
+    seed: int,
+    records: Sequence[StepRecord],
+    steps_total: int,
+    failure: dict[str, Any] | None,
+    solve_ms: Sequence[float],
+    solver_failures: int,
+    sim_s: float,
+    wall_s: float,
+    violations: int | None = None,
+) -> dict[str, Any]:
+    """Assemble the ``summary.json`` dict (field order of :data:`SUMMARY_FIELDS`).
+
+    Parameters
+    ----------
+    sim : str
+        ``"rom"`` or ``"mujoco"``.
+    profile : str
+        Course name.
+    planner : object
+        The planner; identity via :func:`planner_identity`.
+    seed : int
+        Episode seed.
+    records : sequence of StepRecord
+        All touchdowns of the episode (approach included; only stones count).
+    steps_total : int
+        Number of stones of the course.
+    failure : dict or None
+        ``{"step": stone number or 0, "reason": str}``.
+    solve_ms : sequence of float
+        Wall time of every planner call, ms.
+    solver_failures : int
+        Planner calls that returned no solution.
+    sim_s, wall_s : float
+        Simulated and wall time of the episode, s.
+    violations : int, optional
+        Stone touchdowns outside their box; default: the failed stone records.
+    """
+    stones = [r for r in records if r.is_stone]
+    reached = [r for r in stones if not r.failed]
+    errs = np.array([r.err_m for r in reached], dtype=float)
+    track = np.array(
+        [math.hypot(r.touchdown_x - r.planned_x, r.touchdown_y - r.planned_y) for r in stones],
+        dtype=float,
+    )
+    dT = np.array([abs(r.actual_T - r.planned_T) for r in stones], dtype=float)
+    sm = np.asarray(solve_ms, dtype=float)
+    name, backend, horizon = planner_identity(planner)
+    completed = failure is None and len(reached) == steps_total
+    if violations is None:
+        violations = sum(1 for r in stones if r.failed)
+    return {
+        "sim": sim,
+        "profile": profile,
+        "planner": name,
+        "backend": backend,
+        "horizon": horizon,
+        "seed": int(seed),
+        "completed": bool(completed),
+        "steps_total": int(steps_total),
+        "steps_completed": len(reached),
+        "failure": failure,
+        "rmse_m": _f(np.sqrt(np.mean(errs**2))) if errs.size else None,
+        "max_err_m": _f(errs.max()) if errs.size else None,
+        "violations": int(violations),
+        "tracking_rmse_m": _f(np.sqrt(np.mean(track**2))) if track.size else None,
+        "duration_err_max_s": _f(dT.max()) if dT.size else None,
+        "solve_ms": {
+            "median": _f(np.median(sm)) if sm.size else None,
+            "p99": _f(np.percentile(sm, 99)) if sm.size else None,
+            "max": _f(sm.max()) if sm.size else None,
+        },
+        "solver_failures": int(solver_failures),
+        "sim_s": _f(sim_s),
+        "wall_s": _f(wall_s),
+        "realtime_factor": _f(sim_s / wall_s) if wall_s > 0 else None,
+    }
+
+
+def json_safe(obj: Any) -> Any:
+    """Replace non-finite floats by None and numpy scalars/arrays by Python objects."""
+    if isinstance(obj, dict):
+        return {str(k): json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [json_safe(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return json_safe(obj.tolist())
+    if isinstance(obj, np.bool_):
+        return bool(obj)
+    if isinstance(obj, np.integer):
+        return int(obj)
+    if isinstance(obj, float | np.floating):
+        return float(obj) if math.isfinite(obj) else None
+    return obj
+
+
+def _f(v: Any) -> float | None:
+    v = float(v)
+    return v if math.isfinite(v) else None
+
+
+def _fmt(v: Any) -> Any:
+    if isinstance(v, float):
+        return repr(v) if math.isfinite(v) else ""
+    return v
