@@ -6,6 +6,7 @@ from footstep_opt.rom.simulator import (
     ROMSimulator,
     force_matrix,
     run_episode,
+    touchdown_reset,
     transition_matrices,
 )
 
@@ -15,5 +16,6 @@ __all__ = [
     "ROMSimulator",
     "force_matrix",
     "run_episode",
+    "touchdown_reset",
     "transition_matrices",
 ]

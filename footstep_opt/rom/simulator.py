@@ -301,7 +301,7 @@ class ROMSimulator:
             if failed:
                 failure = {"step": fail_step, "reason": "outside stone"}
                 break
-            state[0:2] -= td - stance
+            state = touchdown_reset(state, stance, td)
             stance = td
             side = -side
 
@@ -387,6 +387,31 @@ def transition_matrices(
         Phi[k] = np.column_stack([alip_flow(params, eye[:, i], tk) for i in range(4)])
         Gam[k] = expm(M * tk)[:4, 4:]
     return Phi, Gam
+
+
+def touchdown_reset(
+    state: np.ndarray, stance_old: np.ndarray, stance_new: np.ndarray
+) -> np.ndarray:
+    """Contact switch (5): the ALIP state about the new stance foot.
+
+    Parameters
+    ----------
+    state : (4,) array
+        ``[x_c, y_c, L_x, L_y]`` relative to ``stance_old`` (m, kg m^2/s).
+    stance_old, stance_new : (2,) arrays
+        World positions of the old and new contact points, m.
+
+    Returns
+    -------
+    (4,) array
+        The state relative to ``stance_new``: the CoM shifts by ``-(stance_new -
+        stance_old)``; ``L_x, L_y`` are unchanged because ``(p - p') x m v`` is vertical
+        for horizontal ``p - p'`` and ``v`` (constant height). Hence the DCM shifts by the
+        step too: ``xi+ = xi- - u``.
+    """
+    out = np.array(state, dtype=float)
+    out[0:2] -= np.asarray(stance_new, dtype=float) - np.asarray(stance_old, dtype=float)
+    return out
 
 
 def force_matrix(params: ALIPParams) -> np.ndarray:
