@@ -1,0 +1,170 @@
+"""Packaged MuJoCo Digit v3 model: loading, name lookups and an initial standing pose.
+
+The MJCF files ``digit.xml`` (robot) and ``scene.xml`` (floor, light, camera) ship inside
+this package; nothing outside the package is read at run time.
+
+Conventions: world frame x forward, y left, z up (m); the floating base is the ``pelvis``
+body with a free joint (``qpos[0:3]`` position, ``qpos[3:7]`` quaternion w, x, y, z;
+``qvel[0:3]`` world linear velocity, ``qvel[3:6]`` *local* angular velocity). Leg joints
+are ordered per leg as hip roll, hip yaw, hip pitch, knee, ankle pitch, ankle roll; the
+actuators follow the same order (left leg first), one torque motor (gear 1, N m) each.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+SIM_DIR = Path(__file__).resolve().parent
+SCENE_XML = SIM_DIR / "scene.xml"
+ROBOT_XML = SIM_DIR / "digit.xml"
+
+LEG_JOINTS = ("hip_roll", "hip_yaw", "hip_pitch", "knee", "ankle_pitch", "ankle_roll")
+SIDES = ("left", "right")
+FOOT_HALF = np.array([0.1175, 0.04])
+"""Half lengths of the foot sole, x and y in the foot frame (m)."""
+
+
+def side_name(side: int) -> str:
+    """``+1 -> 'left'``, ``-1 -> 'right'``."""
+    if side not in (1, -1):
+        raise ValueError(f"side must be +1 (left) or -1 (right), got {side!r}")
+    return "left" if side > 0 else "right"
+
+
+@dataclass(frozen=True)
+class LegIndex:
+    """Indices of one leg in ``qpos``, ``qvel`` and ``ctrl``.
+
+    Attributes
+    ----------
+    qpos, qvel : (6,) int arrays
+        Address of each leg joint (order of :data:`LEG_JOINTS`).
+    act : (6,) int array
+        Actuator index of each leg joint.
+    foot_site, foot_body, foot_geom : int
+        MuJoCo ids of the sole-centre site, the foot body and the foot box.
+    """
+
+    qpos: np.ndarray
+    qvel: np.ndarray
+    act: np.ndarray
+    foot_site: int
+    foot_body: int
+    foot_geom: int
+
+
+class DigitModel:
+    """Thin wrapper around the packaged Digit scene with all name lookups done once.
+
+    Parameters
+    ----------
+    xml_path : path, optional
+        Scene file; default the packaged ``scene.xml``.
+
+    Attributes
+    ----------
+    model : mujoco.MjModel
+    data : mujoco.MjData
+    mass : float
+        Total mass, kg.
+    legs : dict[str, LegIndex]
+        ``'left'`` / ``'right'`` index sets.
+    act_dof : (nu,) int array
+        ``qvel`` address of the joint driven by each actuator.
+    torque_limit : (nu,) array
+        Actuator torque limits, N m.
+    """
+
+    def __init__(self, xml_path: str | Path | None = None) -> None:
+        path = Path(xml_path) if xml_path is not None else SCENE_XML
+        self.model = mujoco.MjModel.from_xml_path(str(path))
+        self.data = mujoco.MjData(self.model)
+        m = self.model
+        self.nq, self.nv, self.nu = m.nq, m.nv, m.nu
+        self.dt = float(m.opt.timestep)
+        self.mass = float(mujoco.mj_getTotalmass(m))
+        self.g = float(-m.opt.gravity[2])
+        self.pelvis_body = m.body("pelvis").id
+        self.imu_site = m.site("imu").id
+        self.floor_geom = m.geom("floor").id
+        self.legs: dict[str, LegIndex] = {}
+        for s in SIDES:
+            jids = [m.joint(f"{s}_{j}").id for j in LEG_JOINTS]
+            aids = [m.actuator(f"{s}_{j}").id for j in LEG_JOINTS]
+            self.legs[s] = LegIndex(
+                qpos=np.array([m.jnt_qposadr[j] for j in jids]),
+                qvel=np.array([m.jnt_dofadr[j] for j in jids]),
+                act=np.array(aids),
+                foot_site=m.site(f"{s}_foot").id,
+                foot_body=m.body(f"{s}_foot").id,
+                foot_geom=m.geom(f"{s}_foot").id,
+            )
+        self.act_dof = np.array([m.jnt_dofadr[m.actuator_trnid[a, 0]] for a in range(m.nu)])
+        self.torque_limit = np.abs(m.actuator_ctrlrange[:, 1]).copy()
+        # CoM height minus pelvis height at the default standing pose (m), set by stand_pose
+        self.com_below_pelvis = 0.0
+
+    # ------------------------------------------------------------------------------
+    def foot_pos(self, side: str) -> np.ndarray:
+        """World position of the sole centre of ``side`` (m), from the current kinematics."""
+        return self.data.site_xpos[self.legs[side].foot_site]
+
+    def reset_standing(
+        self,
+        com_height: float = 0.9,
+        stance_width: float = 0.28,
+        foot_x: float = 0.0,
+        knee_guess: float = 0.6,
+    ) -> None:
+        """Put the robot in a double-support standing pose, at rest, feet on the ground.
+
+        The pelvis is level at ``(0, 0, h)`` with ``h`` chosen so that the CoM is
+        ``com_height`` above the ground; the feet are flat at ``(foot_x, +/- w/2, 0)``
+        (world, m). Solved by damped Gauss-Newton IK on the leg joints.
+        """
+        m, d = self.model, self.data
+        mujoco.mj_resetData(m, d)
+        h, px = 0.99, foot_x
+        for _ in range(4):  # move the pelvis until the CoM is at (foot_x, ., com_height)
+            d.qpos[:] = 0.0
+            d.qpos[0:3] = (px, 0.0, h)
+            d.qpos[3] = 1.0
+            for s in SIDES:
+                lq = self.legs[s].qpos
+                d.qpos[lq[2]] = -0.5 * knee_guess
+                d.qpos[lq[3]] = knee_guess
+                d.qpos[lq[4]] = -0.5 * knee_guess
+            for s, sgn in (("left", 1.0), ("right", -1.0)):
+                self._leg_ik(s, np.array([foot_x, sgn * 0.5 * stance_width, 0.0]))
+            mujoco.mj_forward(m, d)
+            com = d.subtree_com[self.pelvis_body]
+            h += com_height - com[2]
+            px += foot_x - com[0]
+        d.qvel[:] = 0.0
+        mujoco.mj_forward(m, d)
+        self.com_below_pelvis = float(d.qpos[2] - d.subtree_com[self.pelvis_body][2])
+
+    def _leg_ik(self, side: str, target: np.ndarray, iters: int = 50) -> None:
+        """Place the ``side`` foot site at ``target`` (world, m), foot flat and yaw 0."""
+        m, d = self.model, self.data
+        leg = self.legs[side]
+        jacp = np.zeros((3, m.nv))
+        jacr = np.zeros((3, m.nv))
+        for _ in range(iters):
+            mujoco.mj_kinematics(m, d)
+            mujoco.mj_comPos(m, d)
+            err_p = target - d.site_xpos[leg.foot_site]
+            R = d.site_xmat[leg.foot_site].reshape(3, 3)
+            # small-angle orientation error towards identity
+            err_r = 0.5 * np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+            err = np.concatenate([err_p, -err_r])
+            if np.linalg.norm(err) < 1e-10:
+                break
+            mujoco.mj_jacSite(m, d, jacp, jacr, leg.foot_site)
+            J = np.vstack([jacp[:, leg.qvel], jacr[:, leg.qvel]])
+            dq = np.linalg.solve(J.T @ J + 1e-6 * np.eye(6), J.T @ err)
+            d.qpos[leg.qpos] += dq

@@ -1,0 +1,158 @@
+"""Swing-foot trajectory in the phase variable, re-targeted continuously.
+
+Horizontal motion (x, y, world frame, m): a quintic in the phase ``tau`` from the lift-off
+position to the touchdown target with zero velocity and acceleration at both ends. When the
+target changes at phase ``tau_i`` the remaining motion is replaced by a new quintic on
+``[tau_i, 1]`` that starts from the current desired position, ``d/dtau`` and ``d2/dtau2``, so
+the desired trajectory stays C2 in ``tau``.
+
+Vertical motion: ``z(tau) = z0 + (zT - z0) s(tau) + h 64 tau^3 (1 - tau)^3`` with the
+quintic blend ``s`` (zero velocity and acceleration at both ends) and apex height ``h``
+above the straight line (about ``h`` at ``tau = 0.5``).
+
+Time derivatives use ``d/dt = tau_dot d/dtau`` and ``tau_ddot = 0`` (``tau`` is piecewise
+linear, (19), (20)).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def _quintic_coeffs(p0: np.ndarray, v0: np.ndarray, a0: np.ndarray, p1: np.ndarray) -> np.ndarray:
+    """Coefficients ``c[0..5]`` (rows) of ``p(s) = sum c_k s^k`` on ``s in [0, 1]``.
+
+    Boundary values: ``p(0) = p0, p'(0) = v0, p''(0) = a0, p(1) = p1, p'(1) = p''(1) = 0``.
+    """
+    c0, c1, c2 = p0, v0, 0.5 * a0
+    # remaining: c3 + c4 + c5 = p1 - c0 - c1 - c2 = r0
+    #            3 c3 + 4 c4 + 5 c5 = -c1 - 2 c2 = r1
+    #            6 c3 + 12 c4 + 20 c5 = -2 c2 = r2
+    r0 = p1 - c0 - c1 - c2
+    r1 = -c1 - 2.0 * c2
+    r2 = -2.0 * c2
+    c3 = 10.0 * r0 - 4.0 * r1 + 0.5 * r2
+    c4 = -15.0 * r0 + 7.0 * r1 - r2
+    c5 = 6.0 * r0 - 3.0 * r1 + 0.5 * r2
+    return np.array([c0, c1, c2, c3, c4, c5])
+
+
+def _poly_eval(c: np.ndarray, s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Value, first and second derivative in ``s`` of the quintic with coefficients ``c``."""
+    s2, s3, s4 = s * s, s * s * s, s * s * s * s
+    p = c[0] + c[1] * s + c[2] * s2 + c[3] * s3 + c[4] * s4 + c[5] * s4 * s
+    dp = c[1] + 2 * c[2] * s + 3 * c[3] * s2 + 4 * c[4] * s3 + 5 * c[5] * s4
+    ddp = 2 * c[2] + 6 * c[3] * s + 12 * c[4] * s2 + 20 * c[5] * s3
+    return p, dp, ddp
+
+
+class SwingTrajectory:
+    """Desired swing-foot position (world, m) as a function of the phase ``tau``.
+
+    Parameters
+    ----------
+    p0 : (3,) array
+        Lift-off position of the swing-foot sole centre, world frame, m.
+    target : (2,) or (3,) array
+        Touchdown position (x, y) and optionally ground height z, m.
+    apex : float
+        Lift height above the straight line between lift-off and touchdown, m.
+    z_td_offset : float
+        Added to the touchdown height, m (a small negative value makes the foot reach the
+        ground slightly before ``tau = 1``).
+    min_retarget_margin : float
+        Targets given when ``1 - tau`` is below this are applied by shifting the rest of
+        the horizontal trajectory instead of re-planning it (avoids huge accelerations).
+    """
+
+    def __init__(
+        self,
+        p0: np.ndarray,
+        target: np.ndarray,
+        apex: float = 0.1,
+        z_td_offset: float = 0.0,
+        min_retarget_margin: float = 0.05,
+    ) -> None:
+        p0 = np.asarray(p0, dtype=float)
+        self.p0 = p0.copy()
+        self.apex = float(apex)
+        self.z_td_offset = float(z_td_offset)
+        self.margin = float(min_retarget_margin)
+        tgt = np.asarray(target, dtype=float)
+        self.z_td = (float(tgt[2]) if tgt.size > 2 else 0.0) + self.z_td_offset
+        self.target = tgt[:2].copy()
+        self.tau_i = 0.0
+        self.coef = _quintic_coeffs(p0[:2], np.zeros(2), np.zeros(2), self.target)
+
+    # ---------------------------------------------------------------------------------
+    def _xy(self, tau: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """x, y and their first/second derivatives in ``tau`` (m, m, m)."""
+        span = 1.0 - self.tau_i
+        s = min(max((tau - self.tau_i) / span, 0.0), 1.0)
+        p, dp, ddp = _poly_eval(self.coef, s)
+        if tau >= 1.0:
+            dp = dp * 0.0
+            ddp = ddp * 0.0
+        return p, dp / span, ddp / (span * span)
+
+    def _z(self, tau: float) -> tuple[float, float, float]:
+        t = min(max(tau, 0.0), 1.0)
+        z0, z1, h = self.p0[2], self.z_td, self.apex
+        s = t**3 * (10 - 15 * t + 6 * t * t)
+        ds = 30 * t * t * (1 - t) ** 2
+        dds = 60 * t * (1 - t) * (1 - 2 * t)
+        b = 64 * t**3 * (1 - t) ** 3
+        db = 192 * t * t * (1 - t) ** 2 * (1 - 2 * t)
+        ddb = 384 * t * (1 - t) * (1 - 5 * t + 5 * t * t)
+        z = z0 + (z1 - z0) * s + h * b
+        dz = (z1 - z0) * ds + h * db
+        ddz = (z1 - z0) * dds + h * ddb
+        return z, dz, ddz
+
+    def retarget(self, tau: float, target: np.ndarray) -> None:
+        """Change the touchdown point at phase ``tau`` keeping the trajectory C2.
+
+        Parameters
+        ----------
+        tau : float
+            Current phase (dimensionless).
+        target : (2,) or (3,) array
+            New touchdown position (world, m); a third entry changes the ground height.
+        """
+        tgt = np.asarray(target, dtype=float)
+        if tgt.size > 2:
+            self.z_td = float(tgt[2]) + self.z_td_offset
+        new = tgt[:2]
+        if 1.0 - tau < self.margin:
+            # too late to re-plan smoothly: shift the remaining part of the quintic
+            self.coef = self.coef.copy()
+            self.coef[0] = self.coef[0] + (new - self.target)
+            self.target = new.copy()
+            return
+        p, dp, ddp = self._xy(tau)
+        span = 1.0 - tau
+        self.tau_i = float(tau)
+        self.coef = _quintic_coeffs(p, dp * span, ddp * span * span, new)
+        self.target = new.copy()
+
+    def evaluate(
+        self, tau: float, tau_dot: float
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Desired position (m), velocity (m/s) and acceleration (m/s^2), world frame.
+
+        Parameters
+        ----------
+        tau : float
+            Phase; values outside ``[0, 1]`` are held at the ends (zero velocity).
+        tau_dot : float
+            Phase rate (20), 1/s.
+        """
+        xy, dxy, ddxy = self._xy(tau)
+        z, dz, ddz = self._z(tau)
+        pos = np.array([xy[0], xy[1], z])
+        vel = np.array([dxy[0], dxy[1], dz]) * tau_dot
+        acc = np.array([ddxy[0], ddxy[1], ddz]) * (tau_dot * tau_dot)
+        if tau >= 1.0 or tau <= 0.0:
+            vel[:] = 0.0
+            acc[:] = 0.0
+        return pos, vel, acc

@@ -1,0 +1,443 @@
+"""Task-space inverse-dynamics whole-body controller (QP, OSQP), run at 1 kHz.
+
+Decision variables ``x = [qdd (nv), f_L (12), f_R (12)]``: generalized accelerations and
+world-frame point forces at the four sole corners of each foot (N). Torques are eliminated
+through the actuated rows of the dynamics.
+
+Constraints (rows of ``A``)::
+
+    M_b qdd - J_cb' f          = -h_b                 floating base (6 rows)
+    M_a qdd - J_ca' f  in [-tau_max, tau_max] - h_a   joint torques (12 rows; = -h_a for a
+                                                      zero-torque joint, e.g. stance ankle)
+    J_foot qdd         = -Jdot_foot qd                per foot in contact (6 rows per foot)
+    |f_x|, |f_y| <= mu f_z,  0 <= f_z <= f_max       linearized friction pyramid per corner
+
+with ``h = qfrc_bias - qfrc_passive``. The cost is
+``sum_i w_i |J_i qdd + Jdot_i qd - a_i|^2 + reg |qdd|^2 + reg_f |f|^2`` with task
+accelerations ``a_i = a_ff + Kp e + Kd e_dot``. The sparsity pattern is fixed (dense blocks);
+one persistent OSQP instance is updated and warm-started every tick.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import mujoco
+import numpy as np
+import osqp
+import scipy.sparse as sp
+
+from footstep_opt.sim.model import FOOT_HALF, SIDES, DigitModel
+
+_OK = ("solved", "solved inaccurate", "maximum iterations reached")
+
+
+def orientation_error(R: np.ndarray, R_des: np.ndarray) -> np.ndarray:
+    """Rotation vector (rad, world axes) that takes ``R`` to ``R_des``.
+
+    Both are 3x3 body-to-world rotation matrices.
+    """
+    Re = R_des @ R.T
+    cos = 0.5 * (Re[0, 0] + Re[1, 1] + Re[2, 2] - 1.0)
+    cos = min(max(cos, -1.0), 1.0)
+    v = 0.5 * np.array([Re[2, 1] - Re[1, 2], Re[0, 2] - Re[2, 0], Re[1, 0] - Re[0, 1]])
+    ang = np.arccos(cos)
+    if ang < 1e-6:
+        return v
+    return v * (ang / np.sin(ang))
+
+
+def yaw_rotation(yaw: float) -> np.ndarray:
+    """Rotation about world z by ``yaw`` (rad)."""
+    c, s = np.cos(yaw), np.sin(yaw)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+@dataclass
+class WBCGains:
+    """Task gains (Kp in 1/s^2, Kd in 1/s) and weights (dimensionless)."""
+
+    torso_kp: float = 400.0
+    torso_kd: float = 40.0
+    torso_w: np.ndarray = field(default_factory=lambda: np.array([100.0, 100.0, 30.0]))
+    height_kp: float = 400.0
+    height_kd: float = 40.0
+    height_w: float = 100.0
+    com_kp: float = 100.0
+    com_kd: float = 20.0
+    com_w: float = 100.0
+    swing_kp: float = 1000.0
+    swing_kd: float = 60.0
+    swing_w: np.ndarray = field(
+        default_factory=lambda: np.array([100.0, 100.0, 100.0, 30.0, 30.0, 30.0])
+    )
+    swing_rot_kp: float = 400.0
+    swing_rot_kd: float = 40.0
+    posture_kp: float = 50.0
+    posture_kd: float = 10.0
+    posture_w: float = 0.05
+    reg_qdd: float = 1e-4
+    reg_f: float = 1e-6
+
+
+@dataclass
+class WBCCommand:
+    """Desired task references for one tick (world frame).
+
+    Attributes
+    ----------
+    contact : (2,) bool
+        Which feet (left, right) are in contact (their acceleration is constrained to 0).
+    zero_ankle : (2,) bool
+        Feet whose ankle pitch and roll torques are constrained to zero (stance foot while
+        walking: the ALIP assumption). Ignored for feet not in contact.
+    pelvis_height : float
+        Desired pelvis height (m); ``pelvis_height_vel`` (m/s), ``pelvis_height_acc`` (m/s^2).
+    torso_R : (3, 3)
+        Desired pelvis orientation (body-to-world).
+    com_xy : (2,) or None
+        Desired CoM x, y (m) in double support (None: no CoM task); ``com_xy_vel`` (m/s).
+    swing_side : str or None
+        ``'left'``/``'right'``: that foot follows ``swing_pos``/``vel``/``acc`` (m, m/s,
+        m/s^2) and ``swing_R`` (orientation).
+    f_max : (2,) array
+        Upper bound on the total normal force of each foot (N); used to unload a foot.
+    """
+
+    contact: np.ndarray
+    zero_ankle: np.ndarray
+    pelvis_height: float
+    torso_R: np.ndarray
+    pelvis_height_vel: float = 0.0
+    pelvis_height_acc: float = 0.0
+    com_xy: np.ndarray | None = None
+    com_xy_vel: np.ndarray | None = None
+    swing_side: str | None = None
+    swing_pos: np.ndarray | None = None
+    swing_vel: np.ndarray | None = None
+    swing_acc: np.ndarray | None = None
+    swing_R: np.ndarray | None = None
+    f_max: np.ndarray = field(default_factory=lambda: np.array([2000.0, 2000.0]))
+
+
+class WholeBodyController:
+    """Inverse-dynamics QP whole-body controller for :class:`DigitModel`.
+
+    Parameters
+    ----------
+    dm : DigitModel
+    mu : float
+        Friction coefficient used in the pyramid (lower than the simulated 0.8).
+    gains : WBCGains, optional
+    sole_scale : float
+        The corner points are at ``sole_scale`` times the sole half sizes (CoP margin).
+    q_nominal : (nq,) array, optional
+        Posture for the weak joint-space regularization task (leg joints only).
+    eps : float
+        OSQP absolute/relative tolerance.
+
+    Attributes
+    ----------
+    timing : dict[str, float]
+        Accumulated wall time (s) of ``'build'`` (MuJoCo quantities and matrices) and
+        ``'solve'`` (OSQP) over all calls; ``calls`` counts the calls.
+    """
+
+    N_CORNER = 4
+
+    def __init__(
+        self,
+        dm: DigitModel,
+        mu: float = 0.6,
+        gains: WBCGains | None = None,
+        sole_scale: float = 0.9,
+        q_nominal: np.ndarray | None = None,
+        eps: float = 1e-4,
+    ) -> None:
+        self.dm = dm
+        m = dm.model
+        self.gains = gains if gains is not None else WBCGains()
+        self.mu = float(mu)
+        nv = self.nv = m.nv
+        self.nf = 2 * 3 * self.N_CORNER
+        self.n = nv + self.nf
+        hx, hy = FOOT_HALF * sole_scale
+        self.corners = np.array([[hx, hy, 0.0], [hx, -hy, 0.0], [-hx, hy, 0.0], [-hx, -hy, 0.0]])
+        self.q_nominal = None if q_nominal is None else np.asarray(q_nominal, float).copy()
+
+        # ---- index bookkeeping (done once) ----
+        if not np.array_equal(np.sort(dm.act_dof), np.arange(6, nv)):
+            raise ValueError("expected one actuator per non-floating dof")
+        self.dof_to_act = np.empty(nv, dtype=int)
+        self.dof_to_act[dm.act_dof] = np.arange(dm.nu)
+        self.tau_max_dof = np.zeros(nv)
+        self.tau_max_dof[dm.act_dof] = dm.torque_limit
+        self.ankle_dofs = {
+            s: np.array([dm.legs[s].qvel[4], dm.legs[s].qvel[5]]) for s in SIDES
+        }
+        self.leg_dofs = np.concatenate([dm.legs[s].qvel for s in SIDES])
+        self.leg_qpos = np.concatenate([dm.legs[s].qpos for s in SIDES])
+        self.fcol = {"left": slice(nv, nv + 12), "right": slice(nv + 12, nv + 24)}
+        self.crow = {"left": slice(nv, nv + 6), "right": slice(nv + 6, nv + 12)}
+        self.r_fr0 = nv + 12
+        self.m_rows = self.r_fr0 + 2 * self.N_CORNER * 5
+
+        # ---- workspace ----
+        self.M = np.zeros((nv, nv))
+        self.jacp = np.zeros((3, nv))
+        self.jacr = np.zeros((3, nv))
+        self.jdp = np.zeros((3, nv))
+        self.jdr = np.zeros((3, nv))
+        self.jcom = np.zeros((3, nv))
+        self.Jfoot = {s: np.zeros((6, nv)) for s in SIDES}
+        self.Jdqd = {s: np.zeros(6) for s in SIDES}
+        self.A = np.zeros((self.m_rows, self.n))
+        self.l = np.zeros(self.m_rows)
+        self.u = np.zeros(self.m_rows)
+
+        # constant friction rows
+        mu_ = self.mu
+        r = self.r_fr0
+        for k in range(2 * self.N_CORNER):
+            c = nv + 3 * k
+            self.A[r + 0, c + 0], self.A[r + 0, c + 2] = 1.0, -mu_  # fx - mu fz <= 0
+            self.A[r + 1, c + 0], self.A[r + 1, c + 2] = 1.0, mu_  # fx + mu fz >= 0
+            self.A[r + 2, c + 1], self.A[r + 2, c + 2] = 1.0, -mu_
+            self.A[r + 3, c + 1], self.A[r + 3, c + 2] = 1.0, mu_
+            self.A[r + 4, c + 2] = 1.0  # 0 <= fz <= fz_max
+            self.l[r + 0], self.u[r + 0] = -np.inf, 0.0
+            self.l[r + 1], self.u[r + 1] = 0.0, np.inf
+            self.l[r + 2], self.u[r + 2] = -np.inf, 0.0
+            self.l[r + 3], self.u[r + 3] = 0.0, np.inf
+            r += 5
+        self.fz_rows = {
+            s: self.r_fr0 + 5 * (i * self.N_CORNER + np.arange(self.N_CORNER)) + 4
+            for i, s in enumerate(SIDES)
+        }
+
+        # ---- sparsity pattern of A: dense dynamic blocks + friction entries ----
+        mask = np.zeros((self.m_rows, self.n), dtype=bool)
+        mask[:nv, :] = True
+        mask[nv : nv + 12, :nv] = True
+        mask[self.r_fr0 :, :] = self.A[self.r_fr0 :, :] != 0.0
+        rows, cols = np.nonzero(mask.T)  # column-major (CSC) order: iterate columns
+        self.A_rows, self.A_cols = cols, rows  # (transposed back)
+        self.A_flat = self.A_rows * self.n + self.A_cols
+        A0 = sp.csc_matrix(
+            (np.ones(len(self.A_rows)), (self.A_rows, self.A_cols)), shape=(self.m_rows, self.n)
+        )
+        A0.sort_indices()
+        self._check_order(A0, self.A_rows, self.A_cols)
+
+        # ---- pattern of P (upper triangle): dense qdd block + diagonal on forces ----
+        Pm = np.zeros((self.n, self.n), dtype=bool)
+        Pm[np.triu_indices(nv)] = True
+        Pm[np.arange(nv, self.n), np.arange(nv, self.n)] = True
+        pr, pc = np.nonzero(Pm.T)
+        self.P_rows, self.P_cols = pc, pr
+        self.P_flat = self.P_rows * self.n + self.P_cols
+        self.P = np.zeros((self.n, self.n))
+        P0 = sp.csc_matrix(
+            (np.ones(len(self.P_rows)), (self.P_rows, self.P_cols)), shape=(self.n, self.n)
+        )
+        P0.sort_indices()
+        self._check_order(P0, self.P_rows, self.P_cols)
+        self.q = np.zeros(self.n)
+
+        self.solver = osqp.OSQP()
+        self.solver.setup(
+            P0,
+            self.q,
+            A0,
+            np.full(self.m_rows, -np.inf),
+            np.full(self.m_rows, np.inf),
+            verbose=False,
+            eps_abs=eps,
+            eps_rel=eps,
+            max_iter=400,
+            polishing=False,
+            warm_starting=True,
+            adaptive_rho=True,
+            check_termination=10,
+        )
+        self.x = np.zeros(self.n)
+        self.tau = np.zeros(dm.nu)
+        self.status = "unsolved"
+        self.fail_count = 0
+        self.timing = {"build": 0.0, "solve": 0.0, "calls": 0}
+
+    @staticmethod
+    def _check_order(Mat: sp.csc_matrix, rows: np.ndarray, cols: np.ndarray) -> None:
+        col_of = np.repeat(np.arange(Mat.shape[1]), np.diff(Mat.indptr))
+        if not (np.array_equal(Mat.indices, rows) and np.array_equal(col_of, cols)):
+            raise RuntimeError("internal: CSC ordering mismatch")
+
+    # ---------------------------------------------------------------------------------
+    def _foot_terms(self, s: str) -> None:
+        """6D Jacobian of the sole-centre site and Jdot qd (world axes)."""
+        m, d = self.dm.model, self.dm.data
+        leg = self.dm.legs[s]
+        J = self.Jfoot[s]
+        mujoco.mj_jacSite(m, d, self.jacp, self.jacr, leg.foot_site)
+        J[:3] = self.jacp
+        J[3:] = self.jacr
+        mujoco.mj_jacDot(m, d, self.jdp, self.jdr, d.site_xpos[leg.foot_site], leg.foot_body)
+        qd = d.qvel
+        self.Jdqd[s][:3] = self.jdp @ qd
+        self.Jdqd[s][3:] = self.jdr @ qd
+
+    def _contact_map(self, s: str) -> np.ndarray:
+        """``J_c'`` (nv x 12): generalized force of the 4 world-frame corner forces."""
+        d = self.dm.data
+        R = d.site_xmat[self.dm.legs[s].foot_site].reshape(3, 3)
+        r = self.corners @ R.T  # (4, 3) corner offsets, world
+        J = self.Jfoot[s]
+        Jp_T, Jr_T = J[:3].T, J[3:].T
+        out = np.empty((self.nv, 12))
+        for k in range(self.N_CORNER):
+            rx, ry, rz = r[k]
+            # J_ck' f = Jp' f + Jr' (r x f) = (Jp' + Jr' [r]x) f
+            S = np.array([[0.0, -rz, ry], [rz, 0.0, -rx], [-ry, rx, 0.0]])
+            out[:, 3 * k : 3 * k + 3] = Jp_T + Jr_T @ S
+        return out
+
+    def compute(self, cmd: WBCCommand) -> np.ndarray:
+        """Torques (N m, actuator order) for the current MuJoCo state and ``cmd``.
+
+        Requires current kinematics (call after ``mj_step1`` or ``mj_forward``).
+        """
+        t0 = time.perf_counter()
+        dm, g = self.dm, self.gains
+        m, d = dm.model, dm.data
+        nv = self.nv
+        qd = d.qvel
+        mujoco.mj_fullM(m, d, self.M)
+        h = d.qfrc_bias - d.qfrc_passive
+        A, lo, up = self.A, self.l, self.u
+
+        # ---- dynamics and torque rows ----
+        A[:nv, :nv] = self.M
+        for i, s in enumerate(SIDES):
+            self._foot_terms(s)
+            cols = self.fcol[s]
+            if cmd.contact[i]:
+                A[:nv, cols] = -self._contact_map(s)
+            else:
+                A[:nv, cols] = 0.0
+        lo[:6] = -h[:6]
+        up[:6] = -h[:6]
+        lo[6:nv] = -self.tau_max_dof[6:] - h[6:]
+        up[6:nv] = self.tau_max_dof[6:] - h[6:]
+        for i, s in enumerate(SIDES):
+            rows_c = self.crow[s]
+            A[rows_c, :nv] = self.Jfoot[s]
+            fz = self.fz_rows[s]
+            if cmd.contact[i]:
+                lo[rows_c] = -self.Jdqd[s]
+                up[rows_c] = -self.Jdqd[s]
+                lo[fz] = 0.0
+                up[fz] = cmd.f_max[i] / self.N_CORNER
+                if cmd.zero_ankle[i]:
+                    ad = self.ankle_dofs[s]
+                    lo[ad] = -h[ad]
+                    up[ad] = -h[ad]
+            else:
+                lo[rows_c] = -np.inf
+                up[rows_c] = np.inf
+                lo[fz] = 0.0
+                up[fz] = 0.0
+
+        # ---- cost ----
+        P = self.P
+        P[:] = 0.0
+        q = self.q
+        q[:] = 0.0
+        pelvis = dm.pelvis_body
+
+        # torso orientation (pelvis angular acceleration, world axes)
+        mujoco.mj_jacBody(m, d, self.jacp, self.jacr, pelvis)
+        R = d.xmat[pelvis].reshape(3, 3)
+        w_world = self.jacr @ qd
+        e = orientation_error(R, cmd.torso_R)
+        a = g.torso_kp * e - g.torso_kd * w_world
+        self._add_task(self.jacr, a, g.torso_w)
+        # pelvis height (free-joint origin: Jdot qd = 0)
+        zerr = cmd.pelvis_height - d.xpos[pelvis, 2]
+        zd = self.jacp[2] @ qd
+        a_z = (
+            cmd.pelvis_height_acc
+            + g.height_kp * zerr
+            + g.height_kd * (cmd.pelvis_height_vel - zd)
+        )
+        self._add_task(self.jacp[2:3], np.array([a_z]), np.array([g.height_w]))
+        # CoM x, y (double support)
+        if cmd.com_xy is not None:
+            mujoco.mj_jacSubtreeCom(m, d, self.jcom, pelvis)
+            c = d.subtree_com[pelvis]
+            Jc = self.jcom[:2]
+            cv = Jc @ qd
+            vdes = np.zeros(2) if cmd.com_xy_vel is None else cmd.com_xy_vel
+            a_c = g.com_kp * (cmd.com_xy - c[:2]) + g.com_kd * (vdes - cv)
+            self._add_task(Jc, a_c, np.full(2, g.com_w))
+        # swing foot
+        if cmd.swing_side is not None:
+            s = cmd.swing_side
+            J = self.Jfoot[s]
+            site = dm.legs[s].foot_site
+            p = d.site_xpos[site]
+            v6 = J @ qd
+            a6 = np.empty(6)
+            a6[:3] = (
+                cmd.swing_acc
+                + g.swing_kp * (cmd.swing_pos - p)
+                + g.swing_kd * (cmd.swing_vel - v6[:3])
+            )
+            Rf = d.site_xmat[site].reshape(3, 3)
+            a6[3:] = g.swing_rot_kp * orientation_error(Rf, cmd.swing_R) - g.swing_rot_kd * v6[3:]
+            self._add_task(J, a6 - self.Jdqd[s], g.swing_w)
+        # weak posture task on the leg joints
+        if self.q_nominal is not None and g.posture_w > 0:
+            idx = self.leg_dofs
+            a_p = g.posture_kp * (self.q_nominal[self.leg_qpos] - d.qpos[self.leg_qpos])
+            a_p -= g.posture_kd * qd[idx]
+            P[idx, idx] += 2.0 * g.posture_w
+            q[idx] -= 2.0 * g.posture_w * a_p
+        P[np.arange(nv), np.arange(nv)] += 2.0 * g.reg_qdd
+        P[np.arange(nv, self.n), np.arange(nv, self.n)] += 2.0 * g.reg_f
+
+        t1 = time.perf_counter()
+        self.solver.update(
+            Px=P.ravel()[self.P_flat], Ax=A.ravel()[self.A_flat], q=q, l=lo, u=up
+        )
+        res = self.solver.solve()
+        t2 = time.perf_counter()
+        self.timing["build"] += t1 - t0
+        self.timing["solve"] += t2 - t1
+        self.timing["calls"] += 1
+        self.status = res.info.status
+        x = res.x
+        if x is None or not np.all(np.isfinite(x)) or res.info.status not in _OK:
+            self.fail_count += 1
+            return self.tau
+        self.x[:] = x
+        # A[:nv, nv:] holds -J_c', so S' tau = M qdd + h - J_c' f = M qdd + h + A[:nv, nv:] f
+        tau_full = self.M @ x[:nv] + h + A[:nv, nv:] @ x[nv:]
+        tau = tau_full[dm.act_dof]
+        np.clip(tau, -dm.torque_limit, dm.torque_limit, out=tau)
+        for i, s in enumerate(SIDES):
+            if cmd.contact[i] and cmd.zero_ankle[i]:
+                tau[dm.legs[s].act[4:6]] = 0.0
+        self.tau = tau
+        return tau
+
+    def _add_task(self, J: np.ndarray, a: np.ndarray, w: np.ndarray) -> None:
+        """Add ``|J qdd - a|^2_W`` to the qdd block of the cost (``0.5 x'Px + q'x``)."""
+        nv = self.nv
+        JW = J.T * w
+        self.P[:nv, :nv] += 2.0 * (JW @ J)
+        self.q[:nv] -= 2.0 * (JW @ a)
+
+    def contact_forces(self) -> np.ndarray:
+        """Last solution's corner forces, shape (2, 4, 3) (foot, corner, xyz), world, N."""
+        return self.x[self.nv :].reshape(2, self.N_CORNER, 3)
