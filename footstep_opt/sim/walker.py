@@ -1,0 +1,498 @@
+"""Walking controller for the MuJoCo Digit: standing, weight shift, ALIP stepping.
+
+The walker composes the estimator, the phase variable (19), (20), the swing trajectory and
+the whole-body QP. Foot placement is delegated to a *planner-like* object with
+
+* ``plan(inp: PlannerInput) -> StepPlan``: called at the start of every step and then every
+  ``planner_period`` (40 ms) of step time; its ``touchdown_world`` and ``T`` (duration of the
+  current step from its start) drive the swing foot and the phase;
+* ``reset()``: called once at the start of :meth:`Walker.run`.
+
+The receding-horizon MPC of :mod:`footstep_opt.planner` plugs in through the same interface;
+:class:`CapturePointPlanner` is a one-step stand-in for tests.
+
+While walking, the stance ankle pitch and roll torques are constrained to zero (the ALIP
+assumption: the contact wrench has no moment about the ankle), so the CoM moves freely as an
+ALIP about the stance foot and is controlled through foot placement only. In double support
+(standing, weight shift) the ankles are torque controlled.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import mujoco
+import numpy as np
+
+from footstep_opt.alip import ALIPParams, nominal_dcm_x, nominal_dcm_y
+from footstep_opt.sim.estimation import StateEstimator, TouchdownDetector
+from footstep_opt.sim.model import DigitModel, side_name
+from footstep_opt.sim.phase import PhaseVariable
+from footstep_opt.sim.swing import SwingTrajectory
+from footstep_opt.sim.wbc import WBCCommand, WBCGains, WholeBodyController
+from footstep_opt.types import PlannerInput, StepPlan
+
+
+class PlannerLike(Protocol):
+    """What :class:`Walker` needs from a foot placement planner."""
+
+    def plan(self, inp: PlannerInput) -> StepPlan: ...
+
+    def reset(self) -> None: ...
+
+
+class CapturePointPlanner:
+    """One-step ALIP stand-in: land where the next initial DCM becomes nominal.
+
+    With the measured DCM ``xi`` at step time ``t`` (stance frame), the DCM at touchdown is
+    ``xi e^(lambda (T - t))`` (4); the step ``u = xi(T) - z_nom`` makes the next initial DCM
+    equal to the nominal one (6), (7) of the next step (swing side ``-side``).
+
+    Parameters
+    ----------
+    params : ALIPParams
+        ALIP parameters (lambda, step width).
+    T : float
+        Fixed step duration, s.
+    L, W : float
+        Desired forward step and lateral deviation, m (0, 0: stepping in place).
+    u_x_max : float
+        Bound on ``|u_x|``, m.
+    u_y_range : (float, float)
+        Bounds of ``side * u_y`` (distance between the feet, towards the swing side), m.
+    """
+
+    def __init__(
+        self,
+        params: ALIPParams,
+        T: float = 0.5,
+        L: float = 0.0,
+        W: float = 0.0,
+        u_x_max: float = 0.5,
+        u_y_range: tuple[float, float] = (0.12, 0.5),
+    ) -> None:
+        self.params = params
+        self.T, self.L, self.W = float(T), float(L), float(W)
+        self.u_x_max = float(u_x_max)
+        self.u_y_range = u_y_range
+        self.calls = 0
+
+    def reset(self) -> None:
+        """Forget the call count."""
+        self.calls = 0
+
+    def plan(self, inp: PlannerInput) -> StepPlan:
+        """Touchdown (world, m) and duration (s) of the current step."""
+        t0 = time.perf_counter()
+        self.calls += 1
+        p = self.params
+        sigma = float(np.exp(p.lam * self.T))
+        remaining = max(self.T - inp.t, 0.0)
+        xi_T = np.asarray(inp.xi, dtype=float) * np.exp(p.lam * remaining)
+        nxt = -inp.swing_side
+        z_next = np.array(
+            [
+                nominal_dcm_x(self.L, sigma),
+                nominal_dcm_y(nxt, self.W, sigma, p.step_width),
+            ]
+        )
+        u = xi_T - z_next
+        u[0] = np.clip(u[0], -self.u_x_max, self.u_x_max)
+        lo, hi = self.u_y_range
+        u[1] = inp.swing_side * np.clip(inp.swing_side * u[1], lo, hi)
+        td = np.asarray(inp.stance_world, dtype=float)[:2] + u
+        return StepPlan(
+            touchdown_world=td,
+            T=self.T,
+            u=u[None, :],
+            durations=np.array([self.T]),
+            z=z_next[None, :],
+            solve_ms=1e3 * (time.perf_counter() - t0),
+        )
+
+
+@dataclass
+class WalkerConfig:
+    """Walker timing and thresholds.
+
+    Attributes
+    ----------
+    t_settle : float
+        Double-support settling time before the weight shift, s.
+    t_shift : float
+        Duration of the CoM shift towards the first stance foot, s.
+    t_unload : float
+        Hold after the shift during which the first swing foot is unloaded, s.
+    shift_offset : float
+        Final CoM offset from the first stance foot towards the other foot, m.
+    first_swing : int
+        Swing side of the first step (+1: left foot swings first).
+    stance_width : float
+        Standing distance between the foot centres, m.
+    com_height : float
+        Standing CoM height, m (sets the pelvis height target).
+    planner_period : float
+        Planner call period in step time, s.
+    apex : float
+        Swing apex height, m.
+    late_descent_speed : float
+        When ``tau > 1`` without touchdown the swing foot target descends at this speed, m/s.
+    max_step_time : float
+        A step longer than this is a failure, s.
+    fall_height : float
+        Pelvis height below which the robot has fallen, m.
+    fall_tilt : float
+        Pelvis tilt (angle between its z axis and the vertical) beyond which the robot has
+        fallen, rad.
+    log_every : int
+        Log one sample every ``log_every`` ticks.
+    """
+
+    t_settle: float = 0.3
+    t_shift: float = 1.5
+    t_unload: float = 0.3
+    shift_offset: float = 0.03
+    first_swing: int = 1
+    stance_width: float = 0.28
+    com_height: float = 0.9
+    planner_period: float = 0.04
+    apex: float = 0.1
+    late_descent_speed: float = 0.3
+    max_step_time: float = 1.5
+    fall_height: float = 0.55
+    fall_tilt: float = 0.6
+    log_every: int = 10
+
+
+@dataclass
+class StepRecord:
+    """One completed step (world frame, m, s)."""
+
+    step: int
+    swing_side: int
+    stance_world: np.ndarray
+    touchdown_world: np.ndarray
+    planned_world: np.ndarray
+    planned_T: float
+    actual_T: float
+    z0: np.ndarray
+    """Initial DCM of the step in its stance frame (measured at its first tick), m."""
+
+
+@dataclass
+class WalkResult:
+    """Outcome of :meth:`Walker.run`.
+
+    Attributes
+    ----------
+    steps : list[StepRecord]
+        Completed steps in order.
+    fell : bool
+        True when a fall (or a non-foot contact or a too long step) ended the run.
+    failure : str or None
+        Reason of the failure.
+    sim_time : float
+        Simulated time, s.
+    wall_time : float
+        Wall time of the loop, s.
+    timing : dict[str, float]
+        Wall time per part, s: ``sim`` (mj_step1 + mj_step2), ``estimator``, ``wbc_build``,
+        ``wbc_solve``, ``planner``, ``other``.
+    ticks : int
+        Control ticks (1 kHz).
+    log : dict[str, np.ndarray]
+        ``t`` (s), ``pelvis`` (x, y, z, m), ``tilt`` (rad), ``com`` (m), ``xi`` (stance
+        frame, m; zeros in double support), ``phase`` (0: stand, 1: shift, 2: walk).
+    wbc_failures : int
+        QP solves without a usable solution.
+    """
+
+    steps: list[StepRecord]
+    fell: bool
+    failure: str | None
+    sim_time: float
+    wall_time: float
+    timing: dict[str, float]
+    ticks: int
+    log: dict[str, np.ndarray] = field(default_factory=dict)
+    wbc_failures: int = 0
+
+    @property
+    def realtime_factor(self) -> float:
+        """Simulated time over wall time."""
+        return self.sim_time / self.wall_time if self.wall_time > 0 else float("inf")
+
+
+def _smooth(s: float) -> tuple[float, float]:
+    """Quintic blend on [0, 1] and its derivative."""
+    s = min(max(s, 0.0), 1.0)
+    return s**3 * (10 - 15 * s + 6 * s * s), 30 * s * s * (1 - s) ** 2
+
+
+class Walker:
+    """Standing, weight shift and ALIP stepping with externally planned footsteps.
+
+    Parameters
+    ----------
+    dm : DigitModel
+        The robot; :meth:`run` resets it to the standing pose.
+    planner : PlannerLike
+        Gives ``StepPlan`` (touchdown world position, duration) from ``PlannerInput``.
+    params : ALIPParams, optional
+        ALIP parameters (default: robot mass, height ``config.com_height``).
+    config : WalkerConfig, optional
+    gains : WBCGains, optional
+    """
+
+    def __init__(
+        self,
+        dm: DigitModel,
+        planner: PlannerLike,
+        params: ALIPParams | None = None,
+        config: WalkerConfig | None = None,
+        gains: WBCGains | None = None,
+    ) -> None:
+        self.dm = dm
+        self.planner = planner
+        self.cfg = config if config is not None else WalkerConfig()
+        self.params = (
+            params if params is not None else ALIPParams(mass=dm.mass, height=self.cfg.com_height)
+        )
+        self.gains = gains
+
+    # ---------------------------------------------------------------------------------
+    def run(
+        self,
+        n_steps: int,
+        stand_time: float | None = None,
+        callback=None,
+    ) -> WalkResult:
+        """Simulate from standing until ``n_steps`` steps are completed or a fall.
+
+        Parameters
+        ----------
+        n_steps : int
+            Steps to take; 0 means only stand for ``stand_time``.
+        stand_time : float, optional
+            With ``n_steps == 0``: how long to stand, s.
+        callback : callable, optional
+            ``callback(walker, phase_name)`` every tick after the physics step (for pushes:
+            set ``dm.data.xfrc_applied``; for recording). It may return True to stop.
+        """
+        cfg, dm = self.cfg, self.dm
+        m, d = dm.model, dm.data
+        dt = dm.dt
+        dm.reset_standing(com_height=cfg.com_height, stance_width=cfg.stance_width)
+        q0 = d.qpos.copy()
+        wbc = WholeBodyController(dm, gains=self.gains, q_nominal=q0)
+        self.wbc = wbc
+        est = StateEstimator(dm, self.params)
+        self.est = est
+        self.planner.reset()
+        h0 = float(d.qpos[2])
+        torso_R = np.eye(3)
+        flat_R = np.eye(3)
+        com0 = d.subtree_com[dm.pelvis_body][:2].copy()
+        detector = TouchdownDetector(dm.mass * dm.g)
+
+        timing = dict.fromkeys(("sim", "estimator", "planner", "other"), 0.0)
+        steps: list[StepRecord] = []
+        logs: dict[str, list] = {k: [] for k in ("t", "pelvis", "tilt", "com", "xi", "phase")}
+        fell, failure = False, None
+
+        # first stance foot and the CoM target of the weight shift
+        side = cfg.first_swing  # swing side
+        stance = side_name(-side)
+        swing = side_name(side)
+        p_st = dm.foot_pos(stance).copy()
+        p_sw = dm.foot_pos(swing).copy()
+        shift_target = p_st[:2] + np.array([0.0, side * cfg.shift_offset])
+        shift_target[0] = com0[0]
+
+        t_total = cfg.t_settle + cfg.t_shift + cfg.t_unload if n_steps > 0 else float(stand_time or 0.0)
+        walking = False
+        t = 0.0
+        t_step = 0.0
+        next_plan = 0.0
+        step_idx = 0
+        phase = PhaseVariable(0.5)
+        traj: SwingTrajectory | None = None
+        plan: StepPlan | None = None
+        z0 = np.zeros(2)
+        stance_world = p_st.copy()
+        xi = np.zeros(2)
+        ticks = 0
+        wall0 = time.perf_counter()
+        cmd = WBCCommand(
+            contact=np.array([True, True]),
+            zero_ankle=np.array([False, False]),
+            pelvis_height=h0,
+            torso_R=torso_R,
+            com_xy=com0.copy(),
+            com_xy_vel=np.zeros(2),
+        )
+        while True:
+            ta = time.perf_counter()
+            mujoco.mj_step1(m, d)
+            tb = time.perf_counter()
+            timing["sim"] += tb - ta
+            phase_id = 2 if walking else (0 if t < cfg.t_settle else 1)
+
+            if not walking:
+                # ---------------- double support ----------------
+                s, ds = _smooth((t - cfg.t_settle) / cfg.t_shift)
+                cmd.com_xy = com0 + s * (shift_target - com0) if n_steps > 0 else com0
+                cmd.com_xy_vel = (ds / cfg.t_shift) * (shift_target - com0) if n_steps else None
+                fmax = np.array([2000.0, 2000.0])
+                t_unl0 = cfg.t_settle + cfg.t_shift
+                if n_steps > 0 and t > t_unl0:
+                    r = min((t - t_unl0) / cfg.t_unload, 1.0)
+                    fmax[0 if swing == "left" else 1] = (1.0 - r) * dm.mass * dm.g + 1.0
+                cmd.f_max = fmax
+                cmd.contact[:] = True
+                cmd.zero_ankle[:] = False
+                cmd.swing_side = None
+            else:
+                # ---------------- single support (ALIP) ----------------
+                tc = time.perf_counter()
+                e = est.estimate(stance)
+                xi = e.xi
+                td_ = time.perf_counter()
+                timing["estimator"] += td_ - tc
+                if t_step == 0.0:
+                    z0 = xi.copy()
+                if t_step >= next_plan - 1e-9:
+                    inp = PlannerInput(
+                        step=step_idx,
+                        t=t_step,
+                        stance_world=stance_world[:2].copy(),
+                        xi=xi.copy(),
+                        swing_side=side,
+                    )
+                    new_plan = self.planner.plan(inp)
+                    if new_plan is not None and np.all(np.isfinite(new_plan.touchdown_world)):
+                        plan = new_plan
+                    if plan is None:
+                        raise RuntimeError("planner gave no usable first plan")
+                    target = np.array([plan.touchdown_world[0], plan.touchdown_world[1], 0.0])
+                    if traj is None:
+                        phase.reset(plan.T)
+                        traj = SwingTrajectory(p_sw, target, apex=cfg.apex)
+                    else:
+                        phase.update(t_step, plan.T)
+                        traj.retarget(phase.tau(t_step), target)
+                    next_plan += cfg.planner_period
+                    timing["planner"] += time.perf_counter() - td_
+                tau = phase.tau(t_step)
+                taud = phase.rate()
+                pos, vel, acc = traj.evaluate(tau, taud)
+                if tau > 1.0:
+                    late = (tau - 1.0) / taud
+                    pos[2] = traj.z_td - cfg.late_descent_speed * late
+                    vel[2] = -cfg.late_descent_speed
+                cmd.swing_side = swing
+                cmd.swing_pos, cmd.swing_vel, cmd.swing_acc = pos, vel, acc
+                cmd.swing_R = flat_R
+                cmd.com_xy = None
+                cmd.contact[0] = stance == "left"
+                cmd.contact[1] = stance == "right"
+                cmd.zero_ankle[:] = True
+                cmd.f_max = np.array([2000.0, 2000.0])
+
+            tau_cmd = wbc.compute(cmd)
+            d.ctrl[:] = tau_cmd
+            te = time.perf_counter()
+            mujoco.mj_step2(m, d)
+            est.read_contacts()
+            tf = time.perf_counter()
+            timing["sim"] += tf - te
+            ticks += 1
+            t += dt
+
+            if ticks % cfg.log_every == 0:
+                R = d.xmat[dm.pelvis_body].reshape(3, 3)
+                logs["t"].append(t)
+                logs["pelvis"].append(d.qpos[:3].copy())
+                logs["tilt"].append(float(np.arccos(np.clip(R[2, 2], -1.0, 1.0))))
+                logs["com"].append(d.subtree_com[dm.pelvis_body].copy())
+                logs["xi"].append(xi.copy() if walking else np.zeros(2))
+                logs["phase"].append(phase_id)
+
+            # ---------------- events ----------------
+            R = d.xmat[dm.pelvis_body].reshape(3, 3)
+            tilt = float(np.arccos(np.clip(R[2, 2], -1.0, 1.0)))
+            if d.qpos[2] < cfg.fall_height or tilt > cfg.fall_tilt:
+                fell, failure = True, f"fall (pelvis z {d.qpos[2]:.3f} m, tilt {tilt:.3f} rad)"
+            elif est.other_contact:
+                fell, failure = True, "non-foot contact with the floor"
+            elif not np.all(np.isfinite(d.qpos)):
+                fell, failure = True, "non-finite state"
+            if callback is not None and callback(self, phase_id):
+                break
+            if fell:
+                break
+
+            if not walking:
+                if t >= t_total - 1e-9:
+                    if n_steps == 0:
+                        break
+                    walking = True
+                    t_step = 0.0
+                    next_plan = 0.0
+                    traj = None
+                    p_sw = dm.foot_pos(swing).copy()
+                    stance_world = dm.foot_pos(stance).copy()
+                    detector.reset(in_contact=est.foot_force[0 if swing == "left" else 1] > 0)
+                continue
+
+            t_step += dt
+            fsw = est.foot_force[0 if swing == "left" else 1]
+            if detector.update(fsw, phase.tau(t_step)):
+                td = dm.foot_pos(swing).copy()
+                steps.append(
+                    StepRecord(
+                        step=step_idx,
+                        swing_side=side,
+                        stance_world=stance_world[:2].copy(),
+                        touchdown_world=td[:2].copy(),
+                        planned_world=np.asarray(plan.touchdown_world, dtype=float)[:2].copy(),
+                        planned_T=float(plan.T),
+                        actual_T=t_step,
+                        z0=z0.copy(),
+                    )
+                )
+                step_idx += 1
+                if step_idx >= n_steps:
+                    break
+                # new step: the old swing foot is the stance foot
+                side = -side
+                stance, swing = swing, stance
+                stance_world = td.copy()
+                p_sw = dm.foot_pos(swing).copy()
+                t_step = 0.0
+                next_plan = 0.0
+                traj = None
+                plan = None
+                detector.reset(in_contact=True)
+            elif t_step > cfg.max_step_time:
+                fell, failure = True, f"no touchdown after {t_step:.2f} s"
+                break
+
+        wall = time.perf_counter() - wall0
+        timing["wbc_build"] = wbc.timing["build"]
+        timing["wbc_solve"] = wbc.timing["solve"]
+        timing["other"] = wall - sum(timing.values())
+        log = {k: np.asarray(v) for k, v in logs.items()}
+        return WalkResult(
+            steps=steps,
+            fell=fell,
+            failure=failure,
+            sim_time=t,
+            wall_time=wall,
+            timing=timing,
+            ticks=ticks,
+            log=log,
+            wbc_failures=wbc.fail_count,
+        )
