@@ -321,9 +321,7 @@ def build_course(
     side = first_side
     for i, Li in enumerate(approach_lengths(approach_steps)):
         c = prev + np.array([Li, side * step_width])
-        targets.append(
-            Target(i, c, np.array(APPROACH_HALF_SIZE), side, False, float(Li), 0.0)
-        )
+        targets.append(Target(i, c, np.array(APPROACH_HALF_SIZE), side, False, float(Li), 0.0))
         prev, side = c, -side
     for k, (Lk, Wk) in enumerate(zip(L, W, strict=True)):
         lateral = side * step_width + Wk
@@ -374,9 +372,7 @@ def push_scenario() -> list[Push]:
     ]
 
 
-def make_course(
-    name: str, seed: int = 0, L: float | None = None, W: float | None = None
-) -> Course:
+def make_course(name: str, seed: int = 0, L: float | None = None, W: float | None = None) -> Course:
     """Build a course by profile name or from a profile file.
 
     Parameters
@@ -547,9 +543,7 @@ def _check_push(p: Push, j: int, n_stones: int) -> None:
     if p.t_start < 0:
         raise ProfileError(f"{tag}.t_start: must be >= 0 s, got {p.t_start}")
     if p.t_end <= p.t_start:
-        raise ProfileError(
-            f"{tag}.t_end: must be greater than t_start ({p.t_end} <= {p.t_start})"
-        )
+        raise ProfileError(f"{tag}.t_end: must be greater than t_start ({p.t_end} <= {p.t_start})")
 
 
 def _float_array(values: Any, fieldname: str) -> np.ndarray:

@@ -202,8 +202,10 @@ def test_push_in_episode_shifts_next_initial_dcm(force: tuple[float, float]) -> 
     a, b = pushed.steps[1], ref.steps[1]
     dz = np.array([a.z0_x - b.z0_x, a.z0_y - b.z0_y])
     T = 0.5
-    expect = np.asarray(force) / (P.lam**2 * P.mass) * (
-        np.exp(P.lam * (T - 0.1)) - np.exp(P.lam * (T - 0.2))
+    expect = (
+        np.asarray(force)
+        / (P.lam**2 * P.mass)
+        * (np.exp(P.lam * (T - 0.1)) - np.exp(P.lam * (T - 0.2)))
     )
     np.testing.assert_allclose(dz, expect, rtol=1e-9, atol=1e-13)
     # the first step's start is unaffected

@@ -425,8 +425,8 @@ def force_matrix(params: ALIPParams) -> np.ndarray:
 def _plan_finite(plan: StepPlan) -> bool:
     try:
         td = np.asarray(plan.touchdown_world, dtype=float)
-        return td.shape[0] >= 2 and bool(np.all(np.isfinite(td[0:2]))) and math.isfinite(
-            float(plan.T)
+        return (
+            td.shape[0] >= 2 and bool(np.all(np.isfinite(td[0:2]))) and math.isfinite(float(plan.T))
         )
     except (TypeError, ValueError, AttributeError, IndexError):
         return False
