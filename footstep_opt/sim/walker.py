@@ -311,7 +311,10 @@ class Walker:
         shift_target = p_st[:2] + np.array([0.0, side * cfg.shift_offset])
         shift_target[0] = com0[0]
 
-        t_total = cfg.t_settle + cfg.t_shift + cfg.t_unload if n_steps > 0 else float(stand_time or 0.0)
+        if n_steps > 0:
+            t_total = cfg.t_settle + cfg.t_shift + cfg.t_unload
+        else:
+            t_total = float(stand_time or 0.0)
         walking = False
         t = 0.0
         t_step = 0.0

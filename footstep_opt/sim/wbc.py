@@ -410,7 +410,7 @@ class WholeBodyController:
         self.solver.update(
             Px=P.ravel()[self.P_flat], Ax=A.ravel()[self.A_flat], q=q, l=lo, u=up
         )
-        res = self.solver.solve()
+        res = self.solver.solve(raise_error=False)
         t2 = time.perf_counter()
         self.timing["build"] += t1 - t0
         self.timing["solve"] += t2 - t1

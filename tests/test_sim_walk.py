@@ -1,0 +1,79 @@
+"""Closed-loop MuJoCo tests: standing unassisted, stepping in place with the stand-in planner."""
+
+import numpy as np
+import pytest
+
+from footstep_opt.alip import ALIPParams
+from footstep_opt.sim.model import DigitModel
+from footstep_opt.sim.walker import CapturePointPlanner, Walker
+from footstep_opt.types import PlannerInput
+
+
+@pytest.fixture(scope="module")
+def dm():
+    return DigitModel()
+
+
+def test_stands_three_seconds(dm):
+    forces = []
+
+    def cb(walker, phase):
+        forces.append(walker.est.foot_force.copy())
+
+    w = Walker(dm, CapturePointPlanner(ALIPParams(mass=dm.mass)))
+    res = w.run(0, stand_time=3.0, callback=cb)
+    assert not res.fell, res.failure
+    assert res.sim_time == pytest.approx(3.0, abs=2e-3)
+    z = res.log["pelvis"][:, 2]
+    z0 = z[0]
+    assert np.ptp(z) < 0.01  # pelvis height band
+    assert abs(z[-1] - z0) < 0.005
+    assert res.log["tilt"].max() < 0.02  # rad
+    drift = np.linalg.norm(res.log["pelvis"][-1, :2] - res.log["pelvis"][0, :2])
+    assert drift < 0.01
+    f = np.array(forces[100:])
+    assert np.all(f > 0.3 * dm.mass * dm.g)  # both feet carry load throughout
+    assert res.wbc_failures == 0
+
+
+def test_ten_steps_in_place(dm):
+    ankle_torque = []
+    inputs = []
+
+    class Recording(CapturePointPlanner):
+        def plan(self, inp: PlannerInput):
+            inputs.append(inp)
+            return super().plan(inp)
+
+    def cb(walker, phase):
+        if phase == 2:
+            stance = "right" if inputs[-1].swing_side > 0 else "left"
+            act = dm.legs[stance].act[4:6]
+            ankle_torque.append(np.abs(dm.data.ctrl[act]).max())
+
+    w = Walker(dm, Recording(ALIPParams(mass=dm.mass), T=0.5))
+    res = w.run(10, callback=cb)
+    assert not res.fell, res.failure
+    assert len(res.steps) == 10
+    sides = [s.swing_side for s in res.steps]
+    assert sides == [1, -1] * 5
+    for s in res.steps:
+        # touchdown detected close to the end of the phase (T = 0.5 s)
+        assert 0.4 < s.actual_T < 0.6
+        # the swing foot lands where it was told to
+        assert np.linalg.norm(s.touchdown_world - s.planned_world) < 0.02
+        # feet on the correct side of the stance foot, not crossing
+        assert s.swing_side * (s.touchdown_world[1] - s.stance_world[1]) > 0.15
+    # in place: small drift over the 10 steps
+    assert abs(res.steps[-1].touchdown_world[0]) < 0.15
+    # later steps settle near the nominal initial DCM of (7)
+    for s in res.steps[2:]:
+        assert abs(s.z0[1]) == pytest.approx(0.045, abs=0.02)
+        assert abs(s.z0[0]) < 0.02
+    # zero stance ankle torque while walking (ALIP assumption)
+    assert max(ankle_torque) < 1e-9
+    # planner called every 40 ms: about 0.5 / 0.04 + 1 calls per step
+    assert len(inputs) >= 10 * 12
+    z = res.log["pelvis"][:, 2]
+    assert np.ptp(z) < 0.05
+    assert res.log["tilt"].max() < 0.1
