@@ -77,3 +77,21 @@ def test_ten_steps_in_place(dm):
     z = res.log["pelvis"][:, 2]
     assert np.ptp(z) < 0.05
     assert res.log["tilt"].max() < 0.1
+
+
+def test_duration_update_mid_step_is_tracked(dm):
+    """The planner shortens every step from 0.5 s to 0.45 s at t = 0.2 s: the phase (19)
+    re-slopes and touchdown follows the last planned duration."""
+
+    class Shorten(CapturePointPlanner):
+        def plan(self, inp: PlannerInput):
+            self.T = 0.5 if inp.t < 0.2 - 1e-9 else 0.45
+            return super().plan(inp)
+
+    res = Walker(dm, Shorten(ALIPParams(mass=dm.mass))).run(6)
+    assert not res.fell, res.failure
+    assert len(res.steps) == 6
+    for s in res.steps:
+        assert s.planned_T == pytest.approx(0.45)
+        assert abs(s.actual_T - s.planned_T) < 0.02
+        assert np.linalg.norm(s.touchdown_world - s.planned_world) < 0.02

@@ -6,9 +6,12 @@ target changes at phase ``tau_i`` the remaining motion is replaced by a new quin
 ``[tau_i, 1]`` that starts from the current desired position, ``d/dtau`` and ``d2/dtau2``, so
 the desired trajectory stays C2 in ``tau``.
 
-Vertical motion: ``z(tau) = z0 + (zT - z0) s(tau) + h 64 tau^3 (1 - tau)^3`` with the
-quintic blend ``s`` (zero velocity and acceleration at both ends) and apex height ``h``
-above the straight line (about ``h`` at ``tau = 0.5``).
+Vertical motion: ``z(tau) = z0 + (zT - z0) s(tau) + h 64 tau^3 (1 - tau)^3
++ v_td tau^2 (tau - 1)`` with the quintic blend ``s`` (zero velocity and acceleration at both
+ends), apex height ``h`` above the straight line (``h`` at ``tau = 0.5`` when ``v_td = 0``) and
+the touchdown slope ``v_td = dz/dtau`` at ``tau = 1`` (m per unit phase; negative: the foot
+is still moving down when it reaches the ground, so that contact happens at ``tau = 1``
+rather than by grazing). Lift-off has zero vertical velocity.
 
 Time derivatives use ``d/dt = tau_dot d/dtau`` and ``tau_ddot = 0`` (``tau`` is piecewise
 linear, (19), (20)).
@@ -63,6 +66,9 @@ class SwingTrajectory:
     min_retarget_margin : float
         Targets given when ``1 - tau`` is below this are applied by shifting the rest of
         the horizontal trajectory instead of re-planning it (avoids huge accelerations).
+    td_slope : float
+        ``dz/dtau`` at touchdown (m per unit phase, <= 0); the touchdown speed is
+        ``-td_slope * tau_dot`` (m/s).
     """
 
     def __init__(
@@ -72,12 +78,14 @@ class SwingTrajectory:
         apex: float = 0.1,
         z_td_offset: float = 0.0,
         min_retarget_margin: float = 0.05,
+        td_slope: float = 0.0,
     ) -> None:
         p0 = np.asarray(p0, dtype=float)
         self.p0 = p0.copy()
         self.apex = float(apex)
         self.z_td_offset = float(z_td_offset)
         self.margin = float(min_retarget_margin)
+        self.td_slope = float(td_slope)
         tgt = np.asarray(target, dtype=float)
         self.z_td = (float(tgt[2]) if tgt.size > 2 else 0.0) + self.z_td_offset
         self.target = tgt[:2].copy()
@@ -104,9 +112,10 @@ class SwingTrajectory:
         b = 64 * t**3 * (1 - t) ** 3
         db = 192 * t * t * (1 - t) ** 2 * (1 - 2 * t)
         ddb = 384 * t * (1 - t) * (1 - 5 * t + 5 * t * t)
-        z = z0 + (z1 - z0) * s + h * b
-        dz = (z1 - z0) * ds + h * db
-        ddz = (z1 - z0) * dds + h * ddb
+        v = self.td_slope
+        z = z0 + (z1 - z0) * s + h * b + v * t * t * (t - 1.0)
+        dz = (z1 - z0) * ds + h * db + v * (3.0 * t * t - 2.0 * t)
+        ddz = (z1 - z0) * dds + h * ddb + v * (6.0 * t - 2.0)
         return z, dz, ddz
 
     def retarget(self, tau: float, target: np.ndarray) -> None:
@@ -152,7 +161,10 @@ class SwingTrajectory:
         pos = np.array([xy[0], xy[1], z])
         vel = np.array([dxy[0], dxy[1], dz]) * tau_dot
         acc = np.array([ddxy[0], ddxy[1], ddz]) * (tau_dot * tau_dot)
-        if tau >= 1.0 or tau <= 0.0:
+        if tau <= 0.0:
             vel[:] = 0.0
+            acc[:] = 0.0
+        elif tau >= 1.0:
+            vel[:2] = 0.0
             acc[:] = 0.0
         return pos, vel, acc

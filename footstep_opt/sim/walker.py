@@ -137,6 +137,11 @@ class WalkerConfig:
         Planner call period in step time, s.
     apex : float
         Swing apex height, m.
+    td_slope : float
+        ``dz/dtau`` of the swing foot at touchdown, m per unit phase (see
+        :class:`~footstep_opt.sim.swing.SwingTrajectory`); -0.1 is 0.2 m/s at T = 0.5 s.
+    td_depth : float
+        The swing target ends this far below the ground, m.
     late_descent_speed : float
         When ``tau > 1`` without touchdown the swing foot target descends at this speed, m/s.
     max_step_time : float
@@ -159,6 +164,8 @@ class WalkerConfig:
     com_height: float = 0.9
     planner_period: float = 0.04
     apex: float = 0.1
+    td_slope: float = -0.1
+    td_depth: float = 0.002
     late_descent_speed: float = 0.3
     max_step_time: float = 1.5
     fall_height: float = 0.55
@@ -382,7 +389,13 @@ class Walker:
                     target = np.array([plan.touchdown_world[0], plan.touchdown_world[1], 0.0])
                     if traj is None:
                         phase.reset(plan.T)
-                        traj = SwingTrajectory(p_sw, target, apex=cfg.apex)
+                        traj = SwingTrajectory(
+                            p_sw,
+                            target,
+                            apex=cfg.apex,
+                            z_td_offset=-cfg.td_depth,
+                            td_slope=cfg.td_slope,
+                        )
                     else:
                         phase.update(t_step, plan.T)
                         traj.retarget(phase.tau(t_step), target)
@@ -393,8 +406,9 @@ class Walker:
                 pos, vel, acc = traj.evaluate(tau, taud)
                 if tau > 1.0:
                     late = (tau - 1.0) / taud
-                    pos[2] = traj.z_td - cfg.late_descent_speed * late
-                    vel[2] = -cfg.late_descent_speed
+                    v_late = max(cfg.late_descent_speed, -cfg.td_slope * taud)
+                    pos[2] = traj.z_td - v_late * late
+                    vel[2] = -v_late
                 cmd.swing_side = swing
                 cmd.swing_pos, cmd.swing_vel, cmd.swing_acc = pos, vel, acc
                 cmd.swing_R = flat_R
