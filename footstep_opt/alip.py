@@ -73,8 +73,10 @@ class ALIPParams:
 
     def sigma(self, T: float | np.ndarray) -> float | np.ndarray:
         """sigma = exp(lambda T) for a step duration T (s)."""
-        return np.exp(self.lam * np.asarray(T, dtype=float)) if np.ndim(T) else float(
-            np.exp(self.lam * T)
+        return (
+            np.exp(self.lam * np.asarray(T, dtype=float))
+            if np.ndim(T)
+            else float(np.exp(self.lam * T))
         )
 
     def duration(self, sigma: float | np.ndarray) -> float | np.ndarray:

@@ -176,7 +176,8 @@ class ProblemInstance:
         try:
             text = path.read_text()
         except OSError as exc:
-            raise InstanceError(f"cannot read instance file {str(path)!r}: {exc.strerror}") from None
+            msg = f"cannot read instance file {str(path)!r}: {exc.strerror}"
+            raise InstanceError(msg) from None
         try:
             d = json.loads(text)
         except json.JSONDecodeError as exc:

@@ -1,0 +1,176 @@
+"""Solver benchmark: every backend on the same random walking instances.
+
+Each instance is solved cold (no warm start carried over from another instance) by every
+backend in turn, interleaved so that machine noise hits all backends alike. Reported per
+backend: solve time median and p99 (ms), the fraction solved, the relative cost gap and
+the first-step deviation against IPOPT, and for relaxations how far their lower bound
+sits below the IPOPT cost. A second table gives the median solve time against N.
+"""
+
+from __future__ import annotations
+
+import json
+import platform
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from footstep_opt.instance import ProblemInstance
+from footstep_opt.instance_gen import random_instance
+from footstep_opt.solvers import BACKENDS, make_backend
+from footstep_opt.solvers.base import STATUSES, Solution
+
+BENCH_BACKENDS = [*BACKENDS, "sqp-osqp-rti", "sqp-clarabel-rti"]
+"""The six backends plus the real-time-iteration mode of both SQPs."""
+
+SCALING_HORIZONS = (1, 2, 4, 8, 16)
+
+
+def _progress(iterable, total: int, desc: str, enabled: bool):
+    if not enabled:
+        return iterable
+    from tqdm import tqdm
+
+    return tqdm(iterable, total=total, desc=desc, file=sys.stderr, leave=False)
+
+
+def solve_all(
+    instances: list[ProblemInstance],
+    names: list[str],
+    z_bounds: str = "hard",
+    stones: str = "paper",
+    progress: bool = True,
+    desc: str = "bench",
+) -> dict[str, list[Solution]]:
+    """Solve every instance with every backend (cold starts, interleaved)."""
+    horizon = instances[0].horizon
+    backends = {n: make_backend(n, horizon, z_bounds, stones) for n in names}
+    for b in backends.values():  # first call sets up each solver workspace
+        b.reset()
+        b.solve(instances[0])
+    out: dict[str, list[Solution]] = {n: [] for n in names}
+    for inst in _progress(instances, len(instances), desc, progress):
+        for n, b in backends.items():
+            b.reset()
+            out[n].append(b.solve(inst))
+    return out
+
+
+def _stats(v: list[float]) -> dict[str, float | None]:
+    if not v:
+        return {"median": None, "max": None}
+    return {"median": float(np.median(v)), "max": float(np.max(v))}
+
+
+def summarize(results: dict[str, list[Solution]], ref: str = "ipopt") -> dict[str, Any]:
+    """Per-backend figures of :func:`solve_all` results (DESIGN.md ``bench.json`` fields)."""
+    base = results[ref]
+    out: dict[str, Any] = {}
+    ref_ms = float(np.median([s.solve_ms for s in base]))
+    for name, sols in results.items():
+        t = np.array([s.solve_ms for s in sols])
+        gaps, devs, lb_excess = [], [], []
+        for s, r in zip(sols, base, strict=True):
+            if s.ok and r.ok:
+                den = max(abs(r.cost), 1e-9)
+                gaps.append((s.cost - r.cost) / den)
+                devs.append(float(np.linalg.norm(s.u[0] - r.u[0])))
+                if s.lower_bound is not None:
+                    lb_excess.append((s.lower_bound - r.cost) / den)
+        entry: dict[str, Any] = {
+            "median_ms": float(np.median(t)),
+            "p99_ms": float(np.percentile(t, 99)),
+            "solved": float(np.mean([s.ok for s in sols])),
+            "cost_gap_vs_ipopt": _stats(gaps),
+            "u1_dev_vs_ipopt_m": _stats(devs),
+            "speedup_vs_ipopt": ref_ms / float(np.median(t)),
+            "gap_below_1e-4": float(np.mean(np.array(gaps) < 1e-4)) if gaps else None,
+            "statuses": {k: sum(s.status == k for s in sols) for k in STATUSES},
+        }
+        if lb_excess:
+            entry["lower_bound_excess_vs_ipopt"] = _stats(lb_excess)
+        out[name] = entry
+    return out
+
+
+def run_bench(
+    instances: int,
+    seed: int,
+    horizon: int = 4,
+    z_bounds: str = "hard",
+    scaling: bool = True,
+    scaling_instances: int = 40,
+    progress: bool = True,
+) -> dict[str, Any]:
+    """The whole benchmark; returns the ``bench.json`` document."""
+    if instances < 1:
+        raise ValueError("--instances must be at least 1")
+    rng = np.random.default_rng(seed)
+    insts = [random_instance(rng, horizon) for _ in range(instances)]
+    results = solve_all(insts, BENCH_BACKENDS, z_bounds, progress=progress)
+    doc: dict[str, Any] = {
+        "instances": instances,
+        "seed": seed,
+        "horizon": horizon,
+        "z_bounds": z_bounds,
+        "machine": {"python": platform.python_version(), "processor": platform.machine()},
+        "backends": summarize(results),
+    }
+    if scaling:
+        table: dict[str, dict[str, float]] = {}
+        for N in SCALING_HORIZONS:
+            r = np.random.default_rng(seed + 1000 * N)
+            ins = [random_instance(r, N) for _ in range(scaling_instances)]
+            names = ["alip-qp"] if N == 1 else []
+            names += BENCH_BACKENDS
+            res = solve_all(ins, names, z_bounds, progress=progress, desc=f"N={N}")
+            table[str(N)] = {n: float(np.median([s.solve_ms for s in v])) for n, v in res.items()}
+        doc["scaling_median_ms"] = table
+    return doc
+
+
+def format_table(doc: dict[str, Any]) -> str:
+    """Human-readable summary of a ``bench.json`` document."""
+    lines = [
+        f"{doc['instances']} instances, N = {doc['horizon']}, z bounds {doc['z_bounds']}",
+        f"{'backend':22s} {'median ms':>9s} {'p99 ms':>8s} {'x faster':>8s} {'solved':>6s} "
+        f"{'gap med':>9s} {'gap max':>9s} {'gap<1e-4':>8s} {'du1 max m':>9s} {'LB excess':>9s}",
+    ]
+
+    def f(v, fmt="{:9.2e}"):
+        return fmt.format(v) if v is not None else f"{'-':>9s}"
+
+    for name, e in doc["backends"].items():
+        lb = e.get("lower_bound_excess_vs_ipopt", {}).get("max")
+        lines.append(
+            f"{name:22s} {e['median_ms']:9.3f} {e['p99_ms']:8.3f} {e['speedup_vs_ipopt']:8.1f} "
+            f"{e['solved']:6.2f} {f(e['cost_gap_vs_ipopt']['median'])} "
+            f"{f(e['cost_gap_vs_ipopt']['max'])} {f(e['gap_below_1e-4'], '{:8.2f}')} "
+            f"{f(e['u1_dev_vs_ipopt_m']['max'])} {f(lb)}"
+        )
+    if "scaling_median_ms" in doc:
+        table = doc["scaling_median_ms"]
+        names = list(table[str(SCALING_HORIZONS[-1])])
+        lines.append("")
+        lines.append("median solve time (ms) against horizon N")
+        lines.append(f"{'backend':22s} " + " ".join(f"{'N=' + n:>8s}" for n in table))
+        for name in ["alip-qp", *names]:
+            row = [table[n].get(name) for n in table]
+            if all(v is None for v in row):
+                continue
+            lines.append(
+                f"{name:22s} "
+                + " ".join(f"{v:8.3f}" if v is not None else f"{'-':>8s}" for v in row)
+            )
+    return "\n".join(lines)
+
+
+def write_bench(doc: dict[str, Any], out_dir: str | Path) -> Path:
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / "bench.json"
+    path.write_text(json.dumps(doc, indent=2))
+    (out / "bench.txt").write_text(format_table(doc) + "\n")
+    return path

@@ -1,0 +1,113 @@
+"""The ``footstep-opt`` command line (contracts in DESIGN.md).
+
+Every user error (bad instance, bad profile, bad option) prints one line ``error: ...``
+on stderr and exits with status 2; nothing raises a traceback at the user.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from footstep_opt.instance import InstanceError
+
+
+class UserError(Exception):
+    """An error in what the user asked for; printed as one line."""
+
+
+def _add_solve(sub: argparse._SubParsersAction) -> None:
+    from footstep_opt.solvers import backend_names
+
+    p = sub.add_parser("solve", help="solve one problem instance (JSON)")
+    p.add_argument("--instance", required=True, help="problem instance JSON file")
+    p.add_argument("--backend", default="ipopt",
+                   help=f"one of {', '.join(backend_names())}, sqp-*-rti, alip-qp")  # fmt: skip
+    p.add_argument("--z-bounds", choices=("hard", "soft"), default="hard")
+    p.add_argument(
+        "--stones",
+        choices=("paper", "exact"),
+        default="paper",
+        help="paper: boxes on each u^k; exact: boxes on cumulative touchdowns",
+    )
+    p.add_argument("--json", required=True, help="output JSON file ('-' for stdout)")
+    p.set_defaults(func=cmd_solve)
+
+
+def cmd_solve(args: argparse.Namespace) -> int:
+    from footstep_opt.instance import ProblemInstance
+    from footstep_opt.solvers import make_backend
+
+    inst = ProblemInstance.load(args.instance)
+    try:
+        backend = make_backend(args.backend, inst.horizon, args.z_bounds, args.stones)
+    except ValueError as exc:
+        raise UserError(str(exc)) from None
+    sol = backend.solve(inst)
+    text = json.dumps(sol.to_dict(), indent=2)
+    if args.json == "-":
+        print(text)
+    else:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(text)
+        print(f"{sol.backend}: {sol.status}, cost {sol.cost}, {sol.solve_ms:.2f} ms -> {args.json}")
+    return 0
+
+
+def _add_bench(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("bench", help="every backend on the same random instances")
+    p.add_argument("--instances", type=int, default=200)
+    p.add_argument("--seed", type=int, default=7)
+    p.add_argument("--horizon", type=int, default=4)
+    p.add_argument("--z-bounds", choices=("hard", "soft"), default="hard")
+    p.add_argument("--no-scaling", action="store_true", help="skip the time-vs-N table")
+    p.add_argument("--scaling-instances", type=int, default=40)
+    p.add_argument("--out", required=True, help="output directory (bench.json, bench.txt)")
+    p.set_defaults(func=cmd_bench)
+
+
+def cmd_bench(args: argparse.Namespace) -> int:
+    from footstep_opt.bench import format_table, run_bench, write_bench
+
+    if args.instances < 1 or args.horizon < 1 or args.scaling_instances < 1:
+        raise UserError("--instances, --horizon and --scaling-instances must be positive")
+    doc = run_bench(args.instances, args.seed, args.horizon, args.z_bounds,
+                    scaling=not args.no_scaling, scaling_instances=args.scaling_instances,
+                    progress=sys.stderr.isatty())  # fmt: skip
+    path = write_bench(doc, args.out)
+    print(format_table(doc))
+    print(f"-> {path}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="footstep-opt",
+        description="N-step ALIP/DCM foot placement MPC with adaptive step duration.",
+    )
+    sub = parser.add_subparsers(dest="command", required=True)
+    _add_solve(sub)
+    _add_bench(sub)
+    from footstep_opt import cli_episodes
+
+    cli_episodes.register(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except (UserError, InstanceError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

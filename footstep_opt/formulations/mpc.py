@@ -1,0 +1,316 @@
+"""The N-step initial-DCM MPC (13)-(17), written once as a symbolic (CasADi SX) program.
+
+Decision vector ``x`` (in this order)::
+
+    z     (N, 2)  initial DCM of steps 2..N+1, each in its own contact frame, m
+    sigma (N,)    exp(lambda T^k)
+    u     (N, 2)  step positions, each relative to the previous stance foot, m
+    s     (N, 2)  only with soft z bounds: exact-penalty slacks of (17), m
+
+Parameter vector ``p``: see :class:`ParamLayout` (everything a :class:`ProblemInstance`
+holds, plus the soft-bound penalty and a cost scale).
+
+The program is stored as pieces that every backend compiles from:
+
+* ``f``: the cost (13) (plus ``rho * sum(s)`` with soft bounds), quadratic in ``x``;
+* ``g_lin`` with ``lbg_lin <= g_lin <= ubg_lin``: linear constraints (exact stone boxes,
+  soft z bounds);
+* ``g_bil = 0``: the dynamics (14), bilinear; ``g_bil_w(x, w)`` is the same expression
+  with each product ``x_i x_j`` (listed in ``bilinear_pairs``) replaced by an auxiliary
+  ``w`` so that it is affine in ``(x, w)``; ``state_of_row`` names the variable each
+  dynamics row defines (used for interval propagation);
+* ``lbx <= x <= ubx``: variable bounds (sigma (16), hard z (17), paper stone boxes (15)).
+
+Stone modes
+-----------
+``paper``: (15) literally, a box around each ``u_des^k``.
+``exact``: the touchdown of step k relative to the current stance foot, ``sum_{j<=k} u^j``,
+must lie in the k-th box placed at ``sum_{j<=k} u_des^j`` (so ``u_des`` must be the
+stone-to-stone increments); the position cost is on that cumulative position too. For
+k = 1 both modes coincide.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+from typing import Literal
+
+import casadi as ca
+import numpy as np
+
+from footstep_opt.fastcall import FastFunction
+from footstep_opt.instance import ProblemInstance
+
+ZBounds = Literal["hard", "soft"]
+Stones = Literal["paper", "exact"]
+
+SOFT_PENALTY_FACTOR = 10.0
+"""Exact-penalty weight per metre of z-bound violation, relative to the largest z weight."""
+
+SOFT_QUADRATIC = 10.0
+"""Quadratic slack weight (1/m) relative to the L1 penalty."""
+
+
+@dataclass(frozen=True)
+class ParamLayout:
+    """Offsets of each field inside the parameter vector ``p`` for horizon N."""
+
+    N: int
+
+    @property
+    def fields(self) -> list[tuple[str, int]]:
+        N = self.N
+        return [
+            ("z0", 2),
+            ("u_des", 2 * N),
+            ("z_des", 2 * N),
+            ("sigma_des", N),
+            ("u_min", 2 * N),
+            ("u_max", 2 * N),
+            ("z_min", 2 * N),
+            ("z_max", 2 * N),
+            ("sigma_min", 1),
+            ("sigma_max", 1),
+            ("alpha", 5 * N),
+            ("beta", N),
+            ("rho", 1),
+            ("scale", 1),
+        ]
+
+    @property
+    def size(self) -> int:
+        return 19 * self.N + 6
+
+    def slices(self) -> dict[str, slice]:
+        out, i = {}, 0
+        for name, n in self.fields:
+            out[name] = slice(i, i + n)
+            i += n
+        return out
+
+    def pack(self, inst: ProblemInstance) -> np.ndarray:
+        """Parameter vector of an instance (z bounds of +/-inf become +/-1e10 in ``p``)."""
+        if inst.horizon != self.N:
+            raise ValueError(f"instance horizon {inst.horizon} != formulation horizon {self.N}")
+        wz = inst.beta[:, None] * inst.alpha
+        scale = max(float(wz.max()), 1e-12)
+        wzz = float(wz[:, :2].max())
+        rho = SOFT_PENALTY_FACTOR * wzz if wzz > 0 else scale
+        return np.concatenate(
+            (inst.z0, inst.u_des.ravel(), inst.z_des.ravel(), inst.sigma_des,
+             inst.u_min.ravel(), inst.u_max.ravel(),
+             np.clip(inst.z_min.ravel(), -1e10, 1e10), np.clip(inst.z_max.ravel(), -1e10, 1e10),
+             (inst.sigma_min, inst.sigma_max), inst.alpha.ravel(), inst.beta, (rho, scale))
+        )  # fmt: skip
+
+
+class VarLayout:
+    """Index arrays of the decision vector (computed once: they sit on the hot path)."""
+
+    def __init__(self, N: int, soft: bool):
+        self.N, self.soft = N, soft
+        self.z = np.arange(2 * N).reshape(N, 2)
+        self.sigma = 2 * N + np.arange(N)
+        self.u = 3 * N + np.arange(2 * N).reshape(N, 2)
+        self.s = (5 * N + np.arange(2 * N).reshape(N, 2)) if soft else np.zeros((0, 2), int)
+        self.size = (7 if soft else 5) * N
+
+    def unpack(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Split a decision vector into ``(z (N,2), sigma (N,), u (N,2))``."""
+        x = np.asarray(x, dtype=float).ravel()
+        return x[self.z], x[self.sigma], x[self.u]
+
+    def pack(self, z: np.ndarray, sigma: np.ndarray, u: np.ndarray, s=None) -> np.ndarray:
+        x = np.zeros(self.size)
+        x[self.z] = z
+        x[self.sigma] = sigma
+        x[self.u] = u
+        if self.soft:
+            x[self.s] = 0.0 if s is None else s
+        return x
+
+
+class MPCFormulation:
+    """The symbolic program for one (horizon, z-bound mode, stone mode).
+
+    Build with :func:`build_formulation` (cached: the same options give the same object).
+    """
+
+    def __init__(self, horizon: int, z_bounds: ZBounds = "hard", stones: Stones = "paper"):
+        if z_bounds not in ("hard", "soft"):
+            raise ValueError(f"z_bounds must be 'hard' or 'soft', got {z_bounds!r}")
+        if stones not in ("paper", "exact"):
+            raise ValueError(f"stones must be 'paper' or 'exact', got {stones!r}")
+        if int(horizon) < 1:
+            raise ValueError(f"horizon must be >= 1, got {horizon}")
+        N = self.N = int(horizon)
+        self.z_bounds, self.stones = z_bounds, stones
+        self.params = ParamLayout(N)
+        self.vars = VarLayout(N, soft=(z_bounds == "soft"))
+        sl = self.params.slices()
+
+        p = self.p = ca.SX.sym("p", self.params.size)
+        x = self.x = ca.SX.sym("x", self.vars.size)
+
+        def pm(name: str, cols: int | None = None) -> ca.SX:
+            v = p[sl[name]]
+            return ca.reshape(v, cols, -1).T if cols else v  # row-major (N, cols)
+
+        z0 = pm("z0")
+        u_des, z_des, sigma_des = pm("u_des", 2), pm("z_des", 2), pm("sigma_des")
+        u_min, u_max, z_min, z_max = pm("u_min", 2), pm("u_max", 2), pm("z_min", 2), pm("z_max", 2)
+        alpha, beta = pm("alpha", 5), pm("beta")
+        rho, self.scale = p[sl["rho"]], p[sl["scale"]]
+
+        V = self.vars
+        z = [ca.vertcat(x[V.z[k, 0]], x[V.z[k, 1]]) for k in range(N)]
+        sig = [x[V.sigma[k]] for k in range(N)]
+        u = [ca.vertcat(x[V.u[k, 0]], x[V.u[k, 1]]) for k in range(N)]
+
+        # Position expressions the cost and stone constraints act on.
+        if stones == "paper":
+            pos = u
+            pos_des = [u_des[k, :].T for k in range(N)]
+        else:
+            pos, pos_des = [], []
+            acc, acc_des = ca.SX.zeros(2), ca.SX.zeros(2)
+            for k in range(N):
+                acc, acc_des = acc + u[k], acc_des + u_des[k, :].T
+                pos.append(acc)
+                pos_des.append(acc_des)
+
+        # Cost (13).
+        f = 0
+        for k in range(N):
+            a = alpha[k, :]
+            ez = z[k] - z_des[k, :].T
+            ep = pos[k] - pos_des[k]
+            f += beta[k] * (
+                a[0] * ez[0] ** 2
+                + a[1] * ez[1] ** 2
+                + a[2] * (sig[k] - sigma_des[k]) ** 2
+                + a[3] * ep[0] ** 2
+                + a[4] * ep[1] ** 2
+            )
+        self.f_track = f
+        if V.soft:
+            # Exact L1 penalty plus a small quadratic that keeps the QPs strictly convex
+            # (a 1 cm violation costs 10% more than the L1 term alone).
+            sv = x[V.s.ravel()]
+            f = f + rho * (ca.sum1(sv) + SOFT_QUADRATIC * ca.sumsqr(sv))
+        self.f = f
+
+        # Dynamics (14), affine in (x, w) with w_k,d = sigma^k z^(k-1)_d for k >= 2.
+        pairs: list[tuple[int, int]] = []
+        for k in range(1, N):
+            for d in range(2):
+                pairs.append((int(V.sigma[k]), int(V.z[k - 1, d])))
+        self.bilinear_pairs = pairs
+        self.w = ca.SX.sym("w", len(pairs))
+        rows_w, rows, state_of_row = [], [], []
+        for k in range(N):
+            for d in range(2):
+                if k == 0:
+                    prod_w = prod = sig[0] * z0[d]
+                else:
+                    j = pairs.index((int(V.sigma[k]), int(V.z[k - 1, d])))
+                    prod_w, prod = self.w[j], sig[k] * z[k - 1][d]
+                rows_w.append(z[k][d] - prod_w + u[k][d])
+                rows.append(z[k][d] - prod + u[k][d])
+                state_of_row.append(int(V.z[k, d]))
+        self.g_bil_w = ca.vertcat(*rows_w)
+        self.g_bil = ca.vertcat(*rows)
+        self.state_of_row = np.array(state_of_row)
+
+        # Linear constraints.
+        g_lin, lbg, ubg = [], [], []
+        if stones == "exact":
+            for k in range(N):
+                off = pos_des[k] - u_des[k, :].T  # box of step k placed at cumulative target
+                g_lin.append(pos[k])
+                lbg.append(off + u_min[k, :].T)
+                ubg.append(off + u_max[k, :].T)
+        if V.soft:
+            inf = ca.inf
+            for k in range(N):
+                s_k = ca.vertcat(x[V.s[k, 0]], x[V.s[k, 1]])
+                g_lin += [z[k] + s_k, z[k] - s_k]
+                lbg += [z_min[k, :].T, -inf * ca.SX.ones(2)]
+                ubg += [inf * ca.SX.ones(2), z_max[k, :].T]
+        self.g_lin = ca.vertcat(*g_lin) if g_lin else ca.SX(0, 1)
+        self.lbg_lin = ca.vertcat(*lbg) if lbg else ca.SX(0, 1)
+        self.ubg_lin = ca.vertcat(*ubg) if ubg else ca.SX(0, 1)
+
+        # Variable bounds.
+        inf = ca.inf
+        lbx = [None] * V.size
+        ubx = [None] * V.size
+        for k in range(N):
+            for d in range(2):
+                hard = z_bounds == "hard"
+                lbx[V.z[k, d]] = z_min[k, d] if hard else -inf
+                ubx[V.z[k, d]] = z_max[k, d] if hard else inf
+                paper = stones == "paper"
+                lbx[V.u[k, d]] = u_min[k, d] if paper else -inf
+                ubx[V.u[k, d]] = u_max[k, d] if paper else inf
+                if V.soft:
+                    lbx[V.s[k, d]] = 0.0
+                    ubx[V.s[k, d]] = inf
+            lbx[V.sigma[k]] = p[sl["sigma_min"]]
+            ubx[V.sigma[k]] = p[sl["sigma_max"]]
+        self.lbx = ca.vertcat(*[ca.SX(v) if not isinstance(v, ca.SX) else v for v in lbx])
+        self.ubx = ca.vertcat(*[ca.SX(v) if not isinstance(v, ca.SX) else v for v in ubx])
+
+        self._cost_fn = FastFunction(ca.Function("cost", [x, p], [self.f_track, self.f]))
+
+    # -- numeric helpers shared by every backend ----------------------------------------
+    @property
+    def n_x(self) -> int:
+        return self.vars.size
+
+    def cost(self, x: np.ndarray, p: np.ndarray, with_penalty: bool = False) -> float:
+        """Cost (13) at ``x`` (with the soft-bound penalty if asked)."""
+        track, full = self._cost_fn(x, p)
+        return float(full[0] if with_penalty else track[0])
+
+    def true_point(
+        self, inst: ProblemInstance, sigma: np.ndarray, u: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Decision vector with ``z`` rolled out by the true dynamics (10) from (sigma, u).
+
+        Returns ``(x, violation)`` where ``violation`` is the largest z-bound violation (m).
+        Soft slacks are set to the violations, so the penalty cost is exact too.
+        """
+        # Plain floats: for a handful of steps this is several times faster than numpy.
+        zx, zy = inst.z0.tolist()
+        sl, ul = sigma.tolist(), u.tolist()
+        lo, hi = inst.z_min.tolist(), inst.z_max.tolist()
+        z, viol, vmax = [], [], 0.0
+        for k in range(self.N):
+            zx = sl[k] * zx - ul[k][0]
+            zy = sl[k] * zy - ul[k][1]
+            vx = max(lo[k][0] - zx, zx - hi[k][0], 0.0)
+            vy = max(lo[k][1] - zy, zy - hi[k][1], 0.0)
+            z += (zx, zy)
+            viol += (vx, vy)
+            vmax = max(vmax, vx, vy)
+        # The decision vector is laid out as (z, sigma, u[, s]).
+        x = np.array(z + sl + [c for row in ul for c in row] + (viol if self.vars.soft else []))
+        return x, vmax
+
+    def initial_guess(self, inst: ProblemInstance) -> np.ndarray:
+        """Rollout of the desired timing and step positions, clipped to their bounds."""
+        sigma = np.minimum(np.maximum(inst.sigma_des, inst.sigma_min), inst.sigma_max)
+        u = inst.u_des
+        if self.stones == "paper":
+            u = np.minimum(np.maximum(u, inst.u_min), inst.u_max)
+        return self.true_point(inst, sigma, u)[0]
+
+
+@lru_cache(maxsize=64)
+def build_formulation(
+    horizon: int, z_bounds: ZBounds = "hard", stones: Stones = "paper"
+) -> MPCFormulation:
+    """The (cached) symbolic MPC for these options."""
+    return MPCFormulation(horizon, z_bounds, stones)

@@ -1,0 +1,172 @@
+"""Shared types of the solver backends: :class:`Solution` and the :class:`Backend` base.
+
+Every backend is compiled once from an :class:`~footstep_opt.formulations.mpc.MPCFormulation`
+(one horizon, z-bound mode and stone mode), keeps its solver alive between calls and is
+warm-started from its previous solution. ``solve`` never raises for a well-formed instance:
+a failure is reported in :attr:`Solution.status`.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Any, ClassVar
+
+import numpy as np
+
+from footstep_opt.formulations.mpc import MPCFormulation, Stones, ZBounds, build_formulation
+from footstep_opt.instance import ProblemInstance
+
+STATUSES = ("optimal", "infeasible", "failed")
+
+
+@dataclass
+class Solution:
+    """One solve's result.
+
+    Attributes
+    ----------
+    backend : str
+        Backend name.
+    status : str
+        ``"optimal"``, ``"infeasible"`` or ``"failed"``.
+    cost : float | None
+        (13) at the returned point with ``z`` from the true bilinear dynamics (plus the
+        exact penalty of violated z bounds in soft mode); None when no point.
+    z, u : (N, 2) arrays;  sigma, T : (N,) arrays
+        The returned point (``z`` rolled out with (10) from ``sigma`` and ``u``), m and s.
+    solve_ms : float
+        Wall time of the call, ms.
+    lower_bound : float | None
+        A certified lower bound on the NLP optimum (relaxations only).
+    iterations : int
+        Solver iterations (QPs for SQP).
+    z_violation : float
+        Largest violation of the z bounds (17) at the returned point, m.
+    """
+
+    backend: str
+    status: str
+    cost: float | None
+    z: np.ndarray | None
+    sigma: np.ndarray | None
+    u: np.ndarray | None
+    T: np.ndarray | None
+    solve_ms: float
+    lower_bound: float | None = None
+    iterations: int = 0
+    z_violation: float = 0.0
+    x: np.ndarray | None = field(default=None, repr=False)
+    info: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def ok(self) -> bool:
+        return self.status == "optimal"
+
+    def to_dict(self) -> dict[str, Any]:
+        def arr(a: np.ndarray | None) -> Any:
+            return None if a is None else np.asarray(a).tolist()
+
+        return {
+            "backend": self.backend,
+            "status": self.status,
+            "cost": self.cost,
+            "z": arr(self.z),
+            "sigma": arr(self.sigma),
+            "u": arr(self.u),
+            "T": arr(self.T),
+            "solve_ms": self.solve_ms,
+            "lower_bound": self.lower_bound,
+            "iterations": self.iterations,
+            "z_violation": self.z_violation,
+        }
+
+
+@dataclass
+class RawResult:
+    """What a backend's inner solve returns before the common post-processing."""
+
+    status: str
+    x: np.ndarray | None = None
+    lower_bound: float | None = None
+    iterations: int = 0
+    info: dict[str, Any] = field(default_factory=dict)
+
+
+class Backend:
+    """Base class: pack parameters, time the call, roll out, evaluate the true cost.
+
+    Subclasses implement :meth:`_solve` and set :attr:`name`. Options common to all:
+    ``horizon``, ``z_bounds`` ("hard" or "soft") and ``stones`` ("paper" or "exact").
+    """
+
+    name: ClassVar[str] = "base"
+    relaxation: ClassVar[bool] = False
+    max_horizon: ClassVar[int | None] = None
+    needs_start: ClassVar[bool] = True
+    """Whether the solver uses the start point (IPOPT, SQP); QPs that do not skip it."""
+
+    def __init__(self, horizon: int, z_bounds: ZBounds = "hard", stones: Stones = "paper"):
+        if self.max_horizon is not None and horizon > self.max_horizon:
+            raise ValueError(f"backend {self.name!r} supports horizon <= {self.max_horizon}")
+        self.form: MPCFormulation = build_formulation(int(horizon), z_bounds, stones)
+        self.horizon = self.form.N
+        self.z_bounds, self.stones = z_bounds, stones
+        self._last_x: np.ndarray | None = None
+        self._zero_start = np.zeros(self.form.n_x)
+
+    def reset(self) -> None:
+        """Forget the warm start."""
+        self._last_x = None
+
+    def solve(self, inst: ProblemInstance, warm_start: np.ndarray | None = None) -> Solution:
+        """Solve one instance; warm-started from ``warm_start`` or the previous solution."""
+        t0 = time.perf_counter()
+        if inst.horizon != self.horizon:
+            raise ValueError(
+                f"instance horizon {inst.horizon} != backend {self.name!r} horizon {self.horizon}"
+            )
+        p = self.form.params.pack(inst)
+        x0 = warm_start if warm_start is not None else self._last_x
+        if not self.needs_start:
+            x0 = self._zero_start
+        elif x0 is None or len(x0) != self.form.n_x or not np.all(np.isfinite(x0)):
+            x0 = self.form.initial_guess(inst)
+        try:
+            raw = self._solve(inst, p, np.asarray(x0, dtype=float))
+        except Exception as exc:  # a backend must never raise inside a loop
+            raw = RawResult("failed", info={"error": f"{type(exc).__name__}: {exc}"})
+        sol = self._finish(inst, p, raw)
+        sol.solve_ms = (time.perf_counter() - t0) * 1e3
+        return sol
+
+    def _finish(self, inst: ProblemInstance, p: np.ndarray, raw: RawResult) -> Solution:
+        if raw.x is None or not np.all(np.isfinite(raw.x)) or raw.status != "optimal":
+            status = raw.status if raw.status != "optimal" else "failed"
+            return Solution(self.name, status, None, None, None, None, None, 0.0,
+                            iterations=raw.iterations, info=raw.info)  # fmt: skip
+        V = self.form.vars
+        x = np.asarray(raw.x, dtype=float)
+        sigma = np.minimum(np.maximum(x[V.sigma], inst.sigma_min), inst.sigma_max)
+        u = x[V.u]
+        xt, viol = self.form.true_point(inst, sigma, u)
+        cost = self.form.cost(xt, p, with_penalty=V.soft)
+        self._last_x = xt if not self.relaxation else self._last_x
+        return Solution(
+            backend=self.name,
+            status="optimal",
+            cost=cost,
+            z=xt[V.z],
+            sigma=sigma,
+            u=u,
+            T=np.log(sigma) / inst.lam,
+            solve_ms=0.0,
+            lower_bound=raw.lower_bound,
+            iterations=raw.iterations,
+            z_violation=viol,
+            x=xt,
+            info=raw.info,
+        )
+
+    def _solve(self, inst: ProblemInstance, p: np.ndarray, x0: np.ndarray) -> RawResult:
+        raise NotImplementedError

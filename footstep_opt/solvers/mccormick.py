@@ -1,0 +1,150 @@
+"""``mccormick-osqp``, ``mccormick-clarabel``: the convex McCormick relaxation of the MPC.
+
+Every product ``sigma^k z^(k-1)_d`` (k >= 2) becomes an auxiliary variable bounded by its
+McCormick envelopes. The factors' bounds come from the variable boxes, tightened by
+bound propagation: one pass over the linear rows (this gives the step boxes in exact stone
+mode) and a forward pass of interval arithmetic through the dynamics (14) from the known
+``z^0``. The relaxation's optimum is a lower bound on the NLP's (reported as
+``lower_bound``); the returned point keeps its ``(sigma, u)`` and recomputes ``z`` with the
+true dynamics, so its first step is exact (``z^1`` is linear in ``(sigma^1, u^1)``).
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+from footstep_opt.fastcall import FastFunction
+from footstep_opt.instance import ProblemInstance
+from footstep_opt.solvers.base import Backend, RawResult
+from footstep_opt.solvers.qp import INF, make_engine, mccormick_qp
+
+
+class McCormickBackend(Backend):
+    """Convex QP relaxation with McCormick envelopes."""
+
+    engine_name = "osqp"
+    relaxation = True
+    needs_start = False
+
+    def __init__(self, horizon: int, z_bounds="hard", stones="paper", **engine_settings):
+        super().__init__(horizon, z_bounds, stones)
+        F = self.form
+        self.tpl = mccormick_qp(F)
+        self.engine = make_engine(self.engine_name, self.tpl, **engine_settings)
+        self._pairs = np.array(F.bilinear_pairs, dtype=int).reshape(-1, 2)
+        zero_x, zero_w = ca.SX.zeros(F.n_x), ca.SX.zeros(F.w.shape[0])
+        g0 = ca.substitute(ca.substitute(F.g_bil_w, F.x, zero_x), F.w, zero_w)
+        Jx, Jw = ca.jacobian(F.g_bil_w, F.x), ca.jacobian(F.g_bil_w, F.w)
+        self._struct = FastFunction(ca.Function(
+            "mc_struct",
+            [F.p],
+            [F.lbx, F.ubx, ca.densify(ca.jacobian(F.g_lin, F.x)), F.lbg_lin, F.ubg_lin,
+             ca.densify(Jx), ca.densify(Jw), g0],
+        ))  # fmt: skip
+        self._f_s = FastFunction(ca.Function("mc_obj", [F.x, F.p], [F.f / F.scale]))
+        self._n_lin = F.g_lin.shape[0]
+        # Structural terms of each dynamics row (variables other than the state it defines,
+        # and auxiliary products), for the interval forward pass.
+        Jx_sp, Jw_sp = Jx.sparsity(), Jw.sparsity()
+        self._row_terms = []
+        for r, st in enumerate(F.state_of_row):
+            xs = [int(c) for c in range(F.n_x) if Jx_sp.has_nz(r, c) and c != st]
+            ws = [int(c) for c in range(F.w.shape[0]) if Jw_sp.has_nz(r, c)]
+            self._row_terms.append((r, int(st), xs, ws))
+
+    @property
+    def name(self) -> str:  # type: ignore[override]
+        return f"mccormick-{self.engine_name}"
+
+    def bounds(self, p: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+        """Propagated variable bounds ``(lo, hi)``; None if they prove infeasibility."""
+        lbx, ubx, Jl, gl, gu, Jx, Jw, c0 = self._struct(p)
+        lo, hi = np.maximum(lbx, -INF), np.minimum(ubx, INF)
+        if self._n_lin:
+            A = Jl.reshape(-1, self._n_lin).T  # CasADi is column-major
+            for _ in range(2):
+                lo, hi = _tighten_linear(A, np.maximum(gl, -INF), np.minimum(gu, INF), lo, hi)
+        lo_l, hi_l = lo.tolist(), hi.tolist()
+        nrow = len(self._row_terms)
+        Jx = Jx.reshape(-1, nrow).T
+        Jw = Jw.reshape(-1, nrow).T
+        pairs = self.form.bilinear_pairs
+        for r, st, xs, ws in self._row_terms:
+            smin = smax = float(c0[r])
+            for i in xs:
+                a = Jx[r, i]
+                t1, t2 = a * lo_l[i], a * hi_l[i]
+                smin += min(t1, t2)
+                smax += max(t1, t2)
+            for e in ws:
+                i, j = pairs[e]
+                cs = (lo_l[i] * lo_l[j], lo_l[i] * hi_l[j], hi_l[i] * lo_l[j], hi_l[i] * hi_l[j])
+                b = Jw[r, e]
+                t1, t2 = b * min(cs), b * max(cs)
+                smin += min(t1, t2)
+                smax += max(t1, t2)
+            a_s = Jx[r, st]  # a_s * x_s + rest = 0  ->  x_s = -rest / a_s
+            c1, c2 = -smin / a_s, -smax / a_s
+            lo_l[st] = max(lo_l[st], min(c1, c2))
+            hi_l[st] = min(hi_l[st], max(c1, c2))
+            if lo_l[st] > hi_l[st] + 1e-12:
+                return None
+        return np.array(lo_l), np.array(hi_l)
+
+    def _solve(self, inst: ProblemInstance, p: np.ndarray, x0: np.ndarray) -> RawResult:
+        b = self.bounds(p)
+        if b is None:
+            return RawResult("infeasible", info={"reason": "bound propagation"})
+        lo, hi = b
+        i, j = self._pairs[:, 0], self._pairs[:, 1]
+        P_nz, q, A_nz, l_, u_ = self.tpl.evaluate(p, lo[i], hi[i], lo[j], hi[j])
+        n_x = self.form.n_x
+        res = self.engine.solve(P_nz, q, A_nz, l_, u_)
+        if res.status != "optimal":
+            return RawResult(res.status, iterations=res.iterations)
+        x = res.x[:n_x]
+        # The objective involves x only (not w), so its value at the relaxed optimum is
+        # the relaxation's optimal value: a lower bound on the NLP's.
+        scale = float(p[self.form.params.slices()["scale"]][0])
+        lower = float(self._f_s(x, p)[0][0]) * scale
+        return RawResult("optimal", x, lower_bound=lower, iterations=res.iterations,
+                         info={"w": res.x[n_x:]})  # fmt: skip
+
+
+class McCormickOSQP(McCormickBackend):
+    engine_name = "osqp"
+
+
+class McCormickClarabel(McCormickBackend):
+    engine_name = "clarabel"
+
+
+def _tighten_linear(A, gl, gu, lo, hi):
+    """One Jacobi pass of bound tightening over rows ``gl <= A x <= gu``.
+
+    Infinite bounds (|v| >= INF) are tracked by counting, never by arithmetic on them, so
+    the result is a valid enclosure.
+    """
+    big = 0.5 * INF
+    tl, th = A * lo, A * hi
+    tmin, tmax = np.minimum(tl, th), np.maximum(tl, th)
+    tmin = np.where(A == 0, 0.0, tmin)
+    tmax = np.where(A == 0, 0.0, tmax)
+    inf_min, inf_max = tmin <= -big, tmax >= big
+    fmin, fmax = np.where(inf_min, 0.0, tmin), np.where(inf_max, 0.0, tmax)
+    # Sum over the other variables of each row, finite only if none of them is infinite.
+    omin = fmin.sum(1, keepdims=True) - fmin
+    omax = fmax.sum(1, keepdims=True) - fmax
+    omin_inf = (inf_min.sum(1, keepdims=True) - inf_min) > 0
+    omax_inf = (inf_max.sum(1, keepdims=True) - inf_max) > 0
+    glc, guc = gl[:, None], gu[:, None]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        up = (guc - omin) / A  # from A_i x_i <= gu - others_min
+        dn = (glc - omax) / A  # from A_i x_i >= gl - others_max
+    pos, neg = A > 0, A < 0
+    up_ok = ~omin_inf & (guc < big)
+    dn_ok = ~omax_inf & (glc > -big)
+    new_hi = np.where(pos & up_ok, up, np.where(neg & dn_ok, dn, np.inf)).min(0)
+    new_lo = np.where(pos & dn_ok, dn, np.where(neg & up_ok, up, -np.inf)).max(0)
+    return np.maximum(lo, new_lo), np.minimum(hi, new_hi)
