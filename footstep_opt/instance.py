@@ -55,8 +55,10 @@ class ProblemInstance:
         in `exact` mode, the box offsets are applied to the touchdown world position).
     z_min, z_max : (N, 2) arrays
         Viability bounds (17), m (may be +/-inf).
-    sigma_min, sigma_max : float
-        Bounds (16) on sigma.
+    sigma_min, sigma_max : float or (N,) array
+        Bounds (16) on sigma; a scalar applies to every step (the DESIGN.md schema), an
+        array gives per-step bounds (the planner tightens step 1 so that it cannot end
+        before the next planner call). ``sigma_min_k``/``sigma_max_k`` are always (N,).
     alpha : (N, 5) array
         Weights for (z_x, z_y, sigma, u_x, u_y).
     beta : (N,) array
@@ -73,8 +75,8 @@ class ProblemInstance:
     u_max: np.ndarray
     z_min: np.ndarray
     z_max: np.ndarray
-    sigma_min: float
-    sigma_max: float
+    sigma_min: float | np.ndarray
+    sigma_max: float | np.ndarray
     alpha: np.ndarray
     beta: np.ndarray
     meta: dict[str, Any] = field(default_factory=dict)
@@ -105,13 +107,18 @@ class ProblemInstance:
             setattr(self, name, _array(name, getattr(self, name), shape))
         for name in ("z_min", "z_max"):
             setattr(self, name, _array(name, getattr(self, name), (N, 2), allow_inf=True))
-        self.sigma_min = _scalar("sigma_min", self.sigma_min)
-        self.sigma_max = _scalar("sigma_max", self.sigma_max)
-        if self.sigma_min <= 1.0:
+        self.sigma_min = _scalar_or_steps("sigma_min", self.sigma_min, N)
+        self.sigma_max = _scalar_or_steps("sigma_max", self.sigma_max, N)
+        self.sigma_min_k = np.broadcast_to(self.sigma_min, (N,)).astype(float)
+        self.sigma_max_k = np.broadcast_to(self.sigma_max, (N,)).astype(float)
+        if np.any(self.sigma_min_k <= 1.0):
             raise InstanceError(f"'sigma_min' must exceed 1 (T > 0), got {self.sigma_min}")
-        if self.sigma_min > self.sigma_max:
+        bad = np.flatnonzero(self.sigma_min_k > self.sigma_max_k)
+        if bad.size:
+            k = int(bad[0])
             raise InstanceError(
-                f"'sigma_min' ({self.sigma_min}) is greater than 'sigma_max' ({self.sigma_max})"
+                f"'sigma_min' ({self.sigma_min_k[k]}) is greater than 'sigma_max' "
+                f"({self.sigma_max_k[k]})" + (f" at step {k + 1}" if N > 1 else "")
             )
         _ordered("u_min", "u_max", self.u_min, self.u_max)
         _ordered("z_min", "z_max", self.z_min, self.z_max)
@@ -122,7 +129,10 @@ class ProblemInstance:
     @property
     def T_bounds(self) -> tuple[float, float]:
         """Step-duration bounds (s) implied by the sigma bounds."""
-        return math.log(self.sigma_min) / self.lam, math.log(self.sigma_max) / self.lam
+        return (
+            float(np.log(self.sigma_min_k.min())) / self.lam,
+            float(np.log(self.sigma_max_k.max())) / self.lam,
+        )
 
     def to_dict(self) -> dict[str, Any]:
         def lst(a: np.ndarray) -> Any:
@@ -131,8 +141,9 @@ class ProblemInstance:
         d: dict[str, Any] = {"horizon": self.horizon, "lambda": self.lam, "z0": lst(self.z0)}
         for name in ("u_des", "z_des", "sigma_des", "u_min", "u_max", "z_min", "z_max"):
             d[name] = lst(getattr(self, name))
-        d["sigma_min"] = self.sigma_min
-        d["sigma_max"] = self.sigma_max
+        for name in ("sigma_min", "sigma_max"):
+            v = getattr(self, name)
+            d[name] = float(v) if np.ndim(v) == 0 else [float(a) for a in v]
         d["alpha"] = lst(self.alpha)
         d["beta"] = lst(self.beta)
         return d
@@ -199,6 +210,12 @@ def _scalar(name: str, v: Any) -> float:
     if not math.isfinite(v):
         raise InstanceError(f"'{name}' must be finite, got {v}")
     return v
+
+
+def _scalar_or_steps(name: str, v: Any, N: int) -> float | np.ndarray:
+    if isinstance(v, list | tuple | np.ndarray):
+        return _array(name, v, (N,))
+    return _scalar(name, v)
 
 
 def _array(name: str, v: Any, shape: tuple[int, ...], allow_inf: bool = False) -> np.ndarray:

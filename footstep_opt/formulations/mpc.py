@@ -70,8 +70,8 @@ class ParamLayout:
             ("u_max", 2 * N),
             ("z_min", 2 * N),
             ("z_max", 2 * N),
-            ("sigma_min", 1),
-            ("sigma_max", 1),
+            ("sigma_min", N),
+            ("sigma_max", N),
             ("alpha", 5 * N),
             ("beta", N),
             ("rho", 1),
@@ -80,7 +80,7 @@ class ParamLayout:
 
     @property
     def size(self) -> int:
-        return 19 * self.N + 6
+        return 21 * self.N + 4
 
     def slices(self) -> dict[str, slice]:
         out, i = {}, 0
@@ -101,7 +101,7 @@ class ParamLayout:
             (inst.z0, inst.u_des.ravel(), inst.z_des.ravel(), inst.sigma_des,
              inst.u_min.ravel(), inst.u_max.ravel(),
              np.clip(inst.z_min.ravel(), -1e10, 1e10), np.clip(inst.z_max.ravel(), -1e10, 1e10),
-             (inst.sigma_min, inst.sigma_max), inst.alpha.ravel(), inst.beta, (rho, scale))
+             inst.sigma_min_k, inst.sigma_max_k, inst.alpha.ravel(), inst.beta, (rho, scale))
         )  # fmt: skip
 
 
@@ -257,8 +257,8 @@ class MPCFormulation:
                 if V.soft:
                     lbx[V.s[k, d]] = 0.0
                     ubx[V.s[k, d]] = inf
-            lbx[V.sigma[k]] = p[sl["sigma_min"]]
-            ubx[V.sigma[k]] = p[sl["sigma_max"]]
+            lbx[V.sigma[k]] = p[sl["sigma_min"]][k]
+            ubx[V.sigma[k]] = p[sl["sigma_max"]][k]
         self.lbx = ca.vertcat(*[ca.SX(v) if not isinstance(v, ca.SX) else v for v in lbx])
         self.ubx = ca.vertcat(*[ca.SX(v) if not isinstance(v, ca.SX) else v for v in ubx])
 
@@ -301,7 +301,7 @@ class MPCFormulation:
 
     def initial_guess(self, inst: ProblemInstance) -> np.ndarray:
         """Rollout of the desired timing and step positions, clipped to their bounds."""
-        sigma = np.minimum(np.maximum(inst.sigma_des, inst.sigma_min), inst.sigma_max)
+        sigma = np.minimum(np.maximum(inst.sigma_des, inst.sigma_min_k), inst.sigma_max_k)
         u = inst.u_des
         if self.stones == "paper":
             u = np.minimum(np.maximum(u, inst.u_min), inst.u_max)

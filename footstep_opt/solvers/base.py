@@ -147,7 +147,7 @@ class Backend:
                             iterations=raw.iterations, info=raw.info)  # fmt: skip
         V = self.form.vars
         x = np.asarray(raw.x, dtype=float)
-        sigma = np.minimum(np.maximum(x[V.sigma], inst.sigma_min), inst.sigma_max)
+        sigma = np.minimum(np.maximum(x[V.sigma], inst.sigma_min_k), inst.sigma_max_k)
         u = x[V.u]
         xt, viol = self.form.true_point(inst, sigma, u)
         cost = self.form.cost(xt, p, with_penalty=V.soft)

@@ -34,7 +34,7 @@ class LinearQPBackend(Backend):
     def _solve(self, inst: ProblemInstance, p: np.ndarray, x0: np.ndarray) -> RawResult:
         xbar = x0.copy()
         if self.pin_sigma:
-            xbar[self.form.vars.sigma] = np.clip(inst.sigma_des, inst.sigma_min, inst.sigma_max)
+            xbar[self.form.vars.sigma] = np.clip(inst.sigma_des, inst.sigma_min_k, inst.sigma_max_k)
         P_nz, q, A_nz, lo, hi = self.tpl.evaluate(xbar, p)
         ws = self._prev or (None, None)
         res = self.engine.solve(P_nz, q, A_nz, lo, hi, x0=ws[0], y0=ws[1])

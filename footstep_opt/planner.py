@@ -1,0 +1,328 @@
+"""Receding-horizon foot placement planners (paper Section III): robot state -> step plan.
+
+Both closed loops (ROM and MuJoCo) call :meth:`MPCPlanner.plan` every planner period with
+a :class:`~footstep_opt.types.PlannerInput`. Each call builds one
+:class:`~footstep_opt.instance.ProblemInstance` from the course and the measured DCM and
+hands it to a backend compiled once (kept alive across calls and episodes, warm-started
+from the previous solution, shifted by one step after a touchdown).
+
+Options the paper leaves open (DESIGN.md, "Findings"), compared by the sweeps:
+
+``z_target``
+    ``"next"``: the target of ``z^k`` (the initial DCM of step k+1) is the nominal DCM
+    (6), (7) of step k+1 (its desired position and swing side); ``"paper"``: of step k's
+    desired position (the paper's wording), with step k+1's swing side so that the sign of
+    the lateral target is right.
+``z_bounds``
+    ``"soft"`` (exact L1 penalty) or ``"hard"`` (17).
+``stones``
+    ``"exact"``: every touchdown's world position is constrained to its stone (the
+    increments between stones are the desired steps); ``"paper"``: (11) with the previous
+    plan's touchdowns standing in for the future ones, boxes around each ``u_des^k``.
+
+``preset="paper"`` selects the paper's reading (paper, hard, paper).
+
+The one-step ALIP-QP baseline (:class:`ALIPQPPlanner`) follows Khadiv et al.: a QP over
+(next step position, its timing, the DCM offset at its end) whose DCM-offset target is the
+nominal offset of the desired gait (the step to the next stone), with its own weights
+(:data:`QP_ALPHA`, from Khadiv et al.'s ratio 1 : 5 : 1000 for position, timing and offset,
+scaled to the paper's units).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+from typing import Literal
+
+import numpy as np
+
+from footstep_opt import alip
+from footstep_opt.instance import PAPER_ALPHA, ProblemInstance
+from footstep_opt.solvers import make_backend
+from footstep_opt.solvers.base import Backend, Solution
+from footstep_opt.terrain import APPROACH_HALF_SIZE, Course, Target
+from footstep_opt.types import PlannerInput, StepPlan
+
+ZTarget = Literal["next", "paper"]
+
+MIN_REMAINING = 0.002
+"""Shortest time left before a touchdown the planner may keep, s (two control ticks)."""
+
+QP_ALPHA = (1e3, 1e3, 5.0, 1.0, 1.0)
+"""ALIP-QP weights for (z_x, z_y, sigma, u_x, u_y): Khadiv et al.'s offset : timing :
+position ratio 1000 : 5 : 1."""
+
+
+@dataclass(frozen=True)
+class PlannerOptions:
+    """Options of the receding-horizon planner.
+
+    Attributes
+    ----------
+    horizon : int
+        N, steps ahead (paper: 4).
+    z_target, z_bounds, stones : str
+        See the module docstring. Defaults are the best measured set.
+    period : float
+        Planner period, s (paper: 0.04). Step 1 may not end before ``t + period``.
+    alpha : tuple
+        Weights for (z_x, z_y, sigma, u_x, u_y).
+    beta_base : float
+        beta^k = beta_base^(4-k) (paper: 10).
+    approach_position_weight : float
+        Factor on the position weights of approach (non-stone) targets: the approach is
+        unconstrained, its job is to enter the stones with the right DCM, not to hit
+        its nominal footholds.
+    """
+
+    horizon: int = 4
+    z_target: ZTarget = "next"
+    z_bounds: str = "soft"
+    stones: str = "exact"
+    period: float = 0.04
+    alpha: tuple[float, float, float, float, float] = PAPER_ALPHA
+    beta_base: float = 10.0
+    approach_position_weight: float = 0.01
+
+    def __post_init__(self) -> None:
+        if self.horizon < 1:
+            raise ValueError(f"horizon must be >= 1, got {self.horizon}")
+        if self.z_target not in ("next", "paper"):
+            raise ValueError(f"z_target must be 'next' or 'paper', got {self.z_target!r}")
+        if self.z_bounds not in ("soft", "hard"):
+            raise ValueError(f"z_bounds must be 'soft' or 'hard', got {self.z_bounds!r}")
+        if self.stones not in ("exact", "paper"):
+            raise ValueError(f"stones must be 'exact' or 'paper', got {self.stones!r}")
+        if not self.period > 0:
+            raise ValueError("period must be positive")
+
+    @classmethod
+    def preset(cls, name: str, **overrides) -> PlannerOptions:
+        """``"paper"``: the paper's own reading; ``"best"``: the defaults."""
+        if name == "paper":
+            base = cls(z_target="paper", z_bounds="hard", stones="paper")
+        elif name == "best":
+            base = cls()
+        else:
+            raise ValueError(f"unknown preset {name!r} (expected 'paper' or 'best')")
+        return replace(base, **overrides)
+
+
+_BACKEND_CACHE: dict[tuple, Backend] = {}
+
+
+def cached_backend(name: str, horizon: int, z_bounds: str, stones: str) -> Backend:
+    """One compiled backend per (name, N, modes) per process, reused across episodes."""
+    key = (name, horizon, z_bounds, stones)
+    if key not in _BACKEND_CACHE:
+        _BACKEND_CACHE[key] = make_backend(name, horizon, z_bounds, stones)
+    b = _BACKEND_CACHE[key]
+    b.reset()
+    return b
+
+
+class MPCPlanner:
+    """The N-step ALIP/DCM MPC planner with adaptive step duration (ALIP-MPC).
+
+    Parameters
+    ----------
+    backend : str
+        Backend name (:data:`footstep_opt.solvers.BACKENDS`, or ``sqp-*-rti``).
+    options : PlannerOptions
+    params : alip.ALIPParams
+    """
+
+    name = "mpc"
+
+    def __init__(self, backend: str = "ipopt", options: PlannerOptions | None = None,
+                 params: alip.ALIPParams | None = None):  # fmt: skip
+        self.options = options or PlannerOptions()
+        self.params = params or alip.ALIPParams()
+        self.backend_name = backend
+        self.horizon = self.options.horizon
+        self.backend = cached_backend(
+            backend, self.horizon, self.options.z_bounds, self.options.stones
+        )
+        N = self.horizon
+        self._beta = self.options.beta_base ** (4.0 - np.arange(1, N + 1))
+        self._alpha = np.tile(np.asarray(self.options.alpha, float), (N, 1))
+        self.course: Course | None = None
+
+    # -- episode state -----------------------------------------------------------------
+    def reset(self, course: Course) -> None:
+        """Start an episode on ``course`` (clears plans and warm starts)."""
+        self.course = course
+        self.backend.reset()
+        self._targets = list(course.targets)
+        self._last: Solution | None = None
+        self._last_step = -1
+        self._last_stance = np.zeros(2)
+        self._last_plan: StepPlan | None = None
+        self.failures = 0
+        self.calls = 0
+
+    def _target(self, i: int) -> Target:
+        """Course target ``i``; past the end, virtual steps repeating the last one."""
+        if i < len(self._targets):
+            return self._targets[i]
+        last = self._targets[-1]
+        extra = i - len(self._targets) + 1
+        side = last.side * (-1) ** extra
+        prev = self._target(i - 1)
+        center = prev.center + np.array([last.L, side * self.params.step_width + last.W])
+        return Target(i, center, np.array(APPROACH_HALF_SIZE), side, False, last.L, last.W)
+
+    # -- instance ----------------------------------------------------------------------
+    def build_instance(self, inp: PlannerInput) -> ProblemInstance:
+        """The problem instance of this planner call (contact frame of the stance foot)."""
+        P, opt, N = self.params, self.options, self.horizon
+        lam, sd = P.lam, P.sigma_des
+        s0 = inp.step
+        tg = [self._target(s0 + k) for k in range(N + 1)]
+        centers = np.array([t.center for t in tg[:N]])
+        half = np.array([t.half_size for t in tg[:N]])
+        # Desired steps (11).
+        u_des = np.empty((N, 2))
+        u_des[0] = centers[0] - inp.stance_world
+        if opt.stones == "exact" or self._last is None:
+            u_des[1:] = centers[1:] - centers[:-1]
+        else:
+            prev_td = self._previous_touchdowns(inp)
+            u_des[1:] = centers[1:] - prev_td[: N - 1]
+        # z targets (6), (7): side of step k+1 in both readings.
+        src = tg[1:] if opt.z_target == "next" else tg[:N]
+        L = np.array([t.L for t in src])
+        W = np.array([t.W for t in src])
+        side_next = np.array([t.side for t in tg[1:]], dtype=float)
+        z_des = np.stack(
+            [alip.nominal_dcm_x(L, sd), alip.nominal_dcm_y(side_next, W, sd, P.step_width)],
+            axis=1,
+        )
+        zx = alip.z_bounds_x(P)
+        zb = [alip.z_bounds_y(P, int(s)) for s in side_next]
+        z_min = np.array([[zx[0], b[0]] for b in zb])
+        z_max = np.array([[zx[1], b[1]] for b in zb])
+        # Step 1 may not end before the next planner call, unless the previous plan of
+        # this step already ends before it: then it may still end there (a lower bound of
+        # t + period would push every touchdown onto the planner's 40 ms grid).
+        sig_min = np.full(N, P.sigma_min)
+        sig_max = np.full(N, P.sigma_max)
+        lead = opt.period
+        prev = self._last_plan
+        if prev is not None and self._last_step == inp.step and prev.T < inp.t + opt.period:
+            lead = MIN_REMAINING
+        T1_min = min(max(P.T_min, inp.t + lead), P.T_max)
+        sig_min[0] = math.exp(lam * T1_min)
+        z0 = alip.initial_dcm_estimate(P, inp.xi, inp.t)
+        alpha = self._alpha
+        free = [k for k in range(N) if not tg[k].is_stone]
+        if free and opt.approach_position_weight != 1.0:
+            alpha = alpha.copy()
+            alpha[free, 3:] *= opt.approach_position_weight
+        return ProblemInstance(
+            horizon=N, lam=lam, z0=z0, u_des=u_des, z_des=z_des,
+            sigma_des=np.full(N, sd), u_min=u_des - half, u_max=u_des + half,
+            z_min=z_min, z_max=z_max, sigma_min=sig_min, sigma_max=sig_max,
+            alpha=alpha, beta=self._beta,
+        )  # fmt: skip
+
+    def _previous_touchdowns(self, inp: PlannerInput) -> np.ndarray:
+        """World touchdowns of the previous plan for steps ``inp.step .. + N-1``."""
+        last = self._last
+        td = self._last_stance + np.cumsum(last.u, axis=0)
+        shift = inp.step - self._last_step
+        td = td[shift:]
+        if len(td) < self.horizon:
+            pad = [self._target(inp.step + len(td) + j).center for j in range(self.horizon)]
+            td = np.vstack([td, pad[: self.horizon - len(td)]]) if len(td) else np.array(pad)
+        return td
+
+    def _warm_start(self, inp: PlannerInput) -> np.ndarray | None:
+        """Previous solution, shifted by one step after a touchdown."""
+        if self._last is None or self._last.x is None:
+            return None
+        shift = inp.step - self._last_step
+        if shift == 0:
+            return self._last.x
+        F = self.backend.form
+        V = F.vars
+        z, sig, u = self._last.z, self._last.sigma, self._last.u
+        k = min(shift, self.horizon - 1)
+        z = np.vstack([z[k:], np.repeat(z[-1:], k, axis=0)])
+        sig = np.concatenate([sig[k:], np.repeat(sig[-1:], k)])
+        u = np.vstack([u[k:], np.repeat(u[-1:], k, axis=0)])
+        return V.pack(z, sig, u)
+
+    # -- the call ----------------------------------------------------------------------
+    def plan(self, inp: PlannerInput) -> StepPlan:
+        """Solve the MPC for the current state; never raises for a finite state."""
+        self.calls += 1
+        inst = self.build_instance(inp)
+        sol = self.backend.solve(inst, warm_start=self._warm_start(inp))
+        if sol.ok:
+            self._last, self._last_step = sol, inp.step
+            self._last_stance = np.asarray(inp.stance_world, float).copy()
+            plan = StepPlan(
+                touchdown_world=inp.stance_world + sol.u[0],
+                T=float(sol.T[0]),
+                u=sol.u,
+                durations=sol.T,
+                z=sol.z,
+                ok=True,
+                solve_ms=sol.solve_ms,
+                status=sol.status,
+            )
+            self._last_plan = plan
+            return plan
+        self.failures += 1
+        return self._fallback(inp, sol)
+
+    def _fallback(self, inp: PlannerInput, sol: Solution) -> StepPlan:
+        """Keep the last valid plan (shifted after a touchdown), or aim at the target."""
+        last = self._last
+        if last is not None:
+            shift = inp.step - self._last_step
+            if shift < len(last.u):
+                td = self._last_stance + np.cumsum(last.u, axis=0)[shift]
+                T = float(last.T[shift])
+                return StepPlan(td, T, last.u[shift:], last.T[shift:], last.z[shift:],
+                                ok=False, solve_ms=sol.solve_ms, status=sol.status)  # fmt: skip
+        tgt = self._target(inp.step)
+        T = max(self.params.T_des, inp.t + self.options.period)
+        return StepPlan(tgt.center.copy(), T, np.zeros((0, 2)), np.zeros(0), np.zeros((0, 2)),
+                        ok=False, solve_ms=sol.solve_ms, status=sol.status)  # fmt: skip
+
+
+class ALIPQPPlanner(MPCPlanner):
+    """One-step ALIP-QP baseline (Khadiv et al., the paper's [16]) on OSQP.
+
+    Same instance building as the MPC with N = 1 (so the same stone and bound modes), but
+    the DCM-offset target is the nominal offset of the desired gait of the step being taken
+    (the only stone it previews) and the weights are :data:`QP_ALPHA`.
+    """
+
+    name = "qp"
+
+    def __init__(self, options: PlannerOptions | None = None,
+                 params: alip.ALIPParams | None = None):  # fmt: skip
+        base = options or PlannerOptions()
+        opts = replace(base, horizon=1, z_target="paper", alpha=QP_ALPHA)
+        super().__init__("alip-qp", opts, params)
+
+
+def make_planner(kind: str = "mpc", backend: str = "ipopt", horizon: int = 4,
+                 preset: str | None = None, params: alip.ALIPParams | None = None,
+                 **options) -> MPCPlanner:  # fmt: skip
+    """Planner by name: ``"mpc"`` (any backend) or ``"qp"`` (the one-step ALIP-QP).
+
+    ``options`` override :class:`PlannerOptions` fields (``z_target``, ``z_bounds``,
+    ``stones``, ...); ``preset="paper"`` starts from the paper's reading.
+    """
+    options = {k: v for k, v in options.items() if v is not None}
+    opts = PlannerOptions.preset(preset or "best", horizon=horizon, **options)
+    if kind == "mpc":
+        return MPCPlanner(backend, opts, params)
+    if kind == "qp":
+        return ALIPQPPlanner(opts, params)
+    raise ValueError(f"unknown planner {kind!r} (expected 'mpc' or 'qp')")
