@@ -466,7 +466,8 @@ def plot_push(
         ax.set_xlabel("step (stone number; <= 0: approach)")
     for ax in axes.ravel():
         ax.grid(alpha=0.3, lw=0.5)
-        ax.legend(fontsize=6, loc="best")
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=6, loc="best")
     fig.suptitle(title or f"Push test: {episode_label(e)}, {_outcome(e)}", fontsize=10)
     fig.tight_layout()
     return _save(fig, path)

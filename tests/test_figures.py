@@ -1,0 +1,205 @@
+"""Figures: every function writes non-empty PNG and PDF, from memory and from disk,
+for completed and failed episodes."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from footstep_opt import figures as F
+from footstep_opt.alip import ALIPParams, nominal_dcm_x, nominal_dcm_y
+from footstep_opt.episode import EpisodeResult
+from footstep_opt.rom import run_episode
+from footstep_opt.terrain import Course, build_course, make_course, push_scenario
+from footstep_opt.types import PlannerInput, StepPlan
+from footstep_opt.viability import viability_for_course, write_viability_csv
+
+P = ALIPParams()
+
+
+class CapturePoint:
+    """One-step capture-point rule with T = T_des (as in tests/test_rom.py)."""
+
+    name = "capture-point"
+
+    def __init__(self, offset: tuple[float, float] = (0.0, 0.0)):
+        self.offset = np.asarray(offset, dtype=float)
+
+    def reset(self, course: Course) -> None:
+        self.course = course
+
+    def plan(self, inp: PlannerInput) -> StepPlan:
+        sig = P.sigma_des
+        z0 = inp.xi * np.exp(-P.lam * inp.t)
+        nxt = inp.step + 1
+        tg = self.course.targets[nxt] if nxt < self.course.n_steps else None
+        Ln, Wn = (tg.L, tg.W) if tg is not None else (0.0, 0.0)
+        z_nom = np.array(
+            [nominal_dcm_x(Ln, sig), nominal_dcm_y(-inp.swing_side, Wn, sig, P.step_width)]
+        )
+        u = sig * z0 - z_nom
+        td = inp.stance_world + u
+        if self.course.stone_index(inp.step) is not None:
+            td = td + self.offset
+        return StepPlan(td, P.T_des, u[None], np.array([P.T_des]), z_nom[None])
+
+
+class OracleReplay:
+    """Plays the viability oracle's plan: aims at its next initial DCM with its duration."""
+
+    name = "oracle-replay"
+    backend_name = "ipopt"
+    horizon = 38
+
+    def reset(self, course: Course) -> None:
+        self.r = viability_for_course(course)
+        self.cache: dict[int, StepPlan] = {}
+
+    def plan(self, inp: PlannerInput) -> StepPlan:
+        k = inp.step
+        if k not in self.cache:
+            z0 = inp.xi * np.exp(-P.lam * inp.t)
+            T = round(self.r.T[k] * 1e3) / 1e3
+            u = np.exp(P.lam * T) * z0 - self.r.z[k + 1]
+            self.cache[k] = StepPlan(inp.stance_world + u, T, u[None], np.array([T]), u[None])
+        return self.cache[k]
+
+
+def _flat_push() -> Course:
+    return build_course("push", np.full(24, 0.4), np.zeros(24), pushes=push_scenario(), flat=True)
+
+
+@pytest.fixture(scope="module")
+def episodes() -> dict[str, EpisodeResult]:
+    c2 = make_course("II", seed=1)
+    return {
+        "flat": run_episode(make_course("flat"), CapturePoint()),
+        "failed": run_episode(make_course("I", L=0.4, W=0.15), CapturePoint(offset=(0.0, 0.08))),
+        "oracle": run_episode(c2, OracleReplay()),
+        "cp_II": run_episode(c2, CapturePoint()),
+        # the Table II pushes on continuous ground (the capture-point rule cannot hold the
+        # stones under the lateral pushes; the figure is what is tested here)
+        "push": run_episode(_flat_push(), CapturePoint()),
+    }
+
+
+def _check(paths: list[Path]) -> None:
+    assert sorted(p.suffix for p in paths) == [".pdf", ".png"]
+    for p in paths:
+        assert p.exists() and p.stat().st_size > 1000, p
+    png = next(p for p in paths if p.suffix == ".png")
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    pdf = next(p for p in paths if p.suffix == ".pdf")
+    assert pdf.read_bytes()[:5] == b"%PDF-"
+
+
+def test_episodes_are_what_the_figures_need(episodes: dict[str, EpisodeResult]) -> None:
+    assert episodes["flat"].completed and episodes["oracle"].completed
+    assert episodes["push"].completed
+    f = episodes["failed"]
+    assert not f.completed and f.summary["violations"] == 1 and f.stone_steps[-1].failed
+
+
+def test_footprints_single_compare_and_failed(
+    episodes: dict[str, EpisodeResult], tmp_path: Path
+) -> None:
+    _check(F.plot_footprints(episodes["flat"], tmp_path / "flat.png", title="flat"))
+    c2 = make_course("II", seed=1)
+    _check(F.plot_footprints([episodes["oracle"], episodes["cp_II"]], tmp_path / "cmp", course=c2))
+    _check(F.plot_footprints(episodes["failed"], tmp_path / "failed.pdf"))
+
+
+def test_figures_from_disk(episodes: dict[str, EpisodeResult], tmp_path: Path) -> None:
+    d_ok, d_bad = tmp_path / "ok", tmp_path / "bad"
+    episodes["oracle"].write(d_ok)
+    episodes["failed"].write(d_bad)
+    back = F.load_episode(d_ok)
+    assert len(back.stone_steps) == len(episodes["oracle"].stone_steps)
+    a, b = back.stone_steps[3], episodes["oracle"].stone_steps[3]
+    assert (a.touchdown_x, a.z0_y, a.actual_T) == (b.touchdown_x, b.z0_y, b.actual_T)
+    assert [r.side for r in back.steps] == [r.side for r in episodes["oracle"].stone_steps]
+    assert F.load_episode(d_bad).stone_steps[-1].failed
+    _check(F.plot_footprints([d_ok, d_bad], tmp_path / "fp_disk"))
+    _check(F.plot_timing([d_ok, d_bad], tmp_path / "timing_disk"))
+    _check(F.plot_push(d_ok, tmp_path / "push_disk"))  # no trace: velocity panel says so
+    _check(F.plot_rmse_bars([back, F.load_episode(d_bad)], tmp_path / "bars_disk"))
+
+
+def test_timing_one_and_two(episodes: dict[str, EpisodeResult], tmp_path: Path) -> None:
+    _check(F.plot_timing(episodes["oracle"], tmp_path / "t1"))
+    _check(F.plot_timing([episodes["oracle"], episodes["cp_II"]], tmp_path / "t2"))
+    _check(F.plot_timing(episodes["failed"], tmp_path / "t3", include_approach=False))
+
+
+def test_push(episodes: dict[str, EpisodeResult], tmp_path: Path) -> None:
+    _check(F.plot_push(episodes["push"], tmp_path / "push", course=_flat_push()))
+    _check(F.plot_push(episodes["push"], tmp_path / "push_default"))  # Table II pushes
+    _check(F.plot_push(episodes["failed"], tmp_path / "push_failed", push_steps=[1]))
+
+
+def test_rmse_bars(episodes: dict[str, EpisodeResult], tmp_path: Path) -> None:
+    rows = [
+        {"case": "L=0.20 W=-0.15", "planner": "ALIP-MPC", "rmse_m": 0.004, "completed": True},
+        {"case": "L=0.20 W=-0.15", "planner": "ALIP-QP", "rmse_m": 0.006, "completed": True},
+        {"case": "L=0.55 W=+0.15", "planner": "ALIP-MPC", "rmse_m": 0.03, "completed": True},
+        {
+            "case": "L=0.55 W=+0.15",
+            "planner": "ALIP-QP",
+            "rmse_m": None,
+            "completed": False,
+            "failure_step": 3,
+        },
+    ]
+    _check(F.plot_rmse_bars(rows, tmp_path / "bars"))
+    _check(F.plot_rmse_bars([episodes["oracle"], episodes["failed"]], tmp_path / "bars_ep"))
+
+
+def test_success_vs_horizon(tmp_path: Path) -> None:
+    groups = []
+    for backend, rates in (("ipopt", (0.5, 0.7, 0.8, 0.8)), ("sqp-osqp", (0.4, 0.6, 0.7, 0.75))):
+        for N, r in zip((1, 2, 4, 6), rates, strict=True):
+            groups.append(
+                {
+                    "planner": "mpc",
+                    "backend": backend,
+                    "profile": "II",
+                    "horizon": N,
+                    "episodes": 50,
+                    "success_rate": r,
+                    "success_ci95": list(F.wilson_interval(r * 50, 50)),
+                }
+            )
+    groups.append(
+        {
+            "planner": "qp",
+            "backend": None,
+            "profile": "II",
+            "horizon": None,
+            "episodes": 50,
+            "success_rate": 0.2,
+        }
+    )
+    _check(F.plot_success_vs_horizon(groups, tmp_path / "succ", oracle=0.94, oracle_n=50))
+    # aggregate.json form and an oracle from viability.csv
+    import json
+
+    (tmp_path / "aggregate.json").write_text(json.dumps({"groups": groups}))
+    res = [viability_for_course(make_course("II", seed=s)) for s in range(3)]
+    for s, r in enumerate(res):
+        r.seed = s
+    write_viability_csv(res, tmp_path / "viability.csv")
+    frac, n = F.oracle_fraction(tmp_path / "viability.csv")
+    assert n == 3 and frac == 1.0
+    _check(
+        F.plot_success_vs_horizon(
+            tmp_path / "aggregate.json", tmp_path / "succ2", oracle={"II": (frac, n)}
+        )
+    )
+
+
+def test_wilson_interval() -> None:
+    lo, hi = F.wilson_interval(40, 50)
+    assert lo == pytest.approx(0.6696, abs=1e-3) and hi == pytest.approx(0.8876, abs=1e-3)
+    assert F.wilson_interval(0, 10)[0] == 0.0 and F.wilson_interval(10, 10)[1] == 1.0
