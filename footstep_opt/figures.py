@@ -284,7 +284,9 @@ def plot_footprints(
         The written files.
     """
     res = _as_results(results)
-    courses = list(course) if isinstance(course, Sequence) else [course] * len(res)
+    if isinstance(course, Course):
+        course = [course] * len(res)
+    courses = list(course) if course is not None else [None] * len(res)
     n = len(res)
     xmax = max((max((r.touchdown_x for r in e.steps), default=1.0) for e in res), default=1.0)
     height = float(np.clip(1.2 * xmax, 4.0, 14.0))
@@ -295,11 +297,12 @@ def plot_footprints(
         ax.set_title(f"{name}\n{_outcome(e)}", fontsize=8)
         ax.legend(loc="lower left", fontsize=6, framealpha=0.8)
     prof = res[0].summary.get("profile", "")
-    seed = res[0].summary.get("seed")
+    seed = courses[0].seed if courses and courses[0] is not None else None
     fig.suptitle(
         title or f"Footprints, profile {prof}" + (f" seed {seed}" if seed is not None else ""),
         fontsize=10,
     )
+    fig.tight_layout()
     return _save(fig, path)
 
 
@@ -390,7 +393,8 @@ def plot_push(
     Panels: CoM velocity (x, y; m/s, finite differences of the world CoM trace; absent when
     the episode has no trace) with the push windows shaded; step duration T (s); ``z0_x`` and
     ``z0_y`` (m) per step with the viability bounds. Pushed steps are marked by coloured
-    circles (1st red, 2nd yellow, 3rd green, 4th purple).
+    circles (1st red, 2nd yellow, 3rd green, 4th purple); a step's ``z0`` is its DCM at the
+    start, before the push, so the push shows in the next step's ``z0`` and duration.
 
     Parameters
     ----------
