@@ -41,12 +41,18 @@ def test_retarget_is_continuous_and_reaches_new_target():
     np.testing.assert_allclose(end[:2], [0.25, 0.25], atol=1e-12)
     np.testing.assert_allclose(vend, 0.0, atol=1e-12)
     # the new target really changed the path after the re-target
-    assert not np.allclose(tr.evaluate(0.7, 2.0)[0], SwingTrajectory(
-        np.zeros(3), np.array([0.2, 0.3])).evaluate(0.7, 2.0)[0])
+    assert not np.allclose(
+        tr.evaluate(0.7, 2.0)[0],
+        SwingTrajectory(np.zeros(3), np.array([0.2, 0.3])).evaluate(0.7, 2.0)[0],
+    )
 
 
-def test_late_retarget_shifts_without_replanning():
+def test_late_retarget_is_continuous():
+    """A re-target late in the phase must not make the desired position jump."""
     tr = SwingTrajectory(np.zeros(3), np.array([0.2, 0.3]), min_retarget_margin=0.05)
+    before = tr.evaluate(0.98, 2.0)[0]
     tr.retarget(0.98, np.array([0.21, 0.3]))
+    after = tr.evaluate(0.98, 2.0)[0]
+    np.testing.assert_allclose(after, before, atol=1e-12)
     end, _, _ = tr.evaluate(1.0, 2.0)
     np.testing.assert_allclose(end[:2], [0.21, 0.3], atol=1e-12)

@@ -131,7 +131,8 @@ class StateEstimator:
     def read_contacts(self) -> np.ndarray:
         """Normal forces on the left and right foot (N) from the last constraint solve.
 
-        Also sets :attr:`other_contact` when any other robot geom touches the floor.
+        Also sets :attr:`other_contact` when any other robot geom touches the environment
+        (floor, stones, approach strip: the geoms of the world body).
         """
         m, d = self.dm.model, self.dm.data
         self.foot_force[:] = 0.0
@@ -140,10 +141,10 @@ class StateEstimator:
         if n:
             geoms = d.contact.geom[:n]
             lg, rg = self._foot_geoms
-            floor = self.dm.floor_geom
+            env = self.dm.env_geom
             for i in range(n):
                 g1, g2 = geoms[i]
-                other = g2 if g1 == floor else g1
+                other = g2 if env[g1] else g1
                 if other == lg:
                     k = 0
                 elif other == rg:

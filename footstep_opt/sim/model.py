@@ -79,9 +79,19 @@ class DigitModel:
         Actuator torque limits, N m.
     """
 
-    def __init__(self, xml_path: str | Path | None = None) -> None:
-        path = Path(xml_path) if xml_path is not None else SCENE_XML
-        self.model = mujoco.MjModel.from_xml_path(str(path))
+    def __init__(
+        self,
+        xml_path: str | Path | None = None,
+        model: mujoco.MjModel | None = None,
+        ground_z: float = 0.0,
+    ) -> None:
+        if model is not None:
+            self.model = model
+        else:
+            path = Path(xml_path) if xml_path is not None else SCENE_XML
+            self.model = mujoco.MjModel.from_xml_path(str(path))
+        self.ground_z = float(ground_z)
+        """Height of the walking surface (stone tops / approach strip), world z, m."""
         self.data = mujoco.MjData(self.model)
         m = self.model
         self.nq, self.nv, self.nu = m.nq, m.nv, m.nu
@@ -91,6 +101,8 @@ class DigitModel:
         self.pelvis_body = m.body("pelvis").id
         self.imu_site = m.site("imu").id
         self.floor_geom = m.geom("floor").id
+        self.env_geom = np.asarray(m.geom_bodyid == 0)
+        """True for the geoms of the world body (floor, stones, strip)."""
         self.legs: dict[str, LegIndex] = {}
         for s in SIDES:
             jids = [m.joint(f"{s}_{j}").id for j in LEG_JOINTS]
@@ -123,12 +135,15 @@ class DigitModel:
         """Put the robot in a double-support standing pose, at rest, feet on the ground.
 
         The pelvis is level at ``(0, 0, h)`` with ``h`` chosen so that the CoM is
-        ``com_height`` above the ground; the feet are flat at ``(foot_x, +/- w/2, 0)``
-        (world, m). Solved by damped Gauss-Newton IK on the leg joints.
+        ``com_height`` above the ground (``ground_z``); the feet are flat at
+        ``(foot_x, +/- w/2, ground_z)`` (world, m). Solved by damped Gauss-Newton IK on the
+        leg joints.
         """
         m, d = self.model, self.data
         mujoco.mj_resetData(m, d)
-        h, px = 0.99, foot_x
+        gz = self.ground_z
+        com_height = com_height + gz
+        h, px = 0.99 + gz, foot_x
         for _ in range(4):  # move the pelvis until the CoM is at (foot_x, ., com_height)
             d.qpos[:] = 0.0
             d.qpos[0:3] = (px, 0.0, h)
@@ -139,7 +154,7 @@ class DigitModel:
                 d.qpos[lq[3]] = knee_guess
                 d.qpos[lq[4]] = -0.5 * knee_guess
             for s, sgn in (("left", 1.0), ("right", -1.0)):
-                self._leg_ik(s, np.array([foot_x, sgn * 0.5 * stance_width, 0.0]))
+                self._leg_ik(s, np.array([foot_x, sgn * 0.5 * stance_width, gz]))
             mujoco.mj_forward(m, d)
             com = d.subtree_com[self.pelvis_body]
             h += com_height - com[2]

@@ -40,6 +40,29 @@ def _quintic_coeffs(p0: np.ndarray, v0: np.ndarray, a0: np.ndarray, p1: np.ndarr
     return np.array([c0, c1, c2, c3, c4, c5])
 
 
+_M5 = np.linalg.inv(
+    np.array(
+        [
+            [1, 0, 0, 0, 0, 0],
+            [0, 1, 0, 0, 0, 0],
+            [0, 0, 2, 0, 0, 0],
+            [1, 1, 1, 1, 1, 1],
+            [0, 1, 2, 3, 4, 5],
+            [0, 0, 2, 6, 12, 20],
+        ],
+        dtype=float,
+    )
+)
+
+
+def _quintic_general(
+    p0: float, v0: float, a0: float, p1: float, v1: float, a1: float
+) -> np.ndarray:
+    """Coefficients of the quintic on ``s in [0, 1]`` with the given end values and
+    first/second derivatives in ``s``."""
+    return _M5 @ np.array([p0, v0, a0, p1, v1, a1])
+
+
 def _poly_eval(c: np.ndarray, s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Value, first and second derivative in ``s`` of the quintic with coefficients ``c``."""
     s2, s3, s4 = s * s, s * s * s, s * s * s * s
@@ -64,8 +87,8 @@ class SwingTrajectory:
         Added to the touchdown height, m (a small negative value makes the foot reach the
         ground slightly before ``tau = 1``).
     min_retarget_margin : float
-        Targets given when ``1 - tau`` is below this are applied by shifting the rest of
-        the horizontal trajectory instead of re-planning it (avoids huge accelerations).
+        Kept for compatibility (unused): every re-target re-plans the remaining horizontal
+        motion C2-continuously; shifting the old curve made the desired position jump.
     td_slope : float
         ``dz/dtau`` at touchdown (m per unit phase, <= 0); the touchdown speed is
         ``-td_slope * tau_dot`` (m/s).
@@ -86,11 +109,21 @@ class SwingTrajectory:
         self.z_td_offset = float(z_td_offset)
         self.margin = float(min_retarget_margin)
         self.td_slope = float(td_slope)
+        self.lift_per_m = 0.3
+        """Clearance asked for per metre of remaining horizontal motion on a late re-target."""
+        self.lift_min_dist = 0.01
+        """Remaining horizontal motion (m) below which a late re-target adds no lift."""
         tgt = np.asarray(target, dtype=float)
         self.z_td = (float(tgt[2]) if tgt.size > 2 else 0.0) + self.z_td_offset
         self.target = tgt[:2].copy()
         self.tau_i = 0.0
         self.coef = _quintic_coeffs(p0[:2], np.zeros(2), np.zeros(2), self.target)
+        # vertical re-plan (late re-targets only): quintic + bump on [tau_z, 1]
+        self.tau_z: float | None = None
+        self.zcoef = np.zeros(6)
+        self.zbump = 0.0
+        self.n_lifts = 0
+        """Re-targets that re-planned the vertical motion with an extra lift."""
 
     # ---------------------------------------------------------------------------------
     def _xy(self, tau: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -104,6 +137,15 @@ class SwingTrajectory:
         return p, dp / span, ddp / (span * span)
 
     def _z(self, tau: float) -> tuple[float, float, float]:
+        if self.tau_z is not None:
+            span = 1.0 - self.tau_z
+            u = min(max((tau - self.tau_z) / span, 0.0), 1.0)
+            z, dz, ddz = _poly_eval(self.zcoef, u)
+            h = self.zbump
+            b = 64 * u**3 * (1 - u) ** 3
+            db = 192 * u * u * (1 - u) ** 2 * (1 - 2 * u)
+            ddb = 384 * u * (1 - u) * (1 - 5 * u + 5 * u * u)
+            return z + h * b, (dz + h * db) / span, (ddz + h * ddb) / (span * span)
         t = min(max(tau, 0.0), 1.0)
         z0, z1, h = self.p0[2], self.z_td, self.apex
         s = t**3 * (10 - 15 * t + 6 * t * t)
@@ -132,21 +174,31 @@ class SwingTrajectory:
         if tgt.size > 2:
             self.z_td = float(tgt[2]) + self.z_td_offset
         new = tgt[:2]
-        if 1.0 - tau < self.margin:
-            # too late to re-plan smoothly: shift the remaining part of the quintic
-            self.coef = self.coef.copy()
-            self.coef[0] = self.coef[0] + (new - self.target)
+        if tau >= 1.0 - 1e-9:
+            # the phase is over (late touchdown): hold the new point
+            self.tau_i = 1.0 - 1e-9
+            self.coef = _quintic_coeffs(new, np.zeros(2), np.zeros(2), new)
             self.target = new.copy()
             return
         p, dp, ddp = self._xy(tau)
         span = 1.0 - tau
+        d_rem = float(np.linalg.norm(new - p))
+        z, dz, ddz = self._z(tau)
+        need = min(self.apex, self.lift_per_m * d_rem)
+        if tau > 0.5 and d_rem > self.lift_min_dist and z - self.z_td < need:
+            # late re-target with the foot close to the ground: re-plan the vertical motion
+            # from the current state with a bump so the foot does not scuff and land early
+            self.tau_z = float(tau)
+            self.zcoef = _quintic_general(
+                z, dz * span, ddz * span * span, self.z_td, self.td_slope * span, 0.0
+            )
+            self.zbump = need - max(z - self.z_td, 0.0)
+            self.n_lifts += 1
         self.tau_i = float(tau)
         self.coef = _quintic_coeffs(p, dp * span, ddp * span * span, new)
         self.target = new.copy()
 
-    def evaluate(
-        self, tau: float, tau_dot: float
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def evaluate(self, tau: float, tau_dot: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Desired position (m), velocity (m/s) and acceleration (m/s^2), world frame.
 
         Parameters

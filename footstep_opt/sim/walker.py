@@ -139,7 +139,9 @@ class WalkerConfig:
         Swing apex height, m.
     td_slope : float
         ``dz/dtau`` of the swing foot at touchdown, m per unit phase (see
-        :class:`~footstep_opt.sim.swing.SwingTrajectory`); -0.1 is 0.2 m/s at T = 0.5 s.
+        :class:`~footstep_opt.sim.swing.SwingTrajectory`); -0.15 is 0.3 m/s at T = 0.5 s;
+        the foot is then about 1 cm above the ground 30 ms before touchdown, so a late extension of ``T``
+        slows the descent instead of landing early.
     td_depth : float
         The swing target ends this far below the ground, m.
     late_descent_speed : float
@@ -147,7 +149,8 @@ class WalkerConfig:
     max_step_time : float
         A step longer than this is a failure, s.
     fall_height : float
-        Pelvis height below which the robot has fallen, m.
+        Pelvis height above the walking surface (``DigitModel.ground_z``) below which the
+        robot has fallen, m.
     fall_tilt : float
         Pelvis tilt (angle between its z axis and the vertical) beyond which the robot has
         fallen, rad.
@@ -164,8 +167,8 @@ class WalkerConfig:
     com_height: float = 0.9
     planner_period: float = 0.04
     apex: float = 0.1
-    td_slope: float = -0.1
-    td_depth: float = 0.002
+    td_slope: float = -0.15
+    td_depth: float = 0.0
     late_descent_speed: float = 0.3
     max_step_time: float = 1.5
     fall_height: float = 0.55
@@ -275,6 +278,7 @@ class Walker:
         n_steps: int,
         stand_time: float | None = None,
         callback=None,
+        on_touchdown=None,
     ) -> WalkResult:
         """Simulate from standing until ``n_steps`` steps are completed or a fall.
 
@@ -286,7 +290,12 @@ class Walker:
             With ``n_steps == 0``: how long to stand, s.
         callback : callable, optional
             ``callback(walker, phase_name)`` every tick after the physics step (for pushes:
-            set ``dm.data.xfrc_applied``; for recording). It may return True to stop.
+            set ``dm.data.xfrc_applied``; for recording). It may return True to stop. The
+            walker's attributes ``walking``, ``t_step`` (s), ``step_idx``, ``side`` (swing
+            side) and ``steps`` describe the current step.
+        on_touchdown : callable, optional
+            ``on_touchdown(walker, record) -> str | None`` after each detected touchdown;
+            a string ends the run with that failure reason.
         """
         cfg, dm = self.cfg, self.dm
         m, d = dm.model, dm.data
@@ -295,6 +304,7 @@ class Walker:
         q0 = d.qpos.copy()
         wbc = WholeBodyController(dm, gains=self.gains, q_nominal=q0)
         self.wbc = wbc
+        self.cmd = None
         est = StateEstimator(dm, self.params)
         self.est = est
         self.planner.reset()
@@ -306,6 +316,9 @@ class Walker:
 
         timing = dict.fromkeys(("sim", "estimator", "planner", "other"), 0.0)
         steps: list[StepRecord] = []
+        self.steps = steps
+        self.walking, self.t_step, self.step_idx, self.side = False, 0.0, 0, cfg.first_swing
+        self.z0 = np.zeros(2)
         logs: dict[str, list] = {k: [] for k in ("t", "pelvis", "tilt", "com", "xi", "phase")}
         fell, failure = False, None
 
@@ -373,7 +386,11 @@ class Walker:
                 timing["estimator"] += td_ - tc
                 if t_step == 0.0:
                     z0 = xi.copy()
-                if t_step >= next_plan - 1e-9:
+                    self.z0 = z0
+                # the planner is not called once the planned touchdown time is reached (as in
+                # the ROM loop: a touchdown due at a planner tick happens first)
+                due = plan is not None and t_step >= plan.T - 0.5 * dt
+                if t_step >= next_plan - 1e-9 and not due:
                     inp = PlannerInput(
                         step=step_idx,
                         t=t_step,
@@ -386,7 +403,9 @@ class Walker:
                         plan = new_plan
                     if plan is None:
                         raise RuntimeError("planner gave no usable first plan")
-                    target = np.array([plan.touchdown_world[0], plan.touchdown_world[1], 0.0])
+                    target = np.array(
+                        [plan.touchdown_world[0], plan.touchdown_world[1], dm.ground_z]
+                    )
                     if traj is None:
                         phase.reset(plan.T)
                         traj = SwingTrajectory(
@@ -418,6 +437,7 @@ class Walker:
                 cmd.zero_ankle[:] = True
                 cmd.f_max = np.array([2000.0, 2000.0])
 
+            self.cmd = cmd
             tau_cmd = wbc.compute(cmd)
             d.ctrl[:] = tau_cmd
             te = time.perf_counter()
@@ -440,12 +460,16 @@ class Walker:
             # ---------------- events ----------------
             R = d.xmat[dm.pelvis_body].reshape(3, 3)
             tilt = float(np.arccos(np.clip(R[2, 2], -1.0, 1.0)))
-            if d.qpos[2] < cfg.fall_height or tilt > cfg.fall_tilt:
-                fell, failure = True, f"fall (pelvis z {d.qpos[2]:.3f} m, tilt {tilt:.3f} rad)"
+            hz = d.qpos[2] - dm.ground_z
+            if hz < cfg.fall_height:
+                fell, failure = True, f"fell: pelvis height {hz:.3f} m < {cfg.fall_height} m"
+            elif tilt > cfg.fall_tilt:
+                fell, failure = True, f"fell: torso tilt {tilt:.3f} rad > {cfg.fall_tilt} rad"
             elif est.other_contact:
-                fell, failure = True, "non-foot contact with the floor"
+                fell, failure = True, "fell: non-foot contact"
             elif not np.all(np.isfinite(d.qpos)):
                 fell, failure = True, "non-finite state"
+            self.walking, self.t_step, self.step_idx, self.side = walking, t_step, step_idx, side
             if callback is not None and callback(self, phase_id):
                 break
             if fell:
@@ -481,6 +505,11 @@ class Walker:
                     )
                 )
                 step_idx += 1
+                if on_touchdown is not None:
+                    why = on_touchdown(self, steps[-1])
+                    if why:
+                        fell, failure = False, str(why)
+                        break
                 if step_idx >= n_steps:
                     break
                 # new step: the old swing foot is the stance foot
@@ -494,7 +523,7 @@ class Walker:
                 plan = None
                 detector.reset(in_contact=True)
             elif t_step > cfg.max_step_time:
-                fell, failure = True, f"no touchdown after {t_step:.2f} s"
+                fell, failure = True, f"step too long: no touchdown after {t_step:.2f} s"
                 break
 
         wall = time.perf_counter() - wall0

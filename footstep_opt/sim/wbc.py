@@ -173,9 +173,7 @@ class WholeBodyController:
         self.dof_to_act[dm.act_dof] = np.arange(dm.nu)
         self.tau_max_dof = np.zeros(nv)
         self.tau_max_dof[dm.act_dof] = dm.torque_limit
-        self.ankle_dofs = {
-            s: np.array([dm.legs[s].qvel[4], dm.legs[s].qvel[5]]) for s in SIDES
-        }
+        self.ankle_dofs = {s: np.array([dm.legs[s].qvel[4], dm.legs[s].qvel[5]]) for s in SIDES}
         self.leg_dofs = np.concatenate([dm.legs[s].qvel for s in SIDES])
         self.leg_qpos = np.concatenate([dm.legs[s].qpos for s in SIDES])
         self.fcol = {"left": slice(nv, nv + 12), "right": slice(nv + 12, nv + 24)}
@@ -265,6 +263,8 @@ class WholeBodyController:
         self.tau = np.zeros(dm.nu)
         self.status = "unsolved"
         self.fail_count = 0
+        self.relaxed_count = 0
+        """Ticks whose QP needed the torque limits relaxed (second solve)."""
         self.timing = {"build": 0.0, "solve": 0.0, "calls": 0}
 
     @staticmethod
@@ -366,9 +366,7 @@ class WholeBodyController:
         zerr = cmd.pelvis_height - d.xpos[pelvis, 2]
         zd = self.jacp[2] @ qd
         a_z = (
-            cmd.pelvis_height_acc
-            + g.height_kp * zerr
-            + g.height_kd * (cmd.pelvis_height_vel - zd)
+            cmd.pelvis_height_acc + g.height_kp * zerr + g.height_kd * (cmd.pelvis_height_vel - zd)
         )
         self._add_task(self.jacp[2:3], np.array([a_z]), np.array([g.height_w]))
         # CoM x, y (double support)
@@ -407,17 +405,29 @@ class WholeBodyController:
         P[np.arange(nv, self.n), np.arange(nv, self.n)] += 2.0 * g.reg_f
 
         t1 = time.perf_counter()
-        self.solver.update(
-            Px=P.ravel()[self.P_flat], Ax=A.ravel()[self.A_flat], q=q, l=lo, u=up
-        )
+        self.solver.update(Px=P.ravel()[self.P_flat], Ax=A.ravel()[self.A_flat], q=q, l=lo, u=up)
         res = self.solver.solve(raise_error=False)
+        x = res.x
+        ok = x is not None and res.info.status in _OK and bool(np.all(np.isfinite(x)))
+        if not ok:
+            # Usually the torque limits cannot be met together with the contact and
+            # zero-ankle equalities: re-solve with the limits relaxed (the torques are
+            # clipped below) from a cold start, instead of replaying a stale torque.
+            self.relaxed_count += 1
+            big = 10.0 * self.tau_max_dof[6:]
+            lo[6:nv] = np.minimum(lo[6:nv], -big - h[6:])
+            up[6:nv] = np.maximum(up[6:nv], big - h[6:])
+            self.solver.update(l=lo, u=up)
+            self.solver.warm_start(x=np.zeros(self.n), y=np.zeros(self.m_rows))
+            res = self.solver.solve(raise_error=False)
+            x = res.x
+            ok = x is not None and res.info.status in _OK and bool(np.all(np.isfinite(x)))
         t2 = time.perf_counter()
         self.timing["build"] += t1 - t0
         self.timing["solve"] += t2 - t1
         self.timing["calls"] += 1
         self.status = res.info.status
-        x = res.x
-        if x is None or not np.all(np.isfinite(x)) or res.info.status not in _OK:
+        if not ok:
             self.fail_count += 1
             return self.tau
         self.x[:] = x

@@ -1,0 +1,545 @@
+"""MuJoCo closed loop: the Digit model walking a :class:`~footstep_opt.terrain.Course`.
+
+Mirrors the reduced-order loop (:mod:`footstep_opt.rom.simulator`) and returns the same
+:class:`~footstep_opt.episode.EpisodeResult` (``summary["sim"] == "mujoco"``).
+
+Episode
+-------
+Standing start (double support, weight shift onto the right foot, unloading of the left
+one: ``WalkerConfig.t_settle + t_shift + t_unload`` s), then the course's approach steps,
+then the stones. During every step the planner is called at ``t = 0, 40, 80 ... ms`` of
+step time (40 simulation ticks of 1 ms) while ``t`` is before the latest planned touchdown
+time; ``PlannerInput.step`` is the course step, ``stance_world`` the measured stance sole
+centre, ``xi`` the measured DCM (2) in the stance frame. ``planner.reset(course)`` is called
+once. Touchdown is the contact event of the swing foot (see
+:class:`~footstep_opt.sim.estimation.TouchdownDetector`), not the planned time.
+
+Scene
+-----
+``course.flat``: the packaged plane at ``z = 0``. Otherwise every stone is a raised box
+whose top, at ``stone_height`` above the floor, is the stone's 0.2 x 0.1 m bound box grown by
+the foot's half sizes (a 0.235 x 0.08 m foot centred anywhere in the bound box is fully
+supported), and an approach strip at the same height carries the standing start and the
+approach targets. The floor is ``stone_height`` below the walking surface, more than the
+legs can reach, so a missed stone is a fall. The controller walks at ``ground_z =
+stone_height``.
+
+Failures (``summary["failure"]``, ``step`` = stone number of the step in progress, 0 during
+the standing start and the approach)
+-----------------------------------------------------------------------------------------
+* ``"outside stone"``: a stone touchdown foot centre outside its box beyond ``box_tol``
+  (1 mm; stones only, not on ``course.flat``);
+* ``"DCM outside viability bound"``: a step's initial DCM outside ``viability_factor``
+  times the bounds (24)-(26) about their centre (as in the ROM loop);
+* ``"fell: pelvis height ..."`` (pelvis less than ``WalkerConfig.fall_height`` = 0.55 m above
+  the walking surface), ``"fell: torso tilt ..."`` (pelvis z axis more than
+  ``WalkerConfig.fall_tilt`` = 0.6 rad from vertical), ``"fell: non-foot contact"`` (any
+  robot geom other than a foot touching the environment);
+* ``"step too long: ..."`` (no touchdown after ``WalkerConfig.max_step_time``),
+  ``"non-finite state"``.
+
+A planner call that raises, returns a non-finite plan or ``ok = False`` is a solver failure:
+counted; the last valid plan of the step is kept (the target centre and ``T_des`` when there
+is none yet); never fatal.
+
+Pushes: ``course.pushes`` (stone number, world force (fx, fy) N, window relative to that
+step's start) are applied at the pelvis origin through ``data.xfrc_applied``.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from footstep_opt.alip import ALIPParams, z_bounds_x, z_bounds_y
+from footstep_opt.episode import EpisodeResult, StepRecord, build_summary
+from footstep_opt.sim.model import FOOT_HALF, SCENE_XML, DigitModel
+from footstep_opt.sim.walker import StepRecord as WalkStep
+from footstep_opt.sim.walker import Walker, WalkerConfig
+from footstep_opt.sim.wbc import WBCGains
+from footstep_opt.terrain import Course
+from footstep_opt.types import PlannerInput, StepPlan
+
+
+@dataclass(frozen=True)
+class MujocoOptions:
+    """Options of the MuJoCo loop.
+
+    Attributes
+    ----------
+    stone_height : float
+        Height of the stone tops and the approach strip above the floor, m.
+    strip_back : float
+        The approach strip extends this far behind the standing feet, m.
+    box_tol : float
+        Tolerance of the stone-box check, m (1 mm).
+    viability_factor : float
+        Initial-DCM bounds (24)-(26) expanded by this factor before they count as a failure.
+    T_des : float
+        Fallback step duration when the planner has not given a valid plan yet, s.
+    walker : WalkerConfig
+        Controller timing and fall thresholds.
+    gains : WBCGains or None
+        Whole-body controller gains (None: defaults).
+    fps : float
+        Video frame rate, 1/s.
+    width, height : int
+        Video size, pixels.
+    trace_every : int
+        Trace decimation, ticks.
+    """
+
+    stone_height: float = 0.2
+    strip_back: float = 0.4
+    box_tol: float = 1e-3
+    viability_factor: float = 3.0
+    T_des: float = 0.5
+    walker: WalkerConfig = field(default_factory=WalkerConfig)
+    gains: WBCGains | None = None
+    fps: float = 30.0
+    width: int = 640
+    height: int = 360
+    trace_every: int = 10
+
+
+# ---------------------------------------------------------------------------------------
+# Scene
+# ---------------------------------------------------------------------------------------
+
+
+def build_scene(
+    course: Course, options: MujocoOptions | None = None
+) -> tuple[mujoco.MjModel, float]:
+    """Compile the scene for ``course``.
+
+    Returns
+    -------
+    model : mujoco.MjModel
+        Robot, floor and (non-flat courses) stones ``stone_1 .. stone_n`` and the
+        ``approach_strip`` box, all world-body geoms (``contype 1``, ``conaffinity 2``).
+    ground_z : float
+        Height of the walking surface, m (0 on flat courses).
+    """
+    o = options or MujocoOptions()
+    spec = mujoco.MjSpec.from_file(str(SCENE_XML))
+    if course.flat:
+        return spec.compile(), 0.0
+    h = float(o.stone_height)
+    wb = spec.worldbody
+    fh = np.asarray(FOOT_HALF, dtype=float)
+    common = dict(
+        type=mujoco.mjtGeom.mjGEOM_BOX, contype=1, conaffinity=2, condim=3,
+        friction=[0.8, 0.01, 0.005],
+    )  # fmt: skip
+    k = 0
+    for tgt in course.targets:
+        if not tgt.is_stone:
+            continue
+        k += 1
+        half = np.asarray(tgt.half_size, dtype=float) + fh
+        shade = 0.45 + 0.1 * (k % 2)
+        wb.add_geom(
+            name=f"stone_{k}",
+            size=[half[0], half[1], 0.5 * h],
+            pos=[tgt.center[0], tgt.center[1], 0.5 * h],
+            rgba=[shade, 0.42, 0.35, 1.0],
+            **common,
+        )
+    # approach strip: the standing feet and every approach box (grown by the foot)
+    pts_lo = [np.asarray(course.initial_stance) - fh, np.asarray(course.initial_swing_foot) - fh]
+    pts_hi = [np.asarray(course.initial_stance) + fh, np.asarray(course.initial_swing_foot) + fh]
+    for tgt in course.targets:
+        if not tgt.is_stone:
+            pts_lo.append(tgt.center - tgt.half_size - fh)
+            pts_hi.append(tgt.center + tgt.half_size + fh)
+    lo = np.min(pts_lo, axis=0) - np.array([o.strip_back, 0.05])
+    hi = np.max(pts_hi, axis=0) + np.array([0.0, 0.05])
+    wb.add_geom(
+        name="approach_strip",
+        size=[0.5 * (hi[0] - lo[0]), 0.5 * (hi[1] - lo[1]), 0.5 * h],
+        pos=[0.5 * (hi[0] + lo[0]), 0.5 * (hi[1] + lo[1]), 0.5 * h],
+        rgba=[0.5, 0.5, 0.45, 1.0],
+        **common,
+    )
+    return spec.compile(), h
+
+
+# ---------------------------------------------------------------------------------------
+# Planner adapter (solver failures, timing)
+# ---------------------------------------------------------------------------------------
+
+
+class _PlannerAdapter:
+    """Calls the project planner with the ROM loop's failure semantics."""
+
+    def __init__(self, planner: Any, course: Course, T_des: float) -> None:
+        self.planner, self.course, self.T_des = planner, course, float(T_des)
+        self.solve_ms: list[float] = []
+        self.errors: list[str] = []
+        self.n_fail = 0
+        self.wall = 0.0
+        self._step = -1
+        self._last: StepPlan | None = None
+        self.last_inp: PlannerInput | None = None
+
+    def reset(self) -> None:
+        self.planner.reset(self.course)
+
+    def plan(self, inp: PlannerInput) -> StepPlan:
+        if inp.step != self._step:
+            self._step, self._last = inp.step, None
+        self.last_inp = inp
+        t0 = time.perf_counter()
+        try:
+            plan = self.planner.plan(inp)
+        except Exception as e:  # noqa: BLE001 - the loop never raises
+            plan = None
+            self.errors.append(f"step {inp.step} t={inp.t:.3f}: {type(e).__name__}: {e}")
+        wall_ms = (time.perf_counter() - t0) * 1e3
+        self.wall += wall_ms * 1e-3
+        valid = plan is not None and _plan_finite(plan)
+        if plan is None or not valid or not plan.ok:
+            self.n_fail += 1
+        if valid:
+            sm = float(plan.solve_ms)
+            self.solve_ms.append(sm if math.isfinite(sm) and sm > 0 else wall_ms)
+            self._last = plan
+            return plan
+        self.solve_ms.append(wall_ms)
+        if self._last is not None:
+            return self._last
+        c = self.course.targets[min(inp.step, self.course.n_steps - 1)].center
+        return StepPlan(
+            touchdown_world=np.array(c, dtype=float),
+            T=max(self.T_des, inp.t + 1e-3),
+            u=np.zeros((1, 2)),
+            durations=np.array([self.T_des]),
+            z=np.zeros((1, 2)),
+            ok=False,
+            status="fallback",
+        )
+
+
+def _plan_finite(plan: StepPlan) -> bool:
+    try:
+        td = np.asarray(plan.touchdown_world, dtype=float)
+        return (
+            td.shape[0] >= 2
+            and bool(np.all(np.isfinite(td[0:2])))
+            and math.isfinite(float(plan.T))
+            and float(plan.T) > 0
+        )
+    except (TypeError, ValueError, AttributeError, IndexError):
+        return False
+
+
+# ---------------------------------------------------------------------------------------
+# Rendering
+# ---------------------------------------------------------------------------------------
+
+
+def _gl_context(width: int, height: int) -> Any:
+    """An offscreen GL context: ``MUJOCO_GL`` if set, else EGL, then OSMesa."""
+    tried: list[str] = []
+    first = os.environ.get("MUJOCO_GL", "egl").lower().strip() or "egl"
+    for backend in dict.fromkeys([first, "egl", "osmesa"]):
+        try:
+            if backend == "egl":
+                os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
+                from mujoco.egl import GLContext
+            elif backend == "osmesa":
+                os.environ.setdefault("PYOPENGL_PLATFORM", "osmesa")
+                from mujoco.osmesa import GLContext
+            elif backend == "glfw":
+                from mujoco.glfw import GLContext
+            else:
+                tried.append(f"{backend}: unknown backend")
+                continue
+            ctx = GLContext(width, height)
+            ctx.make_current()
+            return ctx
+        except Exception as e:  # noqa: BLE001 - report every backend's error below
+            tried.append(f"{backend}: {type(e).__name__}: {e}")
+    raise RuntimeError(
+        "offscreen rendering is unavailable (tried " + "; ".join(tried) + "). Install EGL "
+        "(libegl1) or OSMesa (libosmesa6) and set MUJOCO_GL=egl or MUJOCO_GL=osmesa."
+    )
+
+
+class VideoRecorder:
+    """MP4 of the episode from a camera tracking the pelvis (imageio-ffmpeg, H.264).
+
+    Parameters
+    ----------
+    model : mujoco.MjModel
+    path : path
+        Output ``.mp4`` file (its directory is created).
+    fps : float
+        Frame rate, 1/s (one frame every ``round(1 / (fps dt))`` ticks).
+    width, height : int
+        Pixels.
+    """
+
+    def __init__(
+        self, model: mujoco.MjModel, path: str | Path, fps: float, width: int, height: int
+    ) -> None:
+        import imageio.v2 as imageio
+
+        self.model = model
+        self.width, self.height = int(width), int(height)
+        model.vis.global_.offwidth = max(model.vis.global_.offwidth, self.width)
+        model.vis.global_.offheight = max(model.vis.global_.offheight, self.height)
+        self.ctx = _gl_context(self.width, self.height)
+        self.scene = mujoco.MjvScene(model, maxgeom=2000)
+        self.opt = mujoco.MjvOption()
+        self.cam = mujoco.MjvCamera()
+        self.cam.type = mujoco.mjtCamera.mjCAMERA_TRACKING
+        self.cam.trackbodyid = model.body("pelvis").id
+        self.cam.distance, self.cam.azimuth, self.cam.elevation = 3.2, 120.0, -15.0
+        self.mjr = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_100)
+        mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self.mjr)
+        self.viewport = mujoco.MjrRect(0, 0, self.width, self.height)
+        self.rgb = np.zeros((self.height, self.width, 3), dtype=np.uint8)
+        self.every = max(1, round(1.0 / (fps * model.opt.timestep)))
+        p = Path(path)
+        p.parent.mkdir(parents=True, exist_ok=True)
+        self.path = p
+        self.writer = imageio.get_writer(
+            str(p), fps=fps, codec="libx264", quality=6, macro_block_size=8
+        )
+        self.frames = 0
+
+    def frame(self, data: mujoco.MjData) -> None:
+        """Render and append one frame of ``data``."""
+        mujoco.mjv_updateScene(
+            self.model, data, self.opt, None, self.cam, mujoco.mjtCatBit.mjCAT_ALL, self.scene
+        )
+        mujoco.mjr_render(self.viewport, self.scene, self.mjr)
+        mujoco.mjr_readPixels(self.rgb, None, self.viewport, self.mjr)
+        self.writer.append_data(self.rgb[::-1])
+        self.frames += 1
+
+    def close(self) -> None:
+        """Finish the file and release the GL context."""
+        self.writer.close()
+        self.mjr.free()
+        try:
+            self.ctx.free()
+        except Exception:  # noqa: BLE001 - best effort
+            pass
+
+
+# ---------------------------------------------------------------------------------------
+# Episode
+# ---------------------------------------------------------------------------------------
+
+
+def run_mujoco_episode(
+    course: Course,
+    planner: Any,
+    seed: int = 0,
+    options: MujocoOptions | None = None,
+    render: str | Path | None = None,
+    progress: bool = False,
+) -> EpisodeResult:
+    """Run one MuJoCo episode on ``course``.
+
+    Parameters
+    ----------
+    course : Course
+        Approach targets, stones, pushes (``course.flat``: continuous ground).
+    planner : object
+        ``reset(course)`` and ``plan(PlannerInput) -> StepPlan``; optional ``name``,
+        ``backend_name``, ``horizon`` for the summary.
+    seed : int
+        Recorded in the summary (the simulation is deterministic).
+    options : MujocoOptions, optional
+    render : path, optional
+        Write an MP4 video there (offscreen EGL, OSMesa fallback; RuntimeError if neither).
+    progress : bool
+        tqdm progress bar on stderr (touchdowns out of ``course.n_steps``).
+
+    Returns
+    -------
+    EpisodeResult
+        ``summary`` with the DESIGN.md fields (``sim = "mujoco"``; ``sim_s`` includes the
+        standing start) plus ``timing_us_per_tick`` (wall time per 1 ms tick and part: ``sim``,
+        ``estimation``, ``qp_build``, ``qp_solve``, ``planner``, ``other``, ``total``),
+        ``wbc_failures``, ``wbc_relaxed``, ``ticks``, ``stone_height_m``; ``steps`` (approach
+        included); ``trace`` (``t``, ``pelvis`` (n, 3), ``com`` (n, 3), world, m, every
+        ``trace_every`` ticks); ``errors`` (planner exceptions).
+    """
+    o = options or MujocoOptions()
+    wall0 = time.perf_counter()
+    model, ground_z = build_scene(course, o)
+    dm = DigitModel(model=model, ground_z=ground_z)
+    cfg = o.walker
+    if (
+        cfg.first_swing != course.first_swing_side
+        or abs(cfg.stance_width - course.step_width) > 1e-12
+    ):
+        from dataclasses import replace
+
+        cfg = replace(cfg, first_swing=course.first_swing_side, stance_width=course.step_width)
+    params = ALIPParams(mass=dm.mass, height=cfg.com_height)
+    adapter = _PlannerAdapter(planner, course, o.T_des)
+    walker = Walker(dm, adapter, params=params, config=cfg, gains=o.gains)
+    dt = dm.dt
+
+    # push windows per course step: (tick_start, tick_end, force)
+    pushes: dict[int, list[tuple[int, int, np.ndarray]]] = {}
+    for q in course.pushes:
+        i = course.course_step(q.step)
+        pushes.setdefault(i, []).append(
+            (round(q.t_start / dt), round(q.t_end / dt), np.asarray(q.force, dtype=float))
+        )
+    pelvis = dm.pelvis_body
+    zx = _expand(z_bounds_x(params), o.viability_factor)
+    zy = {s: _expand(z_bounds_y(params, s), o.viability_factor) for s in (1, -1)}
+
+    records: list[StepRecord] = []
+    state: dict[str, Any] = {"failure": None, "t_start": 0.0, "checked": -1, "walk_t0": None}
+    tr_t: list[float] = []
+    tr_p: list[np.ndarray] = []
+    tr_c: list[np.ndarray] = []
+    video = VideoRecorder(model, render, o.fps, o.width, o.height) if render else None
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=course.n_steps, desc=f"mujoco {course.label}", unit="step",
+                   file=sys.stderr, leave=False)  # fmt: skip
+    ticks = [0]
+    d = dm.data
+
+    def callback(w: Walker, phase_id: int) -> bool:
+        ticks[0] += 1
+        n = ticks[0]
+        if w.walking:
+            if state["walk_t0"] is None:
+                state["walk_t0"] = (n - 1) * dt
+            k = w.step_idx
+            if w.t_step == 0.0 and state["checked"] != k:
+                state["checked"] = k
+                state["t_start"] = (n - 1) * dt
+                z0 = w.z0
+                lo, hi = zx
+                ylo, yhi = zy[w.side]
+                if not np.all(np.isfinite(z0)):
+                    state["failure"] = "non-finite state"
+                elif not (lo <= z0[0] <= hi and ylo <= z0[1] <= yhi):
+                    state["failure"] = "DCM outside viability bound"
+            # force for the next physics step (step time t_step + dt)
+            j = round(w.t_step / dt) + 1
+            f = d.xfrc_applied[pelvis]
+            f[:] = 0.0
+            for a, b, F in pushes.get(k, ()):
+                if a <= j < b:
+                    f[0:2] += F
+        if n % o.trace_every == 0:
+            tr_t.append(n * dt)
+            tr_p.append(d.qpos[0:3].copy())
+            tr_c.append(d.subtree_com[pelvis].copy())
+        if video is not None and n % video.every == 0:
+            video.frame(d)
+        return state["failure"] is not None
+
+    def on_touchdown(w: Walker, rec: WalkStep) -> str | None:
+        i = rec.step
+        tgt = course.targets[i]
+        td = np.asarray(rec.touchdown_world, dtype=float)[:2]
+        failed = bool(tgt.is_stone and not course.flat and not tgt.contains(td, o.box_tol))
+        records.append(
+            StepRecord(
+                course_step=i,
+                stone=course.stone_index(i),
+                side=int(rec.swing_side),
+                stone_x=float(tgt.center[0]),
+                stone_y=float(tgt.center[1]),
+                touchdown_x=float(td[0]),
+                touchdown_y=float(td[1]),
+                planned_x=float(rec.planned_world[0]),
+                planned_y=float(rec.planned_world[1]),
+                planned_T=float(rec.planned_T),
+                actual_T=float(rec.actual_T),
+                z0_x=float(rec.z0[0]),
+                z0_y=float(rec.z0[1]),
+                err_m=float(np.hypot(*(td - tgt.center))),
+                failed=failed,
+                stance_x=float(rec.stance_world[0]),
+                stance_y=float(rec.stance_world[1]),
+                t_start=float(state["t_start"]),
+            )
+        )
+        if bar is not None:
+            bar.update(1)
+        return "outside stone" if failed else None
+
+    try:
+        res = walker.run(course.n_steps, callback=callback, on_touchdown=on_touchdown)
+    finally:
+        if video is not None:
+            video.close()
+        if bar is not None:
+            bar.close()
+
+    failure: dict[str, Any] | None = None
+    if state["failure"] is not None:
+        reason = state["failure"]
+    else:
+        reason = res.failure
+    if reason is not None:
+        i = walker.step_idx if reason != "outside stone" else records[-1].course_step
+        stone = course.stone_index(i) if walker.walking or reason == "outside stone" else None
+        failure = {"step": int(stone) if stone is not None else 0, "reason": str(reason)}
+    wall_s = time.perf_counter() - wall0
+    sim_s = res.sim_time
+    summary = build_summary(
+        sim="mujoco",
+        profile=course.name,
+        planner=planner,
+        seed=seed,
+        records=records,
+        steps_total=course.n_stones,
+        failure=failure,
+        solve_ms=adapter.solve_ms,
+        solver_failures=adapter.n_fail,
+        sim_s=sim_s,
+        wall_s=wall_s,
+    )
+    n = max(res.ticks, 1)
+    tm = res.timing
+    per = {
+        "sim": tm["sim"],
+        "estimation": tm["estimator"],
+        "qp_build": tm["wbc_build"],
+        "qp_solve": tm["wbc_solve"],
+        "planner": tm["planner"],
+    }
+    per["other"] = max(wall_s - sum(per.values()), 0.0)
+    per["total"] = wall_s
+    summary["timing_us_per_tick"] = {k: round(1e6 * v / n, 2) for k, v in per.items()}
+    summary["wbc_failures"] = int(res.wbc_failures)
+    summary["wbc_relaxed"] = int(getattr(walker.wbc, "relaxed_count", 0))
+    summary["ticks"] = int(res.ticks)
+    summary["stone_height_m"] = float(ground_z)
+    trace = {
+        "t": np.asarray(tr_t),
+        "pelvis": np.asarray(tr_p).reshape(-1, 3),
+        "com": np.asarray(tr_c).reshape(-1, 3),
+    }
+    return EpisodeResult(summary=summary, steps=records, trace=trace, errors=adapter.errors)
+
+
+def _expand(bounds: tuple[float, float], factor: float) -> tuple[float, float]:
+    c = 0.5 * (bounds[0] + bounds[1])
+    h = 0.5 * (bounds[1] - bounds[0]) * factor
+    return c - h, c + h
