@@ -74,6 +74,9 @@ class PlannerOptions:
         Factor on the position weights of approach (non-stone) targets: the approach is
         unconstrained, its job is to enter the stones with the right DCM, not to hit
         its nominal footholds.
+    approach_half_size : (float, float)
+        Half sizes (m) of the box around each approach target: wide enough that the
+        approach is unconstrained in practice ("6 unconstrained approach steps").
     """
 
     horizon: int = 4
@@ -84,6 +87,7 @@ class PlannerOptions:
     alpha: tuple[float, float, float, float, float] = PAPER_ALPHA
     beta_base: float = 10.0
     approach_position_weight: float = 0.01
+    approach_half_size: tuple[float, float] = (0.5, 0.2)
 
     def __post_init__(self) -> None:
         if self.horizon < 1:
@@ -181,7 +185,8 @@ class MPCPlanner:
         s0 = inp.step
         tg = [self._target(s0 + k) for k in range(N + 1)]
         centers = np.array([t.center for t in tg[:N]])
-        half = np.array([t.half_size for t in tg[:N]])
+        free_half = np.asarray(opt.approach_half_size, float)
+        half = np.array([t.half_size if t.is_stone else free_half for t in tg[:N]])
         # Desired steps (11).
         u_des = np.empty((N, 2))
         u_des[0] = centers[0] - inp.stance_world
@@ -311,18 +316,67 @@ class ALIPQPPlanner(MPCPlanner):
         super().__init__("alip-qp", opts, params)
 
 
-def make_planner(kind: str = "mpc", backend: str = "ipopt", horizon: int = 4,
-                 preset: str | None = None, params: alip.ALIPParams | None = None,
-                 **options) -> MPCPlanner:  # fmt: skip
+class ReferenceApproach:
+    """Approach steps by a reference planner, the stones by the planner under test.
+
+    The paper drives the approach separately ("we only control the robot to reach an
+    appropriate x-velocity") and makes sure every planner meets the stones from the same
+    state. Here the reference is the default ALIP-MPC (IPOPT, N = 4), which has the first
+    stones in its preview; the planner under test takes over at the first stone. Approach
+    plans carry ``extra["approach"] = True`` and the loops leave them out of the planner's
+    solve times and failure counts.
+    """
+
+    def __init__(self, planner: MPCPlanner, reference: MPCPlanner):
+        self.planner, self.reference = planner, reference
+        self.name = planner.name
+        self.backend_name = planner.backend_name
+        self.horizon = planner.horizon
+
+    def reset(self, course: Course) -> None:
+        self.course = course
+        self.planner.reset(course)
+        self.reference.reset(course)
+
+    def plan(self, inp: PlannerInput) -> StepPlan:
+        if inp.step < self.course.approach_steps:
+            plan = self.reference.plan(inp)
+            plan.extra["approach"] = True
+            return plan
+        return self.planner.plan(inp)
+
+    @property
+    def failures(self) -> int:
+        return self.planner.failures
+
+
+def make_planner(
+    kind: str = "mpc",
+    backend: str = "ipopt",
+    horizon: int = 4,
+    preset: str | None = None,
+    params: alip.ALIPParams | None = None,
+    approach: str = "reference",
+    **options,
+) -> MPCPlanner | ReferenceApproach:
     """Planner by name: ``"mpc"`` (any backend) or ``"qp"`` (the one-step ALIP-QP).
 
     ``options`` override :class:`PlannerOptions` fields (``z_target``, ``z_bounds``,
-    ``stones``, ...); ``preset="paper"`` starts from the paper's reading.
+    ``stones``, ...); ``preset="paper"`` starts from the paper's reading. ``approach``:
+    ``"reference"`` (default) plans the approach steps with the default ALIP-MPC for every
+    planner, so that all meet the first stone from the same state; ``"self"`` lets the
+    planner plan its own approach.
     """
     options = {k: v for k, v in options.items() if v is not None}
     opts = PlannerOptions.preset(preset or "best", horizon=horizon, **options)
     if kind == "mpc":
-        return MPCPlanner(backend, opts, params)
-    if kind == "qp":
-        return ALIPQPPlanner(opts, params)
-    raise ValueError(f"unknown planner {kind!r} (expected 'mpc' or 'qp')")
+        planner: MPCPlanner = MPCPlanner(backend, opts, params)
+    elif kind == "qp":
+        planner = ALIPQPPlanner(opts, params)
+    else:
+        raise ValueError(f"unknown planner {kind!r} (expected 'mpc' or 'qp')")
+    if approach == "self":
+        return planner
+    if approach != "reference":
+        raise ValueError(f"approach must be 'reference' or 'self', got {approach!r}")
+    return ReferenceApproach(planner, MPCPlanner("ipopt", PlannerOptions(), params))

@@ -222,11 +222,14 @@ class ROMSimulator:
                         errors.append(f"step {step} t={j * dt:.3f}: {type(e).__name__}: {e}")
                     wall_ms = (time.perf_counter() - t0) * 1e3
                     valid = plan is not None and _plan_finite(plan)
-                    if plan is None or not valid or not plan.ok:
+                    # Plans of a reference approach planner are not the tested planner's.
+                    counted = not (valid and getattr(plan, "extra", {}).get("approach"))
+                    if counted and (plan is None or not valid or not plan.ok):
                         n_fail += 1
                     if valid:
                         sm = float(plan.solve_ms)
-                        solve_ms.append(sm if math.isfinite(sm) and sm > 0 else wall_ms)
+                        if counted:
+                            solve_ms.append(sm if math.isfinite(sm) and sm > 0 else wall_ms)
                         td_plan = np.asarray(plan.touchdown_world, dtype=float)[0:2].copy()
                         T_plan = float(plan.T)
                         n_td = max(round(T_plan / dt), j, 1)

@@ -63,8 +63,12 @@ class McCormickBackend(Backend):
         lo, hi = np.maximum(lbx, -INF), np.minimum(ubx, INF)
         if self._n_lin:
             A = Jl.reshape(-1, self._n_lin).T  # CasADi is column-major
-            for _ in range(2):
-                lo, hi = _tighten_linear(A, np.maximum(gl, -INF), np.minimum(gu, INF), lo, hi)
+            gl, gu = np.maximum(gl, -INF), np.minimum(gu, INF)
+            for _ in range(self.form.N + 1):  # chains of N cumulative rows need N passes
+                new_lo, new_hi = _tighten_linear(A, gl, gu, lo, hi)
+                if np.array_equal(new_lo, lo) and np.array_equal(new_hi, hi):
+                    break
+                lo, hi = new_lo, new_hi
         lo_l, hi_l = lo.tolist(), hi.tolist()
         nrow = len(self._row_terms)
         Jx = Jx.reshape(-1, nrow).T
@@ -109,7 +113,7 @@ class McCormickBackend(Backend):
         scale = float(p[self.form.params.slices()["scale"]][0])
         lower = float(self._f_s(x, p)[0][0]) * scale
         return RawResult("optimal", x, lower_bound=lower, iterations=res.iterations,
-                         info={"w": res.x[n_x:]})  # fmt: skip
+                         info={"w": res.x[n_x:], "x_relaxed": x})  # fmt: skip
 
 
 class McCormickOSQP(McCormickBackend):

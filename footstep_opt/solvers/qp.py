@@ -308,8 +308,10 @@ def mccormick_qp(form: MPCFormulation) -> QPTemplate:
         env_lo += [-a[e] * c[e], -b[e] * d[e], -INF, -INF]
         env_hi += [INF, INF, -a[e] * d[e], -b[e] * c[e]]
         corners = [a[e] * c[e], a[e] * d[e], b[e] * c[e], b[e] * d[e]]
-        wlo.append(ca.fmin(ca.fmin(corners[0], corners[1]), ca.fmin(corners[2], corners[3])))
-        whi.append(ca.fmax(ca.fmax(corners[0], corners[1]), ca.fmax(corners[2], corners[3])))
+        wmin = ca.fmin(ca.fmin(corners[0], corners[1]), ca.fmin(corners[2], corners[3]))
+        wmax = ca.fmax(ca.fmax(corners[0], corners[1]), ca.fmax(corners[2], corners[3]))
+        wlo.append(ca.fmin(ca.fmax(wmin, -INF), INF))
+        whi.append(ca.fmax(ca.fmin(wmax, INF), -INF))
     n_bil = form.g_bil_w.shape[0]
     n_lin = form.g_lin.shape[0]
     rows = ca.vertcat(form.g_lin, form.g_bil_w, *env, x, w)

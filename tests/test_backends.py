@@ -1,0 +1,145 @@
+"""Every backend compiled from the one formulation: fixed points, agreement, bounds."""
+
+import numpy as np
+import pytest
+
+from footstep_opt import alip
+from footstep_opt.formulations.mpc import build_formulation
+from footstep_opt.instance_gen import walking_instance
+from footstep_opt.solvers import BACKENDS, make_backend
+
+P = alip.ALIPParams()
+MODES = [("hard", "paper"), ("soft", "paper"), ("soft", "exact"), ("hard", "exact")]
+
+
+def nominal_instance(L=0.3, W=0.1, N=4):
+    sd = P.sigma_des
+    z0 = [alip.nominal_dcm_x(L, sd), alip.nominal_dcm_y(1, W, sd, P.step_width)]
+    return walking_instance([L] * (N + 1), [W] * (N + 1), 1, z0, P)
+
+
+@pytest.mark.parametrize("name", list(BACKENDS))
+@pytest.mark.parametrize("modes", MODES)
+def test_nominal_gait_is_the_optimum(name, modes):
+    """From the periodic gait's own initial DCM the optimum is that gait, at zero cost."""
+    inst = nominal_instance()
+    b = make_backend(name, 4, *modes)
+    sol = b.solve(inst)
+    assert sol.status == "optimal"
+    # A relaxation is only pinned where the cost is: its first step (beta^4 = 1 leaves the
+    # last durations almost free in the relaxed problem).
+    n = 1 if b.relaxation else 4
+    np.testing.assert_allclose(sol.T[:n], 0.5, atol=2e-4)
+    np.testing.assert_allclose(sol.u[:n], inst.u_des[:n], atol=2e-4)
+    np.testing.assert_allclose(sol.z[:n], inst.z_des[:n], atol=2e-4)
+    assert (sol.lower_bound if b.relaxation else sol.cost) == pytest.approx(0.0, abs=5.0)
+
+
+@pytest.fixture(scope="module")
+def ipopt_runs(instances):
+    out = {}
+    for modes in MODES:
+        b = make_backend("ipopt", 4, *modes)
+        out[modes] = [b.solve(i) for i in instances]
+    return out
+
+
+@pytest.mark.parametrize("name", ["sqp-osqp", "sqp-clarabel"])
+@pytest.mark.parametrize("modes", MODES)
+def test_converged_sqp_matches_ipopt(name, modes, instances, ipopt_runs):
+    b = make_backend(name, 4, *modes)
+    agree = 0
+    for inst, ref in zip(instances, ipopt_runs[modes], strict=True):
+        b.reset()
+        sol = b.solve(inst)
+        if ref.ok and sol.ok:
+            agree += abs(sol.cost - ref.cost) <= 1e-4 * max(abs(ref.cost), 1.0)
+    solved = sum(r.ok for r in ipopt_runs[modes])
+    assert solved >= 15
+    assert agree >= 0.9 * solved
+
+
+@pytest.mark.parametrize("name", ["mccormick-osqp", "mccormick-clarabel"])
+@pytest.mark.parametrize("modes", MODES)
+def test_mccormick_is_a_lower_bound(name, modes, instances, ipopt_runs):
+    b = make_backend(name, 4, *modes)
+    checked = 0
+    for inst, ref in zip(instances, ipopt_runs[modes], strict=True):
+        sol = b.solve(inst)
+        if not (ref.ok and sol.ok):
+            continue
+        checked += 1
+        assert sol.lower_bound <= ref.cost + 1e-6 * max(abs(ref.cost), 1.0)
+        assert sol.cost >= ref.cost - 1e-6 * max(abs(ref.cost), 1.0)  # a feasible-ish point
+        # The first step of the relaxation is exact: z^1 = sigma^1 z^0 - u^1.
+        V = b.form.vars
+        xr = sol.info["x_relaxed"]
+        np.testing.assert_allclose(xr[V.z[0]], xr[V.sigma[0]] * inst.z0 - xr[V.u[0]], atol=1e-5)
+        # The propagated bounds contain the exact optimum.
+        lo, hi = b.bounds(b.form.params.pack(inst))
+        assert np.all(ref.x >= lo - 1e-6) and np.all(ref.x <= hi + 1e-6)
+    assert checked >= 15
+
+
+def test_fixed_timing_pins_sigma_and_is_a_restriction(instances, ipopt_runs):
+    b = make_backend("fixed-timing-osqp", 4, "soft", "paper")
+    for inst, ref in zip(instances, ipopt_runs[("soft", "paper")], strict=True):
+        sol = b.solve(inst)
+        if sol.ok:
+            np.testing.assert_allclose(sol.sigma, inst.sigma_des, rtol=1e-9)
+            assert sol.cost >= ref.cost - 1e-6 * abs(ref.cost)
+
+
+def test_alip_qp_is_exact_for_one_step(instances):
+    qp = make_backend("alip-qp", 1, "soft")
+    nlp = make_backend("ipopt", 1, "soft")
+    from footstep_opt.instance import ProblemInstance
+
+    for inst in instances[:8]:
+        d = inst.to_dict()
+        for k in ("u_des", "z_des", "sigma_des", "u_min", "u_max", "z_min", "z_max", "alpha",
+                  "beta"):  # fmt: skip
+            d[k] = d[k][:1]
+        d["horizon"] = 1
+        one = ProblemInstance.from_dict(d)
+        a, b = qp.solve(one), nlp.solve(one)
+        assert a.ok and b.ok
+        assert a.cost == pytest.approx(b.cost, rel=1e-5, abs=1e-3)
+        np.testing.assert_allclose(a.u, b.u, atol=1e-5)
+    with pytest.raises(ValueError):
+        make_backend("alip-qp", 4)
+
+
+def test_rti_iterations_converge_to_the_nlp_solution(instances, ipopt_runs):
+    b = make_backend("sqp-osqp-rti", 4, "soft", "exact")
+    ref = ipopt_runs[("soft", "exact")][3]
+    inst = instances[3]
+    for _ in range(30):
+        sol = b.solve(inst)
+    assert sol.cost == pytest.approx(ref.cost, rel=1e-5)
+
+
+@pytest.mark.parametrize("name", [*BACKENDS, "sqp-osqp-rti"])
+def test_infeasible_instance_reports_status_not_exception(name):
+    inst = nominal_instance()
+    inst.z0 = np.array([2.0, 1.5])  # far outside any viable state: no step can recover
+    sol = make_backend(name, 4, "hard", "paper").solve(inst)
+    assert sol.status in ("infeasible", "failed")
+    assert sol.cost is None
+
+
+def test_soft_bounds_always_answer():
+    inst = nominal_instance()
+    inst.z0 = np.array([0.6, -0.3])
+    for name in ("ipopt", "sqp-clarabel", "mccormick-clarabel"):
+        sol = make_backend(name, 4, "soft", "paper").solve(inst)
+        assert sol.ok and sol.z_violation > 0
+
+
+def test_unknown_backend_lists_valid_names():
+    with pytest.raises(ValueError, match="valid names: ipopt"):
+        make_backend("gurobi", 4)
+
+
+def test_formulation_is_built_once():
+    assert build_formulation(4, "soft", "exact") is build_formulation(4, "soft", "exact")
