@@ -79,6 +79,9 @@ class MujocoOptions:
         Height of the stone tops and the approach strip above the floor, m.
     strip_back : float
         The approach strip extends this far behind the standing feet, m.
+    strip_side : float
+        ... and this far beyond the approach boxes (grown by the foot) on both sides, m
+        (the approach is unconstrained: the strip must not be what the robot falls off).
     box_tol : float
         Tolerance of the stone-box check, m (1 mm).
     viability_factor : float
@@ -99,6 +102,7 @@ class MujocoOptions:
 
     stone_height: float = 0.2
     strip_back: float = 0.4
+    strip_side: float = 0.25
     box_tol: float = 1e-3
     viability_factor: float = 3.0
     T_des: float = 0.5
@@ -160,8 +164,8 @@ def build_scene(
         if not tgt.is_stone:
             pts_lo.append(tgt.center - tgt.half_size - fh)
             pts_hi.append(tgt.center + tgt.half_size + fh)
-    lo = np.min(pts_lo, axis=0) - np.array([o.strip_back, 0.05])
-    hi = np.max(pts_hi, axis=0) + np.array([0.0, 0.05])
+    lo = np.min(pts_lo, axis=0) - np.array([o.strip_back, o.strip_side])
+    hi = np.max(pts_hi, axis=0) + np.array([0.0, o.strip_side])
     wb.add_geom(
         name="approach_strip",
         size=[0.5 * (hi[0] - lo[0]), 0.5 * (hi[1] - lo[1]), 0.5 * h],
@@ -299,6 +303,9 @@ class VideoRecorder:
         model.vis.global_.offheight = max(model.vis.global_.offheight, self.height)
         self.ctx = _gl_context(self.width, self.height)
         self.scene = mujoco.MjvScene(model, maxgeom=2000)
+        # software GL (no GPU) is slow: no shadows or reflections
+        self.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
+        self.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0
         self.opt = mujoco.MjvOption()
         self.cam = mujoco.MjvCamera()
         self.cam.type = mujoco.mjtCamera.mjCAMERA_TRACKING

@@ -42,9 +42,11 @@ class CourseCapturePlanner:
     box_shrink : float
         The step is kept this far inside the target box, m.
     approach_u_scale : float
-        ``W_u^2`` is scaled by this on the (wide) approach targets, so that the DCM, not
-        the box centre, decides those steps (from rest the first steps must be short to
-        build up the forward DCM).
+        ``W_u^2`` is scaled by this on the approach targets (and on every target of a
+        ``flat`` course), where no box is imposed and ``u_des`` is the mean of the nominal
+        relative step ``[L, side w + W]`` and the way to the target centre: there the DCM
+        decides the step (from rest the first steps must be short to build up the forward
+        DCM, which a one-step lookahead cannot plan inside a box).
     """
 
     name = "capture-standin"
@@ -62,7 +64,7 @@ class CourseCapturePlanner:
         w_T: float = 0.5,
         min_remaining: float = 0.04,
         box_shrink: float = 0.01,
-        approach_u_scale: float = 0.05,
+        approach_u_scale: float = 0.02,
     ) -> None:
         self.params = params if params is not None else ALIPParams()
         self.T_des, self.T_min, self.T_max = float(T_des), float(T_min), float(T_max)
@@ -91,8 +93,16 @@ class CourseCapturePlanner:
         tgt = c.targets[step]
         stance = np.asarray(inp.stance_world, dtype=float)[:2]
         u_des = tgt.center - stance
-        lo = tgt.center - tgt.half_size + self.box_shrink - stance
-        hi = tgt.center + tgt.half_size - self.box_shrink - stance
+        boxed = tgt.is_stone and not c.flat
+        if boxed:
+            lo = tgt.center - tgt.half_size + self.box_shrink - stance
+            hi = tgt.center + tgt.half_size - self.box_shrink - stance
+        else:
+            # approach: half the nominal relative step, half the way to the target centre;
+            # no box (the one-step lookahead cannot build the DCM up inside it)
+            u_nom = np.array([tgt.L, tgt.side * c.step_width + tgt.W])
+            u_des = 0.5 * (u_des + u_nom)
+            lo, hi = np.full(2, -np.inf), np.full(2, np.inf)
         if step + 1 < c.n_steps:
             nL, nW = c.targets[step + 1].L, c.targets[step + 1].W
         else:
@@ -106,7 +116,7 @@ class CourseCapturePlanner:
         )
         xi_T = np.asarray(inp.xi, dtype=float)[None, :] * np.exp(p.lam * (Ts - inp.t))[:, None]
         wz = self.w_z
-        wu = self.w_u if tgt.is_stone else self.approach_u_scale * self.w_u
+        wu = self.w_u if boxed else self.approach_u_scale * self.w_u
         u = (wz * (xi_T - z_nom) + wu * u_des) / (wz + wu)
         u = np.clip(u, lo, hi)
         cost = (
