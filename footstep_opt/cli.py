@@ -23,8 +23,11 @@ def _add_solve(sub: argparse._SubParsersAction) -> None:
 
     p = sub.add_parser("solve", help="solve one problem instance (JSON)")
     p.add_argument("--instance", required=True, help="problem instance JSON file")
-    p.add_argument("--backend", default="ipopt",
-                   help=f"one of {', '.join(backend_names())}, sqp-*-rti, alip-qp")  # fmt: skip
+    p.add_argument(
+        "--backend",
+        default="ipopt",
+        help=f"one of {', '.join(backend_names())}, sqp-*-rti, alip-qp",
+    )
     p.add_argument("--z-bounds", choices=("hard", "soft"), default="hard")
     p.add_argument(
         "--stones",
@@ -73,9 +76,15 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
     if args.instances < 1 or args.horizon < 1 or args.scaling_instances < 1:
         raise UserError("--instances, --horizon and --scaling-instances must be positive")
-    doc = run_bench(args.instances, args.seed, args.horizon, args.z_bounds,
-                    scaling=not args.no_scaling, scaling_instances=args.scaling_instances,
-                    progress=sys.stderr.isatty())  # fmt: skip
+    doc = run_bench(
+        args.instances,
+        args.seed,
+        args.horizon,
+        args.z_bounds,
+        scaling=not args.no_scaling,
+        scaling_instances=args.scaling_instances,
+        progress=sys.stderr.isatty(),
+    )
     path = write_bench(doc, args.out)
     print(format_table(doc))
     print(f"-> {path}")

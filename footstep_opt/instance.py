@@ -154,9 +154,21 @@ class ProblemInstance:
         if not isinstance(d, dict):
             raise InstanceError("instance must be a JSON object")
         required = (
-            "horizon", "lambda", "z0", "u_des", "z_des", "sigma_des", "u_min", "u_max",
-            "z_min", "z_max", "sigma_min", "sigma_max", "alpha", "beta",
-        )  # fmt: skip
+            "horizon",
+            "lambda",
+            "z0",
+            "u_des",
+            "z_des",
+            "sigma_des",
+            "u_min",
+            "u_max",
+            "z_min",
+            "z_max",
+            "sigma_min",
+            "sigma_max",
+            "alpha",
+            "beta",
+        )
         missing = [k for k in required if k not in d]
         if missing:
             raise InstanceError(f"missing key(s): {', '.join(repr(k) for k in missing)}")

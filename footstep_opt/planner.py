@@ -122,7 +122,7 @@ def cached_backend(name: str, horizon: int, z_bounds: str, stones: str) -> Backe
     if key not in _BACKEND_CACHE:
         _BACKEND_CACHE[key] = make_backend(name, horizon, z_bounds, stones)
     b = _BACKEND_CACHE[key]
-    b.reset()
+    b.reset(full=True)
     return b
 
 
@@ -139,8 +139,12 @@ class MPCPlanner:
 
     name = "mpc"
 
-    def __init__(self, backend: str = "ipopt", options: PlannerOptions | None = None,
-                 params: alip.ALIPParams | None = None):  # fmt: skip
+    def __init__(
+        self,
+        backend: str = "ipopt",
+        options: PlannerOptions | None = None,
+        params: alip.ALIPParams | None = None,
+    ):
         self.options = options or PlannerOptions()
         self.params = params or alip.ALIPParams()
         self.backend_name = backend
@@ -157,7 +161,7 @@ class MPCPlanner:
     def reset(self, course: Course) -> None:
         """Start an episode on ``course`` (clears plans and warm starts)."""
         self.course = course
-        self.backend.reset()
+        self.backend.reset(full=True)
         self._targets = list(course.targets)
         self._last: Solution | None = None
         self._last_step = -1
@@ -226,11 +230,21 @@ class MPCPlanner:
             alpha = alpha.copy()
             alpha[free, 3:] *= opt.approach_position_weight
         return ProblemInstance(
-            horizon=N, lam=lam, z0=z0, u_des=u_des, z_des=z_des,
-            sigma_des=np.full(N, sd), u_min=u_des - half, u_max=u_des + half,
-            z_min=z_min, z_max=z_max, sigma_min=sig_min, sigma_max=sig_max,
-            alpha=alpha, beta=self._beta,
-        )  # fmt: skip
+            horizon=N,
+            lam=lam,
+            z0=z0,
+            u_des=u_des,
+            z_des=z_des,
+            sigma_des=np.full(N, sd),
+            u_min=u_des - half,
+            u_max=u_des + half,
+            z_min=z_min,
+            z_max=z_max,
+            sigma_min=sig_min,
+            sigma_max=sig_max,
+            alpha=alpha,
+            beta=self._beta,
+        )
 
     def _previous_touchdowns(self, inp: PlannerInput) -> np.ndarray:
         """World touchdowns of the previous plan for steps ``inp.step .. + N-1``."""
@@ -291,12 +305,28 @@ class MPCPlanner:
             if shift < len(last.u):
                 td = self._last_stance + np.cumsum(last.u, axis=0)[shift]
                 T = float(last.T[shift])
-                return StepPlan(td, T, last.u[shift:], last.T[shift:], last.z[shift:],
-                                ok=False, solve_ms=sol.solve_ms, status=sol.status)  # fmt: skip
+                return StepPlan(
+                    td,
+                    T,
+                    last.u[shift:],
+                    last.T[shift:],
+                    last.z[shift:],
+                    ok=False,
+                    solve_ms=sol.solve_ms,
+                    status=sol.status,
+                )
         tgt = self._target(inp.step)
         T = max(self.params.T_des, inp.t + self.options.period)
-        return StepPlan(tgt.center.copy(), T, np.zeros((0, 2)), np.zeros(0), np.zeros((0, 2)),
-                        ok=False, solve_ms=sol.solve_ms, status=sol.status)  # fmt: skip
+        return StepPlan(
+            tgt.center.copy(),
+            T,
+            np.zeros((0, 2)),
+            np.zeros(0),
+            np.zeros((0, 2)),
+            ok=False,
+            solve_ms=sol.solve_ms,
+            status=sol.status,
+        )
 
 
 class ALIPQPPlanner(MPCPlanner):
@@ -309,8 +339,9 @@ class ALIPQPPlanner(MPCPlanner):
 
     name = "qp"
 
-    def __init__(self, options: PlannerOptions | None = None,
-                 params: alip.ALIPParams | None = None):  # fmt: skip
+    def __init__(
+        self, options: PlannerOptions | None = None, params: alip.ALIPParams | None = None
+    ):
         base = options or PlannerOptions()
         opts = replace(base, horizon=1, z_target="paper", alpha=QP_ALPHA)
         super().__init__("alip-qp", opts, params)

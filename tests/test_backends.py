@@ -97,8 +97,17 @@ def test_alip_qp_is_exact_for_one_step(instances):
 
     for inst in instances[:8]:
         d = inst.to_dict()
-        for k in ("u_des", "z_des", "sigma_des", "u_min", "u_max", "z_min", "z_max", "alpha",
-                  "beta"):  # fmt: skip
+        for k in (
+            "u_des",
+            "z_des",
+            "sigma_des",
+            "u_min",
+            "u_max",
+            "z_min",
+            "z_max",
+            "alpha",
+            "beta",
+        ):
             d[k] = d[k][:1]
         d["horizon"] = 1
         one = ProblemInstance.from_dict(d)

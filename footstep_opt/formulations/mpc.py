@@ -98,11 +98,22 @@ class ParamLayout:
         wzz = float(wz[:, :2].max())
         rho = SOFT_PENALTY_FACTOR * wzz if wzz > 0 else scale
         return np.concatenate(
-            (inst.z0, inst.u_des.ravel(), inst.z_des.ravel(), inst.sigma_des,
-             inst.u_min.ravel(), inst.u_max.ravel(),
-             np.clip(inst.z_min.ravel(), -1e10, 1e10), np.clip(inst.z_max.ravel(), -1e10, 1e10),
-             inst.sigma_min_k, inst.sigma_max_k, inst.alpha.ravel(), inst.beta, (rho, scale))
-        )  # fmt: skip
+            (
+                inst.z0,
+                inst.u_des.ravel(),
+                inst.z_des.ravel(),
+                inst.sigma_des,
+                inst.u_min.ravel(),
+                inst.u_max.ravel(),
+                np.clip(inst.z_min.ravel(), -1e10, 1e10),
+                np.clip(inst.z_max.ravel(), -1e10, 1e10),
+                inst.sigma_min_k,
+                inst.sigma_max_k,
+                inst.alpha.ravel(),
+                inst.beta,
+                (rho, scale),
+            )
+        )
 
 
 class VarLayout:

@@ -30,8 +30,9 @@ def backend_names() -> list[str]:
     return list(BACKENDS)
 
 
-def make_backend(name: str, horizon: int, z_bounds: str = "hard", stones: str = "paper",
-                 **options) -> Backend:  # fmt: skip
+def make_backend(
+    name: str, horizon: int, z_bounds: str = "hard", stones: str = "paper", **options
+) -> Backend:
     """Compile backend ``name`` for this horizon and modes.
 
     ``sqp-osqp-rti`` / ``sqp-clarabel-rti`` select the real-time-iteration mode of SQP.

@@ -115,9 +115,13 @@ class Backend:
         self._last_x: np.ndarray | None = None
         self._zero_start = np.zeros(self.form.n_x)
 
-    def reset(self) -> None:
-        """Forget the warm start."""
+    def reset(self, full: bool = False) -> None:
+        """Forget the warm start; with ``full``, also the solver workspace's adapted state,
+        so that an episode never depends on what ran before it (bit-for-bit repeatable)."""
         self._last_x = None
+        engine = getattr(self, "engine", None)
+        if full and engine is not None:
+            engine.reset()
 
     def solve(self, inst: ProblemInstance, warm_start: np.ndarray | None = None) -> Solution:
         """Solve one instance; warm-started from ``warm_start`` or the previous solution."""
@@ -143,8 +147,18 @@ class Backend:
     def _finish(self, inst: ProblemInstance, p: np.ndarray, raw: RawResult) -> Solution:
         if raw.x is None or not np.all(np.isfinite(raw.x)) or raw.status != "optimal":
             status = raw.status if raw.status != "optimal" else "failed"
-            return Solution(self.name, status, None, None, None, None, None, 0.0,
-                            iterations=raw.iterations, info=raw.info)  # fmt: skip
+            return Solution(
+                self.name,
+                status,
+                None,
+                None,
+                None,
+                None,
+                None,
+                0.0,
+                iterations=raw.iterations,
+                info=raw.info,
+            )
         V = self.form.vars
         x = np.asarray(raw.x, dtype=float)
         sigma = np.minimum(np.maximum(x[V.sigma], inst.sigma_min_k), inst.sigma_max_k)

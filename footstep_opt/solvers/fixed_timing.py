@@ -27,8 +27,8 @@ class LinearQPBackend(Backend):
         self.engine = make_engine(self.engine_name, self.tpl, **engine_settings)
         self._prev: tuple[np.ndarray, np.ndarray] | None = None
 
-    def reset(self) -> None:
-        super().reset()
+    def reset(self, full: bool = False) -> None:
+        super().reset(full)
         self._prev = None
 
     def _solve(self, inst: ProblemInstance, p: np.ndarray, x0: np.ndarray) -> RawResult:

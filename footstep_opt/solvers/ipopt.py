@@ -21,8 +21,15 @@ class IpoptBackend(Backend):
 
     name = "ipopt"
 
-    def __init__(self, horizon: int, z_bounds="hard", stones="paper", tol: float = 1e-9,
-                 max_iter: int = 200, **ipopt_options):  # fmt: skip
+    def __init__(
+        self,
+        horizon: int,
+        z_bounds="hard",
+        stones="paper",
+        tol: float = 1e-9,
+        max_iter: int = 200,
+        **ipopt_options,
+    ):
         super().__init__(horizon, z_bounds, stones)
         F = self.form
         g = ca.vertcat(F.g_lin, F.g_bil)

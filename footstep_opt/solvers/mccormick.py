@@ -36,12 +36,22 @@ class McCormickBackend(Backend):
         zero_x, zero_w = ca.SX.zeros(F.n_x), ca.SX.zeros(F.w.shape[0])
         g0 = ca.substitute(ca.substitute(F.g_bil_w, F.x, zero_x), F.w, zero_w)
         Jx, Jw = ca.jacobian(F.g_bil_w, F.x), ca.jacobian(F.g_bil_w, F.w)
-        self._struct = FastFunction(ca.Function(
-            "mc_struct",
-            [F.p],
-            [F.lbx, F.ubx, ca.densify(ca.jacobian(F.g_lin, F.x)), F.lbg_lin, F.ubg_lin,
-             ca.densify(Jx), ca.densify(Jw), g0],
-        ))  # fmt: skip
+        self._struct = FastFunction(
+            ca.Function(
+                "mc_struct",
+                [F.p],
+                [
+                    F.lbx,
+                    F.ubx,
+                    ca.densify(ca.jacobian(F.g_lin, F.x)),
+                    F.lbg_lin,
+                    F.ubg_lin,
+                    ca.densify(Jx),
+                    ca.densify(Jw),
+                    g0,
+                ],
+            )
+        )
         self._f_s = FastFunction(ca.Function("mc_obj", [F.x, F.p], [F.f / F.scale]))
         self._n_lin = F.g_lin.shape[0]
         # Structural terms of each dynamics row (variables other than the state it defines,
@@ -112,8 +122,13 @@ class McCormickBackend(Backend):
         # the relaxation's optimal value: a lower bound on the NLP's.
         scale = float(p[self.form.params.slices()["scale"]][0])
         lower = float(self._f_s(x, p)[0][0]) * scale
-        return RawResult("optimal", x, lower_bound=lower, iterations=res.iterations,
-                         info={"w": res.x[n_x:], "x_relaxed": x})  # fmt: skip
+        return RawResult(
+            "optimal",
+            x,
+            lower_bound=lower,
+            iterations=res.iterations,
+            info={"w": res.x[n_x:], "x_relaxed": x},
+        )
 
 
 class McCormickOSQP(McCormickBackend):

@@ -240,8 +240,14 @@ def _hessian_blocks(form: MPCFormulation, P_pattern: sp.csc_matrix) -> dict:
                 r, cc = min(va, vb), max(va, vb)
                 idx[b, a_, b_] = lookup.get((r, cc), -1)
     # Per block, nonzero ids of (00, 01, 02, 11, 12, 22) for the fast PD test.
-    flat = [tuple(int(blk[r, c]) for r, c in ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2)))
-            for blk in idx] if size == 3 else []  # fmt: skip
+    flat = (
+        [
+            tuple(int(blk[r, c]) for r, c in ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2)))
+            for blk in idx
+        ]
+        if size == 3
+        else []
+    )
     return {"size": size, "idx": idx, "flat": flat}
 
 
@@ -359,7 +365,7 @@ class OSQPEngine:
             eps_rel=1e-7,
             eps_prim_inf=1e-6,
             eps_dual_inf=1e-6,
-            max_iter=20000,
+            max_iter=4000,
             polishing=True,
             polish_refine_iter=5,
             warm_starting=True,
@@ -372,6 +378,11 @@ class OSQPEngine:
             osqp.SolverStatus.OSQP_PRIMAL_INFEASIBLE,
             osqp.SolverStatus.OSQP_PRIMAL_INFEASIBLE_INACCURATE,
         }
+
+    def reset(self) -> None:
+        """Drop the workspace (its adapted rho and factorisation): the next call sets up
+        anew, so an episode never depends on what the solver saw before."""
+        self._solver = None
 
     def solve(self, P_nz, q, A_nz, lo, hi, x0=None, y0=None) -> QPResult:
         tpl = self.tpl
@@ -423,10 +434,16 @@ class ClarabelEngine:
         self._S = sp.csr_matrix((signs, (np.arange(len(rows)), rows)), shape=(len(rows), tpl.m))
         # Map template A nonzeros -> conic A nonzeros: build with nonzero ids as values.
         ids = sp.csc_matrix(
-            (np.arange(1, tpl.A_pattern.nnz + 1, dtype=float), tpl.A_pattern.indices,
-             tpl.A_pattern.indptr), tpl.A_pattern.shape)  # fmt: skip
-        sel = sp.csr_matrix((np.ones(len(rows)), (np.arange(len(rows)), rows)),
-                            shape=(len(rows), tpl.m))  # fmt: skip
+            (
+                np.arange(1, tpl.A_pattern.nnz + 1, dtype=float),
+                tpl.A_pattern.indices,
+                tpl.A_pattern.indptr,
+            ),
+            tpl.A_pattern.shape,
+        )
+        sel = sp.csr_matrix(
+            (np.ones(len(rows)), (np.arange(len(rows)), rows)), shape=(len(rows), tpl.m)
+        )
         conic_ids = (sel @ ids).tocsc()
         conic_ids.sort_indices()
         self._A_indices, self._A_indptr = conic_ids.indices, conic_ids.indptr
@@ -448,6 +465,9 @@ class ClarabelEngine:
         for k, v in settings.items():
             setattr(st, k, v)
         self._settings = st
+        self._solver = None
+
+    def reset(self) -> None:
         self._solver = None
 
     def solve(self, P_nz, q, A_nz, lo, hi, x0=None, y0=None) -> QPResult:

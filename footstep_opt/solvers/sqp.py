@@ -28,9 +28,17 @@ class SQPBackend(Backend):
 
     engine_name = "osqp"
 
-    def __init__(self, horizon: int, z_bounds="hard", stones="paper", mode: str = "converged",
-                 max_iter: int = 50, tol: float = 1e-9, hessian_floor: float = 1e-10,
-                 **engine_settings):  # fmt: skip
+    def __init__(
+        self,
+        horizon: int,
+        z_bounds="hard",
+        stones="paper",
+        mode: str = "converged",
+        max_iter: int = 50,
+        tol: float = 1e-9,
+        hessian_floor: float = 1e-10,
+        **engine_settings,
+    ):
         super().__init__(horizon, z_bounds, stones)
         if mode not in ("converged", "rti"):
             raise ValueError(f"SQP mode must be 'converged' or 'rti', got {mode!r}")
@@ -53,8 +61,8 @@ class SQPBackend(Backend):
         self._y: np.ndarray | None = None
         self._y_bil: np.ndarray | None = None
 
-    def reset(self) -> None:
-        super().reset()
+    def reset(self, full: bool = False) -> None:
+        super().reset(full)
         self._y = self._y_bil = None
 
     @property

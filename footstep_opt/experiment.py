@@ -1,0 +1,134 @@
+"""One episode, fully specified: :class:`EpisodeSpec` -> :func:`run_spec` -> EpisodeResult.
+
+The ``run`` and ``sweep`` commands and the paper experiments all go through here, so an
+episode means the same thing everywhere (same course, same planner options, same loop).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+from footstep_opt.episode import EpisodeResult
+from footstep_opt.planner import make_planner
+from footstep_opt.terrain import Course, make_course
+
+
+@dataclass(frozen=True)
+class EpisodeSpec:
+    """Everything that defines one episode.
+
+    Attributes
+    ----------
+    sim : str
+        ``"rom"`` or ``"mujoco"``.
+    profile : str
+        Profile name (``I``, ``II``, ``III``, ``IV``, ``push``, ``flat``, a shipped profile
+        name) or a TOML path.
+    planner : str
+        ``"mpc"`` or ``"qp"``.
+    backend : str
+        MPC backend (ignored for ``qp``, which is the ALIP-QP on OSQP).
+    horizon : int
+        N (ignored for ``qp``: 1).
+    seed : int
+        Profile draw and episode seed.
+    L, W : float or None
+        Constant step for Profiles I and flat, m.
+    z_target, z_bounds, stones : str or None
+        Planner options (None: the defaults, or the preset's).
+    preset : str or None
+        ``"paper"`` for the paper's reading.
+    steps : int or None
+        Only the first ``steps`` stones.
+    approach : str
+        ``"reference"`` or ``"self"`` (see :func:`footstep_opt.planner.make_planner`).
+    beta_base : float or None
+        Override of the step-weight decay.
+    """
+
+    sim: str = "rom"
+    profile: str = "II"
+    planner: str = "mpc"
+    backend: str = "ipopt"
+    horizon: int = 4
+    seed: int = 0
+    L: float | None = None
+    W: float | None = None
+    z_target: str | None = None
+    z_bounds: str | None = None
+    stones: str | None = None
+    preset: str | None = None
+    steps: int | None = None
+    approach: str = "reference"
+    beta_base: float | None = None
+    extra: dict[str, Any] = field(default_factory=dict, compare=False, hash=False)
+
+    def normalized(self) -> EpisodeSpec:
+        """Canonical form: the QP has no backend choice and horizon 1."""
+        if self.planner == "qp":
+            from dataclasses import replace
+
+            return replace(self, backend="alip-qp", horizon=1)
+        return self
+
+    def key(self) -> tuple:
+        """Identity of the episode (for resuming sweeps)."""
+        d = asdict(self.normalized())
+        d.pop("extra")
+        return tuple((k, "" if v is None else str(v)) for k, v in d.items())
+
+    def options_label(self) -> str:
+        """Short label of the non-default planner options."""
+        parts = [
+            f"{k}={getattr(self, k)}"
+            for k in ("preset", "z_target", "z_bounds", "stones", "beta_base")
+            if getattr(self, k) is not None
+        ]
+        if self.approach != "reference":
+            parts.append(f"approach={self.approach}")
+        return ",".join(parts) or "default"
+
+
+def course_for(spec: EpisodeSpec) -> Course:
+    """The course of a spec (raises ProfileError for a bad profile)."""
+    course = make_course(spec.profile, spec.seed, spec.L, spec.W)
+    if spec.steps is not None:
+        course = course.truncated(min(spec.steps, course.n_stones))
+    return course
+
+
+def planner_for(spec: EpisodeSpec):
+    s = spec.normalized()
+    opts = {
+        "z_target": s.z_target,
+        "z_bounds": s.z_bounds,
+        "stones": s.stones,
+        "beta_base": s.beta_base,
+    }
+    return make_planner(
+        s.planner, s.backend, s.horizon, preset=s.preset, approach=s.approach, **opts
+    )
+
+
+def run_spec(
+    spec: EpisodeSpec,
+    render: str | None = None,
+    progress: bool = False,
+    course: Course | None = None,
+) -> EpisodeResult:
+    """Run one episode in the ROM or MuJoCo loop."""
+    course = course or course_for(spec)
+    planner = planner_for(spec)
+    if spec.sim == "rom":
+        from footstep_opt.rom import run_episode
+
+        result = run_episode(course, planner, spec.seed)
+    elif spec.sim == "mujoco":
+        from footstep_opt.sim.loop import run_mujoco_episode
+
+        result = run_mujoco_episode(course, planner, spec.seed, render=render, progress=progress)
+    else:
+        raise ValueError(f"unknown simulator {spec.sim!r} (expected 'rom' or 'mujoco')")
+    result.summary["options"] = spec.normalized().options_label()
+    return result

@@ -1,0 +1,163 @@
+"""The footstep-opt command line: contracts of DESIGN.md and one-line errors."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from footstep_opt.cli import main
+
+
+def _write(tmp_path, d, name="inst.json"):
+    p = tmp_path / name
+    p.write_text(json.dumps(d))
+    return p
+
+
+def test_solve_writes_the_contract(instances, tmp_path):
+    inst = _write(tmp_path, instances[0].to_dict())
+    out = tmp_path / "sol.json"
+    assert (
+        main(["solve", "--instance", str(inst), "--backend", "sqp-osqp", "--json", str(out)]) == 0
+    )
+    sol = json.loads(out.read_text())
+    for key in ("backend", "status", "cost", "z", "sigma", "u", "T", "solve_ms", "lower_bound"):
+        assert key in sol
+    assert sol["status"] == "optimal" and sol["lower_bound"] is None
+    assert np.shape(sol["u"]) == (4, 2)
+
+
+def test_solve_relaxation_reports_lower_bound(instances, tmp_path):
+    inst = _write(tmp_path, instances[1].to_dict())
+    out = tmp_path / "sol.json"
+    main(
+        [
+            "solve",
+            "--instance",
+            str(inst),
+            "--backend",
+            "mccormick-clarabel",
+            "--z-bounds",
+            "soft",
+            "--json",
+            str(out),
+        ]
+    )
+    sol = json.loads(out.read_text())
+    assert sol["lower_bound"] is not None and sol["lower_bound"] <= sol["cost"] + 1e-6
+
+
+@pytest.mark.parametrize(
+    "mutate, needle",
+    [
+        (lambda d: d.pop("z0"), "missing key(s): 'z0'"),
+        (lambda d: d.update(z_des=[[0, 0]]), "'z_des' has shape [1, 2]"),
+        (lambda d: d.update(beta=[1, float("nan"), 1, 1]), "'beta' contains NaN"),
+        (lambda d: d.update(sigma_min=8.0, sigma_max=4.0), "greater than 'sigma_max'"),
+    ],
+)
+def test_solve_malformed_instance_is_one_clear_error(instances, tmp_path, mutate, needle):
+    d = instances[0].to_dict()
+    mutate(d)
+    inst = _write(tmp_path, d)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "footstep_opt.cli",
+            "solve",
+            "--instance",
+            str(inst),
+            "--json",
+            str(tmp_path / "o.json"),
+        ],
+        capture_output=True,
+        text=True,
+    )
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error:") and needle in lines[0]
+    assert "Traceback" not in proc.stderr
+
+
+def test_solve_infeasible_instance_reports_status(instances, tmp_path):
+    d = instances[0].to_dict()
+    d["z0"] = [2.0, 1.5]
+    inst = _write(tmp_path, d)
+    out = tmp_path / "sol.json"
+    assert main(["solve", "--instance", str(inst), "--json", str(out)]) == 0
+    assert json.loads(out.read_text())["status"] == "infeasible"
+
+
+def test_unknown_backend_is_a_user_error(instances, tmp_path, capsys):
+    inst = _write(tmp_path, instances[0].to_dict())
+    assert main(["solve", "--instance", str(inst), "--backend", "cplex", "--json", "-"]) == 2
+    assert "unknown backend 'cplex'" in capsys.readouterr().err
+
+
+def test_bench_lists_all_six_backends(tmp_path):
+    assert (
+        main(["bench", "--instances", "4", "--seed", "1", "--no-scaling", "--out", str(tmp_path)])
+        == 0
+    )
+    doc = json.loads((tmp_path / "bench.json").read_text())
+    assert doc["instances"] == 4
+    for name in (
+        "ipopt",
+        "sqp-osqp",
+        "sqp-clarabel",
+        "mccormick-osqp",
+        "mccormick-clarabel",
+        "fixed-timing-osqp",
+    ):
+        e = doc["backends"][name]
+        assert {"median_ms", "p99_ms", "solved", "cost_gap_vs_ipopt", "u1_dev_vs_ipopt_m"} <= set(e)
+        assert 0.0 <= e["solved"] <= 1.0
+
+
+def test_run_rom_writes_summary_and_steps(tmp_path):
+    out = tmp_path / "run"
+    assert (
+        main(
+            [
+                "run",
+                "--sim",
+                "rom",
+                "--profile",
+                "II",
+                "--seed",
+                "2",
+                "--steps",
+                "6",
+                "--planner",
+                "mpc",
+                "--backend",
+                "sqp-osqp",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
+    s = json.loads((out / "summary.json").read_text())
+    assert s["completed"] and s["steps_total"] == 6 and s["backend"] == "sqp-osqp"
+    header = (out / "steps.csv").read_text().splitlines()[0]
+    assert header == (
+        "step,stone_x,stone_y,touchdown_x,touchdown_y,planned_x,planned_y,"
+        "planned_T,actual_T,z0_x,z0_y,err_m,failed"
+    )
+
+
+def test_run_bad_profile_file_is_one_clear_error(tmp_path, capsys):
+    bad = tmp_path / "p.toml"
+    bad.write_text('name = "x"\nL = [0.3, 0.3]\nW = [0.1]\n')
+    assert main(["run", "--profile", str(bad), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error:")
+
+
+def test_run_bad_option_is_a_user_error(tmp_path, capsys):
+    assert main(["run", "--z-target", "later", "--out", str(tmp_path / "o")]) == 2
+    assert "z_target" in capsys.readouterr().err

@@ -1,0 +1,86 @@
+"""The receding-horizon planner in the ROM loop, and its options."""
+
+import numpy as np
+import pytest
+
+from footstep_opt import alip
+from footstep_opt.planner import MIN_REMAINING, MPCPlanner, PlannerOptions, make_planner
+from footstep_opt.rom import run_episode
+from footstep_opt.solvers.base import Solution
+from footstep_opt.terrain import make_course
+from footstep_opt.types import PlannerInput
+
+
+def test_mpc_crosses_constant_stones_precisely():
+    course = make_course("I", 0, 0.55, 0.15)
+    res = run_episode(course, make_planner("mpc", "ipopt"), 0)
+    s = res.summary
+    assert s["completed"] and s["steps_completed"] == 32
+    assert s["rmse_m"] < 0.02 and s["violations"] == 0 and s["solver_failures"] == 0
+
+
+def test_qp_baseline_walks_the_easy_constant_profile():
+    """A fair ALIP-QP must walk Profile I at L = 0.2 (the paper's QP does)."""
+    res = run_episode(make_course("I", 0, 0.2, -0.15), make_planner("qp"), 0)
+    assert res.summary["completed"]
+
+
+def test_same_seed_same_result_bit_for_bit():
+    a = run_episode(make_course("II", 5).truncated(8), make_planner("mpc", "sqp-osqp"), 5)
+    b = run_episode(make_course("II", 5).truncated(8), make_planner("mpc", "sqp-osqp"), 5)
+    assert [r.csv_row() for r in a.stone_steps] == [r.csv_row() for r in b.stone_steps]
+
+
+def test_nominal_state_gives_the_nominal_plan():
+    course = make_course("push", 0)
+    pl = MPCPlanner("ipopt")
+    pl.reset(course)
+    P = pl.params
+    s = 16
+    xi = np.array([alip.nominal_dcm_x(0.4, P.sigma_des), 0.28 / (P.sigma_des + 1)])
+    plan = pl.plan(PlannerInput(s, 0.0, course.targets[s - 1].center, xi, 1))
+    np.testing.assert_allclose(plan.touchdown_world, course.targets[s].center, atol=1e-6)
+    assert plan.T == pytest.approx(0.5, abs=1e-6)
+
+
+def test_first_step_cannot_end_before_the_next_call():
+    course = make_course("flat", 0)
+    pl = MPCPlanner("ipopt")
+    pl.reset(course)
+    xi = np.array([0.05, 0.045]) * np.exp(pl.params.lam * 0.44)
+    inst = pl.build_instance(PlannerInput(8, 0.44, course.targets[7].center, xi, 1))
+    T1_min = np.log(inst.sigma_min_k[0]) / inst.lam
+    assert T1_min == pytest.approx(0.48)
+    # ... unless the previous plan of this step already ends before it.
+    pl._last_step = 8
+    pl._last_plan = type("P", (), {"T": 0.45})()
+    inst = pl.build_instance(PlannerInput(8, 0.44, course.targets[7].center, xi, 1))
+    assert np.log(inst.sigma_min_k[0]) / inst.lam == pytest.approx(0.44 + MIN_REMAINING)
+
+
+def test_solver_failure_keeps_the_last_plan_and_is_counted():
+    course = make_course("flat", 0)
+    pl = MPCPlanner("sqp-osqp")
+    pl.reset(course)
+    inp = PlannerInput(8, 0.0, course.targets[7].center, np.array([0.07, 0.045]), 1)
+    good = pl.plan(inp)
+    real_solve = pl.backend.solve
+    pl.backend.solve = lambda *a, **k: Solution("x", "failed", None, None, None, None, None, 1.0)
+    try:
+        bad = pl.plan(PlannerInput(8, 0.04, inp.stance_world, inp.xi * 1.14, 1))
+    finally:
+        pl.backend.solve = real_solve
+    assert not bad.ok and pl.failures == 1
+    np.testing.assert_allclose(bad.touchdown_world, good.touchdown_world)
+    assert bad.T == good.T
+
+
+def test_options_are_validated():
+    with pytest.raises(ValueError, match="z_target"):
+        PlannerOptions(z_target="later")
+    with pytest.raises(ValueError, match="preset"):
+        PlannerOptions.preset("fast")
+    paper = PlannerOptions.preset("paper")
+    assert (paper.z_target, paper.z_bounds, paper.stones) == ("paper", "hard", "paper")
+    with pytest.raises(ValueError, match="planner"):
+        make_planner("lqr")

@@ -1,0 +1,75 @@
+"""Sweeps: product expansion, aggregate contract, resume without redoing, Dask path."""
+
+import csv
+import json
+
+import pytest
+
+from footstep_opt.experiment import EpisodeSpec
+from footstep_opt.sweep import aggregate, expand, parse_seeds, run_sweep, wilson_interval
+
+
+def test_wilson_interval():
+    lo, hi = wilson_interval(9, 10)
+    assert 0.55 < lo < 0.6 and 0.98 < hi <= 1.0
+    assert wilson_interval(0, 5)[0] == 0.0
+
+
+def test_parse_seeds():
+    assert parse_seeds("0:3") == [0, 1, 2]
+    assert parse_seeds("4,7") == [4, 7]
+    with pytest.raises(ValueError):
+        parse_seeds("a:b")
+    with pytest.raises(ValueError):
+        parse_seeds("5:5")
+
+
+def test_expand_product_and_profile_I_cases():
+    base = EpisodeSpec(steps=3)
+    specs = expand(
+        base, [0, 1], planner=["mpc", "qp"], backend=["ipopt", "sqp-osqp"], profile=["II"]
+    )
+    # 2 backends x 2 seeds for mpc, and the QP once per seed.
+    assert len(specs) == 6
+    assert {s.backend for s in specs if s.planner == "qp"} == {"alip-qp"}
+    specs = expand(base, [0, 1, 2], profile=["I"])
+    assert len(specs) == 6 and len({(s.L, s.W) for s in specs}) == 6
+
+
+def _small_specs():
+    base = EpisodeSpec(steps=4)
+    return expand(base, [0, 1], planner=["mpc"], backend=["sqp-osqp"], profile=["II"])
+
+
+def test_sweep_resumes_without_redoing(tmp_path):
+    specs = _small_specs()
+    doc = run_sweep(specs[:1], tmp_path, progress=False)
+    assert doc["groups"][0]["episodes"] == 1
+    doc = run_sweep(specs, tmp_path, progress=False)
+    rows = list(csv.DictReader((tmp_path / "episodes.csv").open()))
+    assert len(rows) == 2  # the first episode was not run twice
+    g = doc["groups"][0]
+    for key in (
+        "planner",
+        "backend",
+        "profile",
+        "horizon",
+        "episodes",
+        "success_rate",
+        "success_ci95",
+        "rmse_median_m",
+        "solve_ms_median",
+        "solve_ms_p99",
+    ):
+        assert key in g
+    assert g["episodes"] == 2 and g["success_rate"] == 1.0
+    assert json.loads((tmp_path / "aggregate.json").read_text()) == doc
+    assert aggregate(rows) == doc
+
+
+def test_sweep_on_a_local_dask_cluster(tmp_path):
+    pytest.importorskip("dask.distributed")
+    doc = run_sweep(
+        _small_specs(), tmp_path, workers=2, engine="dask", address="local-cluster", progress=False
+    )
+    assert doc["groups"][0]["episodes"] == 2
