@@ -77,6 +77,18 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", required=True)
     p.set_defaults(func=cmd_viability)
 
+    p = sub.add_parser("compare", help="ALIP-MPC against ALIP-QP on one course (main job)")
+    p.add_argument("--sim", choices=("rom", "mujoco"), default="mujoco")
+    p.add_argument("--profile", default="II")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--L", type=float, default=None)
+    p.add_argument("--W", type=float, default=None)
+    p.add_argument("--backend", default="ipopt", help="backend of the MPC")
+    p.add_argument("--steps", type=int, default=None)
+    p.add_argument("--no-video", action="store_true", help="skip the MP4 (MuJoCo only)")
+    p.add_argument("--out", default="runs/compare")
+    p.set_defaults(func=cmd_compare)
+
     p = sub.add_parser("plot", help="figures of a run directory or a sweep aggregate")
     p.add_argument("dirs", nargs="+", help="run directories (summary.json + steps.csv)")
     p.add_argument("--out", required=True)
@@ -267,4 +279,82 @@ def cmd_plot(args: argparse.Namespace) -> int:
     figures.plot_footprints(results, out / "footprints")
     figures.plot_timing(results, out / "timing")
     print(json.dumps([str(p) for p in sorted(out.iterdir())]))
+    return 0
+
+
+def cmd_compare(args: argparse.Namespace) -> int:
+    """Both planners on the same course and start: table, footprints, timing, video."""
+    from footstep_opt import figures
+    from footstep_opt.experiment import EpisodeSpec, course_for, run_spec
+    from footstep_opt.terrain import ProfileError
+
+    _validate_backend(args.backend)
+    out = Path(args.out)
+    specs = {
+        "ALIP-MPC": EpisodeSpec(
+            sim=args.sim,
+            profile=args.profile,
+            seed=args.seed,
+            L=args.L,
+            W=args.W,
+            planner="mpc",
+            backend=args.backend,
+            steps=args.steps,
+        ),
+        "ALIP-QP": EpisodeSpec(
+            sim=args.sim,
+            profile=args.profile,
+            seed=args.seed,
+            L=args.L,
+            W=args.W,
+            planner="qp",
+            steps=args.steps,
+        ),
+    }
+    try:
+        course = course_for(specs["ALIP-MPC"])
+    except (ProfileError, ValueError) as exc:
+        raise _err(str(exc)) from None
+    results = {}
+    for label, spec in specs.items():
+        sub_dir = out / ("mpc" if label == "ALIP-MPC" else "qp")
+        video = None
+        if args.sim == "mujoco" and not args.no_video and label == "ALIP-MPC":
+            video = str(out / "mpc.mp4")
+        print(f"{label}: running {args.sim} {course.label} ...", file=sys.stderr)
+        res = run_spec(spec, render=video, progress=sys.stderr.isatty(), course=course)
+        res.write(sub_dir)
+        results[label] = res
+    figures.plot_footprints(
+        list(results.values()), out / "footprints", course=course, labels=list(results)
+    )
+    figures.plot_timing(list(results.values()), out / "timing")
+    rows = [
+        "| planner | completed | stones | failure | RMSE (m) | max err (m) | "
+        "solve median (ms) | solve p99 (ms) | real-time factor |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for label, res in results.items():
+        s = res.summary
+        f = s["failure"]
+        fail = f"step {f['step']}: {f['reason']}" if f else "-"
+
+        def num(v, spec="{:.4f}"):
+            return spec.format(v) if v is not None else "-"
+
+        rows.append(
+            f"| {label} ({s['backend']}) | {s['completed']} | {s['steps_completed']}/"
+            f"{s['steps_total']} | {fail} | {num(s['rmse_m'])} | {num(s['max_err_m'])} | "
+            f"{num(s['solve_ms']['median'], '{:.2f}')} | {num(s['solve_ms']['p99'], '{:.2f}')} | "
+            f"{num(s['realtime_factor'], '{:.2f}')} |"
+        )
+    table = "\n".join(rows)
+    (out / "compare.md").write_text(
+        f"{args.sim}, {course.label}, seed {args.seed}\n\n" + table + "\n"
+    )
+    print(table)
+    print(
+        f"-> {out}/compare.md, footprints.png, timing.png"
+        + (", mpc.mp4" if args.sim == "mujoco" and not args.no_video else "")
+    )
     return 0
