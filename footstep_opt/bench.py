@@ -1,7 +1,7 @@
 """Solver benchmark: every backend on the same random walking instances.
 
-Each instance is solved cold (no warm start carried over from another instance) by every
-backend in turn, interleaved so that machine noise hits all backends alike. Reported per
+Each instance is solved by every backend without a warm start carried over from another
+instance (see :func:`solve_all` for how times are taken). Reported per
 backend: solve time median and p99 (ms), the fraction solved, the relative cost gap and
 the first-step deviation against IPOPT, and for relaxations how far their lower bound
 sits below the IPOPT cost. A second table gives the median solve time against N.
@@ -44,17 +44,33 @@ def solve_all(
     progress: bool = True,
     desc: str = "bench",
 ) -> dict[str, list[Solution]]:
-    """Solve every instance with every backend (cold starts, interleaved)."""
+    """Solve every instance with every backend (no warm start across instances).
+
+    Each backend runs over all instances in one block, as it would inside a planner loop
+    (its workspace stays warm in the caches); the blocks run in order, then once more in
+    reverse order, and each solve keeps the faster of its two times, so slow drifts of the
+    machine's load do not favour the backends that happen to run first.
+    """
     horizon = instances[0].horizon
     backends = {n: make_backend(n, horizon, z_bounds, stones) for n in names}
-    for b in backends.values():  # first call sets up each solver workspace
-        b.reset()
-        b.solve(instances[0])
     out: dict[str, list[Solution]] = {n: [] for n in names}
-    for inst in _progress(instances, len(instances), desc, progress):
-        for n, b in backends.items():
+    best: dict[str, list[float]] = {n: [np.inf] * len(instances) for n in names}
+    order = [*names, *reversed(names)]
+    for n in _progress(order, len(order), desc, progress):
+        b = backends[n]
+        b.reset()
+        b.solve(instances[0])  # the first call sets up the solver workspace
+        sols = []
+        for i, inst in enumerate(instances):
             b.reset()
-            out[n].append(b.solve(inst))
+            sol = b.solve(inst)
+            best[n][i] = min(best[n][i], sol.solve_ms)
+            sols.append(sol)
+        if not out[n]:
+            out[n] = sols
+    for n in names:
+        for sol, t in zip(out[n], best[n], strict=True):
+            sol.solve_ms = t
     return out
 
 
