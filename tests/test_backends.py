@@ -32,7 +32,8 @@ def test_nominal_gait_is_the_optimum(name, modes):
     np.testing.assert_allclose(sol.T[:n], 0.5, atol=2e-4)
     np.testing.assert_allclose(sol.u[:n], inst.u_des[:n], atol=2e-4)
     np.testing.assert_allclose(sol.z[:n], inst.z_des[:n], atol=2e-4)
-    assert (sol.lower_bound if b.relaxation else sol.cost) == pytest.approx(0.0, abs=5.0)
+    # Weights are ~2e7 per m^2: 20 is a 1 mm error (the OSQP relaxation stops at 1e-5).
+    assert (sol.lower_bound if b.relaxation else sol.cost) == pytest.approx(0.0, abs=20.0)
 
 
 @pytest.fixture(scope="module")
