@@ -95,3 +95,46 @@ def test_duration_update_mid_step_is_tracked(dm):
         assert s.planned_T == pytest.approx(0.45)
         assert abs(s.actual_T - s.planned_T) < 0.02
         assert np.linalg.norm(s.touchdown_world - s.planned_world) < 0.02
+
+
+def test_long_steps_T06_no_fall(dm):
+    """T = 0.6 s with 0.3 m steps used to fall after 7 steps with QP failures (touchdowns
+    8-10 ms early from the swing target below the ground)."""
+    res = Walker(dm, CapturePointPlanner(ALIPParams(mass=dm.mass), T=0.6, L=0.3)).run(10)
+    assert not res.fell, res.failure
+    assert len(res.steps) == 10
+    assert res.wbc_failures == 0
+    for s in res.steps:
+        assert abs(s.actual_T - s.planned_T) < 0.005
+        assert np.linalg.norm(s.touchdown_world - s.planned_world) < 0.01
+    assert res.steps[-1].touchdown_world[0] > 2.0  # walked forward
+
+
+class _RandomT(CapturePointPlanner):
+    """Duration random walk of +/-0.01 s per call in [0.35, 0.65] s, never ending before
+    the next planner call (T >= t + 40 ms, as the MPC guarantees)."""
+
+    def __init__(self, params, L):
+        super().__init__(params, T=0.5, L=L)
+        self.rng = np.random.default_rng(0)
+        self.Tw = 0.5
+
+    def plan(self, inp: PlannerInput):
+        self.Tw = float(np.clip(self.Tw + self.rng.uniform(-0.01, 0.01), 0.35, 0.65))
+        self.T = max(self.Tw, inp.t + 0.04)
+        return super().plan(inp)
+
+
+def test_duration_changing_every_call_no_fall(dm):
+    """T changes at every 40 ms call (and is pushed out by the T >= t + 40 ms rule late in
+    the step): no planner call after the planned touchdown time, no fall."""
+    res = Walker(dm, _RandomT(ALIPParams(mass=dm.mass), L=0.2)).run(12)
+    assert not res.fell, res.failure
+    assert len(res.steps) == 12
+    dT = [s.actual_T - s.planned_T for s in res.steps]
+    # late extensions of T (foot already ~5 mm above the ground) still land up to ~30 ms
+    # early; see docs/mujoco.md
+    assert max(abs(v) for v in dT) < 0.04
+    assert np.median(np.abs(dT)) < 0.02
+    for s in res.steps:
+        assert np.linalg.norm(s.touchdown_world - s.planned_world) < 0.06
