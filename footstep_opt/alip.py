@@ -223,3 +223,26 @@ def z_bounds_y(params: ALIPParams, side: int) -> tuple[float, float]:
     lo = w / (s + 1.0) + (-params.W_l_max + params.W_l_min * s) / (s * s - 1.0)
     hi = w / (s + 1.0) + (-params.W_l_min + params.W_l_max * s) / (s * s - 1.0)
     return (lo, hi) if side > 0 else (-hi, -lo)
+
+
+def nominal_dcm(
+    L: np.ndarray, W: np.ndarray, sides: np.ndarray, sigma: float, width: float
+) -> np.ndarray:
+    """Nominal initial DCMs (6), (7) of steps with lengths ``L``, offsets ``W`` and swing
+    ``sides`` (the side of the step that starts with each DCM): an (n, 2) array, m."""
+    return np.stack(
+        [
+            nominal_dcm_x(np.asarray(L, float), sigma),
+            nominal_dcm_y(np.asarray(sides, float), np.asarray(W, float), sigma, width),
+        ],
+        axis=1,
+    )
+
+
+def z_bounds_steps(params: ALIPParams, sides: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Viability bounds (24)-(26) for initial DCMs of steps swinging ``sides``: (n, 2) each."""
+    zx = z_bounds_x(params)
+    zy = np.array([z_bounds_y(params, int(s)) for s in sides])
+    lo = np.column_stack([np.full(len(zy), zx[0]), zy[:, 0]])
+    hi = np.column_stack([np.full(len(zy), zx[1]), zy[:, 1]])
+    return lo, hi

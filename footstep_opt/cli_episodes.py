@@ -290,26 +290,12 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
     _validate_backend(args.backend)
     out = Path(args.out)
+    common = dict(
+        sim=args.sim, profile=args.profile, seed=args.seed, L=args.L, W=args.W, steps=args.steps
+    )
     specs = {
-        "ALIP-MPC": EpisodeSpec(
-            sim=args.sim,
-            profile=args.profile,
-            seed=args.seed,
-            L=args.L,
-            W=args.W,
-            planner="mpc",
-            backend=args.backend,
-            steps=args.steps,
-        ),
-        "ALIP-QP": EpisodeSpec(
-            sim=args.sim,
-            profile=args.profile,
-            seed=args.seed,
-            L=args.L,
-            W=args.W,
-            planner="qp",
-            steps=args.steps,
-        ),
+        "ALIP-MPC": EpisodeSpec(planner="mpc", backend=args.backend, **common),
+        "ALIP-QP": EpisodeSpec(planner="qp", **common),
     }
     try:
         course = course_for(specs["ALIP-MPC"])

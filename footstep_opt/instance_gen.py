@@ -32,14 +32,8 @@ def walking_instance(
     sd = params.sigma_des
     u_des = np.stack([L[:N], sides[:N] * params.step_width + W[:N]], axis=1)
     nxt = sides[1:]
-    z_des = np.stack(
-        [alip.nominal_dcm_x(L[1:], sd), alip.nominal_dcm_y(nxt, W[1:], sd, params.step_width)],
-        axis=1,
-    )
-    zx = alip.z_bounds_x(params)
-    zy = [alip.z_bounds_y(params, int(s)) for s in nxt]
-    z_min = np.array([[zx[0], b[0]] for b in zy])
-    z_max = np.array([[zx[1], b[1]] for b in zy])
+    z_des = alip.nominal_dcm(L[1:], W[1:], nxt, sd, params.step_width)
+    z_min, z_max = alip.z_bounds_steps(params, nxt)
     return ProblemInstance(
         horizon=N,
         lam=params.lam,

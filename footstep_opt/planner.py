@@ -204,14 +204,8 @@ class MPCPlanner:
         L = np.array([t.L for t in src])
         W = np.array([t.W for t in src])
         side_next = np.array([t.side for t in tg[1:]], dtype=float)
-        z_des = np.stack(
-            [alip.nominal_dcm_x(L, sd), alip.nominal_dcm_y(side_next, W, sd, P.step_width)],
-            axis=1,
-        )
-        zx = alip.z_bounds_x(P)
-        zb = [alip.z_bounds_y(P, int(s)) for s in side_next]
-        z_min = np.array([[zx[0], b[0]] for b in zb])
-        z_max = np.array([[zx[1], b[1]] for b in zb])
+        z_des = alip.nominal_dcm(L, W, side_next, sd, P.step_width)
+        z_min, z_max = alip.z_bounds_steps(P, side_next)
         # Step 1 may not end before the next planner call, unless the previous plan of
         # this step already ends before it: then it may still end there (a lower bound of
         # t + period would push every touchdown onto the planner's 40 ms grid).

@@ -28,22 +28,12 @@ import numpy as np
 
 from footstep_opt.episode import SUMMARY_FIELDS
 from footstep_opt.experiment import EpisodeSpec, run_spec
+from footstep_opt.figures import wilson_interval
 from footstep_opt.terrain import make_course, profile_I_cases
 
 SPEC_FIELDS = [f.name for f in fields(EpisodeSpec) if f.name != "extra"]
 ROW_FIELDS = [*SUMMARY_FIELDS, *(f"spec_{n}" for n in SPEC_FIELDS), "options", "error"]
 GROUP_KEYS = ("planner", "backend", "profile", "horizon", "options")
-
-
-def wilson_interval(k: int, n: int, z: float = 1.959964) -> tuple[float, float]:
-    """Wilson score 95% interval of a success fraction ``k / n``."""
-    if n == 0:
-        return (0.0, 1.0)
-    p = k / n
-    den = 1 + z * z / n
-    centre = (p + z * z / (2 * n)) / den
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
-    return (max(0.0, centre - half), min(1.0, centre + half))
 
 
 def parse_seeds(text: str) -> list[int]:
