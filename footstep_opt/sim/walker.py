@@ -146,6 +146,10 @@ class WalkerConfig:
         The swing target ends this far below the ground, m.
     late_descent_speed : float
         When ``tau > 1`` without touchdown the swing foot target descends at this speed, m/s.
+    late_replan : float
+        No planner call between the planned touchdown time ``T`` and ``T + late_replan``
+        (s): a touchdown a few ms late must not meet a call that pushes ``T`` out (the MPC
+        keeps ``T >= t + 40 ms``); a foot still in the air after that is re-planned.
     max_step_time : float
         A step longer than this is a failure, s.
     fall_height : float
@@ -170,6 +174,7 @@ class WalkerConfig:
     td_slope: float = -0.15
     td_depth: float = 0.0
     late_descent_speed: float = 0.3
+    late_replan: float = 0.02
     max_step_time: float = 1.5
     fall_height: float = 0.55
     fall_tilt: float = 0.6
@@ -389,7 +394,9 @@ class Walker:
                     self.z0 = z0
                 # the planner is not called once the planned touchdown time is reached (as in
                 # the ROM loop: a touchdown due at a planner tick happens first)
-                due = plan is not None and t_step >= plan.T - 0.5 * dt
+                # the ROM loop: a touchdown due at a planner tick happens first); if the foot is
+                # still in the air ``late_replan`` after T, planning resumes
+                due = plan is not None and plan.T - 0.5 * dt <= t_step < plan.T + cfg.late_replan
                 if t_step >= next_plan - 1e-9 and not due:
                     inp = PlannerInput(
                         step=step_idx,
