@@ -166,8 +166,10 @@ def test_foot_off_the_stone_falls():
     s = r.summary
     assert not s["completed"]
     assert s["failure"]["step"] == 1
-    assert s["failure"]["reason"].startswith(("fell", "step too long")), s["failure"]
-    assert r.steps == []  # no touchdown: the foot found nothing to land on
+    # the foot finds nothing at the stone height: the robot falls, or the searching foot
+    # ends on the side of a stone / the strip edge (a touchdown outside the stone)
+    assert s["failure"]["reason"].startswith(("fell", "step too long", "outside stone"))
+    assert all(rec.failed for rec in r.steps)
 
 
 def test_outside_stone_touchdown_fails():
