@@ -89,6 +89,14 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", default="runs/compare")
     p.set_defaults(func=cmd_compare)
 
+    p = sub.add_parser("paper", help="the paper's experiments (Section V): figures + tables")
+    p.add_argument("--sim", choices=("rom", "mujoco"), default="mujoco")
+    p.add_argument("--config", default=None, help="experiment TOML (default: packaged)")
+    p.add_argument("--workers", type=int, default=None, help="default: all cores")
+    p.add_argument("--videos", action="store_true", help="MP4 of every MuJoCo episode")
+    p.add_argument("--out", default="runs/paper")
+    p.set_defaults(func=cmd_paper)
+
     p = sub.add_parser("plot", help="figures of a run directory or a sweep aggregate")
     p.add_argument("dirs", nargs="+", help="run directories (summary.json + steps.csv)")
     p.add_argument("--out", required=True)
@@ -344,3 +352,23 @@ def cmd_compare(args: argparse.Namespace) -> int:
         + (", mpc.mp4" if args.sim == "mujoco" and not args.no_video else "")
     )
     return 0
+
+
+def cmd_paper(args: argparse.Namespace) -> int:
+    from footstep_opt.paper import ConfigError, run_paper
+    from footstep_opt.terrain import ProfileError
+
+    try:
+        rows = run_paper(
+            args.out,
+            sim=args.sim,
+            config=args.config,
+            workers=args.workers,
+            videos=args.videos,
+            progress=True,
+        )
+    except (ConfigError, ProfileError) as exc:
+        raise _err(str(exc)) from None
+    print((Path(args.out) / "results.md").read_text())
+    print(f"-> {args.out}: results.md, results.csv, fig4..fig8 (PNG, PDF), runs/")
+    return 0 if rows else 1

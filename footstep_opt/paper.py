@@ -1,0 +1,244 @@
+"""The paper's experiments (Section V) in one command: ``footstep-opt paper --out DIR``.
+
+Reads an experiment config (default: the packaged ``experiments/paper.toml``: the six
+Profile I cases, Profiles II-IV at seed 0 and the push test, each for ALIP-MPC and
+ALIP-QP), runs every episode in parallel over the machine's cores, and writes:
+
+* ``runs/<experiment>_<planner>/``: ``summary.json`` and ``steps.csv`` of each episode;
+* ``fig4_rmse``: step-position RMSE of the Profile I cases (Fig. 4);
+* ``fig5_footprints_II``: footprints of both planners on Profile II (Fig. 5);
+* ``fig6_timing_II``: step duration and initial DCM on Profile II (Fig. 6);
+* ``fig7_footprints_III``, ``fig7_footprints_IV``: ALIP-MPC on Profiles III, IV (Fig. 7);
+* ``fig8_push``: velocity, duration and initial DCM under the pushes (Fig. 8);
+* ``results.md`` / ``results.csv``: our outcome beside the paper's, per experiment;
+* optionally ``videos/`` (MuJoCo, ``--videos``).
+
+Figures are PNG and PDF.
+"""
+
+from __future__ import annotations
+
+import csv
+import os
+import sys
+import tomllib
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from footstep_opt.experiment import EpisodeSpec, course_for, run_spec
+
+LABELS = {"mpc": "ALIP-MPC", "qp": "ALIP-QP"}
+
+
+class ConfigError(ValueError):
+    """A malformed experiment config (message names the field)."""
+
+
+@dataclass(frozen=True)
+class Experiment:
+    name: str
+    spec: EpisodeSpec
+    figure: str
+    paper: dict[str, str]
+
+
+def default_config() -> Path:
+    return Path(str(resources.files("footstep_opt") / "experiments" / "paper.toml"))
+
+
+def load_config(path: str | Path | None, sim: str) -> list[Experiment]:
+    """Experiments of a config file, one per (course, planner)."""
+    path = Path(path) if path else default_config()
+    try:
+        data = tomllib.loads(path.read_text())
+    except OSError as exc:
+        raise ConfigError(f"cannot read {path}: {exc.strerror}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{path}: invalid TOML ({exc})") from None
+    planners = data.get("planners", ["mpc", "qp"])
+    backend = data.get("backend", "ipopt")
+    if not isinstance(planners, list) or not set(planners) <= set(LABELS):
+        raise ConfigError(f"{path}: 'planners' must be a list of 'mpc', 'qp'")
+    out = []
+    for i, e in enumerate(data.get("experiment", [])):
+        if "name" not in e or "profile" not in e:
+            raise ConfigError(f"{path}: experiment {i + 1} needs 'name' and 'profile'")
+        for pl in planners:
+            spec = EpisodeSpec(
+                sim=sim,
+                profile=e["profile"],
+                planner=pl,
+                backend=backend,
+                seed=int(e.get("seed", 0)),
+                L=e.get("L"),
+                W=e.get("W"),
+                steps=e.get("steps"),
+            )
+            out.append(Experiment(e["name"], spec, e.get("figure", ""), dict(e.get("paper", {}))))
+    if not out:
+        raise ConfigError(f"{path}: no [[experiment]] tables")
+    return out
+
+
+def _run_one(job: tuple[Experiment, str, str | None]) -> tuple[str, str, dict[str, Any]]:
+    exp, out_dir, video = job
+    res = run_spec(exp.spec, render=video)
+    run_dir = Path(out_dir) / "runs" / f"{exp.name}_{exp.spec.planner}"
+    res.write(run_dir)
+    return exp.name, exp.spec.planner, res.summary
+
+
+def run_paper(
+    out_dir: str | Path,
+    sim: str = "mujoco",
+    config: str | Path | None = None,
+    workers: int | None = None,
+    videos: bool = False,
+    progress: bool = True,
+) -> list[dict[str, Any]]:
+    """Run every experiment and write the figures and tables; returns the result rows."""
+    from footstep_opt import figures
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    exps = load_config(config, sim)
+    for e in exps:  # every course must build before anything runs
+        course_for(e.spec)
+    workers = workers or os.cpu_count() or 1
+    jobs = []
+    for e in exps:
+        video = None
+        if videos and sim == "mujoco":
+            (out / "videos").mkdir(exist_ok=True)
+            video = str(out / "videos" / f"{e.name}_{e.spec.planner}.mp4")
+        jobs.append((e, str(out), video))
+    summaries: dict[tuple[str, str], dict[str, Any]] = {}
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(jobs), desc=f"paper ({sim})", file=sys.stderr)
+    with ProcessPoolExecutor(max_workers=workers) as pool:
+        for fut in as_completed([pool.submit(_run_one, j) for j in jobs]):
+            name, planner, summary = fut.result()
+            summaries[(name, planner)] = summary
+            if bar is not None:
+                bar.update(1)
+    if bar is not None:
+        bar.close()
+    rows = _rows(exps, summaries)
+    _write_tables(rows, out)
+    _figures(exps, out, figures)
+    return rows
+
+
+def _rows(exps: list[Experiment], summaries) -> list[dict[str, Any]]:
+    rows = []
+    for e in exps:
+        s = summaries[(e.name, e.spec.planner)]
+        f = s.get("failure")
+        rows.append(
+            {
+                "experiment": e.name,
+                "planner": LABELS[e.spec.planner],
+                "completed": s["completed"],
+                "stones": f"{s['steps_completed']}/{s['steps_total']}",
+                "failure": f"step {f['step']}: {f['reason']}" if f else "",
+                "rmse_m": s["rmse_m"],
+                "max_err_m": s["max_err_m"],
+                "solve_ms_median": s["solve_ms"]["median"],
+                "realtime_factor": s["realtime_factor"],
+                "paper": e.paper.get(e.spec.planner, ""),
+            }
+        )
+    return rows
+
+
+def _write_tables(rows: list[dict[str, Any]], out: Path) -> None:
+    with (out / "results.csv").open("w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+
+    def num(v, spec="{:.4f}"):
+        return spec.format(v) if v is not None else "-"
+
+    lines = [
+        "| experiment | planner | ours | stones | RMSE (m) | max err (m) | solve median (ms) "
+        "| paper |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        ours = "completed" if r["completed"] else f"failed ({r['failure']})"
+        lines.append(
+            f"| {r['experiment']} | {r['planner']} | {ours} | {r['stones']} | "
+            f"{num(r['rmse_m'])} | {num(r['max_err_m'])} | "
+            f"{num(r['solve_ms_median'], '{:.2f}')} | {r['paper']} |"
+        )
+    (out / "results.md").write_text("\n".join(lines) + "\n")
+
+
+def _figures(exps: list[Experiment], out: Path, figures) -> None:
+    def load(name: str, planner: str):
+        return figures.load_episode(out / "runs" / f"{name}_{planner}")
+
+    by_fig: dict[str, list[Experiment]] = {}
+    for e in exps:
+        by_fig.setdefault(e.figure, []).append(e)
+    if "fig4" in by_fig:
+        rows = []
+        for e in by_fig["fig4"]:
+            s = load(e.name, e.spec.planner).summary
+            rows.append(
+                {
+                    "case": f"L={e.spec.L:.2f} W={e.spec.W:+.2f}",
+                    "planner": LABELS[e.spec.planner],
+                    "rmse_m": s["rmse_m"],
+                    "completed": s["completed"],
+                    "failure_step": (s["failure"] or {}).get("step"),
+                }
+            )
+        figures.plot_rmse_bars(
+            rows, out / "fig4_rmse", title="Profile I: step position RMSE (Fig. 4)"
+        )
+    for e_list, tag in ((by_fig.get("fig5", []), "fig5"),):
+        names = list(dict.fromkeys(e.name for e in e_list))
+        for name in names:
+            es = [e for e in e_list if e.name == name]
+            res = [load(name, e.spec.planner) for e in es]
+            labels = [LABELS[e.spec.planner] for e in es]
+            course = course_for(es[0].spec)
+            figures.plot_footprints(
+                res,
+                out / f"{tag}_footprints_{name}",
+                course=course,
+                labels=labels,
+                title=f"Footprints, Profile {name} (Fig. 5)",
+            )
+            figures.plot_timing(
+                res,
+                out / f"fig6_timing_{name}",
+                title=f"Step duration and initial DCM, Profile {name} (Fig. 6)",
+            )
+    for e in by_fig.get("fig7", []):
+        if e.spec.planner != "mpc":
+            continue
+        figures.plot_footprints(
+            [load(e.name, "mpc")],
+            out / f"fig7_footprints_{e.name}",
+            course=course_for(e.spec),
+            labels=["ALIP-MPC"],
+            title=f"ALIP-MPC on Profile {e.name} (Fig. 7)",
+        )
+    for e in by_fig.get("fig8", []):
+        if e.spec.planner != "mpc":
+            continue
+        figures.plot_push(
+            load(e.name, "mpc"),
+            out / "fig8_push",
+            course=course_for(e.spec),
+            title="ALIP-MPC under the Table II pushes (Fig. 8)",
+        )
