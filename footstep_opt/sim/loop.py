@@ -88,6 +88,10 @@ class MujocoOptions:
         Initial-DCM bounds (24)-(26) expanded by this factor before they count as a failure.
     T_des : float
         Fallback step duration when the planner has not given a valid plan yet, s.
+    alip : ALIPParams or None
+        ALIP parameters of the loop's DCM estimate (2) and viability check (None: the
+        robot's mass, ``walker.com_height``). Pass the planner's effective parameters so
+        that the planner receives the DCM it models (see ``docs/mujoco.md``).
     walker : WalkerConfig
         Controller timing and fall thresholds.
     gains : WBCGains or None
@@ -106,6 +110,7 @@ class MujocoOptions:
     box_tol: float = 1e-3
     viability_factor: float = 3.0
     T_des: float = 0.5
+    alip: ALIPParams | None = None
     walker: WalkerConfig = field(default_factory=WalkerConfig)
     gains: WBCGains | None = None
     fps: float = 30.0
@@ -396,7 +401,12 @@ def run_mujoco_episode(
         from dataclasses import replace
 
         cfg = replace(cfg, first_swing=course.first_swing_side, stance_width=course.step_width)
-    params = ALIPParams(mass=dm.mass, height=cfg.com_height)
+    if o.alip is not None:
+        from dataclasses import replace as _replace
+
+        params = _replace(o.alip, mass=dm.mass)
+    else:
+        params = ALIPParams(mass=dm.mass, height=cfg.com_height)
     adapter = _PlannerAdapter(planner, course, o.T_des)
     walker = Walker(dm, adapter, params=params, config=cfg, gains=o.gains)
     dt = dm.dt

@@ -150,6 +150,11 @@ class WalkerConfig:
         No planner call between the planned touchdown time ``T`` and ``T + late_replan``
         (s): a touchdown a few ms late must not meet a call that pushes ``T`` out (the MPC
         keeps ``T >= t + 40 ms``); a foot still in the air after that is re-planned.
+    plan_lock : float
+        Plan lock, s: no planner call when the step time is within ``plan_lock`` of the
+        latest planned touchdown time (``t > T - plan_lock``); the swing foot keeps the
+        last target and duration. Late re-plans (target moving ~0.1 m, T shortened in
+        the last 100 ms) cannot be followed by the swing foot. 0 disables the lock.
     max_step_time : float
         A step longer than this is a failure, s.
     fall_height : float
@@ -175,6 +180,7 @@ class WalkerConfig:
     td_depth: float = 0.0
     late_descent_speed: float = 0.3
     late_replan: float = 0.02
+    plan_lock: float = 0.08
     max_step_time: float = 1.5
     fall_height: float = 0.55
     fall_tilt: float = 0.6
@@ -392,11 +398,13 @@ class Walker:
                 if t_step == 0.0:
                     z0 = xi.copy()
                     self.z0 = z0
-                # the planner is not called once the planned touchdown time is reached (as in
-                # the ROM loop: a touchdown due at a planner tick happens first)
-                # the ROM loop: a touchdown due at a planner tick happens first); if the foot is
-                # still in the air ``late_replan`` after T, planning resumes
-                due = plan is not None and plan.T - 0.5 * dt <= t_step < plan.T + cfg.late_replan
+                # plan lock: the planner is not called in the last ``plan_lock`` s before the
+                # planned touchdown time (the swing foot cannot follow late changes of target
+                # and T), nor once T is reached (as in the ROM loop, a touchdown due at a
+                # planner tick happens first); if the foot is still in the air
+                # ``late_replan`` after T, planning resumes
+                lock = max(cfg.plan_lock, 0.5 * dt)
+                due = plan is not None and plan.T - lock <= t_step < plan.T + cfg.late_replan
                 if t_step >= next_plan - 1e-9 and not due:
                     inp = PlannerInput(
                         step=step_idx,
