@@ -125,9 +125,32 @@ def run_spec(
 
         result = run_episode(course, planner, spec.seed)
     elif spec.sim == "mujoco":
-        from footstep_opt.sim.loop import run_mujoco_episode
+        from footstep_opt.sim.loop import MujocoOptions, mujoco_alip_params, run_mujoco_episode
 
-        result = run_mujoco_episode(course, planner, spec.seed, render=render, progress=progress)
+        # The MuJoCo Digit is an ALIP of effective height MUJOCO_ALIP_HEIGHT (measured,
+        # docs/mujoco.md): the planner and the loop's DCM estimate use those parameters.
+        params = mujoco_alip_params()
+        s = spec.normalized()
+        planner = make_planner(
+            s.planner,
+            s.backend,
+            s.horizon,
+            preset=s.preset,
+            approach=s.approach,
+            params=params,
+            z_target=s.z_target,
+            z_bounds=s.z_bounds,
+            stones=s.stones,
+            beta_base=s.beta_base,
+        )
+        result = run_mujoco_episode(
+            course,
+            planner,
+            spec.seed,
+            options=MujocoOptions(alip=params),
+            render=render,
+            progress=progress,
+        )
     else:
         raise ValueError(f"unknown simulator {spec.sim!r} (expected 'rom' or 'mujoco')")
     result.summary["options"] = spec.normalized().options_label()

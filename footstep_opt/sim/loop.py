@@ -68,6 +68,21 @@ from footstep_opt.sim.wbc import WBCGains
 from footstep_opt.terrain import Course
 from footstep_opt.types import PlannerInput, StepPlan
 
+MUJOCO_ALIP_HEIGHT = 1.05
+"""Effective ALIP height of the MuJoCo Digit for the planner and the loop's DCM, m.
+
+Measured (``docs/mujoco.md``): while walking, the centroidal angular momentum is largely
+proportional to the CoM velocity (``L_com,x ~ -k ydot``, ``k`` ~ 5-8 kg m, from the legs that
+stay behind below the CoM), so ``L_p ~ -(m H + k) ydot`` and the pendulum behaves as one of
+height ``H + k / m`` ~ 1.0-1.06 m (CoM actually held at 0.90-0.91 m above the sole). With
+1.05 m the MPC lands on the flat-course stones with 1-9 mm RMSE; with 0.9 m it falls.
+"""
+
+
+def mujoco_alip_params(mass: float = 47.96) -> ALIPParams:
+    """ALIP parameters for planning and estimating in the MuJoCo loop (see above)."""
+    return ALIPParams(mass=mass, height=MUJOCO_ALIP_HEIGHT)
+
 
 @dataclass(frozen=True)
 class MujocoOptions:
