@@ -203,6 +203,7 @@ class _Problem:
     smin: float
     smax: float
     guesses: list[np.ndarray]  # initial x vectors
+    push: np.ndarray | None = None  # (n, 2) DCM offsets of known pushes, see push_offsets
 
 
 @dataclass
@@ -224,8 +225,10 @@ class _Solver:
     """IPOPT solver of the whole-course NLP for ``n`` steps.
 
     Decision vector ``x = [sigma (n), d (n, 2) row-major, z_1..z_n (n, 2) row-major]``;
-    parameters ``[z0 (2), dc (n, 2), weight (n), sigma_des]`` with ``dc_i = c_i - c_(i-1)``
-    the nominal step between target centres (``c_(-1)`` = initial stance).
+    parameters ``[z0 (2), dc (n, 2), weight (n), sigma_des, e (n, 2)]`` with
+    ``dc_i = c_i - c_(i-1)`` the nominal step between target centres (``c_(-1)`` = initial
+    stance) and ``e_i`` the initial-DCM offset of a known push during step i
+    (:func:`push_offsets`): ``z_i = sigma_i (z_(i-1) + e_i) - u_i``.
     """
 
     def __init__(self, n: int, max_iter: int = 300):
@@ -237,18 +240,19 @@ class _Solver:
         dc = ca.SX.sym("dc", n, 2)
         wt = ca.SX.sym("w", n)
         sdes = ca.SX.sym("sdes")
+        e = ca.SX.sym("e", n, 2)
         g = []
         f = 0
         z_prev = z0
         d_prev = ca.SX.zeros(1, 2)
         for i in range(n):
             u = dc[i, :] + d[i, :] - d_prev
-            g.append((z[i, :] - (sig[i] * z_prev - u)).T)
+            g.append((z[i, :] - (sig[i] * (z_prev + e[i, :]) - u)).T)
             f = f + wt[i] * ca.sumsqr(d[i, :]) + REG_SIGMA * (sig[i] - sdes) ** 2
             z_prev = z[i, :]
             d_prev = d[i, :]
         x = ca.vertcat(sig, ca.reshape(d.T, -1, 1), ca.reshape(z.T, -1, 1))
-        p = ca.vertcat(z0.T, ca.reshape(dc.T, -1, 1), wt, sdes)
+        p = ca.vertcat(z0.T, ca.reshape(dc.T, -1, 1), wt, sdes, ca.reshape(e.T, -1, 1))
         nlp = {"x": x, "p": p, "f": 1e2 * f, "g": ca.vertcat(*g)}
         opts = {
             "ipopt.print_level": 0,
@@ -313,7 +317,28 @@ def initial_dcm(course: Course, params: ALIPParams | None = None) -> np.ndarray:
     return np.asarray(dcm_from_state(p, state), dtype=float)
 
 
-def _problem(course: Course, params: ALIPParams, factor: float) -> _Problem:
+def push_offsets(course: Course, params: ALIPParams) -> np.ndarray:
+    """Initial-DCM offsets ``e_i`` (n, 2) of the course's pushes, m.
+
+    A horizontal force F on the CoM adds ``F / (lambda m)`` to the DCM rate (from (1), (2)),
+    so a push over ``[t1, t2]`` of step i (ending before its touchdown: ``t2 <= T_min``)
+    changes its final DCM as ``sigma_i (z_(i-1) + e_i)`` with
+    ``e_i = F / (lambda^2 m) (exp(-lambda t1) - exp(-lambda t2))``.
+    """
+    lam, m = params.lam, params.mass
+    e = np.zeros((course.n_steps, 2))
+    for push in course.pushes:
+        i = course.course_step(push.step)
+        if push.t_end > params.T_min:
+            raise ValueError("push windows must end before T_min for the oracle")
+        k = (math.exp(-lam * push.t_start) - math.exp(-lam * push.t_end)) / (lam * lam * m)
+        e[i] += k * np.asarray(push.force, dtype=float)
+    return e
+
+
+def _problem(
+    course: Course, params: ALIPParams, factor: float, z0: np.ndarray | None = None
+) -> _Problem:
     n = course.n_steps
     centers = np.array([t.center for t in course.targets], dtype=float)
     half = np.array([t.half_size for t in course.targets], dtype=float)
@@ -326,7 +351,7 @@ def _problem(course: Course, params: ALIPParams, factor: float) -> _Problem:
         f = factor if i < n else 1.0
         zlo[i], zhi[i] = _z_box(params, course.swing_side(i), f)
     smin, smax = params.sigma_min, params.sigma_max
-    z0 = initial_dcm(course, params)
+    z0 = initial_dcm(course, params) if z0 is None else np.asarray(z0, dtype=float)
     guesses = []
     for T in (params.T_des, params.T_min, params.T_max):
         s = float(params.sigma(T))
@@ -340,7 +365,9 @@ def _problem(course: Course, params: ALIPParams, factor: float) -> _Problem:
             zg[i - 1] = [nominal_dcm_x(L, s), nominal_dcm_y(side, W, s, course.step_width)]
         zg = np.clip(zg, zlo[1:], zhi[1:])
         guesses.append(np.concatenate([np.full(n, s), np.zeros(2 * n), zg.ravel()]))
+    push = push_offsets(course, params) if course.pushes else None
     return _Problem(
+        push=push,
         n=n,
         z0=z0,
         p0=np.asarray(course.initial_stance, dtype=float),
@@ -365,7 +392,8 @@ def _bounds(prob: _Problem) -> tuple[np.ndarray, np.ndarray]:
 def _params_vec(prob: _Problem, sigma_des: float) -> np.ndarray:
     prev = np.vstack([prob.p0, prob.centers[:-1]])
     dc = prob.centers - prev
-    return np.concatenate([prob.z0, dc.ravel(), prob.weight, [sigma_des]])
+    push = prob.push if prob.push is not None else np.zeros((prob.n, 2))
+    return np.concatenate([prob.z0, dc.ravel(), prob.weight, [sigma_des], push.ravel()])
 
 
 def _verify(prob: _Problem, x: np.ndarray) -> _Plan:
@@ -375,7 +403,8 @@ def _verify(prob: _Problem, x: np.ndarray) -> _Plan:
         return _Plan(False, status="non-finite")
     sigma = x[:n]
     z = np.vstack([prob.z0, x[3 * n :].reshape(n, 2)])
-    u = sigma[:, None] * z[:-1] - z[1:]
+    push = prob.push if prob.push is not None else 0.0
+    u = sigma[:, None] * (z[:-1] + push) - z[1:]
     p = prob.p0 + np.cumsum(u, axis=0)
     tol = VERIFY_TOL
     ok = bool(
@@ -566,6 +595,12 @@ def _relaxation_infeasible(prob: _Problem, lo: np.ndarray, hi: np.ndarray) -> bo
 
 
 def _certify(prob: _Problem) -> str:
+    if prob.push is not None and np.any(prob.push):
+        return "no plan found (pushes: relaxation not certified)"
+    return _certify_no_push(prob)
+
+
+def _certify_no_push(prob: _Problem) -> str:
     iv = _intervals(prob)
     if iv is None:
         return "infeasible (certified: interval)"
@@ -583,6 +618,7 @@ def viability_for_course(
     course: Course,
     params: ALIPParams | None = None,
     viability_factor: float | None = None,
+    z0: np.ndarray | None = None,
 ) -> ViabilityResult:
     """Full-preview viability verdict and smallest stone RMSE for one course.
 
@@ -595,6 +631,8 @@ def viability_for_course(
     viability_factor : float, optional
         Widening of the bounds (24)-(26) for ``viable``; default
         ``ROMOptions().viability_factor`` (the ROM failure rule, 3).
+    z0 : (2,) array, optional
+        Initial DCM of the first step (default: the ROM's standing start).
 
     Returns
     -------
@@ -611,8 +649,8 @@ def viability_for_course(
     nan_p = np.full((n, 2), np.nan)
     nan_z = np.full((n + 1, 2), np.nan)
 
-    prob_w = _problem(course, params, viability_factor)
-    prob_s = _problem(course, params, 1.0)
+    prob_w = _problem(course, params, viability_factor, z0)
+    prob_s = _problem(course, params, 1.0, z0)
     plan_w, runs = _solve_nlp(prob_w, params)
     extra = [_x_from_plan(plan_w, prob_s)] if plan_w.ok else []
     plan_s, runs_s = _solve_nlp(prob_s, params, extra_starts=extra, first_only=False)
@@ -655,6 +693,45 @@ def viability_for_course(
         starts=runs,
         seed=course.seed,
     )
+
+
+def push_recoverable(
+    force: tuple[float, float],
+    side: int = 1,
+    L: float = 0.4,
+    W: float = 0.0,
+    stones: int = 12,
+    t_start: float = 0.1,
+    t_end: float = 0.2,
+    params: ALIPParams | None = None,
+) -> ViabilityResult:
+    """Can any plan recover from a push that hits the nominal gait on constant stones?
+
+    The robot walks the periodic gait of ``(L, W)`` (initial DCM (6), (7)); during the next
+    step (swing ``side``) a force ``force`` (N) acts over ``[t_start, t_end]`` s. Only that
+    step and the following ones may react, as a planner that learns of the push when it
+    happens can (the pushed step's foot is still in the air). Answers with the oracle on
+    ``stones`` constant stones.
+    """
+    from footstep_opt.terrain import Push, build_course
+
+    p = params or ALIPParams()
+    mirror = -1.0 if side < 0 else 1.0  # build_course starts with a left swing
+    f = (float(force[0]), mirror * float(force[1]))
+    course = build_course(
+        "push-recovery",
+        np.full(stones, L),
+        np.full(stones, mirror * W),
+        pushes=[Push(1, f, t_start, t_end)],
+        approach_steps=0,
+    )
+    z0 = np.array(
+        [
+            nominal_dcm_x(L, p.sigma_des),
+            nominal_dcm_y(1, mirror * W, p.sigma_des, course.step_width),
+        ]
+    )
+    return viability_for_course(course, p, z0=z0)
 
 
 def _one(job: tuple[str, int]) -> ViabilityResult:

@@ -191,3 +191,19 @@ def test_run_viability_parallel_matches_serial(tmp_path: Path) -> None:
         .splitlines()[0]
         .startswith("seed,viable,rmse_m")
     )
+
+
+def test_known_pushes_enter_the_oracle_and_reactive_recovery():
+    """With the pushes known in advance the push test is crossable; reacting only once
+    pushed, the Table II backward push (-150 N) is not recoverable from the nominal gait
+    on L = 0.4 stones, while the forward one (+150 N) is."""
+    from footstep_opt.viability import push_offsets, push_recoverable
+
+    course = make_course("push")
+    e = push_offsets(course, ALIPParams())
+    assert np.count_nonzero(np.any(e != 0, axis=1)) == 4
+    assert e[course.course_step(10), 0] < 0 < e[course.course_step(5), 0]
+    assert V.viability_for_course(course).viable
+    assert push_recoverable((150.0, 0.0), side=1).viable
+    assert push_recoverable((-100.0, 0.0), side=-1).viable
+    assert not push_recoverable((-150.0, 0.0), side=-1).viable
