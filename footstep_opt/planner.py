@@ -46,6 +46,10 @@ from footstep_opt.types import PlannerInput, StepPlan
 
 ZTarget = Literal["next", "paper"]
 
+REFERENCE_BACKEND = "sqp-osqp"
+"""Backend of the reference approach planner: converged SQP, which matches IPOPT to 1e-9
+(the bench) at a fraction of its time."""
+
 MIN_REMAINING = 0.002
 """Shortest time left before a touchdown the planner may keep, s (two control ticks)."""
 
@@ -346,8 +350,9 @@ class ReferenceApproach:
 
     The paper drives the approach separately ("we only control the robot to reach an
     appropriate x-velocity") and makes sure every planner meets the stones from the same
-    state. Here the reference is the default ALIP-MPC (IPOPT, N = 4), which has the first
-    stones in its preview; the planner under test takes over at the first stone. Approach
+    state. Here the reference is the default ALIP-MPC (N = 4, :data:`REFERENCE_BACKEND`),
+    which has the first stones in its preview; the planner under test takes over at the
+    first stone. Approach
     plans carry ``extra["approach"] = True`` and the loops leave them out of the planner's
     solve times and failure counts.
     """
@@ -404,4 +409,4 @@ def make_planner(
         return planner
     if approach != "reference":
         raise ValueError(f"approach must be 'reference' or 'self', got {approach!r}")
-    return ReferenceApproach(planner, MPCPlanner("ipopt", PlannerOptions(), params))
+    return ReferenceApproach(planner, MPCPlanner(REFERENCE_BACKEND, PlannerOptions(), params))
