@@ -161,3 +161,31 @@ def test_run_bad_profile_file_is_one_clear_error(tmp_path, capsys):
 def test_run_bad_option_is_a_user_error(tmp_path, capsys):
     assert main(["run", "--z-target", "later", "--out", str(tmp_path / "o")]) == 2
     assert "z_target" in capsys.readouterr().err
+
+
+def test_compare_on_the_rom(tmp_path):
+    out = tmp_path / "cmp"
+    assert (
+        main(
+            [
+                "compare",
+                "--sim",
+                "rom",
+                "--profile",
+                "I",
+                "--L",
+                "0.2",
+                "--W",
+                "-0.15",
+                "--steps",
+                "5",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
+    table = (out / "compare.md").read_text()
+    assert "ALIP-MPC" in table and "ALIP-QP" in table
+    assert (out / "footprints.png").stat().st_size > 10_000
+    assert (out / "mpc" / "summary.json").exists() and (out / "qp" / "steps.csv").exists()
