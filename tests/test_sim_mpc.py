@@ -8,6 +8,7 @@ import pytest
 from footstep_opt.planner import make_planner
 from footstep_opt.sim.loop import (
     MUJOCO_ALIP_HEIGHT,
+    MUJOCO_COM_HEIGHT,
     MujocoOptions,
     mujoco_alip_params,
     run_mujoco_episode,
@@ -49,6 +50,7 @@ def test_effective_height_and_options():
     p = mujoco_alip_params()
     assert p.height == MUJOCO_ALIP_HEIGHT
     assert 1.0 <= MUJOCO_ALIP_HEIGHT <= 1.06
+    assert MujocoOptions().walker.com_height == MUJOCO_COM_HEIGHT
     assert WalkerConfig().plan_lock > 0
-    o = MujocoOptions(alip=p, walker=replace(WalkerConfig(), plan_lock=0.0))
+    o = MujocoOptions(alip=p, walker=replace(MujocoOptions().walker, plan_lock=0.0))
     assert o.walker.plan_lock == 0.0

@@ -72,8 +72,11 @@ def test_ten_steps_in_place(dm):
         assert abs(s.z0[0]) < 0.02
     # zero stance ankle torque while walking (ALIP assumption)
     assert max(ankle_torque) < 1e-9
-    # planner called every 40 ms: about 0.5 / 0.04 + 1 calls per step
-    assert len(inputs) >= 10 * 12
+    # planner called every 40 ms until the plan lock (80 ms before T = 0.5 s):
+    # t = 0, 0.04, ..., 0.40, i.e. 11 calls per step, none inside the lock
+    lock = w.cfg.plan_lock
+    assert len(inputs) >= 10 * 11
+    assert all(inp.t < 0.5 - lock + 1e-9 for inp in inputs)
     z = res.log["pelvis"][:, 2]
     assert np.ptp(z) < 0.05
     assert res.log["tilt"].max() < 0.1
@@ -107,7 +110,8 @@ def test_long_steps_T06_no_fall(dm):
     for s in res.steps:
         assert abs(s.actual_T - s.planned_T) < 0.005
         assert np.linalg.norm(s.touchdown_world - s.planned_world) < 0.01
-    assert res.steps[-1].touchdown_world[0] > 2.0  # walked forward
+    # walked forward (1.97 m with the 80 ms plan lock, 2.0+ without)
+    assert res.steps[-1].touchdown_world[0] > 1.5
 
 
 class _RandomT(CapturePointPlanner):

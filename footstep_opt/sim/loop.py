@@ -68,14 +68,19 @@ from footstep_opt.sim.wbc import WBCGains
 from footstep_opt.terrain import Course
 from footstep_opt.types import PlannerInput, StepPlan
 
-MUJOCO_ALIP_HEIGHT = 1.05
+MUJOCO_COM_HEIGHT = 0.85
+"""CoM height held by the MuJoCo loop's walker (``WalkerConfig.com_height``), m. Lower than
+the 0.9 m standing default: at L = 0.5 m (1 m/s) the 0.9 m posture straightens the stance
+leg, the stance foot rolls and the swing foot lags (falls); 0.85 m walks L = 0.2-0.5."""
+
+MUJOCO_ALIP_HEIGHT = 1.02
 """Effective ALIP height of the MuJoCo Digit for the planner and the loop's DCM, m.
 
 Measured (``docs/mujoco.md``): while walking, the centroidal angular momentum is largely
 proportional to the CoM velocity (``L_com,x ~ -k ydot``, ``k`` ~ 5-8 kg m, from the legs that
 stay behind below the CoM), so ``L_p ~ -(m H + k) ydot`` and the pendulum behaves as one of
-height ``H + k / m`` ~ 1.0-1.06 m (CoM actually held at 0.90-0.91 m above the sole). With
-1.05 m the MPC lands on the flat-course stones with 1-9 mm RMSE; with 0.9 m it falls.
+height ``H + k / m`` ~ ``MUJOCO_COM_HEIGHT`` + 0.1-0.16 m. With the CoM held at 0.85 m,
+1.0 and 1.02 m both walk flat L = 0.2-0.5 (stone RMSE 1-17 mm); 0.9 m falls on stone 3.
 """
 
 
@@ -126,7 +131,7 @@ class MujocoOptions:
     viability_factor: float = 3.0
     T_des: float = 0.5
     alip: ALIPParams | None = None
-    walker: WalkerConfig = field(default_factory=WalkerConfig)
+    walker: WalkerConfig = field(default_factory=lambda: WalkerConfig(com_height=MUJOCO_COM_HEIGHT))
     gains: WBCGains | None = None
     fps: float = 30.0
     width: int = 640
