@@ -293,6 +293,7 @@ def cmd_plot(args: argparse.Namespace) -> int:
 def cmd_compare(args: argparse.Namespace) -> int:
     """Both planners on the same course and start: table, footprints, timing, video."""
     from footstep_opt import figures
+    from footstep_opt.episode import fmt_optional as fo
     from footstep_opt.experiment import EpisodeSpec, course_for, run_spec
     from footstep_opt.terrain import ProfileError
 
@@ -333,14 +334,11 @@ def cmd_compare(args: argparse.Namespace) -> int:
         f = s["failure"]
         fail = f"step {f['step']}: {f['reason']}" if f else "-"
 
-        def num(v, spec="{:.4f}"):
-            return spec.format(v) if v is not None else "-"
-
         rows.append(
             f"| {label} ({s['backend']}) | {s['completed']} | {s['steps_completed']}/"
-            f"{s['steps_total']} | {fail} | {num(s['rmse_m'])} | {num(s['max_err_m'])} | "
-            f"{num(s['solve_ms']['median'], '{:.2f}')} | {num(s['solve_ms']['p99'], '{:.2f}')} | "
-            f"{num(s['realtime_factor'], '{:.2f}')} |"
+            f"{s['steps_total']} | {fail} | {fo(s['rmse_m'])} | {fo(s['max_err_m'])} | "
+            f"{fo(s['solve_ms']['median'], '{:.2f}')} | {fo(s['solve_ms']['p99'], '{:.2f}')} | "
+            f"{fo(s['realtime_factor'], '{:.2f}')} |"
         )
     table = "\n".join(rows)
     (out / "compare.md").write_text(

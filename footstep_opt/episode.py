@@ -316,3 +316,8 @@ def _fmt(v: Any) -> Any:
     if isinstance(v, float):
         return repr(v) if math.isfinite(v) else ""
     return v
+
+
+def fmt_optional(v: float | None, spec: str = "{:.4f}") -> str:
+    """``spec.format(v)``, or ``-`` for a missing value (tables of results)."""
+    return spec.format(v) if v is not None else "-"

@@ -28,6 +28,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from footstep_opt.episode import fmt_optional as fo
 from footstep_opt.experiment import EpisodeSpec, course_for, run_spec
 
 LABELS = {"mpc": "ALIP-MPC", "qp": "ALIP-QP"}
@@ -163,9 +164,6 @@ def _write_tables(rows: list[dict[str, Any]], out: Path) -> None:
         w.writeheader()
         w.writerows(rows)
 
-    def num(v, spec="{:.4f}"):
-        return spec.format(v) if v is not None else "-"
-
     lines = [
         "| experiment | planner | ours | stones | RMSE (m) | max err (m) | solve median (ms) "
         "| paper |",
@@ -175,8 +173,8 @@ def _write_tables(rows: list[dict[str, Any]], out: Path) -> None:
         ours = "completed" if r["completed"] else f"failed ({r['failure']})"
         lines.append(
             f"| {r['experiment']} | {r['planner']} | {ours} | {r['stones']} | "
-            f"{num(r['rmse_m'])} | {num(r['max_err_m'])} | "
-            f"{num(r['solve_ms_median'], '{:.2f}')} | {r['paper']} |"
+            f"{fo(r['rmse_m'])} | {fo(r['max_err_m'])} | "
+            f"{fo(r['solve_ms_median'], '{:.2f}')} | {r['paper']} |"
         )
     (out / "results.md").write_text("\n".join(lines) + "\n")
 

@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 
 from footstep_opt.episode import SUMMARY_FIELDS
+from footstep_opt.episode import fmt_optional as fo
 from footstep_opt.experiment import EpisodeSpec, run_spec
 from footstep_opt.figures import wilson_interval
 from footstep_opt.terrain import make_course, profile_I_cases
@@ -270,15 +271,11 @@ def format_aggregate(doc: dict[str, Any]) -> str:
         "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for g in doc["groups"]:
-
-        def fmt(v, spec="{:.3f}"):
-            return spec.format(v) if v is not None else "-"
-
         lines.append(
             f"| {g['planner']} | {g['backend']} | {g['profile']} | {g['horizon']} | "
-            f"{g['options']} | {g['episodes']} | {fmt(g['success_rate'], '{:.2f}')} | "
+            f"{g['options']} | {g['episodes']} | {fo(g['success_rate'], '{:.2f}')} | "
             f"[{g['success_ci95'][0]:.2f}, {g['success_ci95'][1]:.2f}] | "
-            f"{fmt(g['rmse_median_m'], '{:.4f}')} | {fmt(g['solve_ms_median'])} | "
-            f"{fmt(g['solve_ms_p99'])} |"
+            f"{fo(g['rmse_median_m'], '{:.4f}')} | {fo(g['solve_ms_median'])} | "
+            f"{fo(g['solve_ms_p99'])} |"
         )
     return "\n".join(lines)
