@@ -431,7 +431,11 @@ class Walker:
                             td_slope=cfg.td_slope,
                         )
                     else:
-                        phase.update(t_step, plan.T)
+                        # past tau = 1 (late foot) the phase keeps its last rate: an update
+                        # from tau > 1 would give a negative rate (19), (20) and a swing
+                        # target running back up (or to -inf in the late descent)
+                        if phase.tau(t_step) < 1.0:
+                            phase.update(t_step, plan.T)
                         traj.retarget(phase.tau(t_step), target)
                     next_plan += cfg.planner_period
                     timing["planner"] += time.perf_counter() - td_
