@@ -125,10 +125,17 @@ def run_spec(
 
         result = run_episode(course, planner, spec.seed)
     elif spec.sim == "mujoco":
-        from footstep_opt.sim.loop import MujocoOptions, mujoco_alip_params, run_mujoco_episode
+        from footstep_opt.sim.loop import (
+            MUJOCO_DCM_GROWTH_HEIGHT,
+            MujocoOptions,
+            mujoco_alip_params,
+            run_mujoco_episode,
+        )
 
         # The MuJoCo Digit is an ALIP of effective height MUJOCO_ALIP_HEIGHT (measured,
-        # docs/mujoco.md): the planner and the loop's DCM estimate use those parameters.
+        # docs/mujoco.md): the planner and the loop's DCM estimate use those parameters;
+        # the DCM handed to the planner is corrected for its faster measured growth in x
+        # (MUJOCO_DCM_GROWTH_HEIGHT).
         params = mujoco_alip_params()
         s = spec.normalized()
         planner = make_planner(
@@ -147,7 +154,7 @@ def run_spec(
             course,
             planner,
             spec.seed,
-            options=MujocoOptions(alip=params),
+            options=MujocoOptions(alip=params, dcm_growth_height=MUJOCO_DCM_GROWTH_HEIGHT),
             render=render,
             progress=progress,
         )

@@ -181,3 +181,41 @@ def test_outside_stone_touchdown_fails():
     assert s["violations"] == 1 and s["steps_completed"] == 0
     assert len(r.steps) == 1 and r.steps[0].failed
     assert r.steps[0].touchdown_x == pytest.approx(0.06, abs=0.01)
+
+
+def test_dcm_growth_correction_scales_the_planner_dcm():
+    """The adapter hands the planner xi_a exp((lambda_a - lambda) (T_ref - t))."""
+    from footstep_opt.alip import ALIPParams
+    from footstep_opt.sim.loop import _PlannerAdapter
+    from footstep_opt.types import PlannerInput
+
+    seen = []
+
+    class Rec:
+        def reset(self, course):
+            pass
+
+        def plan(self, inp):
+            seen.append(np.asarray(inp.xi, dtype=float).copy())
+            return StepPlan(
+                touchdown_world=np.array([0.3, 0.1]),
+                T=0.4,
+                u=np.zeros((1, 2)),
+                durations=np.array([0.4]),
+                z=np.zeros((1, 2)),
+            )
+
+    course = make_course("flat", 0)
+    p = ALIPParams(mass=48.0, height=1.0)
+    ad = _PlannerAdapter(Rec(), course, 0.5, p, (0.8, 1.0))
+    xi = np.array([0.05, -0.04])
+    inp = PlannerInput(step=0, t=0.0, stance_world=np.zeros(2), xi=xi, swing_side=1)
+    ad.plan(inp)  # no plan yet in this step: T_ref = T_des = 0.5
+    ad.plan(PlannerInput(step=0, t=0.1, stance_world=np.zeros(2), xi=xi, swing_side=1))
+    dl = math.sqrt(p.g / 0.8) - p.lam
+    assert np.allclose(seen[0], [xi[0] * math.exp(dl * 0.5), xi[1]])
+    assert np.allclose(seen[1], [xi[0] * math.exp(dl * 0.3), xi[1]])  # T_ref = 0.4
+    assert np.array_equal(inp.xi, xi)  # the caller's input is not modified
+    ad0 = _PlannerAdapter(Rec(), course, 0.5)
+    ad0.plan(inp)
+    assert np.array_equal(seen[-1], xi)

@@ -52,7 +52,7 @@ import math
 import os
 import sys
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -84,6 +84,18 @@ height ``H + k / m`` ~ ``MUJOCO_COM_HEIGHT`` + 0.1-0.16 m. With the CoM held at 
 """
 
 
+MUJOCO_DCM_GROWTH_HEIGHT = (0.90, 1.02)
+"""Per-axis (x, y) heights for ``MujocoOptions.dcm_growth_height`` used by ``run_spec``, m.
+
+Measured (``docs/mujoco.md``): the loop's DCM (estimated with ``MUJOCO_ALIP_HEIGHT``) grows
+faster than the planner's ``e^(lambda T)``: the step-to-step map ``z^1 = e^(lambda_a T) z^0 - u``
+fits ``g / lambda_a^2`` = 0.74 m in x and 0.90 m in y (flat L = 0.2, Profile I (0.4, -0.15);
+in-step fits 0.67 / 0.86 m). Correcting with the full measured values biases the plans away
+from the stone centres (the planner's nominal DCM targets stay those of its own model: stone
+RMSE 0.04-0.05 m on flat and II), so only a partial x correction is applied: 0.90 m in x,
+none in y; it removes the forward DCM runaway of Profile I (L = 0.2, W = -0.15)."""
+
+
 def mujoco_alip_params(mass: float = 47.96) -> ALIPParams:
     """ALIP parameters for planning and estimating in the MuJoCo loop (see above)."""
     return ALIPParams(mass=mass, height=MUJOCO_ALIP_HEIGHT)
@@ -112,6 +124,13 @@ class MujocoOptions:
         ALIP parameters of the loop's DCM estimate (2) and viability check (None: the
         robot's mass, ``walker.com_height``). Pass the planner's effective parameters so
         that the planner receives the DCM it models (see ``docs/mujoco.md``).
+    dcm_growth_height : (float, float) or None
+        Per-axis heights ``(H_x, H_y)`` (m) whose ``lambda_a = sqrt(g / H_a)`` is the measured
+        growth rate of the loop's DCM. When given, the DCM passed to the planner is
+        ``xi_a exp((lambda_a - lambda) r)`` with ``r`` the time left to the step's last
+        planned touchdown (``T_des`` at the step start, before any plan), so that the planner's
+        ``e^(lambda r)`` predicts the touchdown DCM of the real robot (None: the measured DCM
+        as is). See ``MUJOCO_DCM_GROWTH_HEIGHT``.
     walker : WalkerConfig
         Controller timing and fall thresholds.
     gains : WBCGains or None
@@ -131,6 +150,7 @@ class MujocoOptions:
     viability_factor: float = 3.0
     T_des: float = 0.5
     alip: ALIPParams | None = None
+    dcm_growth_height: tuple[float, float] | None = None
     walker: WalkerConfig = field(default_factory=lambda: WalkerConfig(com_height=MUJOCO_COM_HEIGHT))
     gains: WBCGains | None = None
     fps: float = 30.0
@@ -209,8 +229,19 @@ def build_scene(
 class _PlannerAdapter:
     """Calls the project planner with the ROM loop's failure semantics."""
 
-    def __init__(self, planner: Any, course: Course, T_des: float) -> None:
+    def __init__(
+        self,
+        planner: Any,
+        course: Course,
+        T_des: float,
+        params: ALIPParams | None = None,
+        growth_height: tuple[float, float] | None = None,
+    ) -> None:
         self.planner, self.course, self.T_des = planner, course, float(T_des)
+        self.dlam: np.ndarray | None = None
+        if growth_height is not None and params is not None:
+            lam_a = np.sqrt(params.g / np.asarray(growth_height, dtype=float))
+            self.dlam = lam_a - params.lam
         self.solve_ms: list[float] = []
         self.errors: list[str] = []
         self.n_fail = 0
@@ -225,6 +256,11 @@ class _PlannerAdapter:
     def plan(self, inp: PlannerInput) -> StepPlan:
         if inp.step != self._step:
             self._step, self._last = inp.step, None
+        if self.dlam is not None:
+            T_ref = float(self._last.T) if self._last is not None else self.T_des
+            rem = max(T_ref - float(inp.t), 0.0)
+            xi = np.asarray(inp.xi, dtype=float) * np.exp(self.dlam * rem)
+            inp = replace(inp, xi=xi)
         self.last_inp = inp
         t0 = time.perf_counter()
         try:
@@ -418,8 +454,6 @@ def run_mujoco_episode(
         cfg.first_swing != course.first_swing_side
         or abs(cfg.stance_width - course.step_width) > 1e-12
     ):
-        from dataclasses import replace
-
         cfg = replace(cfg, first_swing=course.first_swing_side, stance_width=course.step_width)
     if o.alip is not None:
         from dataclasses import replace as _replace
@@ -427,7 +461,7 @@ def run_mujoco_episode(
         params = _replace(o.alip, mass=dm.mass)
     else:
         params = ALIPParams(mass=dm.mass, height=cfg.com_height)
-    adapter = _PlannerAdapter(planner, course, o.T_des)
+    adapter = _PlannerAdapter(planner, course, o.T_des, params, o.dcm_growth_height)
     walker = Walker(dm, adapter, params=params, config=cfg, gains=o.gains)
     dt = dm.dt
 
