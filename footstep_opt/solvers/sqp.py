@@ -22,6 +22,9 @@ from footstep_opt.instance import ProblemInstance
 from footstep_opt.solvers.base import Backend, RawResult
 from footstep_opt.solvers.qp import convexify_blocks, linearized_qp, make_engine
 
+MAX_BACKTRACKS = 8
+"""Halvings of the step before the line search gives up and takes the smallest one."""
+
 
 class SQPBackend(Backend):
     """Sequential QP with line search (or one real-time iteration)."""
@@ -35,7 +38,7 @@ class SQPBackend(Backend):
         stones="paper",
         mode: str = "converged",
         max_iter: int = 50,
-        tol: float = 1e-9,
+        tol: float = 1e-8,
         hessian_floor: float = 1e-10,
         **engine_settings,
     ):
@@ -102,7 +105,7 @@ class SQPBackend(Backend):
         y_full = self._y
         mu = 0.0
         qp_count = 0
-        converged = False
+        converged = stalled = False
         for it in range(self.max_iter):
             P_nz, _, A_nz, lo, hi = self.tpl.evaluate(x, y_bil, p)
             P_nz = convexify_blocks(P_nz, self.tpl.meta["blocks"], self.floor)
@@ -121,13 +124,24 @@ class SQPBackend(Backend):
                 y_bil = res.y[self._bil]
                 converged = True
                 break
+            step = float(np.max(np.abs(d)))
+            if step <= self.tol * (1.0 + float(np.max(np.abs(x)))):
+                # Converged: the QP step is at the level of the QP solver's accuracy.
+                x, y_full, y_bil = res.x, res.y, res.y[self._bil]
+                converged = True
+                break
             mu = max(mu, 1.1 * float(np.max(np.abs(res.y))) + 1e-9)
             A = self._dense_A(A_nz)
             c0 = self._violation(x, A, lo, hi, g0)
             phi0 = f0 + mu * c0
             D = float(grad @ d) - mu * c0
+            if D > -1e-12 * (1.0 + abs(phi0)):
+                # Not a descent direction for the merit: the (inexact) QP step carries no
+                # information beyond the QP solver's accuracy. Stop here.
+                stalled = True
+                break
             a = 1.0
-            for _ in range(30):
+            for _ in range(MAX_BACKTRACKS):
                 xt = x + a * d
                 ft, _, gt = self._merit_fn(xt, p)
                 phi = float(ft[0]) + mu * self._violation(xt, A, lo, hi, gt)
@@ -137,11 +151,13 @@ class SQPBackend(Backend):
             x = x + a * d
             y_bil = y_bil + a * (res.y[self._bil] - y_bil)
             y_full = res.y
-            if a * float(np.max(np.abs(d))) <= self.tol * (1.0 + float(np.max(np.abs(x)))):
-                converged = True
+            if a * step <= self.tol * (1.0 + float(np.max(np.abs(x)))):
+                # The merit cannot be decreased beyond the QP solver's accuracy: stop
+                # (the QP's step is inexact, OSQP stops at eps 1e-7 and may not polish).
+                stalled = True
                 break
         self._y, self._y_bil = y_full, y_bil
-        info = {"converged": converged, "merit_mu": mu}
+        info = {"converged": converged, "stalled": stalled, "merit_mu": mu}
         return RawResult("optimal", x, iterations=qp_count, info=info)
 
 
