@@ -150,6 +150,14 @@ class WalkerConfig:
         No planner call between the planned touchdown time ``T`` and ``T + late_replan``
         (s): a touchdown a few ms late must not meet a call that pushes ``T`` out (the MPC
         keeps ``T >= t + 40 ms``); a foot still in the air after that is re-planned.
+    long_step, long_step_drop, long_step_drop_max, long_step_tc : float
+        Pelvis lowering on long steps: while the current plan's forward step
+        ``|u_x| = |touchdown_x - stance_x|`` exceeds ``long_step`` (m), the pelvis height
+        target is lowered by ``long_step_drop * (|u_x| - long_step)`` (dimensionless factor),
+        at most ``long_step_drop_max`` (m), through a first-order filter of time constant
+        ``long_step_tc`` (s). More knee bend keeps the trailing swing leg away from full
+        extension at lift-off (there the foot can only be lifted by raising the pelvis, and
+        the stance knee then straightens before touchdown). 0 disables it.
     plan_lock : float
         Plan lock, s: no planner call when the step time is within ``plan_lock`` of the
         latest planned touchdown time (``t > T - plan_lock``); the swing foot keeps the
@@ -185,6 +193,10 @@ class WalkerConfig:
     fall_height: float = 0.55
     fall_tilt: float = 0.6
     log_every: int = 10
+    long_step: float = 0.45
+    long_step_drop: float = 0.0
+    long_step_drop_max: float = 0.05
+    long_step_tc: float = 0.1
 
 
 @dataclass
@@ -320,6 +332,7 @@ class Walker:
         self.est = est
         self.planner.reset()
         h0 = float(d.qpos[2])
+        drop = 0.0  # long-step pelvis lowering (m)
         torso_R = np.eye(3)
         flat_R = np.eye(3)
         com0 = d.subtree_com[dm.pelvis_body][:2].copy()
@@ -455,6 +468,15 @@ class Walker:
                 cmd.contact[1] = stance == "right"
                 cmd.zero_ankle[:] = True
                 cmd.f_max = np.array([2000.0, 2000.0])
+                if cfg.long_step_drop > 0.0:
+                    ux = abs(float(plan.touchdown_world[0]) - float(stance_world[0]))
+                    want = min(
+                        cfg.long_step_drop * max(ux - cfg.long_step, 0.0), cfg.long_step_drop_max
+                    )
+                    rate = (want - drop) / cfg.long_step_tc
+                    drop += rate * dt
+                    cmd.pelvis_height = h0 - drop
+                    cmd.pelvis_height_vel = -rate
 
             self.cmd = cmd
             tau_cmd = wbc.compute(cmd)
