@@ -31,9 +31,6 @@ class McCormickBackend(Backend):
         super().__init__(horizon, z_bounds, stones)
         F = self.form
         self.tpl = mccormick_qp(F)
-        if self.engine_name == "osqp":
-            # Polishing recovers the active set exactly; ADMM itself need not go to 1e-7.
-            engine_settings = {"eps_abs": 1e-5, "eps_rel": 1e-5, **engine_settings}
         self.engine = make_engine(self.engine_name, self.tpl, **engine_settings)
         self._pairs = np.array(F.bilinear_pairs, dtype=int).reshape(-1, 2)
         zero_x, zero_w = ca.SX.zeros(F.n_x), ca.SX.zeros(F.w.shape[0])
@@ -56,6 +53,11 @@ class McCormickBackend(Backend):
             )
         )
         self._f_s = FastFunction(ca.Function("mc_obj", [F.x, F.p], [F.f / F.scale]))
+        Pp = self.tpl.P_pattern.tocoo()
+        self._diag_P = bool(np.all(Pp.row == Pp.col))
+        self._P_diag_idx = (Pp.col, np.arange(self.tpl.P_pattern.nnz))
+        Ap = self.tpl.A_pattern.tocoo()  # CSC order, as the nonzeros are returned
+        self._A_rc = (Ap.row, Ap.col)
         self._n_lin = F.g_lin.shape[0]
         # Structural terms of each dynamics row (variables other than the state it defines,
         # and auxiliary products), for the interval forward pass.
@@ -109,6 +111,42 @@ class McCormickBackend(Backend):
                 return None
         return np.array(lo_l), np.array(hi_l)
 
+    def _dual_bound(self, y, P_nz, q, A_nz, l_, u_, lo, hi) -> float | None:
+        """A certified lower bound on the relaxation (so on the NLP) from any multipliers.
+
+        Weak duality: for multipliers ``y`` of the non-box rows (signs projected onto the
+        finite sides), ``min over the box of 1/2 x'Px + (q + A'y)'x - support(y)`` bounds
+        the QP from below, whatever the accuracy of ``y``. With a diagonal ``P`` (paper
+        stone mode) the minimum over the box is separable and exact. Returns None otherwise
+        (without the constant term of the objective).
+        """
+        if not self._diag_P or y is None:
+            return None
+        n = self.tpl.n
+        m_r = self.tpl.m - n  # the last n rows are the variable boxes
+        y_r = np.asarray(y[:m_r], dtype=float).copy()
+        lr, ur = l_[:m_r], u_[:m_r]
+        y_r[(y_r > 0) & (ur >= 0.5 * INF)] = 0.0
+        y_r[(y_r < 0) & (lr <= -0.5 * INF)] = 0.0
+        rows, cols = self._A_rc
+        keep = rows < m_r
+        c = q + np.bincount(cols[keep], weights=A_nz[keep] * y_r[rows[keep]], minlength=n)
+        support = float(np.sum(np.where(y_r > 0, y_r * ur, y_r * lr)))
+        w_lo, w_hi = self._w_bounds(lo, hi)
+        blo, bhi = np.concatenate([lo, w_lo]), np.concatenate([hi, w_hi])
+        if np.any(np.abs(blo) >= 0.5 * INF) or np.any(np.abs(bhi) >= 0.5 * INF):
+            return None
+        d = np.zeros(n)
+        d[self._P_diag_idx[0]] = P_nz[self._P_diag_idx[1]]
+        safe = np.where(d > 0, d, 1.0)
+        xs = np.where(d > 0, np.clip(-c / safe, blo, bhi), np.where(c >= 0, blo, bhi))
+        return float(0.5 * np.sum(d * xs * xs) + c @ xs - support)
+
+    def _w_bounds(self, lo, hi):
+        i, j = self._pairs[:, 0], self._pairs[:, 1]
+        cs = np.stack([lo[i] * lo[j], lo[i] * hi[j], hi[i] * lo[j], hi[i] * hi[j]])
+        return cs.min(axis=0), cs.max(axis=0)
+
     def _solve(self, inst: ProblemInstance, p: np.ndarray, x0: np.ndarray) -> RawResult:
         b = self.bounds(p)
         if b is None:
@@ -121,10 +159,16 @@ class McCormickBackend(Backend):
         if res.status != "optimal":
             return RawResult(res.status, iterations=res.iterations)
         x = res.x[:n_x]
-        # The objective involves x only (not w), so its value at the relaxed optimum is
-        # the relaxation's optimal value: a lower bound on the NLP's.
         scale = float(p[self.form.params.slices()["scale"]][0])
-        lower = float(self._f_s(x, p)[0][0]) * scale
+        const = float(self._f_s(np.zeros(n_x), p)[0][0])
+        lower = self._dual_bound(res.y, P_nz, q, A_nz, l_, u_, lo, hi)
+        if lower is None:
+            # Non-separable objective (exact stone mode): the relaxed optimum's value, exact
+            # up to the QP solver's tolerance (~1e-5 relative for OSQP).
+            lower = float(self._f_s(x, p)[0][0])
+        else:
+            lower += const
+        lower *= scale
         return RawResult(
             "optimal",
             x,
