@@ -276,7 +276,7 @@ class MPCPlanner:
         """Solve the MPC for the current state; never raises for a finite state."""
         self.calls += 1
         inst = self.build_instance(inp)
-        sol = self.backend.solve(inst, warm_start=self._warm_start(inp))
+        sol = self.backend.solve(inst, warm_start=self._warm_start(inp), certify=False)
         if sol.ok:
             self._last, self._last_step = sol, inp.step
             self._last_stance = np.asarray(inp.stance_world, float).copy()

@@ -89,6 +89,7 @@ class RawResult:
     status: str
     x: np.ndarray | None = None
     lower_bound: float | None = None
+    certify: Any = None  # callable -> certified lower bound, run after the timing
     iterations: int = 0
     info: dict[str, Any] = field(default_factory=dict)
 
@@ -123,8 +124,14 @@ class Backend:
         if full and engine is not None:
             engine.reset()
 
-    def solve(self, inst: ProblemInstance, warm_start: np.ndarray | None = None) -> Solution:
-        """Solve one instance; warm-started from ``warm_start`` or the previous solution."""
+    def solve(
+        self, inst: ProblemInstance, warm_start: np.ndarray | None = None, certify: bool = True
+    ) -> Solution:
+        """Solve one instance; warm-started from ``warm_start`` or the previous solution.
+
+        ``solve_ms`` is the time to the plan. A relaxation's certified ``lower_bound`` is
+        computed after it (``certify=False`` skips it: the planner's hot path needs no bound).
+        """
         t0 = time.perf_counter()
         if inst.horizon != self.horizon:
             raise ValueError(
@@ -142,6 +149,8 @@ class Backend:
             raw = RawResult("failed", info={"error": f"{type(exc).__name__}: {exc}"})
         sol = self._finish(inst, p, raw)
         sol.solve_ms = (time.perf_counter() - t0) * 1e3
+        if certify and raw.certify is not None and sol.ok:
+            sol.lower_bound = raw.certify()
         return sol
 
     def _finish(self, inst: ProblemInstance, p: np.ndarray, raw: RawResult) -> Solution:

@@ -57,7 +57,10 @@ class McCormickBackend(Backend):
         self._diag_P = bool(np.all(Pp.row == Pp.col))
         self._P_diag_idx = (Pp.col, np.arange(self.tpl.P_pattern.nnz))
         Ap = self.tpl.A_pattern.tocoo()  # CSC order, as the nonzeros are returned
-        self._A_rc = (Ap.row, Ap.col)
+        self._m_r = self.tpl.m - self.tpl.n  # the last n rows are the variable boxes
+        keep = np.flatnonzero(Ap.row < self._m_r)
+        self._dual_rc = (Ap.row[keep], Ap.col[keep], keep)
+        self._diag_buf = np.zeros(self.tpl.n)
         self._n_lin = F.g_lin.shape[0]
         # Structural terms of each dynamics row (variables other than the state it defines,
         # and auxiliary products), for the interval forward pass.
@@ -122,25 +125,29 @@ class McCormickBackend(Backend):
         """
         if not self._diag_P or y is None:
             return None
-        n = self.tpl.n
-        m_r = self.tpl.m - n  # the last n rows are the variable boxes
-        y_r = np.asarray(y[:m_r], dtype=float).copy()
+        m_r = self._m_r
+        y_r = y[:m_r]
         lr, ur = l_[:m_r], u_[:m_r]
-        y_r[(y_r > 0) & (ur >= 0.5 * INF)] = 0.0
-        y_r[(y_r < 0) & (lr <= -0.5 * INF)] = 0.0
-        rows, cols = self._A_rc
-        keep = rows < m_r
-        c = q + np.bincount(cols[keep], weights=A_nz[keep] * y_r[rows[keep]], minlength=n)
-        support = float(np.sum(np.where(y_r > 0, y_r * ur, y_r * lr)))
+        # Project onto the finite sides: y_i > 0 needs a finite upper bound, y_i < 0 a lower.
+        y_r = np.where(
+            y_r > 0, np.where(ur < 0.5 * INF, y_r, 0.0), np.where(lr > -0.5 * INF, y_r, 0.0)
+        )
+        support = float(
+            np.dot(np.maximum(y_r, 0.0), np.minimum(ur, INF))
+            + np.dot(np.minimum(y_r, 0.0), np.maximum(lr, -INF))
+        )
+        rows, cols, nz = self._dual_rc
+        c = q + np.bincount(cols, weights=A_nz[nz] * y_r[rows], minlength=self.tpl.n)
         w_lo, w_hi = self._w_bounds(lo, hi)
-        blo, bhi = np.concatenate([lo, w_lo]), np.concatenate([hi, w_hi])
-        if np.any(np.abs(blo) >= 0.5 * INF) or np.any(np.abs(bhi) >= 0.5 * INF):
+        blo, bhi = np.concatenate((lo, w_lo)), np.concatenate((hi, w_hi))
+        if max(-blo.min(), bhi.max()) >= 0.5 * INF:
             return None
-        d = np.zeros(n)
+        d = self._diag_buf
         d[self._P_diag_idx[0]] = P_nz[self._P_diag_idx[1]]
-        safe = np.where(d > 0, d, 1.0)
-        xs = np.where(d > 0, np.clip(-c / safe, blo, bhi), np.where(c >= 0, blo, bhi))
-        return float(0.5 * np.sum(d * xs * xs) + c @ xs - support)
+        pos = d > 0
+        xs = np.where(c >= 0, blo, bhi)  # linear directions: the box corner
+        xs[pos] = np.clip(-c[pos] / d[pos], blo[pos], bhi[pos])
+        return float(0.5 * np.dot(d * xs, xs) + np.dot(c, xs) - support)
 
     def _w_bounds(self, lo, hi):
         i, j = self._pairs[:, 0], self._pairs[:, 1]
@@ -160,19 +167,19 @@ class McCormickBackend(Backend):
             return RawResult(res.status, iterations=res.iterations)
         x = res.x[:n_x]
         scale = float(p[self.form.params.slices()["scale"]][0])
-        const = float(self._f_s(np.zeros(n_x), p)[0][0])
-        lower = self._dual_bound(res.y, P_nz, q, A_nz, l_, u_, lo, hi)
-        if lower is None:
-            # Non-separable objective (exact stone mode): the relaxed optimum's value, exact
-            # up to the QP solver's tolerance (~1e-5 relative for OSQP).
-            lower = float(self._f_s(x, p)[0][0])
-        else:
-            lower += const
-        lower *= scale
+
+        def certify() -> float:
+            lower = self._dual_bound(res.y, P_nz, q, A_nz, l_, u_, lo, hi)
+            if lower is None:
+                # Non-separable objective (exact stone mode): the relaxed optimum's value,
+                # exact up to the QP solver's tolerance (~1e-5 relative for OSQP).
+                return float(self._f_s(x, p)[0][0]) * scale
+            return (lower + float(self._f_s(np.zeros(n_x), p)[0][0])) * scale
+
         return RawResult(
             "optimal",
             x,
-            lower_bound=lower,
+            certify=certify,
             iterations=res.iterations,
             info={"w": res.x[n_x:], "x_relaxed": x},
         )
