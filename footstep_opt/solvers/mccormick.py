@@ -31,6 +31,10 @@ class McCormickBackend(Backend):
         super().__init__(horizon, z_bounds, stones)
         F = self.form
         self.tpl = mccormick_qp(F)
+        if self.engine_name == "osqp":
+            # The bound is certified from the multipliers whatever their accuracy, so ADMM
+            # need not go to 1e-7 here (the relaxed plan is only approximate anyway).
+            engine_settings = {"eps_abs": 1e-5, "eps_rel": 1e-5, **engine_settings}
         self.engine = make_engine(self.engine_name, self.tpl, **engine_settings)
         self._pairs = np.array(F.bilinear_pairs, dtype=int).reshape(-1, 2)
         zero_x, zero_w = ca.SX.zeros(F.n_x), ca.SX.zeros(F.w.shape[0])
