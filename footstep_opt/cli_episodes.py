@@ -176,6 +176,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 
         figures.plot_footprints(res, out / "footprints", course=course)
         figures.plot_timing(res, out / "timing")
+        figures.plot_tracking(res, out / "tracking")
         if course.pushes:
             figures.plot_push(res, out / "push", course=course)
     print(f"-> {out / 'summary.json'}, {out / 'steps.csv'}")

@@ -218,9 +218,14 @@ def _footprint_panel(ax: plt.Axes, res: EpisodeResult, course: Course | None) ->
         ax.plot(tr["com"][:, 1], tr["com"][:, 0], color="tab:blue", lw=0.9, label="CoM", zorder=3)
         if "dcm" in tr:
             ax.plot(
-                tr["dcm"][:, 1], tr["dcm"][:, 0], color="tab:orange", lw=0.7, ls="--",
-                label="DCM", zorder=3,
-            )  # fmt: skip
+                tr["dcm"][:, 1],
+                tr["dcm"][:, 0],
+                color="tab:orange",
+                lw=0.7,
+                ls="--",
+                label="DCM",
+                zorder=3,
+            )
     # initial feet (approach style)
     labelled = set()
 
@@ -311,8 +316,9 @@ def plot_footprints(
 # ---------------------------------------------------------------------------------------
 
 
-def _z_bound_lines(ax_x: plt.Axes, ax_y: plt.Axes, k: np.ndarray, sides: np.ndarray,
-                   params: ALIPParams) -> None:  # fmt: skip
+def _z_bound_lines(
+    ax_x: plt.Axes, ax_y: plt.Axes, k: np.ndarray, sides: np.ndarray, params: ALIPParams
+) -> None:
     lo, hi = z_bounds_x(params)
     ax_x.axhline(lo, color="0.4", ls=":", lw=0.8, label="bound (24)")
     ax_x.axhline(hi, color="0.4", ls=":", lw=0.8)
@@ -345,8 +351,9 @@ def plot_timing(
     params = params or ALIPParams()
     res = _as_results(results)
     n = len(res)
-    fig, axes = plt.subplots(3, n, figsize=(5.0 * n, 7.0), sharex="col", sharey="row",
-                             squeeze=False)  # fmt: skip
+    fig, axes = plt.subplots(
+        3, n, figsize=(5.0 * n, 7.0), sharex="col", sharey="row", squeeze=False
+    )
     for j, e in enumerate(res):
         color = PLANNER_COLORS[j % len(PLANNER_COLORS)]
         k_all, _ = _stone_numbers(e)
@@ -455,8 +462,16 @@ def plot_push(
         idx = np.nonzero(k_all == ks)[0]
         for ax, vals in ((aT, T), (ax_, zx), (ay, zy)):
             if len(idx):
-                ax.plot(k_all[idx], vals[idx], "o", ms=10, mfc="none", mew=2,
-                        mec=PUSH_COLORS[j % 4], label=f"push {j + 1} (stone {ks})")  # fmt: skip
+                ax.plot(
+                    k_all[idx],
+                    vals[idx],
+                    "o",
+                    ms=10,
+                    mfc="none",
+                    mew=2,
+                    mec=PUSH_COLORS[j % 4],
+                    label=f"push {j + 1} (stone {ks})",
+                )
             else:
                 ax.axvline(ks, color=PUSH_COLORS[j % 4], lw=1, label=f"push {j + 1} (stone {ks})")
     _mark_failure((aT, ax_, ay), e)
@@ -536,20 +551,39 @@ def plot_rmse_bars(
             ok = bool(d.get("completed"))
             lab = pl if pl not in labelled else None
             labelled.add(pl)
-            ax.bar(xi, 1e3 * v, width * 0.9, color=color if ok else "white", ec=color,
-                   hatch=None if ok else "///", label=lab)  # fmt: skip
+            ax.bar(
+                xi,
+                1e3 * v,
+                width * 0.9,
+                color=color if ok else "white",
+                ec=color,
+                hatch=None if ok else "///",
+                label=lab,
+            )
             if not ok:
                 fs = d.get("failure_step")
-                ax.text(xi, 1e3 * v + 0.02 * 1e3 * top, "x" + (f"\n@{fs}" if fs else ""),
-                        ha="center", va="bottom", color="red", fontsize=7)  # fmt: skip
+                ax.text(
+                    xi,
+                    1e3 * v + 0.02 * 1e3 * top,
+                    "x" + (f"\n@{fs}" if fs else ""),
+                    ha="center",
+                    va="bottom",
+                    color="red",
+                    fontsize=7,
+                )
                 if not failed_labelled:
                     ax.bar(np.nan, 0, color="white", ec="red", hatch="///", label="failed")
                     failed_labelled = True
     handles, labs = ax.get_legend_handles_labels()
     uniq = dict(zip(labs, handles, strict=True))
     ax.legend(uniq.values(), uniq.keys(), fontsize=8)
-    ax.set_xticks(x, cases, rotation=30 if len(cases) > 4 else 0, ha="right" if len(cases) > 4
-                  else "center", fontsize=8)  # fmt: skip
+    ax.set_xticks(
+        x,
+        cases,
+        rotation=30 if len(cases) > 4 else 0,
+        ha="right" if len(cases) > 4 else "center",
+        fontsize=8,
+    )
     ax.set_xlabel("case")
     ax.set_ylabel("step position RMSE (mm)")
     ax.set_ylim(0, 1e3 * top * 1.25 + 1e-6)
@@ -585,8 +619,9 @@ def plot_success_vs_horizon(
     else:
         groups = list(aggregate_groups)
     profiles = list(dict.fromkeys(str(g.get("profile", "")) for g in groups)) or [""]
-    fig, axes = plt.subplots(1, len(profiles), figsize=(5.0 * len(profiles), 4.0),
-                             sharey=True, squeeze=False)  # fmt: skip
+    fig, axes = plt.subplots(
+        1, len(profiles), figsize=(5.0 * len(profiles), 4.0), sharey=True, squeeze=False
+    )
     for ax, prof in zip(axes[0], profiles, strict=True):
         gs = [g for g in groups if str(g.get("profile", "")) == prof]
         keys = list(dict.fromkeys((g.get("planner"), g.get("backend")) for g in gs))
@@ -606,8 +641,16 @@ def plot_success_vs_horizon(
             ci = np.asarray(ci, dtype=float).reshape(-1, 2)
             err = np.vstack([np.maximum(rate - ci[:, 0], 0), np.maximum(ci[:, 1] - rate, 0)])
             lab = str(key[0]) + (f"/{key[1]}" if key[1] else "")
-            ax.errorbar(N, rate, yerr=err, fmt="o-", capsize=3, ms=4,
-                        color=PLANNER_COLORS[j % len(PLANNER_COLORS)], label=lab)  # fmt: skip
+            ax.errorbar(
+                N,
+                rate,
+                yerr=err,
+                fmt="o-",
+                capsize=3,
+                ms=4,
+                color=PLANNER_COLORS[j % len(PLANNER_COLORS)],
+                label=lab,
+            )
         o = _oracle_for(oracle, prof, oracle_n)
         if o is not None:
             frac, n = o
@@ -653,3 +696,52 @@ def oracle_fraction(viability_csv: str | Path) -> tuple[float, int]:
     rows = read_viability_csv(viability_csv)
     n = len(rows)
     return (sum(bool(r["viable"]) for r in rows) / n if n else math.nan), n
+
+
+# ---------------------------------------------------------------------------------------
+# Tracking: commanded against actual touchdowns and durations
+# ---------------------------------------------------------------------------------------
+
+
+def plot_tracking(result: ResultLike, path: str | Path, title: str | None = None) -> list[Path]:
+    """Commanded (last plan before touchdown) against actual touchdowns and durations.
+
+    Panels, per step (approach steps included, stone number on the axis): touchdown
+    position error ``actual - commanded`` in x and y (mm, world frame) and the step duration
+    error ``actual T - planned T`` (ms). For the MuJoCo loop this is how well the
+    whole-body controller executes the planner's steps (the ROM executes them exactly).
+    """
+    res = _as_results(result)[0]
+    recs = list(res.steps)
+    if not recs:
+        raise ValueError("episode has no steps to plot")
+    idx, n_app = _stone_numbers(res)
+    ex = np.array([r.touchdown_x - r.planned_x for r in recs]) * 1e3
+    ey = np.array([r.touchdown_y - r.planned_y for r in recs]) * 1e3
+    eT = np.array([r.actual_T - r.planned_T for r in recs]) * 1e3
+    fig, axes = plt.subplots(3, 1, figsize=(8.0, 6.4), sharex=True)
+    for ax, e, lab in zip(
+        axes,
+        (ex, ey, eT),
+        ("touchdown x error (mm)", "touchdown y error (mm)", "duration error (ms)"),
+        strict=True,
+    ):
+        ax.axhline(0.0, color="0.5", lw=0.8)
+        ax.plot(idx, e, "o-", ms=3, color=PLANNER_COLORS[0], label="actual - commanded")
+        ax.set_ylabel(lab)
+        ax.grid(alpha=0.3)
+    s = res.summary
+    axes[0].legend(loc="upper right", fontsize=8)
+    axes[-1].set_xlabel("step (stone number; <= 0: approach)")
+    trk = s.get("tracking_rmse_m")
+    dur = s.get("duration_err_max_s")
+    sub = (
+        f"tracking RMSE {trk * 1e3:.1f} mm, max duration error {dur * 1e3:.1f} ms (stones)"
+        if trk is not None and dur is not None
+        else ""
+    )
+    fig.suptitle(
+        (title or f"Commanded vs actual steps, {episode_label(res)}") + "\n" + sub, fontsize=10
+    )
+    fig.tight_layout()
+    return _save(fig, path)

@@ -203,3 +203,8 @@ def test_wilson_interval() -> None:
     lo, hi = F.wilson_interval(40, 50)
     assert lo == pytest.approx(0.6696, abs=1e-3) and hi == pytest.approx(0.8876, abs=1e-3)
     assert F.wilson_interval(0, 10)[0] == 0.0 and F.wilson_interval(10, 10)[1] == 1.0
+
+
+def test_tracking(episodes: dict[str, EpisodeResult], tmp_path: Path) -> None:
+    _check(F.plot_tracking(episodes["flat"], tmp_path / "trk"))
+    _check(F.plot_tracking(episodes["failed"], tmp_path / "trk_failed"))
