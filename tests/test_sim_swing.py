@@ -56,3 +56,15 @@ def test_late_retarget_is_continuous():
     np.testing.assert_allclose(after, before, atol=1e-12)
     end, _, _ = tr.evaluate(1.0, 2.0)
     np.testing.assert_allclose(end[:2], [0.21, 0.3], atol=1e-12)
+
+
+def test_liftoff_velocity_v0_tau():
+    """``v0_tau`` sets d/dtau at lift-off; the touchdown end is unchanged."""
+    traj = SwingTrajectory(
+        np.array([0.0, 0.0, 0.0]), np.array([0.5, 0.1]), apex=0.1, v0_tau=np.array([0.4, 0.0])
+    )
+    _, vel, _ = traj.evaluate(1e-6, 2.0)
+    assert np.allclose(vel[:2], [0.8, 0.0], atol=1e-4)  # 0.4 m per unit phase * 2 1/s
+    pos, vel, _ = traj.evaluate(1.0 - 1e-9, 2.0)
+    assert np.allclose(pos[:2], [0.5, 0.1], atol=1e-6)
+    assert np.allclose(vel[:2], 0.0, atol=1e-5)

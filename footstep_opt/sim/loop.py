@@ -73,6 +73,14 @@ MUJOCO_COM_HEIGHT = 0.85
 the 0.9 m standing default: at L = 0.5 m (1 m/s) the 0.9 m posture straightens the stance
 leg, the stance foot rolls and the swing foot lags (falls); 0.85 m walks L = 0.2-0.5."""
 
+MUJOCO_SWING_FOLLOW = 1.0
+"""``WalkerConfig.swing_follow`` of the MuJoCo loop: the swing foot leaves with the CoM
+velocity. Starting the swing quintic at rest in the world left the trailing leg of a long
+or fast step behind a body moving at ~1 m/s: its knee reached the straight limit, the WBC
+(which does not model joint limits) saturated the knee in extension and lifted the pelvis
+7-10 cm, then the stance knee straightened and the swing foot could not reach the ground
+(I (0.55, +0.15) stone 2, the +150 N push). See docs/mujoco.md."""
+
 MUJOCO_ALIP_HEIGHT = 1.02
 """Effective ALIP height of the MuJoCo Digit for the planner and the loop's DCM, m.
 
@@ -84,7 +92,7 @@ height ``H + k / m`` ~ ``MUJOCO_COM_HEIGHT`` + 0.1-0.16 m. With the CoM held at 
 """
 
 
-MUJOCO_DCM_GROWTH_HEIGHT = (0.90, 1.02)
+MUJOCO_DCM_GROWTH_HEIGHT = (0.85, 1.02)
 """Per-axis (x, y) heights for ``MujocoOptions.dcm_growth_height`` used by ``run_spec``, m.
 
 Measured (``docs/mujoco.md``): the loop's DCM (estimated with ``MUJOCO_ALIP_HEIGHT``) grows
@@ -92,8 +100,9 @@ faster than the planner's ``e^(lambda T)``: the step-to-step map ``z^1 = e^(lamb
 fits ``g / lambda_a^2`` = 0.74 m in x and 0.90 m in y (flat L = 0.2, Profile I (0.4, -0.15);
 in-step fits 0.67 / 0.86 m). Correcting with the full measured values biases the plans away
 from the stone centres (the planner's nominal DCM targets stay those of its own model: stone
-RMSE 0.04-0.05 m on flat and II), so only a partial x correction is applied: 0.90 m in x,
-none in y; it removes the forward DCM runaway of Profile I (L = 0.2, W = -0.15)."""
+RMSE 0.04-0.05 m on flat and II), so only a partial x correction is applied: 0.85 m in x,
+none in y; it removes the forward DCM runaway of Profile I (L = 0.2, W = -0.15) (0.90 m did
+with the swing foot leaving at rest, not with ``MUJOCO_SWING_FOLLOW``)."""
 
 
 def mujoco_alip_params(mass: float = 47.96) -> ALIPParams:
@@ -151,7 +160,11 @@ class MujocoOptions:
     T_des: float = 0.5
     alip: ALIPParams | None = None
     dcm_growth_height: tuple[float, float] | None = None
-    walker: WalkerConfig = field(default_factory=lambda: WalkerConfig(com_height=MUJOCO_COM_HEIGHT))
+    walker: WalkerConfig = field(
+        default_factory=lambda: WalkerConfig(
+            com_height=MUJOCO_COM_HEIGHT, swing_follow=MUJOCO_SWING_FOLLOW
+        )
+    )
     gains: WBCGains | None = None
     fps: float = 30.0
     width: int = 640

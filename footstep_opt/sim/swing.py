@@ -92,6 +92,9 @@ class SwingTrajectory:
     td_slope : float
         ``dz/dtau`` at touchdown (m per unit phase, <= 0); the touchdown speed is
         ``-td_slope * tau_dot`` (m/s).
+    v0_tau : (2,) array, optional
+        Horizontal ``d/dtau`` at lift-off (m per unit phase; velocity times the planned
+        duration). Default zero.
     """
 
     def __init__(
@@ -102,6 +105,7 @@ class SwingTrajectory:
         z_td_offset: float = 0.0,
         min_retarget_margin: float = 0.05,
         td_slope: float = 0.0,
+        v0_tau: np.ndarray | None = None,
     ) -> None:
         p0 = np.asarray(p0, dtype=float)
         self.p0 = p0.copy()
@@ -117,7 +121,8 @@ class SwingTrajectory:
         self.z_td = (float(tgt[2]) if tgt.size > 2 else 0.0) + self.z_td_offset
         self.target = tgt[:2].copy()
         self.tau_i = 0.0
-        self.coef = _quintic_coeffs(p0[:2], np.zeros(2), np.zeros(2), self.target)
+        dp0 = np.zeros(2) if v0_tau is None else np.asarray(v0_tau, dtype=float)[:2]
+        self.coef = _quintic_coeffs(p0[:2], dp0, np.zeros(2), self.target)
         # vertical re-plan (late re-targets only): quintic + bump on [tau_z, 1]
         self.tau_z: float | None = None
         self.zcoef = np.zeros(6)

@@ -150,6 +150,11 @@ class WalkerConfig:
         No planner call between the planned touchdown time ``T`` and ``T + late_replan``
         (s): a touchdown a few ms late must not meet a call that pushes ``T`` out (the MPC
         keeps ``T >= t + 40 ms``); a foot still in the air after that is re-planned.
+    swing_follow : float
+        The swing foot's desired horizontal velocity at lift-off is ``swing_follow`` times
+        the CoM velocity (dimensionless; 0: the quintic starts at rest in the world). At
+        rest, the foot left behind by a fast body stretches the trailing leg to its
+        straight-knee limit; the QP, which does not know the limit, then lifts the pelvis.
     long_step, long_step_drop, long_step_drop_max, long_step_tc : float
         Pelvis lowering on long steps: while the current plan's forward step
         ``|u_x| = |touchdown_x - stance_x|`` exceeds ``long_step`` (m), the pelvis height
@@ -193,6 +198,7 @@ class WalkerConfig:
     fall_height: float = 0.55
     fall_tilt: float = 0.6
     log_every: int = 10
+    swing_follow: float = 0.0
     long_step: float = 0.45
     long_step_drop: float = 0.0
     long_step_drop_max: float = 0.05
@@ -368,6 +374,7 @@ class Walker:
         traj: SwingTrajectory | None = None
         plan: StepPlan | None = None
         z0 = np.zeros(2)
+        v_lift = np.zeros(2)
         stance_world = p_st.copy()
         xi = np.zeros(2)
         ticks = 0
@@ -411,6 +418,7 @@ class Walker:
                 if t_step == 0.0:
                     z0 = xi.copy()
                     self.z0 = z0
+                    v_lift = cfg.swing_follow * np.asarray(e.com_vel, dtype=float)[:2]
                 # plan lock: the planner is not called in the last ``plan_lock`` s before the
                 # planned touchdown time (the swing foot cannot follow late changes of target
                 # and T), nor once T is reached (as in the ROM loop, a touchdown due at a
@@ -442,6 +450,7 @@ class Walker:
                             apex=cfg.apex,
                             z_td_offset=-cfg.td_depth,
                             td_slope=cfg.td_slope,
+                            v0_tau=v_lift * plan.T,
                         )
                     else:
                         # past tau = 1 (late foot) the phase keeps its last rate: an update
