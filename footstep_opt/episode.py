@@ -171,7 +171,8 @@ class EpisodeResult:
         return bool(self.summary["completed"])
 
     def write(self, out_dir: str | Path) -> tuple[Path, Path]:
-        """Write ``summary.json`` and ``steps.csv`` into ``out_dir`` (created if needed).
+        """Write ``summary.json`` and ``steps.csv`` into ``out_dir`` (created if needed),
+        and the time trace (if any) as ``trace.npz`` for the figures.
 
         Returns
         -------
@@ -189,6 +190,9 @@ class EpisodeResult:
             wr.writerow(STEPS_COLUMNS)
             for s in self.stone_steps:
                 wr.writerow([_fmt(v) for v in s.csv_row()])
+        if self.trace:
+            arrays = {k: np.asarray(v) for k, v in self.trace.items()}
+            np.savez_compressed(out / "trace.npz", **arrays)
         return sp, cp
 
 
