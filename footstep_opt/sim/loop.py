@@ -284,11 +284,14 @@ class _PlannerAdapter:
         wall_ms = (time.perf_counter() - t0) * 1e3
         self.wall += wall_ms * 1e-3
         valid = plan is not None and _plan_finite(plan)
-        if plan is None or not valid or not plan.ok:
+        # Plans of a reference approach planner are not the tested planner's (as in the ROM).
+        counted = not (valid and getattr(plan, "extra", {}).get("approach"))
+        if counted and (plan is None or not valid or not plan.ok):
             self.n_fail += 1
         if valid:
             sm = float(plan.solve_ms)
-            self.solve_ms.append(sm if math.isfinite(sm) and sm > 0 else wall_ms)
+            if counted:
+                self.solve_ms.append(sm if math.isfinite(sm) and sm > 0 else wall_ms)
             self._last = plan
             return plan
         self.solve_ms.append(wall_ms)
