@@ -93,10 +93,13 @@ class SQPBackend(Backend):
         A[r, c] = A_nz[order]
         return A
 
-    def _violation(self, x, A, lo, hi, g) -> float:
-        r = (A @ x)[self._other]
-        v = np.maximum(lo[self._other] - r, 0) + np.maximum(r - hi[self._other], 0)
-        return float(np.sum(np.abs(g)) + np.sum(v))
+    @staticmethod
+    def _violation(x, A_o, lo_o, hi_o, g) -> float:
+        """L1 violation: dynamics residual ``g`` plus the linear rows ``A_o`` (not dynamics)."""
+        r = A_o @ x
+        return float(
+            np.abs(g).sum() + np.maximum(lo_o - r, 0.0).sum() + np.maximum(r - hi_o, 0.0).sum()
+        )
 
     def _solve(self, inst: ProblemInstance, p: np.ndarray, x0: np.ndarray) -> RawResult:
         x = x0.copy()
@@ -131,8 +134,9 @@ class SQPBackend(Backend):
                 converged = True
                 break
             mu = max(mu, 1.1 * float(np.max(np.abs(res.y))) + 1e-9)
-            A = self._dense_A(A_nz)
-            c0 = self._violation(x, A, lo, hi, g0)
+            o = self._other
+            A, lo_o, hi_o = self._dense_A(A_nz)[o], lo[o], hi[o]
+            c0 = self._violation(x, A, lo_o, hi_o, g0)
             phi0 = f0 + mu * c0
             D = float(grad @ d) - mu * c0
             if D > -1e-12 * (1.0 + abs(phi0)):
@@ -144,7 +148,7 @@ class SQPBackend(Backend):
             for _ in range(MAX_BACKTRACKS):
                 xt = x + a * d
                 ft, _, gt = self._merit_fn(xt, p)
-                phi = float(ft[0]) + mu * self._violation(xt, A, lo, hi, gt)
+                phi = float(ft[0]) + mu * self._violation(xt, A, lo_o, hi_o, gt)
                 if phi <= phi0 + 1e-4 * a * D + 1e-12:
                     break
                 a *= 0.5
