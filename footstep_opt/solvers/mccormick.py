@@ -50,8 +50,8 @@ class McCormickBackend(Backend):
                     ca.densify(ca.jacobian(F.g_lin, F.x)),
                     F.lbg_lin,
                     F.ubg_lin,
-                    ca.densify(Jx),
-                    ca.densify(Jw),
+                    Jx,  # nonzeros only: the forward pass indexes them by position
+                    Jw,
                     g0,
                 ],
             )
@@ -66,14 +66,19 @@ class McCormickBackend(Backend):
         self._dual_rc = (Ap.row[keep], Ap.col[keep], keep)
         self._diag_buf = np.zeros(self.tpl.n)
         self._n_lin = F.g_lin.shape[0]
+
         # Structural terms of each dynamics row (variables other than the state it defines,
         # and auxiliary products), for the interval forward pass.
-        Jx_sp, Jw_sp = Jx.sparsity(), Jw.sparsity()
+        def nz_index(sx: ca.SX) -> dict[tuple[int, int], int]:
+            rows, cols = sx.sparsity().get_triplet()  # in the order of the nonzeros
+            return {(int(r), int(c)): k for k, (r, c) in enumerate(zip(rows, cols, strict=True))}
+
+        jx, jw = nz_index(Jx), nz_index(Jw)
         self._row_terms = []
         for r, st in enumerate(F.state_of_row):
-            xs = [int(c) for c in range(F.n_x) if Jx_sp.has_nz(r, c) and c != st]
-            ws = [int(c) for c in range(F.w.shape[0]) if Jw_sp.has_nz(r, c)]
-            self._row_terms.append((r, int(st), xs, ws))
+            xs = [(c, k) for (rr, c), k in jx.items() if rr == r and c != st]
+            ws = [(F.bilinear_pairs[e], k) for (rr, e), k in jw.items() if rr == r]
+            self._row_terms.append((r, int(st), jx[(r, int(st))], xs, ws))
 
     @property
     def name(self) -> str:  # type: ignore[override]
@@ -92,28 +97,33 @@ class McCormickBackend(Backend):
                     break
                 lo, hi = new_lo, new_hi
         lo_l, hi_l = lo.tolist(), hi.tolist()
-        nrow = len(self._row_terms)
-        Jx = Jx.reshape(-1, nrow).T
-        Jw = Jw.reshape(-1, nrow).T
-        pairs = self.form.bilinear_pairs
-        for r, st, xs, ws in self._row_terms:
-            smin = smax = float(c0[r])
-            for i in xs:
-                a = Jx[r, i]
+        jx, jw, c0 = Jx.tolist(), Jw.tolist(), c0.tolist()
+        for r, st, k_st, xs, ws in self._row_terms:
+            smin = smax = c0[r]
+            for i, k in xs:
+                a = jx[k]
                 t1, t2 = a * lo_l[i], a * hi_l[i]
+                if t1 < t2:
+                    smin += t1
+                    smax += t2
+                else:
+                    smin += t2
+                    smax += t1
+            for (i, j), k in ws:
+                li, hi_i, lj, hj = lo_l[i], hi_l[i], lo_l[j], hi_l[j]
+                c1, c2, c3, c4 = li * lj, li * hj, hi_i * lj, hi_i * hj
+                b = jw[k]
+                t1, t2 = b * min(c1, c2, c3, c4), b * max(c1, c2, c3, c4)
                 smin += min(t1, t2)
                 smax += max(t1, t2)
-            for e in ws:
-                i, j = pairs[e]
-                cs = (lo_l[i] * lo_l[j], lo_l[i] * hi_l[j], hi_l[i] * lo_l[j], hi_l[i] * hi_l[j])
-                b = Jw[r, e]
-                t1, t2 = b * min(cs), b * max(cs)
-                smin += min(t1, t2)
-                smax += max(t1, t2)
-            a_s = Jx[r, st]  # a_s * x_s + rest = 0  ->  x_s = -rest / a_s
+            a_s = jx[k_st]  # a_s * x_s + rest = 0  ->  x_s = -rest / a_s
             c1, c2 = -smin / a_s, -smax / a_s
-            lo_l[st] = max(lo_l[st], min(c1, c2))
-            hi_l[st] = min(hi_l[st], max(c1, c2))
+            if c1 > c2:
+                c1, c2 = c2, c1
+            if c1 > lo_l[st]:
+                lo_l[st] = c1
+            if c2 < hi_l[st]:
+                hi_l[st] = c2
             if lo_l[st] > hi_l[st] + 1e-12:
                 return None
         return np.array(lo_l), np.array(hi_l)
