@@ -38,7 +38,7 @@ class SQPBackend(Backend):
         stones="paper",
         mode: str = "converged",
         max_iter: int = 50,
-        tol: float = 1e-8,
+        tol: float = 1e-6,
         hessian_floor: float = 1e-10,
         **engine_settings,
     ):
