@@ -136,7 +136,7 @@ class ProblemInstance:
 
     def to_dict(self) -> dict[str, Any]:
         def lst(a: np.ndarray) -> Any:
-            return [[_num(v) for v in row] for row in a] if a.ndim == 2 else [_num(v) for v in a]
+            return a.tolist()
 
         d: dict[str, Any] = {"horizon": self.horizon, "lambda": self.lam, "z0": lst(self.z0)}
         for name in ("u_des", "z_des", "sigma_des", "u_min", "u_max", "z_min", "z_max"):
@@ -209,10 +209,6 @@ class ProblemInstance:
 
     def save(self, path: str | Path) -> None:
         Path(path).write_text(json.dumps(self.to_dict(), indent=1))
-
-
-def _num(v: float) -> float | str:
-    return float(v)
 
 
 def _scalar(name: str, v: Any) -> float:
