@@ -6,7 +6,7 @@ episode means the same thing everywhere (same course, same planner options, same
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from typing import Any
 
 from footstep_opt.episode import EpisodeResult
@@ -67,8 +67,6 @@ class EpisodeSpec:
     def normalized(self) -> EpisodeSpec:
         """Canonical form: the QP has no backend choice and horizon 1."""
         if self.planner == "qp":
-            from dataclasses import replace
-
             return replace(self, backend="alip-qp", horizon=1)
         return self
 

@@ -30,7 +30,7 @@ from footstep_opt.episode import SUMMARY_FIELDS
 from footstep_opt.episode import fmt_optional as fo
 from footstep_opt.experiment import EpisodeSpec, run_spec
 from footstep_opt.figures import wilson_interval
-from footstep_opt.terrain import make_course, profile_I_cases
+from footstep_opt.terrain import profile_I_cases
 
 SPEC_FIELDS = [f.name for f in fields(EpisodeSpec) if f.name != "extra"]
 ROW_FIELDS = [*SUMMARY_FIELDS, *(f"spec_{n}" for n in SPEC_FIELDS), "options", "error"]
@@ -95,13 +95,6 @@ def _run_row(spec: EpisodeSpec) -> dict[str, Any]:
         row["error"] = f"{type(exc).__name__}: {exc}"
         row["completed"] = False
     return row
-
-
-def _profile_label(spec: EpisodeSpec) -> str:
-    try:
-        return make_course(spec.profile, spec.seed, spec.L, spec.W).label
-    except Exception:  # noqa: BLE001
-        return spec.profile
 
 
 def read_rows(path: Path) -> list[dict[str, str]]:

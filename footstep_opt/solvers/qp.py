@@ -425,13 +425,11 @@ class ClarabelEngine:
         self._eq_idx = np.flatnonzero(eq)
         self._up_idx = np.flatnonzero(ineq & ~tpl.free_hi)  # A y <= u
         self._lo_idx = np.flatnonzero(ineq & ~tpl.free_lo)  # -A y <= -l
-        A = tpl.A_pattern.tocsr()
-        # Selection/sign matrix S so that the conic A is S @ A (pattern fixed).
+        # Conic rows: the equalities, the upper sides, then the lower sides negated.
         rows = np.concatenate([self._eq_idx, self._up_idx, self._lo_idx])
         signs = np.concatenate(
             [np.ones(len(self._eq_idx)), np.ones(len(self._up_idx)), -np.ones(len(self._lo_idx))]
         )
-        self._S = sp.csr_matrix((signs, (np.arange(len(rows)), rows)), shape=(len(rows), tpl.m))
         # Map template A nonzeros -> conic A nonzeros: build with nonzero ids as values.
         ids = sp.csc_matrix(
             (
@@ -448,10 +446,8 @@ class ClarabelEngine:
         conic_ids.sort_indices()
         self._A_indices, self._A_indptr = conic_ids.indices, conic_ids.indptr
         self._A_src = conic_ids.data.astype(np.int64) - 1
-        sgn_rows = signs[conic_ids.indices]
-        self._A_sign = sgn_rows
+        self._A_sign = signs[conic_ids.indices]
         self._shape = conic_ids.shape
-        del A
         self._cones = []
         if len(self._eq_idx):
             self._cones.append(clarabel.ZeroConeT(len(self._eq_idx)))

@@ -58,9 +58,14 @@ class SQPBackend(Backend):
         # Dense index maps: n is small (7N at most), dense products beat scipy.sparse here.
         P = self.tpl.P_pattern.tocoo()
         self._P_rc = (P.row, P.col, self._csc_order(self.tpl.P_pattern))
-        A = self.tpl.A_pattern
-        self._A_rc = (A.tocoo().row, A.tocoo().col, self._csc_order(A))
-        self._n, self._m = self.tpl.n, self.tpl.m
+        # Nonzeros of the non-dynamics rows, renumbered: the merit's linear violation.
+        A = self.tpl.A_pattern.tocoo()
+        order = self._csc_order(self.tpl.A_pattern)
+        new_row = -np.ones(self.tpl.m, dtype=np.int64)
+        new_row[self._other] = np.arange(len(self._other))
+        keep = new_row[A.row] >= 0
+        self._A_o_rc = (new_row[A.row[keep]], A.col[keep], order[keep])
+        self._n = self.tpl.n
         self._y: np.ndarray | None = None
         self._y_bil: np.ndarray | None = None
 
@@ -87,9 +92,10 @@ class SQPBackend(Backend):
         H[c, r] = P_nz[order]
         return H @ v
 
-    def _dense_A(self, A_nz: np.ndarray) -> np.ndarray:
-        r, c, order = self._A_rc
-        A = np.zeros((self._m, self._n))
+    def _dense_A_other(self, A_nz: np.ndarray) -> np.ndarray:
+        """Dense rows of ``A`` other than the dynamics (bounds, linear constraints)."""
+        r, c, order = self._A_o_rc
+        A = np.zeros((len(self._other), self._n))
         A[r, c] = A_nz[order]
         return A
 
@@ -135,7 +141,7 @@ class SQPBackend(Backend):
                 break
             mu = max(mu, 1.1 * float(np.max(np.abs(res.y))) + 1e-9)
             o = self._other
-            A, lo_o, hi_o = self._dense_A(A_nz)[o], lo[o], hi[o]
+            A, lo_o, hi_o = self._dense_A_other(A_nz), lo[o], hi[o]
             c0 = self._violation(x, A, lo_o, hi_o, g0)
             phi0 = f0 + mu * c0
             D = float(grad @ d) - mu * c0
