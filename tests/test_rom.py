@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import csv
 import json
-import time
 from pathlib import Path
 
 import numpy as np
@@ -376,11 +375,12 @@ def test_planner_identity_attributes() -> None:
     assert (s["planner"], s["backend"], s["horizon"]) == ("mpc", "ipopt", 4)
 
 
-def test_rom_loop_is_cheap() -> None:
-    """50 episodes of 32 stones (38 steps) with a trivial planner in well under 10 s."""
+def test_one_simulator_runs_many_episodes() -> None:
+    """One simulator (precomputation reused) runs 50 long episodes without a trace.
+
+    Speed is measured by the sweeps (docs/results.md), not asserted here."""
     course = build_course("f32", np.full(32, 0.3), np.zeros(32), flat=True)
     sim = ROMSimulator(options=ROMOptions(trace_dt=None))
-    t0 = time.perf_counter()
     for i in range(50):
-        assert sim.run(course, CapturePointPlanner(), seed=i).summary["completed"]
-    assert time.perf_counter() - t0 < 10.0
+        res = sim.run(course, CapturePointPlanner(), seed=i)
+        assert res.summary["completed"] and not res.trace

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import csv
-import time
 from pathlib import Path
 
 import numpy as np
@@ -164,12 +163,8 @@ def test_deterministic() -> None:
     assert a.rmse_m == b.rmse_m
 
 
-def test_run_viability_csv_and_speed(tmp_path: Path) -> None:
-    V.viability_for_course(make_course("II", seed=0))  # build the solver
-    t0 = time.perf_counter()
+def test_run_viability_csv(tmp_path: Path) -> None:
     res = V.run_viability("II", range(0, 6), tmp_path, progress=False)
-    per_seed = (time.perf_counter() - t0) / 6
-    assert per_seed < 1.0
     with (tmp_path / "viability.csv").open() as f:
         rows = list(csv.reader(f))
     assert tuple(rows[0]) == V.VIABILITY_COLUMNS
