@@ -15,6 +15,7 @@ Conventions used throughout the package
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -246,3 +247,43 @@ def z_bounds_steps(params: ALIPParams, sides: np.ndarray) -> tuple[np.ndarray, n
     lo = np.column_stack([np.full(len(zy), zx[0]), zy[:, 0]])
     hi = np.column_stack([np.full(len(zy), zx[1]), zy[:, 1]])
     return lo, hi
+
+
+def ankle_cop_offset(
+    z_pred: np.ndarray,
+    z_target: np.ndarray,
+    t_remaining: float,
+    lam: float,
+    band: np.ndarray,
+    limit: np.ndarray,
+) -> np.ndarray:
+    """CoP offset of the ankle strategy (world x, y from the stance sole centre), m.
+
+    With the centre of pressure held at offset ``d`` for the rest of the step, the ALIP's
+    DCM (2) ends at ``p + d + e (xi - p - d)`` with ``e = exp(lambda t_remaining)``, so the
+    touchdown DCM moves by ``-(e - 1) d``. The offset removes the part of the predicted
+    error ``z_pred - z_target`` that lies outside ``+/- band`` (dead-beat), within
+    ``+/- limit``: zero while the stepping plan keeps the DCM within the band, so the ankle
+    only adds what foot placement and timing could not.
+
+    Parameters
+    ----------
+    z_pred : (2,) array
+        Initial DCM of the next step predicted from the current state with the current
+        plan's duration and touchdown, zero CoP offset, relative to the planned touchdown
+        (``StepPlan.extra["z_pred"]`` of the project planners), m.
+    z_target : (2,) array
+        The planner's nominal target for it ((6), (7)), m.
+    t_remaining : float
+        Planned time to touchdown, s (no action for less than 1 ms).
+    lam : float
+        ALIP lambda, 1/s.
+    band, limit : (2,) arrays
+        Dead band and offset limit, m.
+    """
+    err = np.asarray(z_pred, dtype=float) - np.asarray(z_target, dtype=float)
+    excess = err - np.clip(err, -band, band)
+    if t_remaining < 1e-3:
+        return np.zeros(2)
+    gain = math.expm1(lam * t_remaining)
+    return np.clip(excess / gain, -limit, limit)

@@ -31,6 +31,11 @@ def _planner_options(p: argparse.ArgumentParser, lists: bool) -> None:
     p.add_argument(
         "--beta-base", type=float, default=None, help="step weight beta^k = base^(4-k) (paper: 10)"
     )
+    p.add_argument(
+        "--ankle",
+        default="off",
+        help="MuJoCo: stance-ankle strategy, off (zero ankle torque, the paper's) or on" + suffix,
+    )
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -128,7 +133,14 @@ def _spec_from(args: argparse.Namespace):
         steps=args.steps,
         approach=args.approach,
         beta_base=args.beta_base,
+        ankle=_ankle(args.ankle),
     )
+
+
+def _ankle(v: str) -> bool:
+    if v not in ("on", "off"):
+        raise _err(f"--ankle: expected on or off, got {v!r}")
+    return v == "on"
 
 
 def _validate_backend(name: str) -> None:
@@ -217,6 +229,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         "z_target": _split(args.z_target),
         "z_bounds": _split(args.z_bounds),
         "stones": _split(args.stones),
+        "ankle": [_ankle(v) for v in _split(args.ankle)],
     }
     base = EpisodeSpec(
         sim=args.sim,

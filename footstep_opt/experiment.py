@@ -45,6 +45,10 @@ class EpisodeSpec:
         ``"reference"`` or ``"self"`` (see :func:`footstep_opt.planner.make_planner`).
     beta_base : float or None
         Override of the step-weight decay.
+    ankle : bool
+        MuJoCo only: the walker's ankle strategy (``WalkerConfig.ankle_strategy``): the
+        stance foot's centre of pressure helps when stepping cannot keep the DCM near the
+        planner's target. False: zero stance-ankle torque (the paper's setting).
     """
 
     sim: str = "rom"
@@ -62,6 +66,7 @@ class EpisodeSpec:
     steps: int | None = None
     approach: str = "reference"
     beta_base: float | None = None
+    ankle: bool = False
     extra: dict[str, Any] = field(default_factory=dict, compare=False, hash=False)
 
     def normalized(self) -> EpisodeSpec:
@@ -74,6 +79,8 @@ class EpisodeSpec:
         """Identity of the episode (for resuming sweeps)."""
         d = asdict(self.normalized())
         d.pop("extra")
+        if not d["ankle"]:
+            d.pop("ankle")  # keys of sweeps written before the option existed stay valid
         return tuple((k, "" if v is None else str(v)) for k, v in d.items())
 
     def options_label(self) -> str:
@@ -85,6 +92,8 @@ class EpisodeSpec:
         ]
         if self.approach != "reference":
             parts.append(f"approach={self.approach}")
+        if self.ankle:
+            parts.append("ankle")
         return ",".join(parts) or "default"
 
 
@@ -119,9 +128,10 @@ def run_spec(
     course = course or course_for(spec)
     planner = planner_for(spec)
     if spec.sim == "rom":
-        from footstep_opt.rom import run_episode
+        from footstep_opt.rom import ROMOptions, run_episode
 
-        result = run_episode(course, planner, spec.seed)
+        rom_opts = ROMOptions(ankle_strategy=True) if spec.ankle else None
+        result = run_episode(course, planner, spec.seed, options=rom_opts)
     elif spec.sim == "mujoco":
         from footstep_opt.sim.loop import (
             MUJOCO_DCM_GROWTH_HEIGHT,
@@ -152,7 +162,11 @@ def run_spec(
             course,
             planner,
             spec.seed,
-            options=MujocoOptions(alip=params, dcm_growth_height=MUJOCO_DCM_GROWTH_HEIGHT),
+            options=MujocoOptions(
+                alip=params,
+                dcm_growth_height=MUJOCO_DCM_GROWTH_HEIGHT,
+                walker=replace(MujocoOptions().walker, ankle_strategy=spec.ankle),
+            ),
             render=render,
             progress=progress,
         )

@@ -291,9 +291,16 @@ class MPCPlanner:
                 status=sol.status,
             )
             self._last_plan = plan
-            return plan
-        self.failures += 1
-        return self._fallback(inp, sol)
+        else:
+            self.failures += 1
+            plan = self._fallback(inp, sol)
+        # What the ankle strategy of the loops needs (ALIP model of this call, contact frame
+        # of the stance foot): the initial DCM of the next step that this plan gives with a
+        # zero CoP offset, and its nominal target (6), (7).
+        td_rel = np.asarray(plan.touchdown_world, float) - np.asarray(inp.stance_world, float)
+        plan.extra["z_pred"] = math.exp(self.params.lam * plan.T) * inst.z0 - td_rel
+        plan.extra["z_des"] = inst.z_des[0].copy()
+        return plan
 
     def _fallback(self, inp: PlannerInput, sol: Solution) -> StepPlan:
         """Keep the last valid plan (shifted after a touchdown), or aim at the target."""

@@ -105,10 +105,32 @@ def read_rows(path: Path) -> list[dict[str, str]]:
 
 
 def _row_key(row: dict[str, Any]) -> tuple:
-    return tuple(
-        (n, "" if row.get(f"spec_{n}") in (None, "None") else str(row[f"spec_{n}"]))
-        for n in SPEC_FIELDS
-    )
+    """The :meth:`EpisodeSpec.key` of a CSV row (rows written before a field existed
+    carry its default)."""
+    key = []
+    for n in SPEC_FIELDS:
+        v = row.get(f"spec_{n}")
+        if n == "ankle" and v in (None, "", "False", False):
+            continue
+        key.append((n, "" if v in (None, "None") else str(v)))
+    return tuple(key)
+
+
+def _upgrade_header(csv_path: Path) -> None:
+    """Rewrite an ``episodes.csv`` whose header lacks columns of :data:`ROW_FIELDS`."""
+    if not csv_path.exists() or csv_path.stat().st_size == 0:
+        return
+    with csv_path.open(newline="") as fh:
+        header = next(csv.reader(fh), [])
+    if set(ROW_FIELDS) <= set(header):
+        return
+    rows = read_rows(csv_path)
+    tmp = csv_path.with_suffix(".csv.tmp")
+    with tmp.open("w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=ROW_FIELDS, extrasaction="ignore")
+        writer.writeheader()
+        writer.writerows(rows)
+    tmp.replace(csv_path)
 
 
 def _iter_local(specs: list[EpisodeSpec], workers: int) -> Iterator[dict[str, Any]]:
@@ -160,6 +182,7 @@ def run_sweep(
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     csv_path = out / "episodes.csv"
+    _upgrade_header(csv_path)
     done = {_row_key(r) for r in read_rows(csv_path) if not r.get("error")}
     todo = [s for s in specs if s.key() not in done]
     if done and progress:

@@ -49,7 +49,14 @@ from typing import Any, Protocol
 import numpy as np
 from scipy.linalg import expm
 
-from footstep_opt.alip import ALIPParams, alip_flow, alip_matrix, z_bounds_x, z_bounds_y
+from footstep_opt.alip import (
+    ALIPParams,
+    alip_flow,
+    alip_matrix,
+    ankle_cop_offset,
+    z_bounds_x,
+    z_bounds_y,
+)
 from footstep_opt.episode import EpisodeResult, StepRecord, build_summary
 from footstep_opt.terrain import Course
 from footstep_opt.types import PlannerInput, StepPlan
@@ -87,6 +94,13 @@ class ROMOptions:
         Longest allowed step, s.
     box_tol : float
         Tolerance of the stone-box check, m (1 mm).
+    ankle_strategy : bool
+        Centre-of-pressure offsets from :func:`~footstep_opt.alip.ankle_cop_offset` at every
+        planner call (the MuJoCo walker's ankle strategy, ``WalkerConfig.ankle_strategy``);
+        a CoP offset ``d`` acts on the ALIP as the horizontal CoM force ``-(m g / H) d``.
+        False: point foot (the paper's model).
+    ankle_band, cop_limit : (float, float)
+        Dead band and CoP limit of the ankle strategy, m (as in ``WalkerConfig``).
     """
 
     dt: float = 1e-3
@@ -97,6 +111,9 @@ class ROMOptions:
     max_com_distance: float = 1.0
     max_step_time: float = 3.0
     box_tol: float = 1e-3
+    ankle_strategy: bool = False
+    ankle_band: tuple[float, float] = (0.03, 0.03)
+    cop_limit: tuple[float, float] = (0.06, 0.02)
 
 
 class ROMSimulator:
@@ -204,6 +221,7 @@ class ROMSimulator:
                 for q in course.pushes_at(step)
             ]
             edges = sorted({e for w in windows for e in w[:2]})
+            cop_force = None  # ankle strategy: equivalent CoM force of the CoP offset, N
             td_plan = np.array(target.center, dtype=float)  # fallback: nominal
             T_plan = p.T_des
             j = 0
@@ -233,6 +251,8 @@ class ROMSimulator:
                         td_plan = np.asarray(plan.touchdown_world, dtype=float)[0:2].copy()
                         T_plan = float(plan.T)
                         n_td = max(round(T_plan / dt), j, 1)
+                        if o.ankle_strategy:
+                            cop_force = self._cop_force(plan, T_plan - j * dt)
                     else:
                         solve_ms.append(wall_ms)
                 if j >= n_td:
@@ -252,6 +272,8 @@ class ROMSimulator:
                 for a, b, f in windows:
                     if a <= j < b:
                         F = f if F is None else F + f
+                if cop_force is not None:
+                    F = cop_force if F is None else F + cop_force
                 state = Phi[seg] @ state
                 if F is not None:
                     state = state + Gam[seg] @ F
@@ -335,6 +357,25 @@ class ROMSimulator:
                 "step": np.asarray(tr_step, dtype=int),
             }
         return EpisodeResult(summary=summary, steps=records, trace=tr, errors=errors)
+
+    def _cop_force(self, plan: StepPlan, t_remaining: float) -> np.ndarray | None:
+        """Equivalent CoM force (N) of the ankle strategy's CoP offset for ``plan``."""
+        extra = getattr(plan, "extra", {})
+        z_tgt, z_pred = extra.get("z_des"), extra.get("z_pred")
+        if z_tgt is None or z_pred is None:
+            return None
+        o, p = self.options, self.params
+        d = ankle_cop_offset(
+            z_pred,
+            z_tgt,
+            t_remaining,
+            p.lam,
+            np.asarray(o.ankle_band, dtype=float),
+            np.asarray(o.cop_limit, dtype=float),
+        )
+        if not np.any(d):
+            return None
+        return -(p.mass * p.g / p.height) * d
 
     def _check_initial(self, z0: np.ndarray, side: int) -> str | None:
         if not np.all(np.isfinite(z0)):

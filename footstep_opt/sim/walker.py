@@ -26,7 +26,7 @@ from typing import Protocol
 import mujoco
 import numpy as np
 
-from footstep_opt.alip import ALIPParams, nominal_dcm_x, nominal_dcm_y
+from footstep_opt.alip import ALIPParams, ankle_cop_offset, nominal_dcm_x, nominal_dcm_y
 from footstep_opt.sim.estimation import StateEstimator, TouchdownDetector
 from footstep_opt.sim.model import DigitModel, side_name
 from footstep_opt.sim.phase import PhaseVariable
@@ -178,6 +178,16 @@ class WalkerConfig:
         fallen, rad.
     log_every : int
         Log one sample every ``log_every`` ticks.
+    ankle_strategy : bool
+        Use the stance ankle when stepping cannot keep the DCM near the planner's target
+        (:func:`footstep_opt.alip.ankle_cop_offset`): the stance foot's centre of pressure
+        is moved by up to ``cop_limit`` from the sole centre. False: zero stance-ankle
+        torque (the ALIP assumption, the paper's underactuated ankle).
+    ankle_band : (float, float)
+        Dead band (x, y) of the ankle strategy on the predicted touchdown DCM error, m.
+    cop_limit : (float, float)
+        Largest CoP offset (x, y) from the sole centre, m (the sole half sizes are 0.1175 x
+        0.04 m; the WBC's support polygon is 0.9 of that).
     """
 
     t_settle: float = 0.3
@@ -203,6 +213,9 @@ class WalkerConfig:
     long_step_drop: float = 0.0
     long_step_drop_max: float = 0.05
     long_step_tc: float = 0.1
+    ankle_strategy: bool = False
+    ankle_band: tuple[float, float] = (0.03, 0.03)
+    cop_limit: tuple[float, float] = (0.06, 0.02)
 
 
 @dataclass
@@ -349,7 +362,13 @@ class Walker:
         self.steps = steps
         self.walking, self.t_step, self.step_idx, self.side = False, 0.0, 0, cfg.first_swing
         self.z0 = np.zeros(2)
-        logs: dict[str, list] = {k: [] for k in ("t", "pelvis", "tilt", "com", "xi", "phase")}
+        logs: dict[str, list] = {
+            k: [] for k in ("t", "pelvis", "tilt", "com", "xi", "phase", "cop")
+        }
+        cop = np.zeros(2)  # ankle-strategy CoP offset of the current step (world, m)
+        band = np.asarray(cfg.ankle_band, dtype=float)
+        cop_lim = np.asarray(cfg.cop_limit, dtype=float)
+        self.ankle_ticks = 0
         fell, failure = False, None
 
         # first stance foot and the CoM target of the weight shift
@@ -407,6 +426,7 @@ class Walker:
                 cmd.f_max = fmax
                 cmd.contact[:] = True
                 cmd.zero_ankle[:] = False
+                cmd.cop_active[:] = False
                 cmd.swing_side = None
             else:
                 # ---------------- single support (ALIP) ----------------
@@ -459,6 +479,14 @@ class Walker:
                         if phase.tau(t_step) < 1.0:
                             phase.update(t_step, plan.T)
                         traj.retarget(phase.tau(t_step), target)
+                    if cfg.ankle_strategy:
+                        z_tgt, z_pred = plan.extra.get("z_des"), plan.extra.get("z_pred")
+                        if z_tgt is None or z_pred is None:
+                            cop = np.zeros(2)
+                        else:
+                            cop = ankle_cop_offset(
+                                z_pred, z_tgt, plan.T - t_step, self.params.lam, band, cop_lim
+                            )
                     next_plan += cfg.planner_period
                     timing["planner"] += time.perf_counter() - td_
                 tau = phase.tau(t_step)
@@ -476,6 +504,12 @@ class Walker:
                 cmd.contact[0] = stance == "left"
                 cmd.contact[1] = stance == "right"
                 cmd.zero_ankle[:] = True
+                ist = 0 if stance == "left" else 1
+                cmd.cop_active[:] = False
+                if cfg.ankle_strategy and np.any(cop != 0.0):
+                    cmd.cop_active[ist] = True
+                    cmd.cop[ist] = cop
+                    self.ankle_ticks += 1
                 cmd.f_max = np.array([2000.0, 2000.0])
                 if cfg.long_step_drop > 0.0:
                     ux = abs(float(plan.touchdown_world[0]) - float(stance_world[0]))
@@ -506,6 +540,7 @@ class Walker:
                 logs["com"].append(d.subtree_com[dm.pelvis_body].copy())
                 logs["xi"].append(xi.copy() if walking else np.zeros(2))
                 logs["phase"].append(phase_id)
+                logs["cop"].append(cop.copy() if walking else np.zeros(2))
 
             # ---------------- events ----------------
             R = d.xmat[dm.pelvis_body].reshape(3, 3)
@@ -571,6 +606,7 @@ class Walker:
                 next_plan = 0.0
                 traj = None
                 plan = None
+                cop = np.zeros(2)
                 detector.reset(in_contact=True)
             elif t_step > cfg.max_step_time:
                 fell, failure = True, f"step too long: no touchdown after {t_step:.2f} s"

@@ -11,6 +11,9 @@ Constraints (rows of ``A``)::
                                                       zero-torque joint, e.g. stance ankle)
     J_foot qdd         = -Jdot_foot qd                per foot in contact (6 rows per foot)
     |f_x|, |f_y| <= mu f_z,  0 <= f_z <= f_max       linearized friction pyramid per corner
+    sum_k f_z,k (r_k - d)     = 0                     CoP at offset d (x, y) from the sole
+                                                      centre, for a foot with a CoP command
+                                                      (2 rows per foot; free otherwise)
 
 with ``h = qfrc_bias - qfrc_passive``. The cost is
 ``sum_i w_i |J_i qdd + Jdot_i qd - a_i|^2 + reg |qdd|^2 + reg_f |f|^2`` with task
@@ -103,6 +106,12 @@ class WBCCommand:
         m/s^2) and ``swing_R`` (orientation).
     f_max : (2,) array
         Upper bound on the total normal force of each foot (N); used to unload a foot.
+    cop_active : (2,) bool
+        Feet in contact whose centre of pressure is constrained to ``cop`` (world x, y
+        offset from the sole centre, m). Such a foot's ankle torques are free (within
+        limits) even if ``zero_ankle`` is set: this is the ankle strategy of the walker.
+    cop : (2, 2) array
+        CoP offsets (foot, xy), world axes, m.
     """
 
     contact: np.ndarray
@@ -119,6 +128,8 @@ class WBCCommand:
     swing_acc: np.ndarray | None = None
     swing_R: np.ndarray | None = None
     f_max: np.ndarray = field(default_factory=lambda: np.array([2000.0, 2000.0]))
+    cop_active: np.ndarray = field(default_factory=lambda: np.array([False, False]))
+    cop: np.ndarray = field(default_factory=lambda: np.zeros((2, 2)))
 
 
 class WholeBodyController:
@@ -179,7 +190,8 @@ class WholeBodyController:
         self.fcol = {"left": slice(nv, nv + 12), "right": slice(nv + 12, nv + 24)}
         self.crow = {"left": slice(nv, nv + 6), "right": slice(nv + 6, nv + 12)}
         self.r_fr0 = nv + 12
-        self.m_rows = self.r_fr0 + 2 * self.N_CORNER * 5
+        self.r_cop0 = self.r_fr0 + 2 * self.N_CORNER * 5
+        self.m_rows = self.r_cop0 + 4
 
         # ---- workspace ----
         self.M = np.zeros((nv, nv))
@@ -213,12 +225,21 @@ class WholeBodyController:
             s: self.r_fr0 + 5 * (i * self.N_CORNER + np.arange(self.N_CORNER)) + 4
             for i, s in enumerate(SIDES)
         }
+        # CoP rows (x, y) per foot and the f_z columns they weigh
+        self.cop_rows = {s: self.r_cop0 + 2 * i + np.arange(2) for i, s in enumerate(SIDES)}
+        self.fz_cols = {
+            s: nv + 12 * i + 3 * np.arange(self.N_CORNER) + 2 for i, s in enumerate(SIDES)
+        }
+        self.l[self.r_cop0 :] = -np.inf
+        self.u[self.r_cop0 :] = np.inf
 
         # ---- sparsity pattern of A: dense dynamic blocks + friction entries ----
         mask = np.zeros((self.m_rows, self.n), dtype=bool)
         mask[:nv, :] = True
         mask[nv : nv + 12, :nv] = True
-        mask[self.r_fr0 :, :] = self.A[self.r_fr0 :, :] != 0.0
+        mask[self.r_fr0 : self.r_cop0, :] = self.A[self.r_fr0 : self.r_cop0, :] != 0.0
+        for s in SIDES:
+            mask[np.ix_(self.cop_rows[s], self.fz_cols[s])] = True
         rows, cols = np.nonzero(mask.T)  # column-major (CSC) order: iterate columns
         self.A_rows, self.A_cols = cols, rows  # (transposed back)
         self.A_flat = self.A_rows * self.n + self.A_cols
@@ -338,15 +359,30 @@ class WholeBodyController:
                 up[rows_c] = -self.Jdqd[s]
                 lo[fz] = 0.0
                 up[fz] = cmd.f_max[i] / self.N_CORNER
-                if cmd.zero_ankle[i]:
+                if cmd.cop_active[i]:
+                    # sum_k f_z,k (r_k - d) = 0 with r_k the corner offsets (world x, y)
+                    R = d.site_xmat[dm.legs[s].foot_site].reshape(3, 3)
+                    r = self.corners @ R.T
+                    rc = self.cop_rows[s]
+                    fc = self.fz_cols[s]
+                    A[rc[0], fc] = r[:, 0] - cmd.cop[i, 0]
+                    A[rc[1], fc] = r[:, 1] - cmd.cop[i, 1]
+                    lo[rc] = 0.0
+                    up[rc] = 0.0
+                elif cmd.zero_ankle[i]:
                     ad = self.ankle_dofs[s]
                     lo[ad] = -h[ad]
                     up[ad] = -h[ad]
+                if not cmd.cop_active[i]:
+                    lo[self.cop_rows[s]] = -np.inf
+                    up[self.cop_rows[s]] = np.inf
             else:
                 lo[rows_c] = -np.inf
                 up[rows_c] = np.inf
                 lo[fz] = 0.0
                 up[fz] = 0.0
+                lo[self.cop_rows[s]] = -np.inf
+                up[self.cop_rows[s]] = np.inf
 
         # ---- cost ----
         P = self.P
@@ -436,7 +472,7 @@ class WholeBodyController:
         tau = tau_full[dm.act_dof]
         np.clip(tau, -dm.torque_limit, dm.torque_limit, out=tau)
         for i, s in enumerate(SIDES):
-            if cmd.contact[i] and cmd.zero_ankle[i]:
+            if cmd.contact[i] and cmd.zero_ankle[i] and not cmd.cop_active[i]:
                 tau[dm.legs[s].act[4:6]] = 0.0
         self.tau = tau
         return tau
