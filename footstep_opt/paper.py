@@ -9,7 +9,9 @@ ALIP-QP), runs every episode in parallel over the machine's cores, and writes:
 * ``fig5_footprints_II``: footprints of both planners on Profile II (Fig. 5);
 * ``fig6_timing_II``: step duration and initial DCM on Profile II (Fig. 6);
 * ``fig7_footprints_III``, ``fig7_footprints_IV``: ALIP-MPC on Profiles III, IV (Fig. 7);
-* ``fig8_push``: velocity, duration and initial DCM under the pushes (Fig. 8);
+* ``fig8_push``: velocity, duration and initial DCM under the pushes (Fig. 8; from the
+  experiment marked ``figure = "fig8"``: the push test with the ankle strategy, since with
+  zero ankle torque the -150 N push is not recoverable, see ``docs/results.md``);
 * ``results.md`` / ``results.csv``: our outcome beside the paper's, per experiment;
 * optionally ``videos/`` (MuJoCo, ``--videos``).
 
@@ -67,6 +69,9 @@ def load_config(path: str | Path | None, sim: str) -> list[Experiment]:
     for i, e in enumerate(data.get("experiment", [])):
         if "name" not in e or "profile" not in e:
             raise ConfigError(f"{path}: experiment {i + 1} needs 'name' and 'profile'")
+        ankle = e.get("ankle", False)
+        if not isinstance(ankle, bool):
+            raise ConfigError(f"{path}: experiment {e['name']!r}: 'ankle' must be true or false")
         for pl in planners:
             spec = EpisodeSpec(
                 sim=sim,
@@ -77,6 +82,7 @@ def load_config(path: str | Path | None, sim: str) -> list[Experiment]:
                 L=e.get("L"),
                 W=e.get("W"),
                 steps=e.get("steps"),
+                ankle=ankle,
             )
             out.append(Experiment(e["name"], spec, e.get("figure", ""), dict(e.get("paper", {}))))
     if not out:

@@ -189,3 +189,9 @@ def test_compare_on_the_rom(tmp_path):
     assert "ALIP-MPC" in table and "ALIP-QP" in table
     assert (out / "footprints.png").stat().st_size > 10_000
     assert (out / "mpc" / "summary.json").exists() and (out / "qp" / "steps.csv").exists()
+
+
+def test_run_bad_ankle_value_is_a_user_error(tmp_path, capsys):
+    assert main(["run", "--ankle", "maybe", "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--ankle" in err[0]

@@ -73,3 +73,23 @@ def test_sweep_on_a_local_dask_cluster(tmp_path):
         _small_specs(), tmp_path, workers=2, engine="dask", address="local-cluster", progress=False
     )
     assert doc["groups"][0]["episodes"] == 2
+
+
+def test_sweep_resumes_a_file_written_before_the_ankle_column(tmp_path):
+    """An ``episodes.csv`` without ``spec_ankle`` is upgraded; its rows still count as done,
+    and an ankle variant of the same episode is a different episode."""
+    specs = _small_specs()[:1]
+    run_sweep(specs, tmp_path, progress=False)
+    path = tmp_path / "episodes.csv"
+    rows = list(csv.DictReader(path.open()))
+    old_fields = [f for f in rows[0] if f != "spec_ankle"]
+    with path.open("w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=old_fields, extrasaction="ignore")
+        w.writeheader()
+        w.writerows(rows)
+    on = [EpisodeSpec(**{**specs[0].__dict__, "ankle": True})]
+    doc = run_sweep(specs + on, tmp_path, progress=False)
+    rows = list(csv.DictReader(path.open()))
+    assert len(rows) == 2
+    assert sorted(r["spec_ankle"] for r in rows) == ["", "True"]
+    assert sorted(g["options"] for g in doc["groups"]) == ["ankle", "default"]

@@ -352,13 +352,21 @@ class QPResult:
 
 
 class OSQPEngine:
-    """Persistent OSQP workspace for one template (setup once, then update values)."""
+    """Persistent OSQP workspace for one template (setup once, then update values).
 
-    def __init__(self, tpl: QPTemplate, **settings):
+    An iterate that hits ``max_iter`` is still returned as a solution when its primal and
+    dual residuals are below ``accept_residual``: on the badly scaled soft-bound QPs (slack
+    penalties of 1e7 and more) OSQP can need several times ``max_iter`` to reach 1e-7 while
+    its 4000th iterate is already within ~1e-5 of the solution, which is good enough for an
+    SQP step (the line search checks it) or a relaxation (the bound is certified apart).
+    """
+
+    def __init__(self, tpl: QPTemplate, accept_residual: float = 1e-4, **settings):
         import osqp
 
         self._osqp = osqp
         self.tpl = tpl
+        self.accept_residual = float(accept_residual)
         self.settings = dict(
             verbose=False,
             eps_abs=1e-7,
@@ -405,6 +413,13 @@ class OSQPEngine:
             return QPResult("optimal", np.array(sol.x), np.array(sol.y), float(info.obj_val), it)
         if st in self._inf:
             return QPResult("infeasible", None, None, None, it)
+        if (
+            st == self._osqp.SolverStatus.OSQP_MAX_ITER_REACHED
+            and info.prim_res <= self.accept_residual
+            and info.dual_res <= self.accept_residual
+        ):
+            sol = self._core.solution
+            return QPResult("optimal", np.array(sol.x), np.array(sol.y), float(info.obj_val), it)
         return QPResult("failed", None, None, None, it)
 
 

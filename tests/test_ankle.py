@@ -1,0 +1,108 @@
+"""Ankle strategy: the dead-beat CoP law, the WBC's CoP rows, and the push it makes recoverable."""
+
+import math
+
+import mujoco
+import numpy as np
+import pytest
+
+from footstep_opt.alip import ALIPParams, ankle_cop_offset
+from footstep_opt.experiment import EpisodeSpec, run_spec
+from footstep_opt.sim.model import DigitModel
+from footstep_opt.sim.wbc import WBCCommand, WholeBodyController
+
+BAND = np.array([0.03, 0.03])
+LIMIT = np.array([0.06, 0.02])
+
+
+def _end_dcm(xi: np.ndarray, d: np.ndarray, lam: float, t: float) -> np.ndarray:
+    """Exact ALIP DCM after ``t`` s with the CoP held at ``d`` (stance frame): xi' = lam (xi - d)."""
+    return d + (xi - d) * math.exp(lam * t)
+
+
+def test_zero_inside_the_band() -> None:
+    d = ankle_cop_offset(np.array([0.12, -0.05]), np.array([0.10, -0.04]), 0.3, 3.1, BAND, LIMIT)
+    assert np.array_equal(d, np.zeros(2))
+
+
+@pytest.mark.parametrize("err", [(-0.06, 0.0), (0.05, -0.035), (0.0, 0.04)])
+def test_dead_beat_moves_the_touchdown_dcm_to_the_band_edge(err: tuple[float, float]) -> None:
+    lam, T = ALIPParams().lam, 0.35
+    xi = np.array([0.15, -0.06])  # current DCM, stance frame
+    u = np.array([0.4, -0.28])  # planned step
+    z_pred = _end_dcm(xi, np.zeros(2), lam, T) - u
+    z_tgt = z_pred - np.asarray(err)
+    d = ankle_cop_offset(z_pred, z_tgt, T, lam, BAND, np.array([1.0, 1.0]))
+    z_new = _end_dcm(xi, d, lam, T) - u
+    e = np.asarray(err)
+    want = np.clip(e, -BAND, BAND)  # what is left of the error: the part inside the band
+    np.testing.assert_allclose(z_new - z_tgt, want, atol=1e-12)
+    # the offset pushes against the error: a DCM short of its target moves the CoP back
+    out = np.abs(e) > BAND
+    assert np.all(np.sign(d[out]) == np.sign(e[out]))
+
+
+def test_offset_is_limited_and_off_at_touchdown() -> None:
+    z_pred, z_tgt = np.array([-0.5, 0.3]), np.zeros(2)
+    d = ankle_cop_offset(z_pred, z_tgt, 0.2, 3.1, BAND, LIMIT)
+    np.testing.assert_allclose(d, [-LIMIT[0], LIMIT[1]])
+    assert not np.any(ankle_cop_offset(z_pred, z_tgt, 1e-4, 3.1, BAND, LIMIT))
+
+
+def test_wbc_puts_the_centre_of_pressure_where_commanded() -> None:
+    dm = DigitModel()
+    dm.reset_standing(com_height=0.85, stance_width=0.28)
+    mujoco.mj_forward(dm.model, dm.data)
+    wbc = WholeBodyController(dm, q_nominal=dm.data.qpos.copy())
+    pelvis = dm.pelvis_body
+    cmd = WBCCommand(
+        contact=np.array([True, True]),
+        zero_ankle=np.array([True, True]),
+        pelvis_height=float(dm.data.qpos[2]),
+        torso_R=np.eye(3),
+        com_xy=dm.data.subtree_com[pelvis][:2].copy(),
+        com_xy_vel=np.zeros(2),
+    )
+    wbc.compute(cmd)
+    f_zero = wbc.contact_forces().copy()
+    cmd.cop_active[0] = True
+    cmd.cop[0] = (-0.04, 0.015)
+    tau = wbc.compute(cmd)
+    f = wbc.contact_forces()
+    R = dm.data.site_xmat[dm.legs["left"].foot_site].reshape(3, 3)
+    r = wbc.corners @ R.T  # corner offsets from the sole centre, world
+    fz = f[0, :, 2]
+    cop = (fz @ r[:, :2]) / fz.sum()
+    np.testing.assert_allclose(cop, cmd.cop[0], atol=1e-3)
+    assert fz.sum() > 0.2 * dm.mass * dm.g
+    # the left ankle now carries torque; the right one stays at zero
+    assert np.abs(tau[dm.legs["left"].act[4:6]]).max() > 1.0
+    assert np.all(tau[dm.legs["right"].act[4:6]] == 0.0)
+    # without the command the left CoP is back near the sole centre
+    cmd.cop_active[0] = False
+    wbc.compute(cmd)
+    fz0 = f_zero[0, :, 2]
+    assert np.linalg.norm((fz0 @ r[:, :2]) / fz0.sum()) < 0.015
+
+
+def test_rom_push_test_needs_the_ankle() -> None:
+    """The Table II pushes on the stones: lost with a point foot (the -150 N push cannot be
+    recovered by stepping, docs/results.md), crossed with the ankle strategy."""
+    base = EpisodeSpec(sim="rom", profile="push", planner="mpc", backend="sqp-clarabel")
+    off = run_spec(base).summary
+    on = run_spec(EpisodeSpec(**{**base.__dict__, "ankle": True})).summary
+    assert not off["completed"]
+    assert off["failure"]["step"] in (11, 12)
+    assert on["completed"], on["failure"]
+    assert on["options"] == "ankle"
+
+
+def test_mujoco_digit_survives_the_backward_push_with_the_ankle() -> None:
+    """MuJoCo Digit, push test up to stone 13: the +150 N push at stone 5 and the -150 N push
+    at stone 10 (which the point-foot ALIP cannot recover) are both survived, upright."""
+    spec = EpisodeSpec(sim="mujoco", profile="push", planner="mpc", steps=13, ankle=True)
+    res = run_spec(spec)
+    s = res.summary
+    assert s["completed"], s["failure"]
+    assert s["steps_completed"] == 13
+    assert s["wbc_failures"] == 0
