@@ -16,7 +16,7 @@ LIMIT = np.array([0.06, 0.02])
 
 
 def _end_dcm(xi: np.ndarray, d: np.ndarray, lam: float, t: float) -> np.ndarray:
-    """Exact ALIP DCM after ``t`` s with the CoP held at ``d`` (stance frame): xi' = lam (xi - d)."""
+    """Exact ALIP DCM after ``t`` s with the CoP held at ``d`` (stance frame, m)."""
     return d + (xi - d) * math.exp(lam * t)
 
 
