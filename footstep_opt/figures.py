@@ -398,7 +398,8 @@ def plot_push(
     """Push test (Fig. 8): CoM velocity, step durations and initial DCM with pushes marked.
 
     Panels: CoM velocity (x, y; m/s, finite differences of the world CoM trace; absent when
-    the episode has no trace) with the push windows shaded; step duration T (s); ``z0_x`` and
+    the episode has no trace) with the push windows shaded and, for a MuJoCo episode with the
+    ankle strategy, its CoP offset (mm, right axis); step duration T (s); ``z0_x`` and
     ``z0_y`` (m) per step with the viability bounds. Pushed steps are marked by coloured
     circles (1st red, 2nd yellow, 3rd green, 4th purple); a step's ``z0`` is its DCM at the
     start, before the push, so the push shows in the next step's ``z0`` and duration.
@@ -435,6 +436,15 @@ def plot_push(
         v = np.gradient(com, t, axis=0)
         av.plot(t, v[:, 0], color="tab:blue", lw=1, label="CoM velocity x")
         av.plot(t, v[:, 1], color="tab:orange", lw=1, label="CoM velocity y")
+        cop = tr.get("cop")
+        if cop is not None and len(cop) == len(keep) and np.any(cop):
+            # the MuJoCo walker's ankle strategy: CoP offset from the stance sole centre
+            cop = 1e3 * np.asarray(cop)[keep]
+            ac = av.twinx()
+            ac.plot(t, cop[:, 0], color="tab:green", lw=0.8, label="ankle CoP offset x")
+            ac.plot(t, cop[:, 1], color="tab:purple", lw=0.8, label="ankle CoP offset y")
+            ac.set_ylabel("ankle CoP offset (mm)", fontsize=8)
+            ac.legend(fontsize=7, loc="lower right")
         by_stone = {r.stone: r for r in recs if r.stone is not None}
         for j, ks in enumerate(push_steps):
             r = by_stone.get(ks)

@@ -457,8 +457,10 @@ def run_mujoco_episode(
         ``summary`` with the DESIGN.md fields (``sim = "mujoco"``; ``sim_s`` includes the
         standing start) plus ``timing_us_per_tick`` (wall time per 1 ms tick and part: ``sim``,
         ``estimation``, ``qp_build``, ``qp_solve``, ``planner``, ``other``, ``total``),
-        ``wbc_failures``, ``wbc_relaxed``, ``ticks``, ``stone_height_m``; ``steps`` (approach
-        included); ``trace`` (``t``, ``pelvis`` (n, 3), ``com`` (n, 3), world, m, every
+        ``wbc_failures``, ``wbc_relaxed``, ``ticks``, ``stone_height_m``, ``ankle_strategy``,
+        ``ankle_active_s`` (time with a nonzero ankle CoP offset, s); ``steps`` (approach
+        included); ``trace`` (``t``, ``pelvis`` (n, 3), ``com`` (n, 3), ``cop`` (n, 2: the
+        ankle strategy's CoP offset from the stance sole centre), world, m, every
         ``trace_every`` ticks); ``errors`` (planner exceptions).
     """
     o = options or MujocoOptions()
@@ -497,6 +499,7 @@ def run_mujoco_episode(
     tr_t: list[float] = []
     tr_p: list[np.ndarray] = []
     tr_c: list[np.ndarray] = []
+    tr_cop: list[np.ndarray] = []
     video = VideoRecorder(model, render, o.fps, o.width, o.height) if render else None
     bar = None
     if progress:
@@ -535,6 +538,7 @@ def run_mujoco_episode(
             tr_t.append(n * dt)
             tr_p.append(d.qpos[0:3].copy())
             tr_c.append(d.subtree_com[pelvis].copy())
+            tr_cop.append(np.array(w.cop, dtype=float) if w.walking else np.zeros(2))
         if video is not None and n % video.every == 0:
             video.frame(d)
         return state["failure"] is not None
@@ -618,10 +622,13 @@ def run_mujoco_episode(
     summary["wbc_relaxed"] = int(getattr(walker.wbc, "relaxed_count", 0))
     summary["ticks"] = int(res.ticks)
     summary["stone_height_m"] = float(ground_z)
+    summary["ankle_strategy"] = bool(cfg.ankle_strategy)
+    summary["ankle_active_s"] = round(walker.ankle_ticks * dt, 3)
     trace = {
         "t": np.asarray(tr_t),
         "pelvis": np.asarray(tr_p).reshape(-1, 3),
         "com": np.asarray(tr_c).reshape(-1, 3),
+        "cop": np.asarray(tr_cop).reshape(-1, 2),
     }
     return EpisodeResult(summary=summary, steps=records, trace=trace, errors=adapter.errors)
 

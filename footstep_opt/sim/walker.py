@@ -369,6 +369,9 @@ class Walker:
         band = np.asarray(cfg.ankle_band, dtype=float)
         cop_lim = np.asarray(cfg.cop_limit, dtype=float)
         self.ankle_ticks = 0
+        """Single-support ticks with the ankle strategy's CoP offset active."""
+        self.cop = cop
+        """The current CoP offset of the ankle strategy (world x, y from the sole centre), m."""
         fell, failure = False, None
 
         # first stance foot and the CoM target of the weight shift
@@ -555,6 +558,7 @@ class Walker:
             elif not np.all(np.isfinite(d.qpos)):
                 fell, failure = True, "non-finite state"
             self.walking, self.t_step, self.step_idx, self.side = walking, t_step, step_idx, side
+            self.cop = cop
             if callback is not None and callback(self, phase_id):
                 break
             if fell:
