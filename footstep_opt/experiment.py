@@ -123,14 +123,23 @@ def run_spec(
     render: str | None = None,
     progress: bool = False,
     course: Course | None = None,
+    ankle_options: dict[str, Any] | None = None,
 ) -> EpisodeResult:
-    """Run one episode in the ROM or MuJoCo loop."""
+    """Run one episode in the ROM or MuJoCo loop.
+
+    ``ankle_options`` overrides the ankle strategy's ``ankle_band`` and ``cop_limit`` (m,
+    (x, y) each; ``WalkerConfig`` / ``ROMOptions``) for studies of those settings.
+    """
+    ankle_kw = dict(ankle_options or {})
+    unknown = set(ankle_kw) - {"ankle_band", "cop_limit"}
+    if unknown:
+        raise ValueError(f"ankle_options: unknown keys {sorted(unknown)}")
     course = course or course_for(spec)
     planner = planner_for(spec)
     if spec.sim == "rom":
         from footstep_opt.rom import ROMOptions, run_episode
 
-        rom_opts = ROMOptions(ankle_strategy=True) if spec.ankle else None
+        rom_opts = ROMOptions(ankle_strategy=True, **ankle_kw) if spec.ankle else None
         result = run_episode(course, planner, spec.seed, options=rom_opts)
     elif spec.sim == "mujoco":
         from footstep_opt.sim.loop import (
@@ -165,7 +174,7 @@ def run_spec(
             options=MujocoOptions(
                 alip=params,
                 dcm_growth_height=MUJOCO_DCM_GROWTH_HEIGHT,
-                walker=replace(MujocoOptions().walker, ankle_strategy=spec.ankle),
+                walker=replace(MujocoOptions().walker, ankle_strategy=spec.ankle, **ankle_kw),
             ),
             render=render,
             progress=progress,

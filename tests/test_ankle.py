@@ -95,6 +95,18 @@ def test_rom_push_test_needs_the_ankle() -> None:
     assert off["failure"]["step"] in (11, 12)
     assert on["completed"], on["failure"]
     assert on["options"] == "ankle"
+    # with no CoP authority the ankle strategy is the point foot again
+    none = run_spec(
+        EpisodeSpec(**{**base.__dict__, "ankle": True}),
+        ankle_options={"cop_limit": (0.0, 0.0)},
+    ).summary
+    assert not none["completed"]
+    assert none["failure"]["step"] == off["failure"]["step"]
+
+
+def test_unknown_ankle_option_is_an_error() -> None:
+    with pytest.raises(ValueError, match="ankle_options"):
+        run_spec(EpisodeSpec(sim="rom", profile="flat", steps=1), ankle_options={"gain": 2.0})
 
 
 def test_mujoco_digit_survives_the_backward_push_with_the_ankle() -> None:
