@@ -172,7 +172,8 @@ class EpisodeResult:
 
     def write(self, out_dir: str | Path) -> tuple[Path, Path]:
         """Write ``summary.json`` and ``steps.csv`` into ``out_dir`` (created if needed),
-        and the time trace (if any) as ``trace.npz`` for the figures.
+        and the time trace (if any) as ``trace.npz`` for the figures (with
+        ``stone_t_start``: the start time of each ``steps.csv`` row, s).
 
         Returns
         -------
@@ -192,6 +193,9 @@ class EpisodeResult:
                 wr.writerow([_fmt(v) for v in s.csv_row()])
         if self.trace:
             arrays = {k: np.asarray(v) for k, v in self.trace.items()}
+            # start times of the steps.csv rows (not a steps.csv column: that file's columns
+            # are a contract), so that figures from disk can mark the push windows
+            arrays["stone_t_start"] = np.array([s.t_start for s in self.stone_steps], float)
             np.savez_compressed(out / "trace.npz", **arrays)
         return sp, cp
 

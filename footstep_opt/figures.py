@@ -112,6 +112,10 @@ def load_episode(run_dir: str | Path) -> EpisodeResult:
     if tp.exists():
         with np.load(tp) as z:
             trace = {k: z[k] for k in z.files}
+        t_start = trace.pop("stone_t_start", None)
+        if t_start is not None and len(t_start) == len(records):
+            for rec, t0 in zip(records, t_start, strict=True):
+                rec.t_start = float(t0)
     return EpisodeResult(summary=summary, steps=records, trace=trace)
 
 

@@ -2,13 +2,16 @@
 
 Reads an experiment config (default: the packaged ``experiments/paper.toml``: the six
 Profile I cases, Profiles II-IV at seed 0 and the push test, each for ALIP-MPC and
-ALIP-QP), runs every episode in parallel over the machine's cores, and writes:
+ALIP-QP, in the paper's setting (zero stance-ankle torque), plus Profile III and the push
+test with the MuJoCo walker's ankle strategy), runs every episode in parallel over the
+machine's cores, and writes:
 
 * ``runs/<experiment>_<planner>/``: ``summary.json`` and ``steps.csv`` of each episode;
 * ``fig4_rmse``: step-position RMSE of the Profile I cases (Fig. 4);
 * ``fig5_footprints_II``: footprints of both planners on Profile II (Fig. 5);
 * ``fig6_timing_II``: step duration and initial DCM on Profile II (Fig. 6);
-* ``fig7_footprints_III``, ``fig7_footprints_IV``: ALIP-MPC on Profiles III, IV (Fig. 7);
+* ``fig7_footprints_III``, ``fig7_footprints_IV``: ALIP-MPC on Profiles III, IV (Fig. 7;
+  also ``fig7_footprints_III_ankle``, Profile III with the ankle strategy);
 * ``fig8_push``: velocity, duration and initial DCM under the pushes (Fig. 8; from the
   experiment marked ``figure = "fig8"``: the push test with the ankle strategy, since with
   zero ankle torque the -150 N push is not recoverable, see ``docs/results.md``);
@@ -185,6 +188,10 @@ def _write_tables(rows: list[dict[str, Any]], out: Path) -> None:
     (out / "results.md").write_text("\n".join(lines) + "\n")
 
 
+def _ankle_note(e: Experiment) -> str:
+    return ", with the ankle strategy" if e.spec.ankle else ""
+
+
 def _figures(exps: list[Experiment], out: Path, figures) -> None:
     def load(name: str, planner: str):
         return figures.load_episode(out / "runs" / f"{name}_{planner}")
@@ -235,7 +242,7 @@ def _figures(exps: list[Experiment], out: Path, figures) -> None:
             out / f"fig7_footprints_{e.name}",
             course=course_for(e.spec),
             labels=["ALIP-MPC"],
-            title=f"ALIP-MPC on Profile {e.name} (Fig. 7)",
+            title=f"ALIP-MPC on Profile {e.spec.profile}{_ankle_note(e)} (Fig. 7)",
         )
     for e in by_fig.get("fig8", []):
         if e.spec.planner != "mpc":
@@ -244,5 +251,5 @@ def _figures(exps: list[Experiment], out: Path, figures) -> None:
             load(e.name, "mpc"),
             out / "fig8_push",
             course=course_for(e.spec),
-            title="ALIP-MPC under the Table II pushes (Fig. 8)",
+            title=f"ALIP-MPC under the Table II pushes{_ankle_note(e)} (Fig. 8)",
         )

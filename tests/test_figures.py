@@ -3,6 +3,7 @@ for completed and failed episodes."""
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
@@ -208,3 +209,18 @@ def test_wilson_interval() -> None:
 def test_tracking(episodes: dict[str, EpisodeResult], tmp_path: Path) -> None:
     _check(F.plot_tracking(episodes["flat"], tmp_path / "trk"))
     _check(F.plot_tracking(episodes["failed"], tmp_path / "trk_failed"))
+
+
+def test_push_episode_from_disk_keeps_step_start_times(
+    episodes: dict[str, EpisodeResult], tmp_path: Path
+) -> None:
+    """The push windows of Fig. 8 need each stone's start time, which trace.npz carries."""
+    e = episodes["push"]
+    assert e.trace is not None
+    e.write(tmp_path / "p")
+    back = F.load_episode(tmp_path / "p")
+    want = [r.t_start for r in e.stone_steps]
+    assert all(math.isfinite(t) for t in want)
+    assert [r.t_start for r in back.stone_steps] == want
+    assert "stone_t_start" not in back.trace
+    _check(F.plot_push(back, tmp_path / "push_from_disk", course=_flat_push()))
