@@ -95,11 +95,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=cmd_compare)
 
     p = sub.add_parser("paper", help="the paper's experiments (Section V): figures + tables")
-    p.add_argument("--sim", choices=("rom", "mujoco"), default="mujoco")
+    p.add_argument("--sim", choices=("rom", "mujoco"), default="mujoco", help="default: mujoco")
     p.add_argument("--config", default=None, help="experiment TOML (default: packaged)")
     p.add_argument("--workers", type=int, default=None, help="default: all cores")
     p.add_argument("--videos", action="store_true", help="MP4 of every MuJoCo episode")
-    p.add_argument("--out", default="runs/paper")
+    p.add_argument("--out", default="runs/paper", help="output directory (default: runs/paper)")
     p.set_defaults(func=cmd_paper)
 
     p = sub.add_parser("plot", help="figures of a run directory or a sweep aggregate")
