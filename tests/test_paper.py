@@ -13,6 +13,16 @@ def test_packaged_config_lists_the_paper_experiments():
     names = {e.name for e in exps}
     assert {"II", "III", "IV", "push"} <= names
     assert sum(e.name.startswith("I_") for e in exps) == 12  # six cases x two planners
+    ankle = {e.name for e in exps if e.spec.ankle}
+    assert ankle == {"III_ankle", "push_ankle"}  # the rest is the paper's zero-ankle setting
+    assert [e.figure for e in exps if e.spec.profile == "push"] == ["", "", "fig8", "fig8"]
+
+
+def test_ankle_key_must_be_a_boolean(tmp_path):
+    cfg = tmp_path / "bad_ankle.toml"
+    cfg.write_text("[[experiment]]\nname = 'x'\nprofile = 'II'\nankle = 'yes'\n")
+    with pytest.raises(ConfigError, match="ankle"):
+        load_config(cfg, "rom")
 
 
 def test_paper_command_on_a_small_config(tmp_path):
