@@ -91,6 +91,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--backend", default="ipopt", help="backend of the MPC")
     p.add_argument("--steps", type=int, default=None)
     p.add_argument("--no-video", action="store_true", help="skip the MP4 (MuJoCo only)")
+    p.add_argument("--ankle", default="off", help="stance-ankle strategy for both planners: off|on")
     p.add_argument("--out", default="runs/compare")
     p.set_defaults(func=cmd_compare)
 
@@ -314,7 +315,13 @@ def cmd_compare(args: argparse.Namespace) -> int:
     _validate_backend(args.backend)
     out = Path(args.out)
     common = dict(
-        sim=args.sim, profile=args.profile, seed=args.seed, L=args.L, W=args.W, steps=args.steps
+        sim=args.sim,
+        profile=args.profile,
+        seed=args.seed,
+        L=args.L,
+        W=args.W,
+        steps=args.steps,
+        ankle=_ankle(args.ankle),
     )
     specs = {
         "ALIP-MPC": EpisodeSpec(planner="mpc", backend=args.backend, **common),
