@@ -13,6 +13,8 @@ real-time MPC, and relies on being called again at the next planner period.
 
 from __future__ import annotations
 
+import math
+
 import casadi as ca
 import numpy as np
 import scipy.sparse as sp
@@ -48,6 +50,12 @@ class SQPBackend(Backend):
         self.mode, self.max_iter, self.tol, self.floor = mode, max_iter, tol, hessian_floor
         F = self.form
         self.tpl = linearized_qp(F, lagrangian_hessian=True)
+        if self.engine_name == "osqp" and mode == "converged":
+            # The QP only gives a search direction and the merit line search checks it, so
+            # an OSQP iterate stopped by max_iter is used whatever its residuals: on the
+            # badly scaled soft-bound QPs after a hard push OSQP cannot reach its tolerance,
+            # and its 4000th iterate still leads to the IPOPT/Clarabel solution.
+            engine_settings.setdefault("accept_residual", math.inf)
         self.engine = make_engine(self.engine_name, self.tpl, **engine_settings)
         self._bil = self.tpl.meta["bil_rows"]
         self._other = np.setdiff1d(np.arange(self.tpl.m), self._bil)
