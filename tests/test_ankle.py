@@ -109,12 +109,18 @@ def test_unknown_ankle_option_is_an_error() -> None:
         run_spec(EpisodeSpec(sim="rom", profile="flat", steps=1), ankle_options={"gain": 2.0})
 
 
-def test_mujoco_digit_survives_the_backward_push_with_the_ankle() -> None:
+@pytest.mark.parametrize("backend", ["ipopt", "sqp-osqp"])
+def test_mujoco_digit_survives_the_backward_push_with_the_ankle(backend: str) -> None:
     """MuJoCo Digit, push test up to stone 13: the +150 N push at stone 5 and the -150 N push
-    at stone 10 (which the point-foot ALIP cannot recover) are both survived, upright."""
-    spec = EpisodeSpec(sim="mujoco", profile="push", planner="mpc", steps=13, ankle=True)
+    at stone 10 (which the point-foot ALIP cannot recover) are both survived, upright. On
+    OSQP the SQP's post-push QPs stop at OSQP's iteration limit; their iterates must still
+    be used (no solver failure)."""
+    spec = EpisodeSpec(
+        sim="mujoco", profile="push", planner="mpc", backend=backend, steps=13, ankle=True
+    )
     res = run_spec(spec)
     s = res.summary
     assert s["completed"], s["failure"]
     assert s["steps_completed"] == 13
     assert s["wbc_failures"] == 0
+    assert s["solver_failures"] == 0
