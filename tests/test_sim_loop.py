@@ -219,3 +219,18 @@ def test_dcm_growth_correction_scales_the_planner_dcm():
     ad0 = _PlannerAdapter(Rec(), course, 0.5)
     ad0.plan(inp)
     assert np.array_equal(seen[-1], xi)
+
+
+def test_mujoco_episode_is_repeatable_bit_for_bit(flat_episode):
+    """Same course, planner and options: the same touchdowns and durations to the last bit."""
+    course, first = flat_episode
+    again = run_mujoco_episode(course, CourseCapturePlanner())
+    assert len(again.steps) == len(first.steps) > 0
+    for a, b in zip(first.steps, again.steps, strict=True):
+        assert (a.touchdown_x, a.touchdown_y, a.actual_T, a.z0_x) == (
+            b.touchdown_x,
+            b.touchdown_y,
+            b.actual_T,
+            b.z0_x,
+        )
+    np.testing.assert_array_equal(first.trace["com"], again.trace["com"])
