@@ -50,11 +50,13 @@ class SQPBackend(Backend):
         self.mode, self.max_iter, self.tol, self.floor = mode, max_iter, tol, hessian_floor
         F = self.form
         self.tpl = linearized_qp(F, lagrangian_hessian=True)
-        if self.engine_name == "osqp" and mode == "converged":
+        if self.engine_name == "osqp":
             # The QP only gives a search direction and the merit line search checks it, so
             # an OSQP iterate stopped by max_iter is used whatever its residuals: on the
             # badly scaled soft-bound QPs after a hard push OSQP cannot reach its tolerance,
-            # and its 4000th iterate still leads to the IPOPT/Clarabel solution.
+            # and its 4000th iterate still leads to the IPOPT/Clarabel solution. In RTI mode
+            # (no line search) the next call, 40 ms later, corrects an inexact step; failing
+            # instead would leave the planner with a stale plan.
             engine_settings.setdefault("accept_residual", math.inf)
         self.engine = make_engine(self.engine_name, self.tpl, **engine_settings)
         self._bil = self.tpl.meta["bil_rows"]
