@@ -249,6 +249,14 @@ def z_bounds_steps(params: ALIPParams, sides: np.ndarray) -> tuple[np.ndarray, n
     return lo, hi
 
 
+ANKLE_BAND = (0.03, 0.03)
+"""Default dead band (x, y) of the ankle strategy on the touchdown DCM error, m."""
+
+COP_LIMIT = (0.06, 0.02)
+"""Default largest CoP offset (x, y) of the ankle strategy from the sole centre, m (the
+Digit sole's half sizes are 0.1175 x 0.04 m)."""
+
+
 def ankle_cop_offset(
     z_pred: np.ndarray,
     z_target: np.ndarray,
@@ -287,3 +295,21 @@ def ankle_cop_offset(
         return np.zeros(2)
     gain = math.expm1(lam * t_remaining)
     return np.clip(excess / gain, -limit, limit)
+
+
+def plan_cop_offset(
+    plan_extra: dict,
+    t_remaining: float,
+    lam: float,
+    band: np.ndarray,
+    limit: np.ndarray,
+) -> np.ndarray:
+    """:func:`ankle_cop_offset` for a plan's ``extra`` (``"z_pred"``, ``"z_des"``), m.
+
+    Zero when the plan does not carry them (a planner other than the project's, or a loop
+    fallback plan).
+    """
+    z_pred, z_des = plan_extra.get("z_pred"), plan_extra.get("z_des")
+    if z_pred is None or z_des is None:
+        return np.zeros(2)
+    return ankle_cop_offset(z_pred, z_des, t_remaining, lam, band, limit)

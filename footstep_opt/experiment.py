@@ -79,9 +79,7 @@ class EpisodeSpec:
         """Identity of the episode (for resuming sweeps)."""
         d = asdict(self.normalized())
         d.pop("extra")
-        if not d["ankle"]:
-            d.pop("ankle")  # keys of sweeps written before the option existed stay valid
-        return tuple((k, "" if v is None else str(v)) for k, v in d.items())
+        return spec_key(d)
 
     def options_label(self) -> str:
         """Short label of the non-default planner options."""
@@ -95,6 +93,21 @@ class EpisodeSpec:
         if self.ankle:
             parts.append("ankle")
         return ",".join(parts) or "default"
+
+
+def spec_key(values: dict[str, Any]) -> tuple:
+    """Episode identity from field values (an :class:`EpisodeSpec`'s, or the ``spec_*``
+    strings of a sweep CSV row; None, "None" and a missing column are all empty).
+
+    ``ankle`` is left out when off, so that the keys of sweeps written before the option
+    existed stay valid.
+    """
+    key = []
+    for k, v in values.items():
+        if k == "ankle" and v in (None, "", False, "False"):
+            continue
+        key.append((k, "" if v is None or v == "None" else str(v)))
+    return tuple(key)
 
 
 def course_for(spec: EpisodeSpec) -> Course:

@@ -28,7 +28,7 @@ import numpy as np
 
 from footstep_opt.episode import SUMMARY_FIELDS
 from footstep_opt.episode import fmt_optional as fo
-from footstep_opt.experiment import EpisodeSpec, run_spec
+from footstep_opt.experiment import EpisodeSpec, run_spec, spec_key
 from footstep_opt.figures import wilson_interval
 from footstep_opt.terrain import profile_I_cases
 
@@ -105,15 +105,8 @@ def read_rows(path: Path) -> list[dict[str, str]]:
 
 
 def _row_key(row: dict[str, Any]) -> tuple:
-    """The :meth:`EpisodeSpec.key` of a CSV row (rows written before a field existed
-    carry its default)."""
-    key = []
-    for n in SPEC_FIELDS:
-        v = row.get(f"spec_{n}")
-        if n == "ankle" and v in (None, "", "False", False):
-            continue
-        key.append((n, "" if v in (None, "None") else str(v)))
-    return tuple(key)
+    """The :meth:`EpisodeSpec.key` of a CSV row."""
+    return spec_key({n: row.get(f"spec_{n}") for n in SPEC_FIELDS})
 
 
 def _upgrade_header(csv_path: Path) -> None:

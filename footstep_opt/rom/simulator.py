@@ -50,10 +50,12 @@ import numpy as np
 from scipy.linalg import expm
 
 from footstep_opt.alip import (
+    ANKLE_BAND,
+    COP_LIMIT,
     ALIPParams,
     alip_flow,
     alip_matrix,
-    ankle_cop_offset,
+    plan_cop_offset,
     z_bounds_x,
     z_bounds_y,
 )
@@ -112,8 +114,8 @@ class ROMOptions:
     max_step_time: float = 3.0
     box_tol: float = 1e-3
     ankle_strategy: bool = False
-    ankle_band: tuple[float, float] = (0.03, 0.03)
-    cop_limit: tuple[float, float] = (0.06, 0.02)
+    ankle_band: tuple[float, float] = ANKLE_BAND
+    cop_limit: tuple[float, float] = COP_LIMIT
 
 
 class ROMSimulator:
@@ -360,14 +362,9 @@ class ROMSimulator:
 
     def _cop_force(self, plan: StepPlan, t_remaining: float) -> np.ndarray | None:
         """Equivalent CoM force (N) of the ankle strategy's CoP offset for ``plan``."""
-        extra = getattr(plan, "extra", {})
-        z_tgt, z_pred = extra.get("z_des"), extra.get("z_pred")
-        if z_tgt is None or z_pred is None:
-            return None
         o, p = self.options, self.params
-        d = ankle_cop_offset(
-            z_pred,
-            z_tgt,
+        d = plan_cop_offset(
+            getattr(plan, "extra", {}),
             t_remaining,
             p.lam,
             np.asarray(o.ankle_band, dtype=float),

@@ -26,7 +26,14 @@ from typing import Protocol
 import mujoco
 import numpy as np
 
-from footstep_opt.alip import ALIPParams, ankle_cop_offset, nominal_dcm_x, nominal_dcm_y
+from footstep_opt.alip import (
+    ANKLE_BAND,
+    COP_LIMIT,
+    ALIPParams,
+    nominal_dcm_x,
+    nominal_dcm_y,
+    plan_cop_offset,
+)
 from footstep_opt.sim.estimation import StateEstimator, TouchdownDetector
 from footstep_opt.sim.model import DigitModel, side_name
 from footstep_opt.sim.phase import PhaseVariable
@@ -214,8 +221,8 @@ class WalkerConfig:
     long_step_drop_max: float = 0.05
     long_step_tc: float = 0.1
     ankle_strategy: bool = False
-    ankle_band: tuple[float, float] = (0.03, 0.03)
-    cop_limit: tuple[float, float] = (0.06, 0.02)
+    ankle_band: tuple[float, float] = ANKLE_BAND
+    cop_limit: tuple[float, float] = COP_LIMIT
 
 
 @dataclass
@@ -483,13 +490,9 @@ class Walker:
                             phase.update(t_step, plan.T)
                         traj.retarget(phase.tau(t_step), target)
                     if cfg.ankle_strategy:
-                        z_tgt, z_pred = plan.extra.get("z_des"), plan.extra.get("z_pred")
-                        if z_tgt is None or z_pred is None:
-                            cop = np.zeros(2)
-                        else:
-                            cop = ankle_cop_offset(
-                                z_pred, z_tgt, plan.T - t_step, self.params.lam, band, cop_lim
-                            )
+                        cop = plan_cop_offset(
+                            plan.extra, plan.T - t_step, self.params.lam, band, cop_lim
+                        )
                     next_plan += cfg.planner_period
                     timing["planner"] += time.perf_counter() - td_
                 tau = phase.tau(t_step)

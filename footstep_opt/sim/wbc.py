@@ -230,8 +230,6 @@ class WholeBodyController:
         self.fz_cols = {
             s: nv + 12 * i + 3 * np.arange(self.N_CORNER) + 2 for i, s in enumerate(SIDES)
         }
-        self.l[self.r_cop0 :] = -np.inf
-        self.u[self.r_cop0 :] = np.inf
 
         # ---- sparsity pattern of A: dense dynamic blocks + friction entries ----
         mask = np.zeros((self.m_rows, self.n), dtype=bool)
@@ -350,6 +348,8 @@ class WholeBodyController:
         up[:6] = -h[:6]
         lo[6:nv] = -self.tau_max_dof[6:] - h[6:]
         up[6:nv] = self.tau_max_dof[6:] - h[6:]
+        lo[self.r_cop0 :] = -np.inf  # CoP rows free unless a foot below commands a CoP
+        up[self.r_cop0 :] = np.inf
         for i, s in enumerate(SIDES):
             rows_c = self.crow[s]
             A[rows_c, :nv] = self.Jfoot[s]
@@ -373,16 +373,11 @@ class WholeBodyController:
                     ad = self.ankle_dofs[s]
                     lo[ad] = -h[ad]
                     up[ad] = -h[ad]
-                if not cmd.cop_active[i]:
-                    lo[self.cop_rows[s]] = -np.inf
-                    up[self.cop_rows[s]] = np.inf
             else:
                 lo[rows_c] = -np.inf
                 up[rows_c] = np.inf
                 lo[fz] = 0.0
                 up[fz] = 0.0
-                lo[self.cop_rows[s]] = -np.inf
-                up[self.cop_rows[s]] = np.inf
 
         # ---- cost ----
         P = self.P
