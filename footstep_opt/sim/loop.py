@@ -35,8 +35,13 @@ the standing start and the approach)
   the walking surface), ``"fell: torso tilt ..."`` (pelvis z axis more than
   ``WalkerConfig.fall_tilt`` = 0.6 rad from vertical), ``"fell: non-foot contact"`` (any
   robot geom other than a foot touching the environment);
-* ``"step too long: ..."`` (no touchdown after ``WalkerConfig.max_step_time``),
-  ``"non-finite state"``.
+* ``"step too long: ..."`` (no touchdown after ``WalkerConfig.max_step_time``);
+* ``"simulation unstable: <warnings> at tick k (t = ... s)"``: a MuJoCo warning (bad
+  ``qpos``/``qvel``/``qacc``, full contact or constraint buffer; read every tick) or a
+  non-finite state. MuJoCo's automatic reset is disabled
+  (:func:`~footstep_opt.sim.model.disable_autoreset`): with it, a blow-up silently put the
+  robot back at ``qpos0`` and was blamed on something else. ``summary["unstable_tick"]``
+  is that tick (None otherwise).
 
 A planner call that raises, returns a non-finite plan or ``ok = False`` is a solver failure:
 counted; the last valid plan of the step is kept (the target centre and ``T_des`` when there
@@ -619,6 +624,7 @@ def run_mujoco_episode(
     per["total"] = wall_s
     summary["timing_us_per_tick"] = {k: round(1e6 * v / n, 2) for k, v in per.items()}
     summary["wbc_failures"] = int(res.wbc_failures)
+    summary["unstable_tick"] = res.unstable_tick
     summary["wbc_relaxed"] = int(getattr(walker.wbc, "relaxed_count", 0))
     summary["ticks"] = int(res.ticks)
     summary["stone_height_m"] = float(ground_z)

@@ -27,6 +27,27 @@ SIDES = ("left", "right")
 FOOT_HALF = np.array([0.1175, 0.04])
 """Half lengths of the foot sole, x and y in the foot frame (m)."""
 
+WARNING_NAMES = tuple(
+    mujoco.mjtWarning(i).name.removeprefix("mjWARN_") for i in range(mujoco.mjtWarning.mjNWARNING)
+)
+"""Short names of MuJoCo's warnings (``BADQACC``, ...), in ``mjData.warning`` order."""
+
+
+def disable_autoreset(model: mujoco.MjModel) -> None:
+    """Turn off MuJoCo's automatic reset on a bad ``qpos``/``qvel``/``qacc``.
+
+    With the reset on, a blow-up silently puts the robot back at ``qpos0`` and the loop sees
+    a robot standing again; with it off the bad state stays and the warning is read by
+    :func:`warning_counts`.
+    """
+    model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_AUTORESET)
+
+
+def warning_counts(data: mujoco.MjData) -> np.ndarray:
+    """How often each MuJoCo warning has fired since the last reset (order of
+    :data:`WARNING_NAMES`)."""
+    return np.array([w.number for w in data.warning], dtype=np.int64)
+
 
 def side_name(side: int) -> str:
     """``+1 -> 'left'``, ``-1 -> 'right'``."""
@@ -90,6 +111,7 @@ class DigitModel:
         else:
             path = Path(xml_path) if xml_path is not None else SCENE_XML
             self.model = mujoco.MjModel.from_xml_path(str(path))
+        disable_autoreset(self.model)
         self.ground_z = float(ground_z)
         """Height of the walking surface (stone tops / approach strip), world z, m."""
         self.data = mujoco.MjData(self.model)

@@ -35,7 +35,7 @@ from footstep_opt.alip import (
     plan_cop_offset,
 )
 from footstep_opt.sim.estimation import StateEstimator, TouchdownDetector
-from footstep_opt.sim.model import DigitModel, side_name
+from footstep_opt.sim.model import WARNING_NAMES, DigitModel, side_name, warning_counts
 from footstep_opt.sim.phase import PhaseVariable
 from footstep_opt.sim.swing import SwingTrajectory
 from footstep_opt.sim.wbc import WBCCommand, WBCGains, WholeBodyController
@@ -266,6 +266,10 @@ class WalkResult:
         frame, m; zeros in double support), ``phase`` (0: stand, 1: shift, 2: walk).
     wbc_failures : int
         QP solves without a usable solution.
+    unstable_tick : int or None
+        The tick (1-based) at which MuJoCo raised a warning (bad ``qpos``/``qvel``/``qacc``,
+        a full contact or constraint buffer ...): the run ended there with failure
+        ``"simulation unstable: ..."``; None otherwise.
     """
 
     steps: list[StepRecord]
@@ -277,6 +281,7 @@ class WalkResult:
     ticks: int
     log: dict[str, np.ndarray] = field(default_factory=dict)
     wbc_failures: int = 0
+    unstable_tick: int | None = None
 
     @property
     def realtime_factor(self) -> float:
@@ -380,6 +385,8 @@ class Walker:
         self.cop = cop
         """The current CoP offset of the ankle strategy (world x, y from the sole centre), m."""
         fell, failure = False, None
+        unstable_tick: int | None = None
+        warn0 = warning_counts(d)  # MuJoCo's warnings, read every tick (autoreset is off)
 
         # first stance foot and the CoM target of the weight shift
         side = cfg.first_swing  # swing side
@@ -552,14 +559,22 @@ class Walker:
             R = d.xmat[dm.pelvis_body].reshape(3, 3)
             tilt = float(np.arccos(np.clip(R[2, 2], -1.0, 1.0)))
             hz = d.qpos[2] - dm.ground_z
-            if hz < cfg.fall_height:
+            warn = warning_counts(d)
+            if np.any(warn > warn0) or not (
+                np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))
+            ):
+                names = [WARNING_NAMES[i] for i in np.flatnonzero(warn > warn0)]
+                fell, unstable_tick = True, ticks
+                failure = (
+                    f"simulation unstable: {', '.join(names) or 'non-finite state'} at tick "
+                    f"{ticks} (t = {t:.3f} s)"
+                )
+            elif hz < cfg.fall_height:
                 fell, failure = True, f"fell: pelvis height {hz:.3f} m < {cfg.fall_height} m"
             elif tilt > cfg.fall_tilt:
                 fell, failure = True, f"fell: torso tilt {tilt:.3f} rad > {cfg.fall_tilt} rad"
             elif est.other_contact:
                 fell, failure = True, "fell: non-foot contact"
-            elif not np.all(np.isfinite(d.qpos)):
-                fell, failure = True, "non-finite state"
             self.walking, self.t_step, self.step_idx, self.side = walking, t_step, step_idx, side
             self.cop = cop
             if callback is not None and callback(self, phase_id):
@@ -634,4 +649,5 @@ class Walker:
             ticks=ticks,
             log=log,
             wbc_failures=wbc.fail_count,
+            unstable_tick=unstable_tick,
         )
