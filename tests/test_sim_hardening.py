@@ -59,3 +59,107 @@ def test_injected_blowup_is_simulation_unstable_at_that_tick(capture_dm, value):
     assert not s["completed"]
     m = capture_dm["dm"].model
     assert m.opt.disableflags & loop.mujoco.mjtDisableBit.mjDSBL_AUTORESET
+
+
+# --------------------------------------------------------------------------------------
+# WBC double failure: a defined safe command; ankle-limit ticks
+# --------------------------------------------------------------------------------------
+
+
+class _Failed:
+    x = None
+
+    class info:  # noqa: N801 - mimics OSQP's result
+        status = "primal infeasible"
+
+
+def test_wbc_double_failure_gives_the_safe_command_not_the_previous_torque():
+    import mujoco
+
+    from footstep_opt.sim.model import DigitModel
+    from footstep_opt.sim.wbc import WBCCommand, WholeBodyController
+
+    dm = DigitModel()
+    dm.reset_standing()
+    m, d = dm.model, dm.data
+    wbc = WholeBodyController(dm, q_nominal=d.qpos.copy())
+    mujoco.mj_forward(m, d)
+    ds = WBCCommand(
+        contact=np.array([True, True]),
+        zero_ankle=np.array([False, False]),
+        pelvis_height=float(d.qpos[2]) + 0.05,  # a task that needs ankle torque
+        torso_R=np.eye(3),
+        com_xy=d.subtree_com[dm.pelvis_body][:2] + np.array([0.03, 0.0]),
+    )
+    tau0 = wbc.compute(ds).copy()
+    left_ankle = dm.legs["left"].act[4:6]
+    assert np.any(np.abs(tau0[left_ankle]) > 0.1)  # double support: the ankles work
+    # next tick: left stance, zero ankle; both QP solves fail
+    d.qvel[dm.act_dof] = np.linspace(-1.0, 1.0, dm.nu)
+    mujoco.mj_forward(m, d)
+    wbc.solver.solve = lambda **kw: _Failed()
+    ss = WBCCommand(
+        contact=np.array([True, False]),
+        zero_ankle=np.array([True, True]),
+        pelvis_height=float(d.qpos[2]),
+        torso_R=np.eye(3),
+    )
+    tau = wbc.compute(ss)
+    assert wbc.safe_count == 1 and wbc.fail_count == 1
+    assert np.all(tau[left_ankle] == 0.0)  # zero stance-ankle torque
+    others = np.setdiff1d(np.arange(dm.nu), left_ankle)
+    want = np.clip(-wbc.safe_damping * d.qvel[dm.act_dof], -dm.torque_limit, dm.torque_limit)
+    np.testing.assert_allclose(tau[others], want[others])  # damping, not tau0
+    assert not np.allclose(tau, tau0)
+
+
+def test_wbc_non_finite_state_gives_the_safe_command():
+    import mujoco
+
+    from footstep_opt.sim.model import DigitModel
+    from footstep_opt.sim.wbc import WBCCommand, WholeBodyController
+
+    dm = DigitModel()
+    dm.reset_standing()
+    wbc = WholeBodyController(dm)
+    mujoco.mj_forward(dm.model, dm.data)
+    dm.data.qvel[8] = np.nan
+    cmd = WBCCommand(
+        contact=np.array([False, True]),
+        zero_ankle=np.array([True, True]),
+        pelvis_height=1.0,
+        torso_R=np.eye(3),
+    )
+    tau = wbc.compute(cmd)
+    assert np.all(np.isfinite(tau)) and wbc.safe_count == 1
+    assert np.all(tau[dm.legs["right"].act[4:6]] == 0.0)
+
+
+def test_ankle_limit_moment_is_detected():
+    import mujoco
+
+    from footstep_opt.sim.model import DigitModel
+
+    dm = DigitModel()
+    dm.reset_standing()
+    m, d = dm.model, dm.data
+    d.qpos[2] += 0.5  # feet in the air
+    d.qpos[dm.legs["left"].qpos[4]] = m.jnt_range[dm.ankle_joints["left"][0], 1] + 0.005
+    mujoco.mj_forward(m, d)
+    d.ctrl[dm.legs["left"].act[4]] = 80.0  # pushes the ankle into its upper limit
+    mujoco.mj_step(m, d)
+    assert dm.ankle_limit_active("left") and not dm.ankle_limit_active("right")
+    d.ctrl[:] = 0.0
+    d.ctrl[dm.legs["left"].act[4]] = -80.0  # away from it
+    mujoco.mj_step(m, d)
+    assert not dm.ankle_limit_active("left")
+
+
+def test_summary_reports_safe_and_ankle_limit_ticks():
+    res = loop.run_mujoco_episode(_short_flat(), CourseCapturePlanner())
+    s = res.summary
+    assert s["completed"], s["failure"]
+    assert s["wbc_safe_ticks"] == s["wbc_failures"] == 0
+    # the ALIP stance ankle on flat ground never leans on its joint limit
+    assert s["ankle_limit_ticks"] == 0
+    assert s["unstable_tick"] is None

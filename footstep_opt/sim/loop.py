@@ -462,7 +462,10 @@ def run_mujoco_episode(
         ``summary`` with the DESIGN.md fields (``sim = "mujoco"``; ``sim_s`` includes the
         standing start) plus ``timing_us_per_tick`` (wall time per 1 ms tick and part: ``sim``,
         ``estimation``, ``qp_build``, ``qp_solve``, ``planner``, ``other``, ``total``),
-        ``wbc_failures``, ``wbc_relaxed``, ``ticks``, ``stone_height_m``, ``ankle_strategy``,
+        ``wbc_failures``, ``wbc_relaxed``, ``wbc_safe_ticks`` (ticks on which both QP
+        solves failed and the WBC's safe command was applied), ``ankle_limit_ticks``
+        (single-support ticks with a joint-limit moment on the stance ankle),
+        ``unstable_tick``, ``ticks``, ``stone_height_m``, ``ankle_strategy``,
         ``ankle_active_s`` (time with a nonzero ankle CoP offset, s); ``steps`` (approach
         included); ``trace`` (``t``, ``pelvis`` (n, 3), ``com`` (n, 3), ``cop`` (n, 2: the
         ankle strategy's CoP offset from the stance sole centre), world, m, every
@@ -625,6 +628,8 @@ def run_mujoco_episode(
     summary["timing_us_per_tick"] = {k: round(1e6 * v / n, 2) for k, v in per.items()}
     summary["wbc_failures"] = int(res.wbc_failures)
     summary["unstable_tick"] = res.unstable_tick
+    summary["wbc_safe_ticks"] = int(getattr(walker.wbc, "safe_count", 0))
+    summary["ankle_limit_ticks"] = int(walker.ankle_limit_ticks)
     summary["wbc_relaxed"] = int(getattr(walker.wbc, "relaxed_count", 0))
     summary["ticks"] = int(res.ticks)
     summary["stone_height_m"] = float(ground_z)

@@ -137,12 +137,35 @@ class DigitModel:
                 foot_body=m.body(f"{s}_foot").id,
                 foot_geom=m.geom(f"{s}_foot").id,
             )
+        self.ankle_joints = {
+            s: np.array([m.joint(f"{s}_ankle_pitch").id, m.joint(f"{s}_ankle_roll").id])
+            for s in SIDES
+        }
+        """Joint ids of the ankle pitch and roll of each leg."""
         self.act_dof = np.array([m.jnt_dofadr[m.actuator_trnid[a, 0]] for a in range(m.nu)])
         self.torque_limit = np.abs(m.actuator_ctrlrange[:, 1]).copy()
         # CoM height minus pelvis height at the default standing pose (m), set by stand_pose
         self.com_below_pelvis = 0.0
 
     # ------------------------------------------------------------------------------
+    def ankle_limit_active(self, side: str) -> bool:
+        """True when a joint-limit constraint of the ``side`` ankle (pitch or roll) carries a
+        nonzero force in the last constraint solve (after ``mj_step``/``mj_forward``).
+
+        With zero commanded ankle torque (the ALIP stance ankle) this limit moment is the
+        only way the stance ankle can push on the ground.
+        """
+        d = self.data
+        n = d.nefc
+        if n == 0:
+            return False
+        typ = d.efc_type[:n]
+        rows = np.flatnonzero(typ == mujoco.mjtConstraint.mjCNSTR_LIMIT_JOINT)
+        if rows.size == 0:
+            return False
+        mine = np.isin(d.efc_id[rows], self.ankle_joints[side])
+        return bool(np.any(np.abs(d.efc_force[rows[mine]]) > 1e-9))
+
     def foot_pos(self, side: str) -> np.ndarray:
         """World position of the sole centre of ``side`` (m), from the current kinematics."""
         return self.data.site_xpos[self.legs[side].foot_site]

@@ -382,6 +382,9 @@ class Walker:
         cop_lim = np.asarray(cfg.cop_limit, dtype=float)
         self.ankle_ticks = 0
         """Single-support ticks with the ankle strategy's CoP offset active."""
+        self.ankle_limit_ticks = 0
+        """Single-support ticks on which the stance ankle's joint limit carried a moment
+        (with zero ankle torque the only way the stance ankle pushes)."""
         self.cop = cop
         """The current CoP offset of the ankle strategy (world x, y from the sole centre), m."""
         fell, failure = False, None
@@ -540,6 +543,8 @@ class Walker:
             te = time.perf_counter()
             mujoco.mj_step2(m, d)
             est.read_contacts()
+            if walking and dm.ankle_limit_active(stance):
+                self.ankle_limit_ticks += 1
             tf = time.perf_counter()
             timing["sim"] += tf - te
             ticks += 1

@@ -147,6 +147,8 @@ class WholeBodyController:
         Posture for the weak joint-space regularization task (leg joints only).
     eps : float
         OSQP absolute/relative tolerance.
+    safe_damping : float
+        Joint damping of the safe command, N m s/rad (see :meth:`safe_command`).
 
     Attributes
     ----------
@@ -165,6 +167,7 @@ class WholeBodyController:
         sole_scale: float = 0.9,
         q_nominal: np.ndarray | None = None,
         eps: float = 1e-4,
+        safe_damping: float = 10.0,
     ) -> None:
         self.dm = dm
         m = dm.model
@@ -282,6 +285,9 @@ class WholeBodyController:
         self.tau = np.zeros(dm.nu)
         self.status = "unsolved"
         self.fail_count = 0
+        self.safe_count = 0
+        """Ticks on which :meth:`safe_command` was returned (both QP solves failed)."""
+        self.safe_damping = float(safe_damping)
         self.relaxed_count = 0
         """Ticks whose QP needed the torque limits relaxed (second solve)."""
         self.timing = {"build": 0.0, "solve": 0.0, "calls": 0}
@@ -333,6 +339,9 @@ class WholeBodyController:
         qd = d.qvel
         mujoco.mj_fullM(m, d, self.M)
         h = d.qfrc_bias - d.qfrc_passive
+        if not (np.all(np.isfinite(qd)) and np.all(np.isfinite(h))):
+            self.fail_count += 1
+            return self.safe_command(cmd)
         A, lo, up = self.A, self.l, self.u
 
         # ---- dynamics and torque rows ----
@@ -460,7 +469,7 @@ class WholeBodyController:
         self.status = res.info.status
         if not ok:
             self.fail_count += 1
-            return self.tau
+            return self.safe_command(cmd)
         self.x[:] = x
         # A[:nv, nv:] holds -J_c', so S' tau = M qdd + h - J_c' f = M qdd + h + A[:nv, nv:] f
         tau_full = self.M @ x[:nv] + h + A[:nv, nv:] @ x[nv:]
@@ -468,6 +477,26 @@ class WholeBodyController:
         np.clip(tau, -dm.torque_limit, dm.torque_limit, out=tau)
         for i, s in enumerate(SIDES):
             if cmd.contact[i] and cmd.zero_ankle[i] and not cmd.cop_active[i]:
+                tau[dm.legs[s].act[4:6]] = 0.0
+        self.tau = tau
+        return tau
+
+    def safe_command(self, cmd: WBCCommand) -> np.ndarray:
+        """The defined command when no QP solution is usable (counted in ``safe_count``).
+
+        Zero torque on the ankle (pitch, roll) of every foot in contact whose ankle is
+        meant to be free (``zero_ankle``: the stance foot while walking, whatever its CoP
+        command), and joint damping ``-safe_damping * qdot`` (N m) on every other joint,
+        within the torque limits. Replaying the previous tick's torque instead could put
+        the last swing foot's ankle torque on the new stance ankle after a touchdown.
+        """
+        dm = self.dm
+        self.safe_count += 1
+        qd = np.nan_to_num(self.dm.data.qvel[dm.act_dof], nan=0.0, posinf=0.0, neginf=0.0)
+        tau = -self.safe_damping * qd
+        np.clip(tau, -dm.torque_limit, dm.torque_limit, out=tau)
+        for i, s in enumerate(SIDES):
+            if cmd.contact[i] and cmd.zero_ankle[i]:
                 tau[dm.legs[s].act[4:6]] = 0.0
         self.tau = tau
         return tau
