@@ -163,3 +163,54 @@ def test_summary_reports_safe_and_ankle_limit_ticks():
     # the ALIP stance ankle on flat ground never leans on its joint limit
     assert s["ankle_limit_ticks"] == 0
     assert s["unstable_tick"] is None
+
+
+# --------------------------------------------------------------------------------------
+# Self-collision
+# --------------------------------------------------------------------------------------
+
+
+class _Crossing(CourseCapturePlanner):
+    """Commands the swing foot of course step 2 to the far side of the stance foot."""
+
+    def plan(self, inp):
+        p = super().plan(inp)
+        if inp.step == 2:
+            cross = np.array([0.15, -inp.swing_side * 0.12])
+            p.touchdown_world = np.asarray(inp.stance_world, float) + cross
+        return p
+
+
+def test_commanded_leg_crossing_is_a_self_collision_fall():
+    course = build_course("flat", [0.3], [0.0], approach_steps=4, flat=True)
+    res = loop.run_mujoco_episode(course, _Crossing())
+    s = res.summary
+    assert s["failure"] == {"step": 0, "reason": "fell: self-collision"}
+    assert len(res.steps) == 2  # it fell during the crossing step (course step 2)
+    # the same course without the crossing completes: the pairs do not fire while walking
+    ok = loop.run_mujoco_episode(course, CourseCapturePlanner()).summary
+    assert ok["completed"], ok["failure"]
+
+
+def test_leg_pairs_are_in_the_model_and_idle_when_standing():
+    import mujoco
+
+    from footstep_opt.sim.model import DigitModel
+
+    dm = DigitModel()
+    m = dm.model
+    names = {
+        frozenset((m.geom(int(a)).name, m.geom(int(b)).name))
+        for a, b in zip(m.pair_geom1, m.pair_geom2, strict=True)
+    }
+    for a in ("foot", "shin", "thigh"):
+        for b in ("foot", "shin", "thigh"):
+            assert frozenset((f"left_{a}", f"right_{b}")) in names
+    assert m.npair == 9
+    dm.reset_standing()
+    d = dm.data
+    for _ in range(20):
+        mujoco.mj_step(m, d)
+    assert d.ncon > 0  # the feet on the floor
+    robot_pairs = [g for g in d.contact.geom[: d.ncon] if not dm.env_geom[g].any()]
+    assert robot_pairs == []

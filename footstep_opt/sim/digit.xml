@@ -152,6 +152,22 @@
     </body>
   </worldbody>
 
+  <!-- Leg-leg collisions (robot geoms do not collide with each other through contype /
+       conaffinity): every foot, shin and thigh against those of the other leg. Links of
+       the same leg and the hips, which touch by design, are left out. A contact here is a
+       fall ("fell: self-collision"). -->
+  <contact>
+    <pair geom1="left_foot" geom2="right_foot"/>
+    <pair geom1="left_foot" geom2="right_shin"/>
+    <pair geom1="left_foot" geom2="right_thigh"/>
+    <pair geom1="left_shin" geom2="right_foot"/>
+    <pair geom1="left_shin" geom2="right_shin"/>
+    <pair geom1="left_shin" geom2="right_thigh"/>
+    <pair geom1="left_thigh" geom2="right_foot"/>
+    <pair geom1="left_thigh" geom2="right_shin"/>
+    <pair geom1="left_thigh" geom2="right_thigh"/>
+  </contact>
+
   <actuator>
     <motor name="left_hip_roll" joint="left_hip_roll" class="hip_roll"/>
     <motor name="left_hip_yaw" joint="left_hip_yaw" class="hip_yaw"/>

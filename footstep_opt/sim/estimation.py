@@ -127,16 +127,20 @@ class StateEstimator:
         self.foot_force = np.zeros(2)
         self.other_contact = False
         """True when a non-foot geom touched the floor in the last step."""
+        self.self_contact = False
+        """True when two robot geoms (one leg on the other) touched in the last step."""
 
     def read_contacts(self) -> np.ndarray:
         """Normal forces on the left and right foot (N) from the last constraint solve.
 
         Also sets :attr:`other_contact` when any other robot geom touches the environment
-        (floor, stones, approach strip: the geoms of the world body).
+        (floor, stones, approach strip: the geoms of the world body) and
+        :attr:`self_contact` when two robot geoms touch (the leg-leg pairs of the model).
         """
         m, d = self.dm.model, self.dm.data
         self.foot_force[:] = 0.0
         self.other_contact = False
+        self.self_contact = False
         n = d.ncon
         if n:
             geoms = d.contact.geom[:n]
@@ -144,6 +148,9 @@ class StateEstimator:
             env = self.dm.env_geom
             for i in range(n):
                 g1, g2 = geoms[i]
+                if not (env[g1] or env[g2]):
+                    self.self_contact = True
+                    continue
                 other = g2 if env[g1] else g1
                 if other == lg:
                     k = 0

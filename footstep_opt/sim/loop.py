@@ -34,7 +34,8 @@ the standing start and the approach)
 * ``"fell: pelvis height ..."`` (pelvis less than ``WalkerConfig.fall_height`` = 0.55 m above
   the walking surface), ``"fell: torso tilt ..."`` (pelvis z axis more than
   ``WalkerConfig.fall_tilt`` = 0.6 rad from vertical), ``"fell: non-foot contact"`` (any
-  robot geom other than a foot touching the environment);
+  robot geom other than a foot touching the environment), ``"fell: self-collision"`` (a
+  foot, shin or thigh touching one of the other leg: the contact pairs of ``digit.xml``);
 * ``"step too long: ..."`` (no touchdown after ``WalkerConfig.max_step_time``);
 * ``"simulation unstable: <warnings> at tick k (t = ... s)"``: a MuJoCo warning (bad
   ``qpos``/``qvel``/``qacc``, full contact or constraint buffer; read every tick) or a

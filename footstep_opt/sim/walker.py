@@ -578,6 +578,8 @@ class Walker:
                 fell, failure = True, f"fell: pelvis height {hz:.3f} m < {cfg.fall_height} m"
             elif tilt > cfg.fall_tilt:
                 fell, failure = True, f"fell: torso tilt {tilt:.3f} rad > {cfg.fall_tilt} rad"
+            elif est.self_contact:
+                fell, failure = True, "fell: self-collision"
             elif est.other_contact:
                 fell, failure = True, "fell: non-foot contact"
             self.walking, self.t_step, self.step_idx, self.side = walking, t_step, step_idx, side
