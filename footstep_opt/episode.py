@@ -15,7 +15,10 @@ Definitions (DESIGN.md)
   against the last plan before it (position; duration).
 * ``failure``: ``null`` or ``{"step": k, "reason": text}`` with ``k`` the stone number
   (1-based) of the step in progress when the episode failed, ``0`` when it failed during
-  the approach steps.
+  the approach steps, ``n_stones + j`` on exit step ``j`` (and after the exit).
+* ``completed``: every stone reached without a failed step, and the exit after them
+  walked (``exit``: two steps onto the exit strip, then MuJoCo 1 s standing, ROM the DCM
+  inside its bounds).
 """
 
 from __future__ import annotations
@@ -68,6 +71,7 @@ SUMMARY_FIELDS: tuple[str, ...] = (
     "sim_s",
     "wall_s",
     "realtime_factor",
+    "exit",
 )
 """Fields of ``summary.json``, in order."""
 
@@ -229,6 +233,7 @@ def build_summary(
     sim_s: float,
     wall_s: float,
     violations: int | None = None,
+    exit_info: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """Assemble the ``summary.json`` dict (field order of :data:`SUMMARY_FIELDS`).
 
@@ -256,6 +261,11 @@ def build_summary(
         Simulated and wall time of the episode, s.
     violations : int, optional
         Stone touchdowns outside their box; default: the failed stone records.
+    exit_info : dict, optional
+        The exit after the last stone: ``steps`` (exit steps of the course), ``reached``
+        (exit touchdowns), ``ok`` (exit walked and stood, DESIGN.md), MuJoCo also
+        ``stand_s`` (time stood in double support after it, s). A failed exit is a
+        ``failure`` (step ``n_stones + j``), so ``completed`` needs it.
     """
     stones = [r for r in records if r.is_stone]
     reached = [r for r in stones if not r.failed]
@@ -295,6 +305,7 @@ def build_summary(
         "sim_s": _f(sim_s),
         "wall_s": _f(wall_s),
         "realtime_factor": _f(sim_s / wall_s) if wall_s > 0 else None,
+        "exit": exit_info,
     }
 
 

@@ -11,12 +11,21 @@ Geometry (world frame, x forward, y left, metres)
 * Stone ``k`` (1-based) lies at ``p^k = p^(k-1) + [L^k, side_k w + W^k]`` with ``p^0`` the
   last approach target; swing sides alternate over the whole course, starting with +1
   (left). Stone boxes are 0.2 x 0.1 m (half sizes 0.1 x 0.05) centred on ``p^k``.
+* ``exit_steps`` (default 2) exit steps follow the last stone, onto an exit strip: targets
+  with the approach's wide boxes, forward steps :data:`EXIT_LENGTHS` (0.2 m, then 0: the
+  feet side by side), ``W = 0``. The episode is completed only after them and a stand
+  (MuJoCo: 1 s upright in double support; ROM: the DCM inside its bounds at the start of
+  each exit step and after the last one), so that a plan reaching the last stone in a
+  doomed state does not count as a success. Their boxes are not checked (the MuJoCo exit
+  strip is one raised box under all of them).
 
 Indices
 -------
 * *Course step* ``i`` (0-based over ``targets``, approach included): the swing foot of
   step ``i`` lands on ``targets[i]``. This is ``PlannerInput.step``.
 * *Stone number* ``k`` (1-based over the stones only): ``targets[approach_steps + k - 1]``.
+* *Exit step* ``j`` (1-based): ``targets[approach_steps + n_stones + j - 1]``; a failure
+  there is reported as step ``n_stones + j`` (:meth:`Course.failure_step`).
   :class:`Push` ``step`` and the ``step`` column of ``steps.csv`` use stone numbers.
 
 Profile files (TOML)
@@ -27,6 +36,7 @@ Profile files (TOML)
     L = [0.3, 0.3, ...]          # forward step of every stone, m
     W = [0.1, -0.1, ...]         # lateral deviation from the in-place width, m
     approach_steps = 6           # optional
+    exit_steps = 2               # optional (0: no exit, the episode ends on the last stone)
     flat = false                 # optional: continuous ground (boxes not checked)
 
     [[push]]                     # optional, any number
@@ -60,6 +70,15 @@ APPROACH_HALF_SIZE = (0.2, 0.1)
 
 N_STONES = 32
 """Stones per random / constant profile (Table I)."""
+
+EXIT_STEPS = 2
+"""Exit steps after the last stone (DESIGN.md: two steps onto the exit strip)."""
+
+EXIT_LENGTHS = (0.2, 0.0)
+"""Forward steps of the exit steps, m (a step beyond these has L = 0)."""
+
+EXIT_STAND_S = 1.0
+"""Time the MuJoCo robot must then stand upright in double support, s."""
 
 MIN_LATERAL = 0.1
 """Smallest lateral distance between the feet, m: ``side * (side * w + W) >= MIN_LATERAL``.
@@ -97,9 +116,11 @@ class Target:
     side : int
         Swing side of the step landing here: +1 if the left foot lands here, -1 right.
     is_stone : bool
-        True for stones, False for approach targets.
+        True for stones, False for approach and exit targets.
     L, W : float
         Nominal step ``[L, side * w + W]`` from the previous target to this one, m.
+    is_exit : bool
+        True for the exit targets after the last stone.
     """
 
     index: int
@@ -109,6 +130,7 @@ class Target:
     is_stone: bool
     L: float = 0.0
     W: float = 0.0
+    is_exit: bool = False
 
     def contains(self, p: np.ndarray, tol: float = 1e-3) -> bool:
         """True when world point ``p`` (m) lies in the box, enlarged by ``tol`` (m)."""
@@ -160,7 +182,7 @@ class Course:
     approach_steps : int
         Number of unconstrained approach steps before the first stone.
     targets : list[Target]
-        Approach targets, then stones, in course-step order.
+        Approach targets, then stones, then exit targets, in course-step order.
     pushes : list[Push]
         Pushes, by stone number.
     initial_stance : (2,) array
@@ -175,6 +197,8 @@ class Course:
         Seed of the random draws (None for deterministic profiles).
     step_width : float
         ``w``, m.
+    exit_steps : int
+        Exit steps after the last stone (their targets end ``targets``).
     """
 
     name: str
@@ -189,6 +213,7 @@ class Course:
     flat: bool = False
     seed: int | None = None
     step_width: float = STEP_WIDTH
+    exit_steps: int = 0
 
     @property
     def stones(self) -> list[Target]:
@@ -213,6 +238,23 @@ class Course:
         if self.seed is not None:
             return f"{self.name}_seed{self.seed}"
         return self.name
+
+    @property
+    def exit_targets(self) -> list[Target]:
+        """The exit targets only."""
+        return [t for t in self.targets if t.is_exit]
+
+    def exit_index(self, step: int) -> int | None:
+        """Exit step number (1-based) of course step ``step`` (0-based), or None."""
+        j = step - self.approach_steps - self.n_stones + 1
+        return j if 1 <= j <= self.exit_steps else None
+
+    def failure_step(self, step: int) -> int:
+        """The ``failure.step`` of course step ``step``: its stone number, 0 during the
+        approach, ``n_stones + j`` on exit step ``j`` (and after it)."""
+        if step < self.approach_steps:
+            return 0
+        return min(step - self.approach_steps + 1, self.n_stones + self.exit_steps)
 
     def stone_index(self, step: int) -> int | None:
         """Stone number (1-based) landed on by course step ``step`` (0-based), or None."""
@@ -241,17 +283,23 @@ class Course:
         return np.array(self.targets[step - 1].center, dtype=float)
 
     def truncated(self, n_stones: int) -> Course:
-        """A copy with only the first ``n_stones`` stones (pushes beyond them dropped)."""
+        """A copy with only the first ``n_stones`` stones (pushes beyond them dropped), the
+        exit steps laid out after the new last stone."""
         if not 1 <= n_stones <= self.n_stones:
             raise ProfileError(f"steps: need 1..{self.n_stones} stones, got {n_stones}")
-        n = self.approach_steps + n_stones
-        return replace(
-            self,
-            L=self.L[:n_stones].copy(),
-            W=self.W[:n_stones].copy(),
-            targets=list(self.targets[:n]),
+        out = build_course(
+            self.name,
+            self.L[:n_stones].copy(),
+            self.W[:n_stones].copy(),
             pushes=[p for p in self.pushes if p.step <= n_stones],
+            approach_steps=self.approach_steps,
+            flat=self.flat,
+            seed=self.seed,
+            step_width=self.step_width,
+            exit_steps=self.exit_steps,
         )
+        return replace(out, initial_stance=self.initial_stance.copy(),
+                       initial_swing_foot=self.initial_swing_foot.copy())  # fmt: skip
 
 
 # ---------------------------------------------------------------------------------------
@@ -274,6 +322,7 @@ def build_course(
     flat: bool = False,
     seed: int | None = None,
     step_width: float = STEP_WIDTH,
+    exit_steps: int = EXIT_STEPS,
 ) -> Course:
     """Lay out a course from its stone dimensions (see the module docstring).
 
@@ -293,6 +342,8 @@ def build_course(
         Seed recorded in the course.
     step_width : float
         ``w``, m.
+    exit_steps : int
+        Exit steps after the last stone (>= 0; see the module docstring).
 
     Raises
     ------
@@ -310,6 +361,11 @@ def build_course(
     if approach_steps < 0:
         raise ProfileError(f"approach_steps: must be >= 0, got {approach_steps}")
     approach_steps = int(approach_steps)
+    if isinstance(exit_steps, bool) or not isinstance(exit_steps, int | np.integer):
+        raise ProfileError(f"exit_steps: must be an integer, got {exit_steps!r}")
+    if not 0 <= exit_steps <= 10:
+        raise ProfileError(f"exit_steps: must be in 0..10, got {exit_steps}")
+    exit_steps = int(exit_steps)
     pushes = list(pushes or [])
     half_w = 0.5 * step_width
     stance = np.array([0.0, -half_w])
@@ -338,6 +394,14 @@ def build_course(
             )
         )
         prev, side = c, -side
+    n0 = approach_steps + len(L)
+    for j in range(exit_steps):
+        Lj = EXIT_LENGTHS[j] if j < len(EXIT_LENGTHS) else 0.0
+        c = prev + np.array([Lj, side * step_width])
+        targets.append(
+            Target(n0 + j, c, np.array(APPROACH_HALF_SIZE), side, False, float(Lj), 0.0, True)
+        )
+        prev, side = c, -side
 
     for j, p in enumerate(pushes):
         _check_push(p, j, len(L))
@@ -354,6 +418,7 @@ def build_course(
         flat=flat,
         seed=seed,
         step_width=step_width,
+        exit_steps=exit_steps,
     )
 
 
@@ -472,7 +537,7 @@ def load_profile(path: str | Path) -> Course:
 # Helpers
 # ---------------------------------------------------------------------------------------
 
-_FILE_KEYS = {"name", "L", "W", "approach_steps", "push", "flat", "description"}
+_FILE_KEYS = {"name", "L", "W", "approach_steps", "exit_steps", "push", "flat", "description"}
 _PUSH_KEYS = {"step", "force", "t_start", "t_end"}
 
 
@@ -494,6 +559,7 @@ def _course_from_dict(data: dict[str, Any]) -> Course:
     L = _float_array(data["L"], "L")
     W = _float_array(data["W"], "W")
     approach = data.get("approach_steps", 6)
+    exit_steps = data.get("exit_steps", EXIT_STEPS)
     flat = data.get("flat", False)
     if not isinstance(flat, bool):
         raise ProfileError(f"flat: must be true or false, got {flat!r}")
@@ -503,7 +569,10 @@ def _course_from_dict(data: dict[str, Any]) -> Course:
     if not isinstance(raw_pushes, list):
         raise ProfileError("push: must be an array of tables ([[push]])")
     pushes = [_push_from_dict(p, j) for j, p in enumerate(raw_pushes)]
-    return build_course(name.strip(), L, W, pushes=pushes, approach_steps=approach, flat=flat)
+    return build_course(
+        name.strip(), L, W, pushes=pushes, approach_steps=approach, flat=flat,
+        exit_steps=exit_steps,
+    )  # fmt: skip
 
 
 def _push_from_dict(p: Any, j: int) -> Push:

@@ -29,6 +29,12 @@ the right foot, the CoM shifted toward the swing (left) side by ``w / (sigma_des
 (the nominal in-place offset (7) a double-support weight shift would produce), zero
 angular momentum; it is the same for every planner.
 
+Exit (DESIGN.md): after the last stone the course's exit steps (two, onto wide boxes) are
+walked like the others; the episode is completed only if the initial DCM of each exit step
+and the DCM after the last exit touchdown are inside the (expanded) viability bounds; a
+failure there has ``step = n_stones + j`` (exit step ``j``). ``summary["exit"]`` records
+``steps``, ``reached`` (exit touchdowns) and ``ok``.
+
 Failures (DESIGN.md): a stone touchdown outside its box beyond 1 mm (``"outside stone"``;
 not checked on approach targets nor on continuous ground), a non-finite state
 (``"non-finite state"``), an initial DCM outside ``viability_factor`` times the viability
@@ -209,7 +215,7 @@ class ROMSimulator:
         for step in range(course.n_steps):
             target = course.targets[step]
             stone = course.stone_index(step)
-            fail_step = stone if stone is not None else 0
+            fail_step = course.failure_step(step)
             z0 = self.dcm(state)
             t_start = total_ticks * dt
             if trace_ticks is not None:
@@ -332,6 +338,12 @@ class ROMSimulator:
             stance = td
             side = -side
 
+        n_exit = sum(1 for r in records if course.exit_index(r.course_step) is not None)
+        if failure is None and course.exit_steps > 0:
+            # the exit: after the last exit step the DCM must still be inside its bounds
+            reason = self._check_initial(self.dcm(state), side)
+            if reason is not None:
+                failure = {"step": course.failure_step(course.n_steps), "reason": reason}
         if trace_ticks is not None and failure is None:
             trace(course.n_steps)
         sim_s = total_ticks * dt
@@ -348,6 +360,11 @@ class ROMSimulator:
             solver_failures=n_fail,
             sim_s=sim_s,
             wall_s=wall_s,
+            exit_info={
+                "steps": int(course.exit_steps),
+                "reached": int(n_exit),
+                "ok": bool(failure is None and course.exit_steps > 0),
+            },
         )
         tr = None
         if trace_ticks is not None:
