@@ -19,7 +19,7 @@ import sys
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
-from footstep_opt.experiment import EpisodeSpec, run_spec
+from footstep_opt.experiments.spec import EpisodeSpec, run_spec
 
 SETTINGS = [  # (band x, band y), (limit x, limit y), m
     ((0.01, 0.01), (0.06, 0.02)),

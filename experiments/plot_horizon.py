@@ -5,7 +5,7 @@ Usage: python experiments/plot_horizon.py AGGREGATE.json VIABILITY.csv OUT_PREFI
 
 import sys
 
-from footstep_opt import figures
+from footstep_opt.analysis import figures
 
 if __name__ == "__main__":
     if len(sys.argv) != 4:

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from footstep_opt.instance_gen import random_instance
+from footstep_opt.experiments.instance_gen import random_instance
 
 
 @pytest.fixture(scope="session")

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from footstep_opt.alip import ALIPParams, ankle_cop_offset
-from footstep_opt.experiment import EpisodeSpec, run_spec
+from footstep_opt.experiments.spec import EpisodeSpec, run_spec
 from footstep_opt.sim.model import DigitModel
 from footstep_opt.sim.wbc import WBCCommand, WholeBodyController
 

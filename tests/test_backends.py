@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from footstep_opt import alip
+from footstep_opt.experiments.instance_gen import walking_instance
 from footstep_opt.formulations.mpc import build_formulation
-from footstep_opt.instance_gen import walking_instance
 from footstep_opt.solvers import BACKENDS, make_backend
 
 P = alip.ALIPParams()

@@ -9,13 +9,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from footstep_opt import figures as F
 from footstep_opt.alip import ALIPParams, nominal_dcm_x, nominal_dcm_y
+from footstep_opt.analysis import figures as F
+from footstep_opt.analysis.viability import viability_for_course, write_viability_csv
 from footstep_opt.episode import EpisodeResult
 from footstep_opt.rom import run_episode
 from footstep_opt.terrain import Course, build_course, make_course, push_scenario
 from footstep_opt.types import PlannerInput, StepPlan
-from footstep_opt.viability import viability_for_course, write_viability_csv
 
 P = ALIPParams()
 

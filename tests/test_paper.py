@@ -5,7 +5,7 @@ import csv
 import pytest
 
 from footstep_opt.cli import main
-from footstep_opt.paper import ConfigError, default_config, load_config
+from footstep_opt.experiments.paper import ConfigError, default_config, load_config
 
 
 def test_packaged_config_lists_the_paper_experiments():

@@ -5,8 +5,14 @@ import json
 
 import pytest
 
-from footstep_opt.experiment import EpisodeSpec
-from footstep_opt.sweep import aggregate, expand, parse_seeds, run_sweep, wilson_interval
+from footstep_opt.experiments.spec import EpisodeSpec
+from footstep_opt.experiments.sweep import (
+    aggregate,
+    expand,
+    parse_seeds,
+    run_sweep,
+    wilson_interval,
+)
 
 
 def test_wilson_interval():

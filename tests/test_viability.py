@@ -8,8 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from footstep_opt import viability as V
 from footstep_opt.alip import ALIPParams, step_map, z_bounds_x, z_bounds_y
+from footstep_opt.analysis import viability as V
 from footstep_opt.rom import ROMOptions, ROMSimulator
 from footstep_opt.terrain import Course, build_course, make_course
 from footstep_opt.types import PlannerInput, StepPlan
@@ -192,7 +192,7 @@ def test_known_pushes_enter_the_oracle_and_reactive_recovery():
     """With the pushes known in advance the push test is crossable; reacting only once
     pushed, the Table II backward push (-150 N) is not recoverable from the nominal gait
     on L = 0.4 stones, while the forward one (+150 N) is."""
-    from footstep_opt.viability import push_offsets, push_recoverable
+    from footstep_opt.analysis.viability import push_offsets, push_recoverable
 
     course = make_course("push")
     e = push_offsets(course, ALIPParams())

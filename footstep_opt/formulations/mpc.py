@@ -39,7 +39,7 @@ from typing import Literal
 import casadi as ca
 import numpy as np
 
-from footstep_opt.fastcall import FastFunction
+from footstep_opt.formulations.fastcall import FastFunction
 from footstep_opt.instance import ProblemInstance
 
 ZBounds = Literal["hard", "soft"]

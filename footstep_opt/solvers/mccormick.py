@@ -14,7 +14,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from footstep_opt.fastcall import FastFunction
+from footstep_opt.formulations.fastcall import FastFunction
 from footstep_opt.instance import ProblemInstance
 from footstep_opt.solvers.base import Backend, RawResult
 from footstep_opt.solvers.qp import INF, make_engine, mccormick_qp

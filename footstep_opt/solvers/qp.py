@@ -27,7 +27,7 @@ import casadi as ca
 import numpy as np
 import scipy.sparse as sp
 
-from footstep_opt.fastcall import FastFunction
+from footstep_opt.formulations.fastcall import FastFunction
 from footstep_opt.formulations.mpc import MPCFormulation
 
 INF = 1e30

@@ -19,7 +19,7 @@ import casadi as ca
 import numpy as np
 import scipy.sparse as sp
 
-from footstep_opt.fastcall import FastFunction
+from footstep_opt.formulations.fastcall import FastFunction
 from footstep_opt.instance import ProblemInstance
 from footstep_opt.solvers.base import Backend, RawResult
 from footstep_opt.solvers.qp import convexify_blocks, linearized_qp, make_engine

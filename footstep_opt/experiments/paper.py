@@ -34,7 +34,7 @@ from pathlib import Path
 from typing import Any
 
 from footstep_opt.episode import fmt_optional as fo
-from footstep_opt.experiment import EpisodeSpec, course_for, run_spec
+from footstep_opt.experiments.spec import EpisodeSpec, course_for, run_spec
 
 LABELS = {"mpc": "ALIP-MPC", "qp": "ALIP-QP"}
 
@@ -110,7 +110,7 @@ def run_paper(
     progress: bool = True,
 ) -> list[dict[str, Any]]:
     """Run every experiment and write the figures and tables; returns the result rows."""
-    from footstep_opt import figures
+    from footstep_opt.analysis import figures
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

@@ -17,8 +17,8 @@ from typing import Any
 
 import numpy as np
 
+from footstep_opt.experiments.instance_gen import random_instance
 from footstep_opt.instance import ProblemInstance
-from footstep_opt.instance_gen import random_instance
 from footstep_opt.solvers import BACKENDS, make_backend
 from footstep_opt.solvers.base import STATUSES, Solution
 

@@ -1,8 +1,4 @@
-"""The ``footstep-opt`` command line (contracts in DESIGN.md).
-
-Every user error (bad instance, bad profile, bad option) prints one line ``error: ...``
-on stderr and exits with status 2; nothing raises a traceback at the user.
-"""
+"""Sub-commands on problem instances: ``solve`` and ``bench``."""
 
 from __future__ import annotations
 
@@ -11,11 +7,7 @@ import json
 import sys
 from pathlib import Path
 
-from footstep_opt.instance import InstanceError
-
-
-class UserError(Exception):
-    """An error in what the user asked for; printed as one line."""
+from footstep_opt.cli.errors import UserError
 
 
 def _add_solve(sub: argparse._SubParsersAction) -> None:
@@ -72,7 +64,7 @@ def _add_bench(sub: argparse._SubParsersAction) -> None:
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
-    from footstep_opt.bench import format_table, run_bench, write_bench
+    from footstep_opt.experiments.bench import format_table, run_bench, write_bench
 
     if args.instances < 1 or args.horizon < 1 or args.scaling_instances < 1:
         raise UserError("--instances, --horizon and --scaling-instances must be positive")
@@ -91,32 +83,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
     return 0
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
-        prog="footstep-opt",
-        description="N-step ALIP/DCM foot placement MPC with adaptive step duration.",
-    )
-    sub = parser.add_subparsers(dest="command", required=True)
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add ``solve`` and ``bench`` to the ``footstep-opt`` parser."""
     _add_solve(sub)
     _add_bench(sub)
-    from footstep_opt import cli_episodes
-
-    cli_episodes.register(sub)
-    return parser
-
-
-def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    try:
-        return int(args.func(args) or 0)
-    except (UserError, InstanceError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print("interrupted", file=sys.stderr)
-        return 130
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -9,8 +9,10 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, field, replace
 from typing import Any
 
+from footstep_opt.alip import ALIPParams
 from footstep_opt.episode import EpisodeResult
 from footstep_opt.planner import make_planner
+from footstep_opt.rom.simulator import PlannerLike
 from footstep_opt.terrain import Course, make_course
 
 
@@ -118,16 +120,41 @@ def course_for(spec: EpisodeSpec) -> Course:
     return course
 
 
-def planner_for(spec: EpisodeSpec):
+def planner_model(sim: str) -> ALIPParams:
+    """The ALIP model that the planner of an episode in simulator ``sim`` plans with.
+
+    The one place where the simulator decides the planner's model parameters: the ROM is
+    the exact ALIP of the default parameters; the MuJoCo Digit is planned as an ALIP of its
+    measured effective height (:func:`footstep_opt.sim.loop.mujoco_alip_params`,
+    ``docs/mujoco.md``), and its loop estimates the DCM with the same parameters.
+    """
+    if sim == "rom":
+        return ALIPParams()
+    if sim == "mujoco":
+        from footstep_opt.sim.loop import mujoco_alip_params
+
+        return mujoco_alip_params()
+    raise ValueError(f"unknown simulator {sim!r} (expected 'rom' or 'mujoco')")
+
+
+def planner_for(spec: EpisodeSpec) -> PlannerLike:
+    """The planner of an episode, built with its simulator's model (:func:`planner_model`).
+
+    Raises ValueError for an unknown planner, backend, simulator or option value, so that
+    the command line can check a spec before it runs anything.
+    """
     s = spec.normalized()
-    opts = {
-        "z_target": s.z_target,
-        "z_bounds": s.z_bounds,
-        "stones": s.stones,
-        "beta_base": s.beta_base,
-    }
     return make_planner(
-        s.planner, s.backend, s.horizon, preset=s.preset, approach=s.approach, **opts
+        s.planner,
+        s.backend,
+        s.horizon,
+        preset=s.preset,
+        approach=s.approach,
+        params=planner_model(s.sim),
+        z_target=s.z_target,
+        z_bounds=s.z_bounds,
+        stones=s.stones,
+        beta_base=s.beta_base,
     )
 
 
@@ -137,9 +164,12 @@ def run_spec(
     progress: bool = False,
     course: Course | None = None,
     ankle_options: dict[str, Any] | None = None,
+    planner: PlannerLike | None = None,
 ) -> EpisodeResult:
     """Run one episode in the ROM or MuJoCo loop.
 
+    ``planner`` is the episode's planner when the caller has already built it with
+    :func:`planner_for` (as ``run`` does to check the options); otherwise it is built here.
     ``ankle_options`` overrides the ankle strategy's ``ankle_band`` and ``cop_limit`` (m,
     (x, y) each; ``WalkerConfig`` / ``ROMOptions``) for studies of those settings.
     """
@@ -148,38 +178,22 @@ def run_spec(
     if unknown:
         raise ValueError(f"ankle_options: unknown keys {sorted(unknown)}")
     course = course or course_for(spec)
-    planner = planner_for(spec)
+    params = planner_model(spec.sim)
+    planner = planner or planner_for(spec)
     if spec.sim == "rom":
         from footstep_opt.rom import ROMOptions, run_episode
 
         rom_opts = ROMOptions(ankle_strategy=True, **ankle_kw) if spec.ankle else None
         result = run_episode(course, planner, spec.seed, options=rom_opts)
-    elif spec.sim == "mujoco":
+    else:
         from footstep_opt.sim.loop import (
             MUJOCO_DCM_GROWTH_HEIGHT,
             MujocoOptions,
-            mujoco_alip_params,
             run_mujoco_episode,
         )
 
-        # The MuJoCo Digit is an ALIP of effective height MUJOCO_ALIP_HEIGHT (measured,
-        # docs/mujoco.md): the planner and the loop's DCM estimate use those parameters;
-        # the DCM handed to the planner is corrected for its faster measured growth in x
-        # (MUJOCO_DCM_GROWTH_HEIGHT).
-        params = mujoco_alip_params()
-        s = spec.normalized()
-        planner = make_planner(
-            s.planner,
-            s.backend,
-            s.horizon,
-            preset=s.preset,
-            approach=s.approach,
-            params=params,
-            z_target=s.z_target,
-            z_bounds=s.z_bounds,
-            stones=s.stones,
-            beta_base=s.beta_base,
-        )
+        # The loop estimates the DCM with the planner's model; the DCM handed to the
+        # planner is corrected for its faster measured growth in x (MUJOCO_DCM_GROWTH_HEIGHT).
         result = run_mujoco_episode(
             course,
             planner,
@@ -192,7 +206,5 @@ def run_spec(
             render=render,
             progress=progress,
         )
-    else:
-        raise ValueError(f"unknown simulator {spec.sim!r} (expected 'rom' or 'mujoco')")
     result.summary["options"] = spec.normalized().options_label()
     return result

@@ -705,7 +705,7 @@ def _oracle_for(
 
 def oracle_fraction(viability_csv: str | Path) -> tuple[float, int]:
     """Viable fraction and seed count of a ``viability.csv`` (for ``oracle=``)."""
-    from footstep_opt.viability import read_viability_csv
+    from footstep_opt.analysis.viability import read_viability_csv
 
     rows = read_viability_csv(viability_csv)
     n = len(rows)

@@ -26,10 +26,10 @@ from typing import Any
 
 import numpy as np
 
+from footstep_opt.analysis.figures import wilson_interval
 from footstep_opt.episode import SUMMARY_FIELDS
 from footstep_opt.episode import fmt_optional as fo
-from footstep_opt.experiment import EpisodeSpec, run_spec, spec_key
-from footstep_opt.figures import wilson_interval
+from footstep_opt.experiments.spec import EpisodeSpec, run_spec, spec_key
 from footstep_opt.terrain import profile_I_cases
 
 SPEC_FIELDS = [f.name for f in fields(EpisodeSpec) if f.name != "extra"]

@@ -1,0 +1,54 @@
+"""The ``footstep-opt`` command line (contracts in DESIGN.md).
+
+One module per group of sub-commands, each with a ``register(sub)``:
+:mod:`~footstep_opt.cli.solvers` (``solve``, ``bench``), :mod:`~footstep_opt.cli.episodes`
+(``run``, ``sweep``, ``viability``, ``plot``), :mod:`~footstep_opt.cli.studies`
+(``compare``, ``paper``); shared episode options in :mod:`~footstep_opt.cli.options`.
+
+Every user error (bad instance, bad profile, bad option) prints one line ``error: ...``
+on stderr and exits with status 2; nothing raises a traceback at the user.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from footstep_opt.cli import episodes, solvers, studies
+from footstep_opt.cli.errors import UserError
+from footstep_opt.instance import InstanceError
+
+__all__ = ["UserError", "build_parser", "main"]
+
+#: The groups of sub-commands, in the order ``--help`` lists them.
+COMMAND_GROUPS = (solvers, episodes, studies)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The ``footstep-opt`` argument parser with every sub-command."""
+    parser = argparse.ArgumentParser(
+        prog="footstep-opt",
+        description="N-step ALIP/DCM foot placement MPC with adaptive step duration.",
+    )
+    sub = parser.add_subparsers(dest="command", required=True)
+    for group in COMMAND_GROUPS:
+        group.register(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run ``footstep-opt`` with ``argv`` (default: ``sys.argv[1:]``); returns the exit code."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except (UserError, InstanceError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

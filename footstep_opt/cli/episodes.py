@@ -1,0 +1,211 @@
+"""Sub-commands that run closed-loop episodes: ``run``, ``sweep``, ``viability``, ``plot``."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from footstep_opt.cli.options import (
+    err,
+    parse_ankle,
+    planner_options,
+    spec_from,
+    split_list,
+    validate_backend,
+)
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add the episode sub-commands to the ``footstep-opt`` parser."""
+    p = sub.add_parser("run", help="one closed-loop episode")
+    p.add_argument("--sim", choices=("rom", "mujoco"), default="rom")
+    p.add_argument("--profile", default="II", help="I, II, III, IV, push, flat or FILE.toml")
+    p.add_argument("--L", type=float, default=None, help="constant step length (I, flat), m")
+    p.add_argument("--W", type=float, default=None, help="constant lateral offset (I, flat), m")
+    p.add_argument("--planner", choices=("mpc", "qp"), default="mpc")
+    p.add_argument("--backend", default="ipopt")
+    p.add_argument("--horizon", type=int, default=4)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--steps", type=int, default=None, help="only the first K stones")
+    p.add_argument("--render", action="store_true", help="write DIR/episode.mp4 (MuJoCo)")
+    p.add_argument("--plots", action="store_true", help="also write the episode figures")
+    planner_options(p, lists=False)
+    p.add_argument("--out", required=True)
+    p.set_defaults(func=cmd_run)
+
+    p = sub.add_parser("sweep", help="many episodes: product of the lists, resumable")
+    p.add_argument("--sim", choices=("rom", "mujoco"), default="rom")
+    p.add_argument("--profile", default="II", help="comma list of profiles")
+    p.add_argument("--L", type=float, default=None)
+    p.add_argument("--W", type=float, default=None)
+    p.add_argument("--planner", default="mpc", help="comma list of mpc, qp")
+    p.add_argument("--backend", default="ipopt", help="comma list of backends")
+    p.add_argument("--horizon", default="4", help="comma list of N")
+    p.add_argument("--seeds", default="0:20", help="A:B (B exclusive) or a comma list")
+    p.add_argument("--steps", type=int, default=None)
+    planner_options(p, lists=True)
+    p.add_argument("--workers", type=int, default=1)
+    p.add_argument("--engine", choices=("local", "dask"), default="local")
+    p.add_argument(
+        "--scheduler", default="local-cluster", help="dask scheduler address, or local-cluster"
+    )
+    p.add_argument("--out", required=True)
+    p.set_defaults(func=cmd_sweep)
+
+    p = sub.add_parser("viability", help="full-preview oracle: is each seed crossable?")
+    p.add_argument("--profile", default="II")
+    p.add_argument("--seeds", default="0:200")
+    p.add_argument("--workers", type=int, default=1)
+    p.add_argument("--out", required=True)
+    p.set_defaults(func=cmd_viability)
+
+    p = sub.add_parser("plot", help="figures of a run directory or a sweep aggregate")
+    p.add_argument("dirs", nargs="+", help="run directories (summary.json + steps.csv)")
+    p.add_argument("--out", required=True)
+    p.set_defaults(func=cmd_plot)
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from footstep_opt.experiments.spec import course_for, planner_for, run_spec
+    from footstep_opt.terrain import ProfileError
+
+    if args.planner == "mpc":
+        validate_backend(args.backend)
+    spec = spec_from(args)
+    try:
+        course = course_for(spec)
+        planner = planner_for(spec)  # option errors before any simulation
+    except (ProfileError, ValueError) as exc:
+        raise err(str(exc)) from None
+    out = Path(args.out)
+    render = str(out / "episode.mp4") if args.render else None
+    if render and args.sim != "mujoco":
+        raise err("--render needs --sim mujoco")
+    res = run_spec(
+        spec, render=render, progress=sys.stderr.isatty(), course=course, planner=planner
+    )
+    res.write(out)
+    s = res.summary
+    fail = s["failure"]
+    print(
+        f"{s['sim']} {s['profile']} {s['planner']}/{s['backend']} N={s['horizon']} "
+        f"seed {s['seed']}: {'completed' if s['completed'] else 'FAILED'} "
+        f"{s['steps_completed']}/{s['steps_total']} stones"
+        + (f" (step {fail['step']}: {fail['reason']})" if fail else "")
+        + (f", RMSE {s['rmse_m']:.4f} m" if s["rmse_m"] is not None else "")
+        + f", solve median {s['solve_ms']['median']:.2f} ms"
+        if s["solve_ms"]["median"] is not None
+        else ""
+    )
+    if args.plots:
+        from footstep_opt.analysis import figures
+
+        figures.plot_footprints(res, out / "footprints", course=course)
+        figures.plot_timing(res, out / "timing")
+        figures.plot_tracking(res, out / "tracking")
+        if course.pushes:
+            figures.plot_push(res, out / "push", course=course)
+    print(f"-> {out / 'summary.json'}, {out / 'steps.csv'}")
+    return 0
+
+
+def cmd_sweep(args: argparse.Namespace) -> int:
+    from footstep_opt.experiments.spec import EpisodeSpec, course_for, planner_for
+    from footstep_opt.experiments.sweep import expand, format_aggregate, parse_seeds, run_sweep
+    from footstep_opt.terrain import ProfileError
+
+    try:
+        seeds = parse_seeds(args.seeds)
+    except ValueError as exc:
+        raise err(str(exc)) from None
+    planners = split_list(args.planner)
+    for pl in planners:
+        if pl not in ("mpc", "qp"):
+            raise err(f"unknown planner {pl!r} (expected mpc or qp)")
+    backends = split_list(args.backend)
+    if "mpc" in planners:
+        for b in backends:
+            validate_backend(b)
+    lists = {
+        "profile": split_list(args.profile),
+        "planner": planners,
+        "backend": backends,
+        "horizon": split_list(args.horizon, int),
+        "z_target": split_list(args.z_target),
+        "z_bounds": split_list(args.z_bounds),
+        "stones": split_list(args.stones),
+        "ankle": [parse_ankle(v) for v in split_list(args.ankle)],
+    }
+    base = EpisodeSpec(
+        sim=args.sim,
+        L=args.L,
+        W=args.W,
+        preset=args.preset,
+        steps=args.steps,
+        approach=args.approach,
+        beta_base=args.beta_base,
+    )
+    specs = expand(base, seeds, **lists)
+    try:  # validate every distinct course and option set once, before running anything
+        for s in {(x.profile, x.L, x.W): x for x in specs}.values():
+            course_for(s)
+        for s in {
+            (x.planner, x.z_target, x.z_bounds, x.stones, x.horizon): x for x in specs
+        }.values():
+            planner_for(s)
+    except (ProfileError, ValueError) as exc:
+        raise err(str(exc)) from None
+    if args.workers < 1:
+        raise err("--workers must be at least 1")
+    print(f"{len(specs)} episodes -> {args.out}", file=sys.stderr)
+    doc = run_sweep(
+        specs,
+        args.out,
+        workers=args.workers,
+        engine=args.engine,
+        address=args.scheduler,
+        progress=True,
+    )
+    table = format_aggregate(doc)
+    (Path(args.out) / "aggregate.md").write_text(table + "\n")
+    print(table)
+    print(f"-> {Path(args.out) / 'episodes.csv'}, {Path(args.out) / 'aggregate.json'}")
+    return 0
+
+
+def cmd_viability(args: argparse.Namespace) -> int:
+    from footstep_opt.analysis.viability import run_viability
+    from footstep_opt.experiments.sweep import parse_seeds
+    from footstep_opt.terrain import ProfileError, make_course
+
+    try:
+        seeds = parse_seeds(args.seeds)
+        make_course(args.profile, seeds[0])
+    except (ProfileError, ValueError) as exc:
+        raise err(str(exc)) from None
+    res = run_viability(args.profile, seeds, args.out, workers=args.workers, progress=True)
+    n_v = sum(r.viable for r in res)
+    n_s = sum(r.viable_strict for r in res)
+    print(
+        f"{args.profile}: {n_v}/{len(res)} viable, {n_s}/{len(res)} viable with the strict "
+        f"bounds -> {Path(args.out) / 'viability.csv'}"
+    )
+    return 0
+
+
+def cmd_plot(args: argparse.Namespace) -> int:
+    from footstep_opt.analysis import figures
+
+    results = []
+    for d in args.dirs:
+        if not (Path(d) / "summary.json").exists():
+            raise err(f"{d}: no summary.json (not a run directory)")
+        results.append(figures.load_episode(d))
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    figures.plot_footprints(results, out / "footprints")
+    figures.plot_timing(results, out / "timing")
+    print(json.dumps([str(p) for p in sorted(out.iterdir())]))
+    return 0

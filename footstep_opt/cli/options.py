@@ -1,0 +1,99 @@
+"""Options shared by the episode commands (``run``, ``sweep``, ``compare``, ``paper``)
+and their parsing into an :class:`~footstep_opt.experiments.spec.EpisodeSpec`."""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any
+
+from footstep_opt.cli.errors import UserError
+
+if TYPE_CHECKING:
+    from footstep_opt.experiments.spec import EpisodeSpec
+
+
+def planner_options(p: argparse.ArgumentParser, lists: bool) -> None:
+    """Add the planner and loop options (lists allowed when ``lists``)."""
+    kw = {"default": None}
+    suffix = " (comma-separated list)" if lists else ""
+    p.add_argument("--z-target", help="next|paper" + suffix, **kw)
+    p.add_argument("--z-bounds", help="soft|hard" + suffix, **kw)
+    p.add_argument("--stones", help="exact|paper" + suffix, **kw)
+    p.add_argument(
+        "--preset",
+        choices=("paper", "best"),
+        default=None,
+        help="paper: the paper's reading (z-target paper, hard bounds, paper "
+        "stones); default: the best measured set",
+    )
+    p.add_argument(
+        "--approach",
+        choices=("reference", "self"),
+        default="reference",
+        help="who plans the 6 approach steps (default: the reference ALIP-MPC, "
+        "so that every planner meets the stones from the same state)",
+    )
+    p.add_argument(
+        "--beta-base", type=float, default=None, help="step weight beta^k = base^(4-k) (paper: 10)"
+    )
+    p.add_argument(
+        "--ankle",
+        default="off",
+        help="MuJoCo: stance-ankle strategy, off (zero ankle torque, the paper's) or on" + suffix,
+    )
+
+
+def err(msg: str) -> UserError:
+    """A :class:`UserError` to raise (``raise err(...)``)."""
+    return UserError(msg)
+
+
+def spec_from(args: argparse.Namespace) -> EpisodeSpec:
+    """The episode of ``run``'s parsed arguments."""
+    from footstep_opt.experiments.spec import EpisodeSpec
+
+    return EpisodeSpec(
+        sim=args.sim,
+        profile=args.profile,
+        planner=args.planner,
+        backend=args.backend,
+        horizon=args.horizon,
+        seed=args.seed,
+        L=args.L,
+        W=args.W,
+        z_target=args.z_target,
+        z_bounds=args.z_bounds,
+        stones=args.stones,
+        preset=args.preset,
+        steps=args.steps,
+        approach=args.approach,
+        beta_base=args.beta_base,
+        ankle=parse_ankle(args.ankle),
+    )
+
+
+def parse_ankle(v: str) -> bool:
+    """``--ankle on|off`` as a bool (a :class:`UserError` for anything else)."""
+    if v not in ("on", "off"):
+        raise err(f"--ankle: expected on or off, got {v!r}")
+    return v == "on"
+
+
+def validate_backend(name: str) -> None:
+    """Refuse an unknown MPC backend name, listing the valid ones."""
+    from footstep_opt.solvers import BACKENDS
+
+    if name not in BACKENDS and not (name.endswith("-rti") and name[:-4] in BACKENDS):
+        valid = ", ".join([*BACKENDS, "sqp-osqp-rti", "sqp-clarabel-rti"])
+        raise err(f"unknown backend {name!r}; valid names: {valid}")
+
+
+def split_list(v: str | None, cast: Callable[[str], Any] = str) -> list:
+    """A comma-separated option as a list (``[None]`` when the option was not given)."""
+    if v is None:
+        return [None]
+    try:
+        return [cast(x.strip()) for x in str(v).split(",") if x.strip()]
+    except ValueError:
+        raise err(f"cannot parse list {v!r}") from None
