@@ -230,11 +230,12 @@ def test_capture_point_planner_walks_flat() -> None:
     s = res.summary
     assert s["completed"] and s["failure"] is None
     assert s["steps_total"] == 20 and s["steps_completed"] == 20
-    assert len(res.stone_steps) == 20 and len(res.steps) == 26
+    assert len(res.stone_steps) == 20 and len(res.steps) == 26 + 2  # approach, stones, exit
+    assert s["exit"] == {"steps": 2, "reached": 2, "ok": True}
     assert s["solver_failures"] == 0 and s["tracking_rmse_m"] == 0.0
-    assert s["sim_s"] == pytest.approx(26 * 0.5)
+    assert s["sim_s"] == pytest.approx(28 * 0.5)
     # planner every 40 ms including t = 0: ticks 0, 40, ..., 480 -> 13 calls per 0.5 s step
-    assert planner.calls == 26 * 13
+    assert planner.calls == 28 * 13
     # after the first step the gait is the nominal periodic gait (deadbeat rule)
     for r in res.stone_steps[:-1]:  # the last step plans a stop (next L = 0)
         assert r.actual_T == pytest.approx(0.5)
@@ -259,7 +260,7 @@ def test_off_stone_planner_fails_at_first_stone(tmp_path: Path) -> None:
 
 
 def test_box_tolerance_is_one_millimetre() -> None:
-    course = build_course("t", [0.3] * 3, [0.0] * 3, approach_steps=0)
+    course = build_course("t", [0.3] * 3, [0.0] * 3, approach_steps=0, exit_steps=0)
 
     class Edge(OpenLoopPlanner):
         def __init__(self, dx: float):
@@ -309,7 +310,7 @@ def test_solver_failures_are_counted_not_fatal() -> None:
     res = run_episode(make_course("flat"), Flaky())
     s = res.summary
     assert s["completed"]
-    calls = 26 * 13
+    calls = 28 * 13
     assert s["solver_failures"] == sum(1 for n in range(1, calls + 1) if n % 7 in (3, 5, 6))
     assert res.errors and "solver crashed" in res.errors[0]
 
@@ -384,3 +385,37 @@ def test_one_simulator_runs_many_episodes() -> None:
     for i in range(50):
         res = sim.run(course, CapturePointPlanner(), seed=i)
         assert res.summary["completed"] and not res.trace
+
+
+def test_reaching_the_last_stone_in_a_doomed_state_is_not_completed() -> None:
+    """The exit: a plan that lands on the last stone's centre with the longest duration
+    leaves a DCM the two exit steps cannot bring back into its bounds. Before the exit
+    existed this episode counted as completed (every stone reached)."""
+    from footstep_opt.experiments.spec import EpisodeSpec, course_for, planner_for
+
+    spec = EpisodeSpec(profile="II", seed=0, steps=5)
+    course = course_for(spec)
+
+    class Doomed:
+        name = "doomed"
+
+        def __init__(self) -> None:
+            self.inner = planner_for(spec)
+
+        def reset(self, c) -> None:
+            self.inner.reset(c)
+
+        def plan(self, inp: PlannerInput) -> StepPlan:
+            sp = self.inner.plan(inp)
+            if course.stone_index(inp.step) == course.n_stones:
+                sp.touchdown_world = course.targets[inp.step].center.copy()
+                sp.T = P.T_max
+            return sp
+
+    bad = run_episode(course, Doomed()).summary
+    assert bad["steps_completed"] == bad["steps_total"] == 5  # every stone reached ...
+    assert not bad["completed"]  # ... but not the exit
+    assert bad["failure"]["reason"] == "DCM outside viability bound"
+    assert bad["failure"]["step"] > 5 and bad["exit"]["ok"] is False
+    good = run_episode(course, planner_for(spec)).summary
+    assert good["completed"] and good["exit"] == {"steps": 2, "reached": 2, "ok": True}

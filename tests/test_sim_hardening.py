@@ -214,3 +214,53 @@ def test_leg_pairs_are_in_the_model_and_idle_when_standing():
     assert d.ncon > 0  # the feet on the floor
     robot_pairs = [g for g in d.contact.geom[: d.ncon] if not dm.env_geom[g].any()]
     assert robot_pairs == []
+
+
+# --------------------------------------------------------------------------------------
+# The exit strip
+# --------------------------------------------------------------------------------------
+
+
+def _stones():
+    return build_course("t", [0.3, 0.3], [0.0, 0.0], approach_steps=2)
+
+
+def test_exit_strip_is_in_the_scene_and_the_robot_stands_after_it():
+    course = _stones()
+    model, h = loop.build_scene(course)
+    g = model.geom("exit_strip")
+    lo, hi = g.pos[:2] - g.size[:2], g.pos[:2] + g.size[:2]
+    for t in course.exit_targets:  # every exit box, grown by the foot, is on the strip
+        assert np.all(t.center - t.half_size - loop.FOOT_HALF >= lo - 1e-9)
+        assert np.all(t.center + t.half_size + loop.FOOT_HALF <= hi + 1e-9)
+    assert g.pos[2] + g.size[2] == pytest.approx(h)
+    res = loop.run_mujoco_episode(course, CourseCapturePlanner())
+    s = res.summary
+    assert s["completed"], s["failure"]
+    assert s["exit"] == {"steps": 2, "reached": 2, "stand_s": 1.0, "ok": True}
+    assert len(res.steps) == course.n_steps  # the exit touchdowns are recorded
+    assert len(res.stone_steps) == 2  # ... but they are not stones (steps.csv)
+    assert s["sim_s"] >= res.steps[-1].t_start + res.steps[-1].actual_T + 1.0 - 1e-6
+
+
+class _OffTheExit(CourseCapturePlanner):
+    """Walks the stones, then sends the first exit step 0.7 m sideways, off the strip."""
+
+    def plan(self, inp):
+        p = super().plan(inp)
+        c = self.course
+        if c.exit_index(inp.step) == 1:
+            p.touchdown_world = c.targets[inp.step].center + np.array([0.0, 0.7 * inp.swing_side])
+        return p
+
+
+def test_missing_the_exit_strip_is_not_completed():
+    """Every stone is reached, then the robot steps off the exit strip and falls: the
+    episode is not completed (before the exit it ended, completed, at the last stone)."""
+    course = _stones()
+    s = loop.run_mujoco_episode(course, _OffTheExit()).summary
+    assert s["steps_completed"] == s["steps_total"] == 2
+    assert not s["completed"]
+    assert s["failure"]["step"] == course.n_stones + 1  # exit step 1
+    assert s["failure"]["reason"].startswith(("fell", "step too long", "DCM"))
+    assert s["exit"]["ok"] is False

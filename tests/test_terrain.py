@@ -30,7 +30,9 @@ def _check_layout(c: Course) -> None:
     for i, t in enumerate(c.targets):
         assert t.index == i
         assert t.side == (1 if i % 2 == 0 else -1)
-        assert t.is_stone == (i >= c.approach_steps)
+        n_in = c.approach_steps + c.n_stones
+        assert t.is_stone == (c.approach_steps <= i < n_in)
+        assert t.is_exit == (i >= n_in)
         np.testing.assert_allclose(t.center, prev + [t.L, t.side * W_STEP + t.W], atol=1e-12)
         prev = t.center
 
@@ -57,13 +59,37 @@ def test_initial_stance_and_approach() -> None:
     np.testing.assert_allclose(s1.center, ap[-1].center + [c.L[0], W_STEP + c.W[0]])
 
 
+def test_exit_steps_follow_the_last_stone() -> None:
+    """Two exit steps onto approach-size boxes: 0.2 m, then the feet side by side."""
+    c = make_course("II", seed=3)
+    assert c.exit_steps == 2 and c.n_steps == c.approach_steps + c.n_stones + 2
+    last, e1, e2 = c.targets[-3], c.targets[-2], c.targets[-1]
+    assert last.is_stone and e1.is_exit and e2.is_exit
+    np.testing.assert_allclose(e1.center, last.center + [0.2, e1.side * W_STEP])
+    np.testing.assert_allclose(e2.center, e1.center + [0.0, e2.side * W_STEP])
+    for t in (e1, e2):
+        np.testing.assert_allclose(t.half_size, APPROACH_HALF_SIZE)
+    assert [c.failure_step(i) for i in (0, 5, 6, 37, 38, 39, 40)] == [0, 0, 1, 32, 33, 34, 34]
+    assert c.exit_index(37) is None and c.exit_index(38) == 1 and c.exit_index(39) == 2
+    # truncation lays the exit out after the new last stone
+    t = c.truncated(3)
+    assert t.n_steps == 6 + 3 + 2 and t.targets[-2].is_exit
+    e = t.targets[-2]
+    np.testing.assert_allclose(e.center, t.targets[-3].center + [0.2, e.side * W_STEP])
+    # a profile may turn the exit off
+    n = build_course("x", [0.3], [0.0], exit_steps=0)
+    assert n.n_steps == 7 and not n.exit_targets
+    with pytest.raises(ProfileError, match="exit_steps"):
+        build_course("x", [0.3], [0.0], exit_steps=-1)
+
+
 @pytest.mark.parametrize("name", ["I", "II", "III", "IV", "push", "flat"])
 def test_every_profile_lays_out(name: str) -> None:
     c = make_course(name, seed=5)
     _check_layout(c)
     n = {"push": 24, "flat": 20}.get(name, 32)
     assert c.n_stones == n == len(c.stones) == len(c.W)
-    assert c.n_steps == n + 6
+    assert c.n_steps == n + 6 + 2  # approach, stones, exit
     assert c.flat == (name == "flat")
 
 
@@ -153,7 +179,7 @@ def test_flat_profile() -> None:
 
 def test_truncated() -> None:
     c = make_course("push").truncated(12)
-    assert c.n_stones == 12 and c.n_steps == 18
+    assert c.n_stones == 12 and c.n_steps == 18 + 2  # and the exit
     assert [p.step for p in c.pushes] == [5, 10]
     with pytest.raises(ProfileError, match="steps"):
         c.truncated(13)
@@ -205,7 +231,9 @@ def test_profile_file_roundtrip(tmp_path: Path) -> None:
         "[[push]]\nstep = 2\nforce = [100, -20.5]\nt_start = 0.05\nt_end = 0.15\n"
     )
     c = make_course(str(f))
-    assert c.name == "mine" and c.approach_steps == 4 and c.n_steps == 7
+    assert c.name == "mine" and c.approach_steps == 4 and c.n_steps == 7 + 2
+    f.write_text(f.read_text().replace("approach_steps = 4", "approach_steps = 4\nexit_steps = 0"))
+    assert make_course(str(f)).n_steps == 7
     np.testing.assert_allclose(c.L, [0.3, 0.35, 0.25])
     assert c.pushes == [Push(2, (100.0, -20.5), 0.05, 0.15)]
     assert load_profile(f).name == "mine"

@@ -24,8 +24,15 @@ approach targets. The floor is ``stone_height`` below the walking surface, more 
 legs can reach, so a missed stone is a fall. The controller walks at ``ground_z =
 stone_height``.
 
+Exit: after the last stone the course's exit steps (two) land on the ``exit_strip`` (a
+raised box under the exit targets grown by the foot, like the approach strip); the robot
+then stands in double support (CoM to the middle of the feet) for
+``MujocoOptions.exit_stand`` (1 s). Completion needs it; ``summary["exit"]`` records
+``steps``, ``reached``, ``stand_s`` and ``ok``.
+
 Failures (``summary["failure"]``, ``step`` = stone number of the step in progress, 0 during
-the standing start and the approach)
+the standing start and the approach, ``n_stones + j`` on exit step ``j``, ``n_stones +
+exit_steps`` while standing after the exit)
 -----------------------------------------------------------------------------------------
 * ``"outside stone"``: a stone touchdown foot centre outside its box beyond ``box_tol``
   (1 mm; stones only, not on ``course.flat``);
@@ -71,7 +78,7 @@ from footstep_opt.sim.model import FOOT_HALF, SCENE_XML, DigitModel
 from footstep_opt.sim.walker import StepRecord as WalkStep
 from footstep_opt.sim.walker import Walker, WalkerConfig
 from footstep_opt.sim.wbc import WBCGains
-from footstep_opt.terrain import Course
+from footstep_opt.terrain import EXIT_STAND_S, Course
 from footstep_opt.types import PlannerInput, StepPlan
 
 MUJOCO_COM_HEIGHT = 0.85
@@ -156,6 +163,9 @@ class MujocoOptions:
         Video size, pixels.
     trace_every : int
         Trace decimation, ticks.
+    exit_stand : float
+        After the course's exit steps the robot must stand upright in double support this
+        long, s (DESIGN.md: 1 s); courses without exit steps end at the last touchdown.
     """
 
     stone_height: float = 0.2
@@ -176,6 +186,7 @@ class MujocoOptions:
     width: int = 640
     height: int = 360
     trace_every: int = 10
+    exit_stand: float = EXIT_STAND_S
 
 
 # ---------------------------------------------------------------------------------------
@@ -191,8 +202,9 @@ def build_scene(
     Returns
     -------
     model : mujoco.MjModel
-        Robot, floor and (non-flat courses) stones ``stone_1 .. stone_n`` and the
-        ``approach_strip`` box, all world-body geoms (``contype 1``, ``conaffinity 2``).
+        Robot, floor and (non-flat courses) stones ``stone_1 .. stone_n``, the
+        ``approach_strip`` box and (with exit steps) the ``exit_strip`` box, all
+        world-body geoms (``contype 1``, ``conaffinity 2``).
     ground_z : float
         Height of the walking surface, m (0 on flat courses).
     """
@@ -225,7 +237,7 @@ def build_scene(
     pts_lo = [np.asarray(course.initial_stance) - fh, np.asarray(course.initial_swing_foot) - fh]
     pts_hi = [np.asarray(course.initial_stance) + fh, np.asarray(course.initial_swing_foot) + fh]
     for tgt in course.targets:
-        if not tgt.is_stone:
+        if not tgt.is_stone and not tgt.is_exit:
             pts_lo.append(tgt.center - tgt.half_size - fh)
             pts_hi.append(tgt.center + tgt.half_size + fh)
     lo = np.min(pts_lo, axis=0) - np.array([o.strip_back, o.strip_side])
@@ -237,6 +249,18 @@ def build_scene(
         rgba=[0.5, 0.5, 0.45, 1.0],
         **common,
     )
+    # exit strip: every exit box (grown by the foot), as wide as the approach strip's margin
+    ex = course.exit_targets
+    if ex:
+        lo = np.min([t.center - t.half_size - fh for t in ex], axis=0) - [0.0, o.strip_side]
+        hi = np.max([t.center + t.half_size + fh for t in ex], axis=0) + [0.0, o.strip_side]
+        wb.add_geom(
+            name="exit_strip",
+            size=[0.5 * (hi[0] - lo[0]), 0.5 * (hi[1] - lo[1]), 0.5 * h],
+            pos=[0.5 * (hi[0] + lo[0]), 0.5 * (hi[1] + lo[1]), 0.5 * h],
+            rgba=[0.45, 0.5, 0.45, 1.0],
+            **common,
+        )
     return spec.compile(), h
 
 
@@ -584,7 +608,10 @@ def run_mujoco_episode(
         return "outside stone" if failed else None
 
     try:
-        res = walker.run(course.n_steps, callback=callback, on_touchdown=on_touchdown)
+        stand = float(o.exit_stand) if course.exit_steps > 0 else 0.0
+        res = walker.run(
+            course.n_steps, callback=callback, on_touchdown=on_touchdown, final_stand=stand
+        )
     finally:
         if video is not None:
             video.close()
@@ -597,9 +624,15 @@ def run_mujoco_episode(
     else:
         reason = res.failure
     if reason is not None:
-        i = walker.step_idx if reason != "outside stone" else records[-1].course_step
-        stone = course.stone_index(i) if walker.walking or reason == "outside stone" else None
-        failure = {"step": int(stone) if stone is not None else 0, "reason": str(reason)}
+        if reason == "outside stone":
+            k = course.failure_step(records[-1].course_step)
+        elif walker.walking:
+            k = course.failure_step(walker.step_idx)
+        elif walker.final:
+            k = course.failure_step(course.n_steps)  # standing after the exit
+        else:
+            k = 0  # standing start
+        failure = {"step": int(k), "reason": str(reason)}
     wall_s = time.perf_counter() - wall0
     sim_s = res.sim_time
     summary = build_summary(
@@ -614,6 +647,12 @@ def run_mujoco_episode(
         solver_failures=adapter.n_fail,
         sim_s=sim_s,
         wall_s=wall_s,
+        exit_info={
+            "steps": int(course.exit_steps),
+            "reached": sum(1 for r in records if course.exit_index(r.course_step) is not None),
+            "stand_s": round(walker.final_stand_s, 3),
+            "ok": bool(failure is None and course.exit_steps > 0),
+        },
     )
     n = max(res.ticks, 1)
     tm = res.timing

@@ -333,6 +333,7 @@ class Walker:
         stand_time: float | None = None,
         callback=None,
         on_touchdown=None,
+        final_stand: float = 0.0,
     ) -> WalkResult:
         """Simulate from standing until ``n_steps`` steps are completed or a fall.
 
@@ -350,6 +351,11 @@ class Walker:
         on_touchdown : callable, optional
             ``on_touchdown(walker, record) -> str | None`` after each detected touchdown;
             a string ends the run with that failure reason.
+        final_stand : float
+            After the last step, stand in double support this long (s; 0: end at the last
+            touchdown): both feet in contact, ankles torque controlled, the CoM driven to
+            the middle of the feet at rest. ``final`` is True meanwhile and
+            ``final_stand_s`` is the time stood (s).
         """
         cfg, dm = self.cfg, self.dm
         m, d = dm.model, dm.data
@@ -373,6 +379,9 @@ class Walker:
         steps: list[StepRecord] = []
         self.steps = steps
         self.walking, self.t_step, self.step_idx, self.side = False, 0.0, 0, cfg.first_swing
+        self.final = False
+        self.final_stand_s = 0.0
+        final, t_final0 = False, 0.0
         self.z0 = np.zeros(2)
         logs: dict[str, list] = {
             k: [] for k in ("t", "pelvis", "tilt", "com", "xi", "phase", "cop")
@@ -433,7 +442,16 @@ class Walker:
             timing["sim"] += tb - ta
             phase_id = 2 if walking else (0 if t < cfg.t_settle else 1)
 
-            if not walking:
+            if final:
+                # ---------------- standing after the last step ----------------
+                cmd.com_xy = 0.5 * (dm.foot_pos("left")[:2] + dm.foot_pos("right")[:2])
+                cmd.com_xy_vel = np.zeros(2)
+                cmd.f_max = np.array([2000.0, 2000.0])
+                cmd.contact[:] = True
+                cmd.zero_ankle[:] = False
+                cmd.cop_active[:] = False
+                cmd.swing_side = None
+            elif not walking:
                 # ---------------- double support ----------------
                 s, ds = _smooth((t - cfg.t_settle) / cfg.t_shift)
                 cmd.com_xy = com0 + s * (shift_target - com0) if n_steps > 0 else com0
@@ -589,6 +607,11 @@ class Walker:
             if fell:
                 break
 
+            if final:
+                self.final_stand_s = t - t_final0
+                if self.final_stand_s >= final_stand - 1e-9:
+                    break
+                continue
             if not walking:
                 if t >= t_total - 1e-9:
                     if n_steps == 0:
@@ -625,7 +648,11 @@ class Walker:
                         fell, failure = False, str(why)
                         break
                 if step_idx >= n_steps:
-                    break
+                    if final_stand <= 0.0:
+                        break
+                    walking, final, t_final0 = False, True, t
+                    self.walking, self.final = False, True
+                    continue
                 # new step: the old swing foot is the stance foot
                 side = -side
                 stance, swing = swing, stance
