@@ -24,8 +24,10 @@ Definitions (DESIGN.md)
 from __future__ import annotations
 
 import csv
+import io
 import json
 import math
+import os
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -187,14 +189,14 @@ class EpisodeResult:
         out.mkdir(parents=True, exist_ok=True)
         sp = out / "summary.json"
         cp = out / "steps.csv"
-        with sp.open("w", encoding="utf-8") as f:
-            json.dump(json_safe(self.summary), f, indent=2, allow_nan=False)
-            f.write("\n")
-        with cp.open("w", encoding="utf-8", newline="") as f:
-            wr = csv.writer(f)
-            wr.writerow(STEPS_COLUMNS)
-            for s in self.stone_steps:
-                wr.writerow([_fmt(v) for v in s.csv_row()])
+        buf = io.StringIO()
+        wr = csv.writer(buf)
+        wr.writerow(STEPS_COLUMNS)
+        for s in self.stone_steps:
+            wr.writerow([_fmt(v) for v in s.csv_row()])
+        write_atomic(cp, buf.getvalue())
+        # summary.json last: its presence means the run directory is complete
+        write_atomic(sp, json.dumps(json_safe(self.summary), indent=2, allow_nan=False) + "\n")
         if self.trace:
             arrays = {k: np.asarray(v) for k, v in self.trace.items()}
             # start times of the steps.csv rows (not a steps.csv column: that file's columns
@@ -202,6 +204,20 @@ class EpisodeResult:
             arrays["stone_t_start"] = np.array([s.t_start for s in self.stone_steps], float)
             np.savez_compressed(out / "trace.npz", **arrays)
         return sp, cp
+
+
+def write_atomic(path: str | Path, text: str) -> Path:
+    """Write ``text`` to ``path`` through a temporary file in the same directory and a
+    rename, so that a reader (or a resumed run after a crash) sees the old file or the new
+    one, never half of it."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    with tmp.open("w", encoding="utf-8", newline="") as f:
+        f.write(text)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+    return path
 
 
 def planner_identity(planner: Any) -> tuple[str, str | None, int | None]:

@@ -197,15 +197,24 @@ class ProblemInstance:
     def load(cls, path: str | Path) -> ProblemInstance:
         path = Path(path)
         try:
-            text = path.read_text()
+            text = path.read_text(encoding="utf-8")
         except OSError as exc:
-            msg = f"cannot read instance file {str(path)!r}: {exc.strerror}"
+            msg = f"cannot read instance file {str(path)!r}: {exc.strerror or exc}"
             raise InstanceError(msg) from None
+        except UnicodeDecodeError as exc:
+            raise InstanceError(
+                f"{path}: not a UTF-8 text file (byte at offset {exc.start})"
+            ) from None
         try:
             d = json.loads(text)
         except json.JSONDecodeError as exc:
             raise InstanceError(f"{path}: not valid JSON ({exc.msg}, line {exc.lineno})") from None
-        return cls.from_dict(d)
+        except RecursionError:
+            raise InstanceError(f"{path}: not valid JSON (nested too deeply)") from None
+        try:
+            return cls.from_dict(d)
+        except InstanceError as exc:
+            raise InstanceError(f"{path}: {exc}") from None
 
     def save(self, path: str | Path) -> None:
         Path(path).write_text(json.dumps(self.to_dict(), indent=1))

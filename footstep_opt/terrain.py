@@ -80,6 +80,15 @@ EXIT_LENGTHS = (0.2, 0.0)
 EXIT_STAND_S = 1.0
 """Time the MuJoCo robot must then stand upright in double support, s."""
 
+REACH_L = (-0.5, 0.5)
+"""Forward step limits ``[L_min, L_max]`` of the ALIP's mechanical limits (21), m
+(``alip.ALIPParams``): a stone farther than ``L_max`` plus its box half length (0.1 m)
+from the previous one cannot be reached from its nearest edge, and the course is refused."""
+
+REACH_W_OUT = 0.22
+"""Outward lateral deviation limit ``W_l_max`` of (23), m: a stone with ``side * W`` above
+this plus the box half width (0.05 m) cannot be reached, and the course is refused."""
+
 MIN_LATERAL = 0.1
 """Smallest lateral distance between the feet, m: ``side * (side * w + W) >= MIN_LATERAL``.
 
@@ -387,6 +396,20 @@ def build_course(
                 f" foot) gives a lateral step of {lateral:+.3f} m: the legs would cross"
                 f" (need side*(side*w + W) >= {MIN_LATERAL} m)"
             )
+        hx, hy = STONE_HALF_SIZE
+        if not REACH_L[0] - hx <= Lk <= REACH_L[1] + hx:
+            raise ProfileError(
+                f"L[{k}]: L = {Lk:g} m on stone {k + 1} is beyond the reach limit: a stone "
+                f"is reachable for L in [{REACH_L[0] - hx:g}, {REACH_L[1] + hx:g}] m (step "
+                f"limits L in [{REACH_L[0]:g}, {REACH_L[1]:g}] m (21) plus the {hx:g} m box "
+                "half length)"
+            )
+        if side * Wk > REACH_W_OUT + hy + 1e-12:
+            raise ProfileError(
+                f"W[{k}]: W = {Wk:+g} m on stone {k + 1} is beyond the reach limit: the "
+                f"outward lateral deviation is at most {REACH_W_OUT + hy:g} m (W_l_max = "
+                f"{REACH_W_OUT:g} m (23) plus the {hy:g} m box half width)"
+            )
         c = prev + np.array([Lk, lateral])
         targets.append(
             Target(
@@ -485,6 +508,8 @@ def make_course(name: str, seed: int = 0, L: float | None = None, W: float | Non
     if key == "push":
         return build_course("push", np.full(24, 0.4), np.zeros(24), pushes=push_scenario())
 
+    if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
+        raise ProfileError(f"seed: must be a non-negative integer, got {seed!r}")
     rng = np.random.default_rng(seed)
     n = N_STONES
     if key == "II":
@@ -523,6 +548,11 @@ def load_profile(path: str | Path) -> Course:
         text = path.read_text(encoding="utf-8")
     except OSError as e:
         raise ProfileError(f"{where}: cannot read ({e.strerror or e})") from None
+    except UnicodeDecodeError as e:
+        raise ProfileError(
+            f"{where}: not a UTF-8 text file (byte 0x{e.object[e.start]:02x} at offset "
+            f"{e.start})"
+        ) from None
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:

@@ -17,6 +17,7 @@ import sys
 from footstep_opt.cli import episodes, solvers, studies
 from footstep_opt.cli.errors import UserError
 from footstep_opt.instance import InstanceError
+from footstep_opt.terrain import ProfileError
 
 __all__ = ["UserError", "build_parser", "main"]
 
@@ -24,9 +25,17 @@ __all__ = ["UserError", "build_parser", "main"]
 COMMAND_GROUPS = (solvers, episodes, studies)
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with the project's error format: one line ``error: <where>: <what>``
+    (argparse's own prints the usage and ``prog: error: ...`` on two lines)."""
+
+    def error(self, message: str):  # type: ignore[override]
+        raise UserError(f"{self.prog}: {message}")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``footstep-opt`` argument parser with every sub-command."""
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="footstep-opt",
         description="N-step ALIP/DCM foot placement MPC with adaptive step duration.",
     )
@@ -39,10 +48,10 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     """Run ``footstep-opt`` with ``argv`` (default: ``sys.argv[1:]``); returns the exit code."""
     parser = build_parser()
-    args = parser.parse_args(argv)
     try:
+        args = parser.parse_args(argv)
         return int(args.func(args) or 0)
-    except (UserError, InstanceError) as exc:
+    except (UserError, InstanceError, ProfileError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

@@ -120,23 +120,23 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         seeds = parse_seeds(args.seeds)
     except ValueError as exc:
         raise err(str(exc)) from None
-    planners = split_list(args.planner)
+    planners = split_list(args.planner, name="--planner")
     for pl in planners:
         if pl not in ("mpc", "qp"):
-            raise err(f"unknown planner {pl!r} (expected mpc or qp)")
-    backends = split_list(args.backend)
+            raise err(f"--planner: unknown planner {pl!r} (expected mpc or qp)")
+    backends = split_list(args.backend, name="--backend")
     if "mpc" in planners:
         for b in backends:
             validate_backend(b)
     lists = {
-        "profile": split_list(args.profile),
+        "profile": split_list(args.profile, name="--profile"),
         "planner": planners,
         "backend": backends,
-        "horizon": split_list(args.horizon, int),
-        "z_target": split_list(args.z_target),
-        "z_bounds": split_list(args.z_bounds),
-        "stones": split_list(args.stones),
-        "ankle": [parse_ankle(v) for v in split_list(args.ankle)],
+        "horizon": split_list(args.horizon, int, name="--horizon"),
+        "z_target": split_list(args.z_target, name="--z-target"),
+        "z_bounds": split_list(args.z_bounds, name="--z-bounds"),
+        "stones": split_list(args.stones, name="--stones"),
+        "ankle": [parse_ankle(v) for v in split_list(args.ankle, name="--ankle")],
     }
     base = EpisodeSpec(
         sim=args.sim,
@@ -158,18 +158,24 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     except (ProfileError, ValueError) as exc:
         raise err(str(exc)) from None
     if args.workers < 1:
-        raise err("--workers must be at least 1")
+        raise err("--workers: must be at least 1")
+    from footstep_opt.episode import write_atomic
+    from footstep_opt.experiments.sweep import SweepLocked
+
     print(f"{len(specs)} episodes -> {args.out}", file=sys.stderr)
-    doc = run_sweep(
-        specs,
-        args.out,
-        workers=args.workers,
-        engine=args.engine,
-        address=args.scheduler,
-        progress=True,
-    )
+    try:
+        doc = run_sweep(
+            specs,
+            args.out,
+            workers=args.workers,
+            engine=args.engine,
+            address=args.scheduler,
+            progress=True,
+        )
+    except SweepLocked as exc:
+        raise err(f"--out {exc}") from None
     table = format_aggregate(doc)
-    (Path(args.out) / "aggregate.md").write_text(table + "\n")
+    write_atomic(Path(args.out) / "aggregate.md", table + "\n")
     print(table)
     print(f"-> {Path(args.out) / 'episodes.csv'}, {Path(args.out) / 'aggregate.json'}")
     return 0

@@ -86,14 +86,18 @@ def validate_backend(name: str) -> None:
 
     if name not in BACKENDS and not (name.endswith("-rti") and name[:-4] in BACKENDS):
         valid = ", ".join([*BACKENDS, "sqp-osqp-rti", "sqp-clarabel-rti"])
-        raise err(f"unknown backend {name!r}; valid names: {valid}")
+        raise err(f"--backend: unknown backend {name!r}; valid names: {valid}")
 
 
-def split_list(v: str | None, cast: Callable[[str], Any] = str) -> list:
-    """A comma-separated option as a list (``[None]`` when the option was not given)."""
+def split_list(v: str | None, cast: Callable[[str], Any] = str, name: str = "list") -> list:
+    """A comma-separated option as a list (``[None]`` when the option was not given);
+    ``name`` (the option) is where an error says it is."""
     if v is None:
         return [None]
     try:
-        return [cast(x.strip()) for x in str(v).split(",") if x.strip()]
+        out = [cast(x.strip()) for x in str(v).split(",") if x.strip()]
     except ValueError:
-        raise err(f"cannot parse list {v!r}") from None
+        raise err(f"{name}: cannot parse the list {v!r}") from None
+    if not out:
+        raise err(f"{name}: empty list {v!r}")
+    return out

@@ -67,7 +67,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
     from footstep_opt.experiments.bench import format_table, run_bench, write_bench
 
     if args.instances < 1 or args.horizon < 1 or args.scaling_instances < 1:
-        raise UserError("--instances, --horizon and --scaling-instances must be positive")
+        raise UserError("--instances/--horizon/--scaling-instances: must be positive")
     doc = run_bench(
         args.instances,
         args.seed,

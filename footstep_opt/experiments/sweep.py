@@ -5,6 +5,14 @@ fields plus the spec), so an interrupted sweep resumes where it stopped: rows al
 the file are not run again. ``DIR/aggregate.json`` is rewritten at the end (and can be
 rebuilt from the CSV with :func:`aggregate`).
 
+Crash safety: every row is one physical line (newlines in values are escaped), written
+with one ``write`` call, flushed and fsynced; before appending, a torn last row (a kill or
+a full disk during a write: no final newline, or the wrong number of fields) is dropped
+with a message, so it is run again instead of swallowing the next row. ``aggregate.json``
+is written atomically (temporary file and rename). ``DIR/.sweep.lock`` holds the process
+id of the sweep working in the directory: a second sweep on it is refused
+(:class:`SweepLocked`) while that process lives; a stale lock is taken over with a message.
+
 Engines: ``local`` (a process pool on this machine, the default) or ``dask`` (an existing
 Dask distributed cluster given by its scheduler address, or ``local-cluster`` to start a
 local one), for sweeps that outgrow one machine.
@@ -13,6 +21,7 @@ local one), for sweeps that outgrow one machine.
 from __future__ import annotations
 
 import csv
+import io
 import itertools
 import json
 import math
@@ -27,7 +36,7 @@ from typing import Any
 import numpy as np
 
 from footstep_opt.analysis.figures import wilson_interval
-from footstep_opt.episode import SUMMARY_FIELDS
+from footstep_opt.episode import SUMMARY_FIELDS, write_atomic
 from footstep_opt.episode import fmt_optional as fo
 from footstep_opt.experiments.spec import EpisodeSpec, run_spec, spec_key
 from footstep_opt.terrain import profile_I_cases
@@ -35,6 +44,125 @@ from footstep_opt.terrain import profile_I_cases
 SPEC_FIELDS = [f.name for f in fields(EpisodeSpec) if f.name != "extra"]
 ROW_FIELDS = [*SUMMARY_FIELDS, *(f"spec_{n}" for n in SPEC_FIELDS), "options", "error"]
 GROUP_KEYS = ("planner", "backend", "profile", "horizon", "options")
+LOCK_NAME = ".sweep.lock"
+
+
+class SweepLocked(RuntimeError):
+    """Another live sweep holds the output directory."""
+
+
+def _pid_alive(pid: int) -> bool:
+    if pid <= 0:
+        return False
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True  # exists, owned by someone else
+    return True
+
+
+def acquire_lock(out: Path, log=None) -> Path:
+    """Take ``out/.sweep.lock`` for this process (see the module docstring).
+
+    Raises
+    ------
+    SweepLocked
+        When the lock names another process that is alive.
+    """
+    path = out / LOCK_NAME
+    me = os.getpid()
+    for _ in range(3):
+        try:
+            fd = os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
+        except FileExistsError:
+            try:
+                text = path.read_text().strip()
+                pid = int(text.split()[0]) if text else -1
+            except (OSError, ValueError):
+                pid = -1
+            if pid == me:
+                return path
+            if _pid_alive(pid):
+                raise SweepLocked(
+                    f"{out}: another sweep (pid {pid}) is running in this directory "
+                    f"(lock {path}); wait for it or use another --out"
+                ) from None
+            print(
+                f"taking over the stale lock {path} (pid {pid if pid > 0 else '?'} is gone)",
+                file=log or sys.stderr,
+            )
+            try:
+                path.unlink()
+            except FileNotFoundError:
+                pass
+            continue
+        with os.fdopen(fd, "w") as fh:
+            fh.write(f"{me}\n")
+            fh.flush()
+            os.fsync(fh.fileno())
+        return path
+    raise SweepLocked(f"{out}: could not take the lock {path}")
+
+
+def release_lock(path: Path) -> None:
+    """Remove the lock if this process holds it."""
+    try:
+        if int(path.read_text().split()[0]) == os.getpid():
+            path.unlink()
+    except (OSError, ValueError, IndexError):
+        pass
+
+
+def repair_csv_tail(csv_path: Path, log=None) -> int:
+    """Drop a torn last row of ``csv_path`` (no final newline, or a row whose field count
+    differs from the header's); returns the number of bytes removed."""
+    if not csv_path.exists():
+        return 0
+    data = csv_path.read_bytes()
+    if not data:
+        return 0
+    keep = len(data)
+    if not data.endswith(b"\n"):
+        keep = data.rfind(b"\n") + 1  # 0 if even the header is torn
+    lines = data[:keep].splitlines(keepends=True)
+    if len(lines) >= 2:
+        header = next(csv.reader([lines[0].decode("utf-8", "replace")]), [])
+        try:
+            last = next(csv.reader([lines[-1].decode("utf-8")]), [])
+        except (csv.Error, UnicodeDecodeError):
+            last = []
+        if len(last) != len(header):
+            keep -= len(lines[-1])
+    removed = len(data) - keep
+    if removed:
+        with csv_path.open("r+b") as fh:
+            fh.truncate(keep)
+            fh.flush()
+            os.fsync(fh.fileno())
+        print(
+            f"{csv_path}: dropped a torn last row ({removed} bytes, from an interrupted "
+            "write); that episode runs again",
+            file=log or sys.stderr,
+        )
+    return removed
+
+
+def _one_line(v: Any) -> Any:
+    """A CSV value on one physical line (a torn row is then exactly an unfinished line)."""
+    if isinstance(v, str) and ("\n" in v or "\r" in v):
+        return v.replace("\r", "\\r").replace("\n", "\\n")
+    return v
+
+
+def format_row(row: dict[str, Any]) -> str:
+    """One ``episodes.csv`` record (columns :data:`ROW_FIELDS`), newline-terminated."""
+    buf = io.StringIO()
+    csv.DictWriter(buf, fieldnames=ROW_FIELDS, extrasaction="ignore", lineterminator="\n").writerow(
+        {k: _one_line(v) for k, v in row.items()}
+    )
+    return buf.getvalue()
 
 
 def parse_seeds(text: str) -> list[int]:
@@ -50,7 +178,7 @@ def parse_seeds(text: str) -> list[int]:
             f"--seeds: expected A:B or a comma list of integers, got {text!r}"
         ) from None
     if not seeds:
-        raise ValueError(f"--seeds {text!r} selects no seed")
+        raise ValueError(f"--seeds: {text!r} selects no seed")
     return seeds
 
 
@@ -118,12 +246,7 @@ def _upgrade_header(csv_path: Path) -> None:
     if set(ROW_FIELDS) <= set(header):
         return
     rows = read_rows(csv_path)
-    tmp = csv_path.with_suffix(".csv.tmp")
-    with tmp.open("w", newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=ROW_FIELDS, extrasaction="ignore")
-        writer.writeheader()
-        writer.writerows(rows)
-    tmp.replace(csv_path)
+    write_atomic(csv_path, ",".join(ROW_FIELDS) + "\n" + "".join(format_row(r) for r in rows))
 
 
 def _iter_local(specs: list[EpisodeSpec], workers: int) -> Iterator[dict[str, Any]]:
@@ -174,20 +297,37 @@ def run_sweep(
     """Run (or resume) a sweep; returns the aggregate document."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
+    lock = acquire_lock(out)
+    try:
+        return _run_locked(specs, out, workers, engine, address, progress)
+    finally:
+        release_lock(lock)
+
+
+def _run_locked(
+    specs: list[EpisodeSpec],
+    out: Path,
+    workers: int,
+    engine: str,
+    address: str,
+    progress: bool,
+) -> dict[str, Any]:
     csv_path = out / "episodes.csv"
+    repair_csv_tail(csv_path)
     _upgrade_header(csv_path)
-    done = {_row_key(r) for r in read_rows(csv_path) if not r.get("error")}
+    rows = read_rows(csv_path)
+    done = {_row_key(r) for r in rows if not r.get("error")}
+    # a row written after an error row of the same episode supersedes it: keep one each
     todo = [s for s in specs if s.key() not in done]
     if done and progress:
         print(
             f"resuming: {len(specs) - len(todo)} of {len(specs)} episodes already done",
             file=sys.stderr,
         )
-    new_file = not csv_path.exists() or csv_path.stat().st_size == 0
-    with csv_path.open("a", newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=ROW_FIELDS, extrasaction="ignore")
-        if new_file:
-            writer.writeheader()
+    fd = os.open(csv_path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
+    try:
+        if os.fstat(fd).st_size == 0:
+            _write_all(fd, ",".join(ROW_FIELDS) + "\n")
         it = _iter_local(todo, workers) if engine == "local" else _iter_dask(todo, workers, address)
         bar = None
         if progress and todo:
@@ -195,18 +335,40 @@ def run_sweep(
 
             bar = tqdm(total=len(todo), desc="episodes", file=sys.stderr)
         for row in it:
-            writer.writerow(row)
-            fh.flush()
-            os.fsync(fh.fileno())
+            _write_all(fd, format_row(row))
             if bar is not None:
                 bar.update(1)
         if bar is not None:
             bar.close()
+    finally:
+        os.close(fd)
     keys = {s.key() for s in specs}
-    rows = [r for r in read_rows(csv_path) if _row_key(r) in keys]
+    rows = final_rows(read_rows(csv_path), keys)
     doc = aggregate(rows)
-    (out / "aggregate.json").write_text(json.dumps(doc, indent=2))
+    write_atomic(out / "aggregate.json", json.dumps(doc, indent=2))
     return doc
+
+
+def _write_all(fd: int, text: str) -> None:
+    """Append ``text`` with one ``write`` (looping only on a short write), then fsync."""
+    data = text.encode("utf-8")
+    while data:
+        n = os.write(fd, data)
+        data = data[n:]
+    os.fsync(fd)
+
+
+def final_rows(rows: list[dict[str, str]], keys: set[tuple]) -> list[dict[str, str]]:
+    """One row per episode of ``keys``: the last successful row, else the last error row
+    (an episode that raised is retried on resume and may appear more than once)."""
+    best: dict[tuple, dict[str, str]] = {}
+    for r in rows:
+        k = _row_key(r)
+        if k not in keys:
+            continue
+        if k not in best or not r.get("error") or best[k].get("error"):
+            best[k] = r
+    return list(best.values())
 
 
 def _f(v: Any) -> float | None:
