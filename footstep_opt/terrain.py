@@ -550,8 +550,7 @@ def load_profile(path: str | Path) -> Course:
         raise ProfileError(f"{where}: cannot read ({e.strerror or e})") from None
     except UnicodeDecodeError as e:
         raise ProfileError(
-            f"{where}: not a UTF-8 text file (byte 0x{e.object[e.start]:02x} at offset "
-            f"{e.start})"
+            f"{where}: not a UTF-8 text file (byte 0x{e.object[e.start]:02x} at offset {e.start})"
         ) from None
     try:
         data = tomllib.loads(text)

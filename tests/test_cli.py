@@ -160,7 +160,7 @@ def test_run_bad_profile_file_is_one_clear_error(tmp_path, capsys):
 
 def test_run_bad_option_is_a_user_error(tmp_path, capsys):
     assert main(["run", "--z-target", "later", "--out", str(tmp_path / "o")]) == 2
-    assert "z_target" in capsys.readouterr().err
+    assert capsys.readouterr().err.startswith("error: z-target: ")
 
 
 def test_compare_on_the_rom(tmp_path):
