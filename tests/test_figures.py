@@ -1,5 +1,6 @@
-"""Figures: every function writes non-empty PNG and PDF, from memory and from disk,
-for completed and failed episodes."""
+"""Figures: every function writes PNG and PDF, from memory and from disk, for completed and
+failed episodes, and draws what it claims (markers per touchdown at the touchdown
+positions, axes covering the data, bar heights, rates, spans), read back from the figure."""
 
 from __future__ import annotations
 
@@ -86,6 +87,56 @@ def episodes() -> dict[str, EpisodeResult]:
     }
 
 
+@pytest.fixture()
+def drawn(monkeypatch) -> list:
+    """The figures the plot functions save (their artists stay readable after closing)."""
+    figs: list = []
+    real = F._save
+
+    def save(fig, path):
+        figs.append(fig)
+        return real(fig, path)
+
+    monkeypatch.setattr(F, "_save", save)
+    return figs
+
+
+def _points(ax, color: str, marker: str = "o") -> np.ndarray:
+    """(x, y) of every ``marker`` point drawn in ``color`` on ``ax`` (legend stubs: none)."""
+    from matplotlib.colors import to_rgba
+
+    pts = [
+        np.column_stack([ln.get_xdata(), ln.get_ydata()])
+        for ln in ax.lines
+        if ln.get_marker() == marker
+        and to_rgba(ln.get_color()) == to_rgba(color)
+        and len(ln.get_xdata())
+    ]
+    return np.vstack(pts) if pts else np.zeros((0, 2))
+
+
+def _check_footprints(ax, e: EpisodeResult) -> None:
+    """One marker per touchdown at (y, x) of the touchdown, coloured by kind; the axes
+    cover every touchdown, y to the left."""
+    kinds = {
+        "black": [r for r in e.steps if r.is_stone and not r.failed],
+        "red": [r for r in e.steps if r.failed],
+        "0.5": [r for r in e.steps if not r.is_stone],
+    }
+    for color, recs in kinds.items():
+        got = _points(ax, color)
+        want = np.array([[r.touchdown_y, r.touchdown_x] for r in recs]).reshape(-1, 2)
+        assert len(got) == len(recs), (color, len(got), len(recs))
+        np.testing.assert_allclose(got, want)
+    xs = [r.touchdown_x for r in e.steps]
+    ys = [r.touchdown_y for r in e.steps]
+    lo, hi = sorted(ax.get_ylim())
+    assert lo <= min(xs) and max(xs) <= hi
+    xl = ax.get_xlim()
+    assert xl[0] > xl[1]  # inverted: +y (left) is drawn on the left
+    assert xl[1] <= min(ys) and max(ys) <= xl[0]
+
+
 def _check(paths: list[Path]) -> None:
     assert sorted(p.suffix for p in paths) == [".pdf", ".png"]
     for p in paths:
@@ -104,12 +155,31 @@ def test_episodes_are_what_the_figures_need(episodes: dict[str, EpisodeResult]) 
 
 
 def test_footprints_single_compare_and_failed(
-    episodes: dict[str, EpisodeResult], tmp_path: Path
+    episodes: dict[str, EpisodeResult], tmp_path: Path, drawn: list
 ) -> None:
     _check(F.plot_footprints(episodes["flat"], tmp_path / "flat.png", title="flat"))
+    (ax,) = drawn[-1].axes
+    _check_footprints(ax, episodes["flat"])
+    assert len(_points(ax, "black")) == 20 and len(_points(ax, "red")) == 0
     c2 = make_course("II", seed=1)
     _check(F.plot_footprints([episodes["oracle"], episodes["cp_II"]], tmp_path / "cmp", course=c2))
+    axes = drawn[-1].axes
+    assert len(axes) == 2
+    for ax, e in zip(axes, [episodes["oracle"], episodes["cp_II"]], strict=True):
+        _check_footprints(ax, e)
+        # every stone of the course is drawn (green bound box), also after a failure
+        from matplotlib.colors import to_rgba
+
+        boxes = [
+            p for p in ax.patches
+            if to_rgba(p.get_edgecolor()) == to_rgba("tab:green")
+            and p.get_linestyle() in ("-", "solid")
+        ]  # fmt: skip
+        assert len(boxes) == c2.n_stones
     _check(F.plot_footprints(episodes["failed"], tmp_path / "failed.pdf"))
+    (ax,) = drawn[-1].axes
+    _check_footprints(ax, episodes["failed"])
+    assert len(_points(ax, "red")) == 1
 
 
 def test_figures_from_disk(episodes: dict[str, EpisodeResult], tmp_path: Path) -> None:
@@ -128,19 +198,48 @@ def test_figures_from_disk(episodes: dict[str, EpisodeResult], tmp_path: Path) -
     _check(F.plot_rmse_bars([back, F.load_episode(d_bad)], tmp_path / "bars_disk"))
 
 
-def test_timing_one_and_two(episodes: dict[str, EpisodeResult], tmp_path: Path) -> None:
-    _check(F.plot_timing(episodes["oracle"], tmp_path / "t1"))
+def _series(ax, label: str) -> tuple[np.ndarray, np.ndarray]:
+    """Data of the one line (or error-bar line) labelled ``label`` on ``ax``."""
+    lines = [ln for ln in ax.lines if ln.get_label() == label]
+    lines += [c.lines[0] for c in ax.containers if c.get_label() == label]
+    (ln,) = lines
+    return np.asarray(ln.get_xdata(), float), np.asarray(ln.get_ydata(), float)
+
+
+def test_timing_one_and_two(
+    episodes: dict[str, EpisodeResult], tmp_path: Path, drawn: list
+) -> None:
+    e = episodes["oracle"]
+    _check(F.plot_timing(e, tmp_path / "t1"))
+    aT, ax_, ay = drawn[-1].axes
+    k, T = _series(aT, "actual T")
+    np.testing.assert_allclose(T, [r.actual_T for r in e.steps])
+    np.testing.assert_allclose(k, [r.course_step - e.steps[0].course_step - 5 for r in e.steps])
+    np.testing.assert_allclose(_series(ax_, "z0_x")[1], [r.z0_x for r in e.steps])
+    np.testing.assert_allclose(_series(ay, "z0_y")[1], [r.z0_y for r in e.steps])
     _check(F.plot_timing([episodes["oracle"], episodes["cp_II"]], tmp_path / "t2"))
-    _check(F.plot_timing(episodes["failed"], tmp_path / "t3", include_approach=False))
+    assert len(drawn[-1].axes) == 6  # 3 rows x 2 episodes
+    f = episodes["failed"]
+    _check(F.plot_timing(f, tmp_path / "t3", include_approach=False))
+    aT = drawn[-1].axes[0]
+    k, T = _series(aT, "actual T")
+    np.testing.assert_allclose(k, [r.stone for r in f.stone_steps])  # stones only
+    # the failure is marked at its stone
+    assert any(
+        ln.get_color() == "red" and ln.get_xdata()[0] == f.summary["failure"]["step"]
+        for ln in aT.lines
+    )
 
 
-def test_push(episodes: dict[str, EpisodeResult], tmp_path: Path) -> None:
+def test_push(episodes: dict[str, EpisodeResult], tmp_path: Path, drawn: list) -> None:
     _check(F.plot_push(episodes["push"], tmp_path / "push", course=_flat_push()))
+    spans = {p.get_label() for ax in drawn[-1].axes for p in ax.patches}
+    assert {"push 1", "push 2", "push 3", "push 4"} <= spans  # one window per Table II push
     _check(F.plot_push(episodes["push"], tmp_path / "push_default"))  # Table II pushes
     _check(F.plot_push(episodes["failed"], tmp_path / "push_failed", push_steps=[1]))
 
 
-def test_rmse_bars(episodes: dict[str, EpisodeResult], tmp_path: Path) -> None:
+def test_rmse_bars(episodes: dict[str, EpisodeResult], tmp_path: Path, drawn: list) -> None:
     rows = [
         {"case": "L=0.20 W=-0.15", "planner": "ALIP-MPC", "rmse_m": 0.004, "completed": True},
         {"case": "L=0.20 W=-0.15", "planner": "ALIP-QP", "rmse_m": 0.006, "completed": True},
@@ -154,10 +253,16 @@ def test_rmse_bars(episodes: dict[str, EpisodeResult], tmp_path: Path) -> None:
         },
     ]
     _check(F.plot_rmse_bars(rows, tmp_path / "bars"))
+    (ax,) = drawn[-1].axes
+    bars = [p for p in ax.patches if np.isfinite(p.get_x())]
+    heights = sorted(round(p.get_height(), 9) for p in bars)
+    assert heights == [0.0, 4.0, 6.0, 30.0]  # mm; the failed case is a hatched 0 bar
+    assert [p.get_hatch() for p in bars if p.get_height() == 0.0] == ["///"]
+    assert ax.get_ylim()[1] >= 30.0
     _check(F.plot_rmse_bars([episodes["oracle"], episodes["failed"]], tmp_path / "bars_ep"))
 
 
-def test_success_vs_horizon(tmp_path: Path) -> None:
+def test_success_vs_horizon(tmp_path: Path, drawn: list) -> None:
     groups = []
     for backend, rates in (("ipopt", (0.5, 0.7, 0.8, 0.8)), ("sqp-osqp", (0.4, 0.6, 0.7, 0.75))):
         for N, r in zip((1, 2, 4, 6), rates, strict=True):
@@ -183,6 +288,12 @@ def test_success_vs_horizon(tmp_path: Path) -> None:
         }
     )
     _check(F.plot_success_vs_horizon(groups, tmp_path / "succ", oracle=0.94, oracle_n=50))
+    ax = drawn[-1].axes[0]
+    for backend, rates in (("ipopt", (0.5, 0.7, 0.8, 0.8)), ("sqp-osqp", (0.4, 0.6, 0.7, 0.75))):
+        N, r = _series(ax, f"mpc/{backend}")
+        np.testing.assert_allclose(N, [1, 2, 4, 6])
+        np.testing.assert_allclose(r, rates)
+    assert _series(ax, "oracle viable 94%")[1][0] == pytest.approx(0.94)
     # aggregate.json form and an oracle from viability.csv
     import json
 
@@ -206,7 +317,13 @@ def test_wilson_interval() -> None:
     assert F.wilson_interval(0, 10)[0] == 0.0 and F.wilson_interval(10, 10)[1] == 1.0
 
 
-def test_tracking(episodes: dict[str, EpisodeResult], tmp_path: Path) -> None:
+def test_tracking(episodes: dict[str, EpisodeResult], tmp_path: Path, drawn: list) -> None:
+    _check(F.plot_tracking(episodes["failed"], tmp_path / "trk_f"))
+    f = episodes["failed"]
+    ex, ey, eT = (_series(ax, "actual - commanded")[1] for ax in drawn[-1].axes)
+    np.testing.assert_allclose(ex, [1e3 * (r.touchdown_x - r.planned_x) for r in f.steps])
+    np.testing.assert_allclose(ey, [1e3 * (r.touchdown_y - r.planned_y) for r in f.steps])
+    np.testing.assert_allclose(eT, [1e3 * (r.actual_T - r.planned_T) for r in f.steps])
     _check(F.plot_tracking(episodes["flat"], tmp_path / "trk"))
     _check(F.plot_tracking(episodes["failed"], tmp_path / "trk_failed"))
 
