@@ -84,11 +84,17 @@ def test_mccormick_is_a_lower_bound(name, modes, instances, ipopt_runs):
 
 def test_fixed_timing_pins_sigma_and_is_a_restriction(instances, ipopt_runs):
     b = make_backend("fixed-timing-osqp", 4, "soft", "paper")
+    solved = 0
     for inst, ref in zip(instances, ipopt_runs[("soft", "paper")], strict=True):
         sol = b.solve(inst)
         if sol.ok:
+            solved += 1
             np.testing.assert_allclose(sol.sigma, inst.sigma_des, rtol=1e-9)
-            assert sol.cost >= ref.cost - 1e-6 * abs(ref.cost)
+            assert ref.ok and sol.cost >= ref.cost - 1e-6 * abs(ref.cost)
+        else:  # infeasible with the timing pinned: a status, never a bogus point
+            assert sol.status in ("infeasible", "failed")
+    # the property must have been checked: these instances give 10 of 20 solved
+    assert solved >= 5, solved
 
 
 def test_alip_qp_is_exact_for_one_step(instances):

@@ -114,7 +114,22 @@ def test_bench_lists_all_six_backends(tmp_path):
     ):
         e = doc["backends"][name]
         assert {"median_ms", "p99_ms", "solved", "cost_gap_vs_ipopt", "u1_dev_vs_ipopt_m"} <= set(e)
-        assert 0.0 <= e["solved"] <= 1.0
+        # solved is a fraction of the 4 instances, and the statuses add up to it
+        st = e["statuses"]
+        assert sum(st.values()) == 4 and e["solved"] == st["optimal"] / 4
+        assert 0.0 < e["median_ms"] <= e["p99_ms"]
+    B = doc["backends"]
+    assert B["ipopt"]["solved"] == 1.0
+    assert B["ipopt"]["cost_gap_vs_ipopt"] == {"median": 0.0, "max": 0.0}
+    for name in ("sqp-osqp", "sqp-clarabel"):  # converged SQP reaches IPOPT's optimum
+        assert B[name]["solved"] == 1.0
+        assert abs(B[name]["cost_gap_vs_ipopt"]["max"]) < 1e-4
+        assert B[name]["u1_dev_vs_ipopt_m"]["max"] < 1e-4
+    for name in ("mccormick-osqp", "mccormick-clarabel"):  # relaxations: bound below
+        assert B[name]["lower_bound_excess_vs_ipopt"]["max"] <= 1e-9
+        assert B[name]["cost_gap_vs_ipopt"]["median"] > 0  # their plan is not optimal
+    ft = B["fixed-timing-osqp"]  # a restriction: never cheaper than the NLP optimum
+    assert ft["solved"] > 0 and ft["cost_gap_vs_ipopt"]["median"] >= -1e-6
 
 
 def test_run_rom_writes_summary_and_steps(tmp_path):

@@ -264,3 +264,68 @@ def test_missing_the_exit_strip_is_not_completed():
     assert s["failure"]["step"] == course.n_stones + 1  # exit step 1
     assert s["failure"]["reason"].startswith(("fell", "step too long", "DCM"))
     assert s["exit"]["ok"] is False
+
+
+# --------------------------------------------------------------------------------------
+# Zero stance-ankle torque on the run_spec path, through the controller's fallbacks
+# --------------------------------------------------------------------------------------
+
+
+@pytest.mark.slow
+def test_zero_stance_ankle_torque_through_run_spec_and_fallbacks(monkeypatch):
+    """ALIP-MPC through ``run_spec`` on stones: every tick with a stance foot whose ankle is
+    meant to be free gets exactly zero ankle torque, also on the ticks right after each
+    contact switch, where both QP solves are made to fail (the safe command; before it,
+    the previous tick's torque was replayed: the old swing ankle's torque on the new stance
+    ankle) and on ticks where only the first solve fails (the relaxed re-solve)."""
+    from footstep_opt.experiments.spec import EpisodeSpec, run_spec
+    from footstep_opt.sim import wbc as W
+    from footstep_opt.sim.model import SIDES
+
+    seen = {"stance_ticks": 0, "max_ankle": 0.0, "forced": 0, "relaxed": 0, "calls": 0}
+    real_init, real_compute = W.WholeBodyController.__init__, W.WholeBodyController.compute
+
+    def init(self, *a, **k):
+        real_init(self, *a, **k)
+        solve = self.solver.solve
+        self._mode = None
+
+        def flaky(**kw):
+            if self._mode == "both" or self._mode == "first":
+                if self._mode == "first":
+                    self._mode = None  # the relaxed re-solve succeeds
+                return _Failed()
+            return solve(**kw)
+
+        self.solver.solve = flaky
+
+    def compute(self, cmd):
+        seen["calls"] += 1
+        pattern = tuple(bool(c) for c in cmd.contact)
+        switched = getattr(self, "_prev", None) not in (None, pattern)
+        self._prev = pattern
+        if switched:
+            self._mode = "both"
+            seen["forced"] += 1
+        elif seen["calls"] % 97 == 0:
+            self._mode = "first"
+            seen["relaxed"] += 1
+        tau = real_compute(self, cmd)
+        self._mode = None
+        for i, s in enumerate(SIDES):
+            if cmd.contact[i] and cmd.zero_ankle[i] and not cmd.cop_active[i]:
+                seen["stance_ticks"] += 1
+                seen["max_ankle"] = max(
+                    seen["max_ankle"], float(np.abs(tau[self.dm.legs[s].act[4:6]]).max())
+                )
+        return tau
+
+    monkeypatch.setattr(W.WholeBodyController, "__init__", init)
+    monkeypatch.setattr(W.WholeBodyController, "compute", compute)
+    res = run_spec(EpisodeSpec(sim="mujoco", profile="II", seed=0, steps=2))
+    s = res.summary
+    assert seen["forced"] >= 8 and seen["relaxed"] >= 5  # the fallbacks were exercised
+    assert s["wbc_safe_ticks"] == seen["forced"]
+    assert s["wbc_relaxed"] >= seen["relaxed"]
+    assert seen["stance_ticks"] > 3000
+    assert seen["max_ankle"] == 0.0

@@ -38,8 +38,12 @@ def test_flat_episode_completes_with_valid_summary(flat_episode, tmp_path):
     assert s["sim_s"] > 2.0 and s["wall_s"] > 0
     assert s["realtime_factor"] == pytest.approx(s["sim_s"] / s["wall_s"])
     tm = s["timing_us_per_tick"]
-    for k in ("sim", "estimation", "qp_build", "qp_solve", "planner", "other", "total"):
-        assert tm[k] >= 0
+    parts = [tm[k] for k in ("sim", "estimation", "qp_build", "qp_solve", "planner")]
+    assert all(v > 0 for v in parts), tm  # every part ran and was timed
+    assert tm["qp_build"] + tm["qp_solve"] > tm["planner"]  # the 1 kHz WBC dominates
+    # the parts and the rest add up to the wall time per tick
+    assert sum(parts) <= tm["total"] * (1 + 1e-6) + 0.05
+    assert sum(parts) + tm["other"] == pytest.approx(tm["total"], abs=0.1)
     assert tm["total"] == pytest.approx(1e6 * s["wall_s"] / s["ticks"], rel=0.05)
     # touchdowns follow the last plan: duration within 0.02 s, position within 0.04 m
     for r in res.steps:
