@@ -44,8 +44,11 @@ STEPS_COLUMNS: tuple[str, ...] = (
     "z0_y",
     "err_m",
     "failed",
+    "model_res_x",
+    "model_res_y",
 )
-"""Columns of ``steps.csv`` (world frame, m and s; one row per stone reached or failed)."""
+"""Columns of ``steps.csv`` (world frame, m and s; one row per stone reached or failed;
+``model_res_*``: :func:`model_residuals`, stance frame, m, empty when undefined)."""
 
 SUMMARY_FIELDS: tuple[str, ...] = (
     "sim",
@@ -68,6 +71,8 @@ SUMMARY_FIELDS: tuple[str, ...] = (
     "sim_s",
     "wall_s",
     "realtime_factor",
+    "model_residual_rms_m",
+    "planner_model",
 )
 """Fields of ``summary.json``, in order."""
 
@@ -103,6 +108,9 @@ class StepRecord:
         Stance foot centre during the step, world, m.
     t_start : float
         Episode time at the start of the step, s.
+    model_res_x, model_res_y : float
+        Model residual of this step's initial DCM (:func:`model_residuals`), stance frame,
+        m; NaN for the first step of an episode.
     """
 
     course_step: int
@@ -123,6 +131,8 @@ class StepRecord:
     stance_x: float = math.nan
     stance_y: float = math.nan
     t_start: float = math.nan
+    model_res_x: float = math.nan
+    model_res_y: float = math.nan
 
     @property
     def is_stone(self) -> bool:
@@ -132,9 +142,11 @@ class StepRecord:
     def csv_row(self) -> list[Any]:
         """The ``steps.csv`` row (``step`` = stone number)."""
         vals: list[Any] = [self.stone]
-        for c in STEPS_COLUMNS[1:-1]:
-            vals.append(float(getattr(self, c)))
-        vals.append(int(bool(self.failed)))
+        for c in STEPS_COLUMNS[1:]:
+            if c == "failed":
+                vals.append(int(bool(self.failed)))
+            else:
+                vals.append(float(getattr(self, c)))
         return vals
 
 
@@ -229,6 +241,7 @@ def build_summary(
     sim_s: float,
     wall_s: float,
     violations: int | None = None,
+    model: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """Assemble the ``summary.json`` dict (field order of :data:`SUMMARY_FIELDS`).
 
@@ -256,7 +269,15 @@ def build_summary(
         Simulated and wall time of the episode, s.
     violations : int, optional
         Stone touchdowns outside their box; default: the failed stone records.
+    model : dict, optional
+        The planner's model (:func:`planner_model`; default: from ``planner``). Its
+        ``lambda`` gives the model residuals (:func:`model_residuals`, written into
+        ``records``).
     """
+    if model is None:
+        model = planner_model(planner)
+    if model.get("lambda") is not None:
+        model_residuals(records, model["lambda"])
     stones = [r for r in records if r.is_stone]
     reached = [r for r in stones if not r.failed]
     errs = np.array([r.err_m for r in reached], dtype=float)
@@ -295,7 +316,87 @@ def build_summary(
         "sim_s": _f(sim_s),
         "wall_s": _f(wall_s),
         "realtime_factor": _f(sim_s / wall_s) if wall_s > 0 else None,
+        "model_residual_rms_m": residual_rms(records),
+        "planner_model": model,
     }
+
+
+MODEL_MAP = "z0[k] = exp(lambda * actual_T[k-1]) * z0[k-1] - (touchdown[k-1] - stance[k-1])"
+"""The step-to-step map (10) the residual tests, per axis (``stance[k-1]`` is the touchdown
+of step k-2: the stance foot of step k-1)."""
+
+
+def planner_model(planner: Any, default: Any = None) -> dict[str, Any]:
+    """``summary.json`` ``planner_model``: the ALIP the planner plans with.
+
+    The parameters come from ``planner.params`` (or ``planner.planner.params`` for a
+    wrapper such as :class:`~footstep_opt.planner.ReferenceApproach`), else ``default``
+    (an :class:`~footstep_opt.alip.ALIPParams`, the loop's). Fields: ``map`` (the map the
+    model residual tests), ``lambda`` ``[lx, ly]`` (1/s), ``height_m`` ``[Hx, Hy]`` (the
+    ALIP heights ``g / lambda^2``), ``mass_kg``, ``g``.
+    """
+    p = getattr(planner, "params", None)
+    if p is None:
+        p = getattr(getattr(planner, "planner", None), "params", None)
+    if p is None:
+        p = default
+    if p is None:
+        return {"map": MODEL_MAP, "lambda": None}
+    lam = model_lambda(p)
+    return {
+        "map": MODEL_MAP,
+        "lambda": [float(lam[0]), float(lam[1])],
+        "height_m": [float(p.g / lam[0] ** 2), float(p.g / lam[1] ** 2)],
+        "mass_kg": float(p.mass),
+        "g": float(p.g),
+    }
+
+
+def model_lambda(params: Any) -> np.ndarray:
+    """Per-axis lambda (x, y) of an :class:`~footstep_opt.alip.ALIPParams`, 1/s."""
+    lam = getattr(params, "lam_xy", None)
+    if lam is None:
+        lam = (params.lam, params.lam)
+    return np.asarray(lam, dtype=float)
+
+
+def model_residuals(records: Sequence[StepRecord], lam: Sequence[float]) -> np.ndarray:
+    """Model residual of every step (DESIGN.md), stance frame, m; fills the records.
+
+    For record k (consecutive course steps of one episode) the prediction of its initial
+    DCM from step k-1 is ``exp(lambda_a actual_T[k-1]) z0[k-1] - u[k-1]`` per axis ``a``
+    with ``u[k-1] = touchdown[k-1] - stance[k-1]`` (the actual step). The residual is
+    ``z0[k]`` minus that prediction; NaN for the first record (and after a gap).
+
+    Returns
+    -------
+    (n, 2) array
+        The residuals (also written to ``model_res_x`` / ``model_res_y``).
+    """
+    lam_a = np.asarray(lam, dtype=float)
+    out = np.full((len(records), 2), np.nan)
+    for i in range(1, len(records)):
+        a, b = records[i - 1], records[i]
+        if b.course_step != a.course_step + 1:
+            continue
+        u = np.array([a.touchdown_x - a.stance_x, a.touchdown_y - a.stance_y])
+        pred = np.exp(lam_a * a.actual_T) * np.array([a.z0_x, a.z0_y]) - u
+        out[i] = np.array([b.z0_x, b.z0_y]) - pred
+    for r, v in zip(records, out, strict=True):
+        r.model_res_x, r.model_res_y = float(v[0]), float(v[1])
+    return out
+
+
+def residual_rms(records: Sequence[StepRecord]) -> list[float | None]:
+    """Per-axis RMS of the stone steps' model residuals (``steps.csv`` rows), m."""
+    res = np.array(
+        [[r.model_res_x, r.model_res_y] for r in records if r.is_stone], dtype=float
+    ).reshape(-1, 2)
+    out: list[float | None] = []
+    for a in range(2):
+        v = res[:, a][np.isfinite(res[:, a])]
+        out.append(_f(np.sqrt(np.mean(v**2))) if v.size else None)
+    return out
 
 
 def json_safe(obj: Any) -> Any:

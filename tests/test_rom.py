@@ -341,7 +341,7 @@ def test_determinism_and_noise() -> None:
     a = run_episode(course, CapturePointPlanner(), seed=11, options=opts)
     b = run_episode(course, CapturePointPlanner(), seed=11, options=opts)
     c = run_episode(course, CapturePointPlanner(), seed=12, options=opts)
-    assert [r.csv_row() for r in a.steps] == [r.csv_row() for r in b.steps]
+    assert repr([r.csv_row() for r in a.steps]) == repr([r.csv_row() for r in b.steps])
     for k in ("t", "com", "dcm", "stance"):
         np.testing.assert_array_equal(a.trace[k], b.trace[k])
     assert [r.csv_row() for r in a.steps] != [r.csv_row() for r in c.steps]

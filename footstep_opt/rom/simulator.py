@@ -59,7 +59,7 @@ from footstep_opt.alip import (
     z_bounds_x,
     z_bounds_y,
 )
-from footstep_opt.episode import EpisodeResult, StepRecord, build_summary
+from footstep_opt.episode import EpisodeResult, StepRecord, build_summary, planner_model
 from footstep_opt.terrain import Course
 from footstep_opt.types import PlannerInput, StepPlan
 
@@ -348,6 +348,7 @@ class ROMSimulator:
             solver_failures=n_fail,
             sim_s=sim_s,
             wall_s=wall_s,
+            model=planner_model(planner, p),
         )
         tr = None
         if trace_ticks is not None:

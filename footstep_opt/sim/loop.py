@@ -60,7 +60,7 @@ import mujoco
 import numpy as np
 
 from footstep_opt.alip import ALIPParams, z_bounds_x, z_bounds_y
-from footstep_opt.episode import EpisodeResult, StepRecord, build_summary
+from footstep_opt.episode import EpisodeResult, StepRecord, build_summary, planner_model
 from footstep_opt.sim.model import FOOT_HALF, SCENE_XML, DigitModel
 from footstep_opt.sim.walker import StepRecord as WalkStep
 from footstep_opt.sim.walker import Walker, WalkerConfig
@@ -605,6 +605,7 @@ def run_mujoco_episode(
         solver_failures=adapter.n_fail,
         sim_s=sim_s,
         wall_s=wall_s,
+        model=planner_model(planner, params),
     )
     n = max(res.ticks, 1)
     tm = res.timing
