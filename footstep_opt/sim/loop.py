@@ -34,9 +34,15 @@ the standing start and the approach)
 * ``"fell: pelvis height ..."`` (pelvis less than ``WalkerConfig.fall_height`` = 0.55 m above
   the walking surface), ``"fell: torso tilt ..."`` (pelvis z axis more than
   ``WalkerConfig.fall_tilt`` = 0.6 rad from vertical), ``"fell: non-foot contact"`` (any
-  robot geom other than a foot touching the environment);
-* ``"step too long: ..."`` (no touchdown after ``WalkerConfig.max_step_time``),
-  ``"non-finite state"``.
+  robot geom other than a foot touching the environment), ``"fell: self-collision"`` (a
+  foot, shin or thigh touching one of the other leg: the contact pairs of ``digit.xml``);
+* ``"step too long: ..."`` (no touchdown after ``WalkerConfig.max_step_time``);
+* ``"simulation unstable: <warnings> at tick k (t = ... s)"``: a MuJoCo warning (bad
+  ``qpos``/``qvel``/``qacc``, full contact or constraint buffer; read every tick) or a
+  non-finite state. MuJoCo's automatic reset is disabled
+  (:func:`~footstep_opt.sim.model.disable_autoreset`): with it, a blow-up silently put the
+  robot back at ``qpos0`` and was blamed on something else. ``summary["unstable_tick"]``
+  is that tick (None otherwise).
 
 A planner call that raises, returns a non-finite plan or ``ok = False`` is a solver failure:
 counted; the last valid plan of the step is kept (the target centre and ``T_des`` when there
@@ -457,7 +463,10 @@ def run_mujoco_episode(
         ``summary`` with the DESIGN.md fields (``sim = "mujoco"``; ``sim_s`` includes the
         standing start) plus ``timing_us_per_tick`` (wall time per 1 ms tick and part: ``sim``,
         ``estimation``, ``qp_build``, ``qp_solve``, ``planner``, ``other``, ``total``),
-        ``wbc_failures``, ``wbc_relaxed``, ``ticks``, ``stone_height_m``, ``ankle_strategy``,
+        ``wbc_failures``, ``wbc_relaxed``, ``wbc_safe_ticks`` (ticks on which both QP
+        solves failed and the WBC's safe command was applied), ``ankle_limit_ticks``
+        (single-support ticks with a joint-limit moment on the stance ankle),
+        ``unstable_tick``, ``ticks``, ``stone_height_m``, ``ankle_strategy``,
         ``ankle_active_s`` (time with a nonzero ankle CoP offset, s); ``steps`` (approach
         included); ``trace`` (``t``, ``pelvis`` (n, 3), ``com`` (n, 3), ``cop`` (n, 2: the
         ankle strategy's CoP offset from the stance sole centre), world, m, every
@@ -620,6 +629,9 @@ def run_mujoco_episode(
     per["total"] = wall_s
     summary["timing_us_per_tick"] = {k: round(1e6 * v / n, 2) for k, v in per.items()}
     summary["wbc_failures"] = int(res.wbc_failures)
+    summary["unstable_tick"] = res.unstable_tick
+    summary["wbc_safe_ticks"] = int(getattr(walker.wbc, "safe_count", 0))
+    summary["ankle_limit_ticks"] = int(walker.ankle_limit_ticks)
     summary["wbc_relaxed"] = int(getattr(walker.wbc, "relaxed_count", 0))
     summary["ticks"] = int(res.ticks)
     summary["stone_height_m"] = float(ground_z)
