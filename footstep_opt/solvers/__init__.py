@@ -7,6 +7,7 @@ from __future__ import annotations
 
 from footstep_opt.solvers.alip_qp import ALIPQP
 from footstep_opt.solvers.base import Backend, Solution
+from footstep_opt.solvers.bnb import BranchAndBound
 from footstep_opt.solvers.fixed_timing import FixedTimingOSQP
 from footstep_opt.solvers.ipopt import IpoptBackend
 from footstep_opt.solvers.mccormick import McCormickClarabel, McCormickOSQP
@@ -19,8 +20,9 @@ BACKENDS: dict[str, type[Backend]] = {
     "mccormick-osqp": McCormickOSQP,
     "mccormick-clarabel": McCormickClarabel,
     "fixed-timing-osqp": FixedTimingOSQP,
+    "bnb": BranchAndBound,
 }
-"""The six MPC backends (DESIGN.md names)."""
+"""The MPC backends (DESIGN.md names)."""
 
 EXTRA_BACKENDS: dict[str, type[Backend]] = {"alip-qp": ALIPQP}
 """Backends outside the six: the one-step ALIP-QP (horizon 1 only)."""

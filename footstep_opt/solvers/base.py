@@ -43,6 +43,9 @@ class Solution:
         Solver iterations (QPs for SQP).
     z_violation : float
         Largest violation of the z bounds (17) at the returned point, m.
+    gap, nodes : float | None, int | None
+        Branch and bound only: the certified gap ``(cost - lower_bound) / |cost|`` and the
+        number of nodes (relaxations) solved.
     """
 
     backend: str
@@ -56,6 +59,8 @@ class Solution:
     lower_bound: float | None = None
     iterations: int = 0
     z_violation: float = 0.0
+    gap: float | None = None
+    nodes: int | None = None
     x: np.ndarray | None = field(default=None, repr=False)
     info: dict[str, Any] = field(default_factory=dict)
 
@@ -67,7 +72,7 @@ class Solution:
         def arr(a: np.ndarray | None) -> Any:
             return None if a is None else np.asarray(a).tolist()
 
-        return {
+        out = {
             "backend": self.backend,
             "status": self.status,
             "cost": self.cost,
@@ -80,6 +85,9 @@ class Solution:
             "iterations": self.iterations,
             "z_violation": self.z_violation,
         }
+        if self.nodes is not None:
+            out["gap"], out["nodes"] = self.gap, self.nodes
+        return out
 
 
 @dataclass
@@ -156,7 +164,7 @@ class Backend:
     def _finish(self, inst: ProblemInstance, p: np.ndarray, raw: RawResult) -> Solution:
         if raw.x is None or not np.all(np.isfinite(raw.x)) or raw.status != "optimal":
             status = raw.status if raw.status != "optimal" else "failed"
-            return Solution(
+            sol = Solution(
                 self.name,
                 status,
                 None,
@@ -168,6 +176,8 @@ class Backend:
                 iterations=raw.iterations,
                 info=raw.info,
             )
+            sol.nodes = raw.info.get("nodes")
+            return sol
         V = self.form.vars
         x = np.asarray(raw.x, dtype=float)
         sigma = np.minimum(np.maximum(x[V.sigma], inst.sigma_min_k), inst.sigma_max_k)
@@ -175,7 +185,7 @@ class Backend:
         xt, viol = self.form.true_point(inst, sigma, u)
         cost = self.form.cost(xt, p, with_penalty=V.soft)
         self._last_x = xt if not self.relaxation else self._last_x
-        return Solution(
+        sol = Solution(
             backend=self.name,
             status="optimal",
             cost=cost,
@@ -190,6 +200,9 @@ class Backend:
             x=xt,
             info=raw.info,
         )
+        if "nodes" in raw.info:
+            sol.gap, sol.nodes = raw.info.get("gap"), raw.info["nodes"]
+        return sol
 
     def _solve(self, inst: ProblemInstance, p: np.ndarray, x0: np.ndarray) -> RawResult:
         raise NotImplementedError

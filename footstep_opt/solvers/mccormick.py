@@ -154,12 +154,14 @@ class McCormickBackend(Backend):
         c = q + np.bincount(cols, weights=A_nz[nz] * y_r[rows], minlength=self.tpl.n)
         w_lo, w_hi = self._w_bounds(lo, hi)
         blo, bhi = np.concatenate((lo, w_lo)), np.concatenate((hi, w_hi))
-        if max(-blo.min(), bhi.max()) >= 0.5 * INF:
-            return None
         d = self._diag_buf
         d[self._P_diag_idx[0]] = P_nz[self._P_diag_idx[1]]
         pos = d > 0
         xs = np.where(c >= 0, blo, bhi)  # linear directions: the box corner
+        # An infinite corner in a direction of nonzero slope makes the bound -inf.
+        if np.any(~pos & (c != 0) & (np.abs(xs) >= 0.5 * INF)):
+            return None
+        xs = np.where(~pos & (c == 0), 0.0, xs)
         xs[pos] = np.clip(-c[pos] / d[pos], blo[pos], bhi[pos])
         return float(0.5 * np.dot(d * xs, xs) + np.dot(c, xs) - support)
 
@@ -172,10 +174,19 @@ class McCormickBackend(Backend):
         b = self.bounds(p)
         if b is None:
             return RawResult("infeasible", info={"reason": "bound propagation"})
-        lo, hi = b
+        return self.solve_in_box(p, *b)
+
+    def solve_in_box(self, p: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> RawResult:
+        """The relaxation over the variable box ``[lo, hi]`` (already propagated bounds,
+        which must contain every point of interest): envelopes and variable rows from it."""
         i, j = self._pairs[:, 0], self._pairs[:, 1]
         P_nz, q, A_nz, l_, u_ = self.tpl.evaluate(p, lo[i], hi[i], lo[j], hi[j])
         n_x = self.form.n_x
+        # The propagated box is implied by the constraints: impose it on the variable rows
+        # too (the envelopes alone do not bound z where the z bounds are soft).
+        box = slice(self._m_r, self._m_r + n_x)
+        l_[box] = np.maximum(l_[box], lo)
+        u_[box] = np.minimum(u_[box], hi)
         res = self.engine.solve(P_nz, q, A_nz, l_, u_)
         if res.status != "optimal":
             return RawResult(res.status, iterations=res.iterations)

@@ -506,10 +506,194 @@ class ClarabelEngine:
         return QPResult("failed", None, None, None, int(sol.iterations))
 
 
+class _DenseMaps:
+    """Scatter maps from a template's CSC nonzeros to dense ``P`` (symmetric) and ``A``."""
+
+    def __init__(self, tpl: QPTemplate):
+        P = tpl.P_pattern
+        cols = np.repeat(np.arange(P.shape[1]), np.diff(P.indptr))
+        self.P_r, self.P_c = P.indices.copy(), cols
+        A = tpl.A_pattern
+        self.A_r, self.A_c = A.indices.copy(), np.repeat(np.arange(A.shape[1]), np.diff(A.indptr))
+        self.H = np.zeros((tpl.n, tpl.n))
+        self.A = np.zeros((tpl.m, tpl.n))
+
+    def dense(self, P_nz: np.ndarray, A_nz: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        H, A = self.H, self.A
+        H[self.P_r, self.P_c] = P_nz
+        H[self.P_c, self.P_r] = P_nz
+        A[self.A_r, self.A_c] = A_nz
+        return H, A
+
+
+class DAQPEngine:
+    """Persistent DAQP workspace (dual active set, dense): set up once, then ``update``.
+
+    DAQP keeps its working set between calls, so a sequence of similar QPs (SQP iterations,
+    branch-and-bound nodes, planner periods) is warm-started by construction. Singular
+    Hessians (the McCormick products carry no cost) use DAQP's proximal iterations.
+    """
+
+    def __init__(self, tpl: QPTemplate, **settings):
+        import daqp
+
+        self._daqp = daqp
+        self.tpl = tpl
+        self.settings = {"primal_tol": 1e-8, "iter_limit": 2000, **settings}
+        self._maps = _DenseMaps(tpl)
+        self._sense = np.where(tpl.eq_rows, 5, 0).astype(np.int32)
+        self._model = None
+
+    def reset(self) -> None:
+        self._model = None
+
+    def solve(self, P_nz, q, A_nz, lo, hi, x0=None, y0=None) -> QPResult:
+        H, A = self._maps.dense(P_nz, A_nz)
+        lo = np.maximum(lo, -INF)
+        hi = np.minimum(hi, INF)
+        if self._model is None:
+            self._model = self._daqp.Model()
+            for k, v in self.settings.items():
+                self._model.settings = {k: v}
+            self._model.setup(H, q, A, hi, lo, self._sense.copy())
+        else:
+            self._model.update(H=H, f=q, A=A, bupper=hi, blower=lo)
+        x, fval, flag, info = self._model.solve()
+        it = int(info.get("iterations", 0))
+        if flag > 0:
+            return QPResult("optimal", np.array(x), np.array(info["lam"]), float(fval), it)
+        self._model = None  # a failed workspace is not reused (its working set is stale)
+        if flag == -1:
+            return QPResult("infeasible", None, None, None, it)
+        return QPResult("failed", None, None, None, it)
+
+
+class QpsolversEngine:
+    """Any solver that :mod:`qpsolvers` has installed, through one-shot ``solve_problem``.
+
+    The QP is passed as ``G y <= h`` (finite inequality sides), ``A_eq y = b`` and box
+    bounds, dense or sparse as the solver prefers. One-shot: the solver's setup runs on
+    every call (no workspace survives), so this is the reference path, not the hot one;
+    ``initvals`` warm-starts the solvers that accept it.
+    """
+
+    def __init__(self, tpl: QPTemplate, solver: str, **settings):
+        import qpsolvers
+
+        if solver not in qpsolvers.available_solvers:
+            raise ValueError(
+                f"QP solver {solver!r} is not installed; installed: "
+                + ", ".join(sorted(qpsolvers.available_solvers))
+            )
+        self._qps = qpsolvers
+        self.solver, self.tpl, self.settings = solver, tpl, settings
+        self._maps = _DenseMaps(tpl)
+        self._eq = np.flatnonzero(tpl.eq_rows)
+        ineq = ~tpl.eq_rows
+        self._up = np.flatnonzero(ineq & ~tpl.free_hi)
+        self._lo = np.flatnonzero(ineq & ~tpl.free_lo)
+        self._sparse = solver in qpsolvers.sparse_solvers
+
+    def reset(self) -> None:
+        pass
+
+    def solve(self, P_nz, q, A_nz, lo, hi, x0=None, y0=None) -> QPResult:
+        H, A = self._maps.dense(P_nz, A_nz)
+        fin_up = self._up[hi[self._up] < 0.5 * INF]
+        fin_lo = self._lo[lo[self._lo] > -0.5 * INF]
+        G = np.vstack([A[fin_up], -A[fin_lo]])
+        h = np.concatenate([hi[fin_up], -lo[fin_lo]])
+        Aeq, beq = A[self._eq], lo[self._eq]
+        if self._sparse:
+            H, G, Aeq = sp.csc_matrix(H), sp.csc_matrix(G), sp.csc_matrix(Aeq)
+        prob = self._qps.Problem(H, q, G, h, Aeq if len(beq) else None, beq if len(beq) else None)
+        try:
+            sol = self._qps.solve_problem(
+                prob, solver=self.solver, initvals=x0, verbose=False, **self.settings
+            )
+        except Exception:
+            return QPResult("failed", None, None, None, 0)
+        if not sol.found or sol.x is None or not np.all(np.isfinite(sol.x)):
+            return QPResult("failed", None, None, None, 0)
+        y = np.zeros(self.tpl.m)
+        if sol.z is not None:  # multipliers of G y <= h, back onto the template rows
+            nu = len(fin_up)
+            y[fin_up] += sol.z[:nu]
+            y[fin_lo] -= sol.z[nu:]
+        if sol.y is not None and len(beq):
+            y[self._eq] = sol.y
+        x = np.asarray(sol.x, dtype=float)
+        obj = (
+            float(0.5 * x @ (H @ x) + q @ x)
+            if not self._sparse
+            else float(0.5 * x @ (H @ x) + q @ x)
+        )
+        return QPResult("optimal", x, y, obj, 0)
+
+
+PERSISTENT_ENGINES = ("osqp", "clarabel", "daqp")
+"""QP solvers with a persistent, updated workspace in this module (the hot path)."""
+
+
+def qp_solver_names() -> list[str]:
+    """Every QP solver name accepted by :func:`make_engine` on this machine."""
+    try:
+        import qpsolvers
+
+        others = sorted(s for s in qpsolvers.available_solvers if s not in PERSISTENT_ENGINES)
+    except ImportError:  # qpsolvers is optional: the persistent engines still work
+        others = []
+    return [*PERSISTENT_ENGINES, *others]
+
+
 def make_engine(name: str, tpl: QPTemplate, **settings):
-    """Engine by name: ``"osqp"`` or ``"clarabel"``."""
+    """Engine by name: persistent ``"osqp"``, ``"clarabel"``, ``"daqp"``, or any other
+    solver :mod:`qpsolvers` has installed (one-shot calls, see :class:`QpsolversEngine`)."""
     if name == "osqp":
         return OSQPEngine(tpl, **settings)
     if name == "clarabel":
         return ClarabelEngine(tpl, **settings)
-    raise ValueError(f"unknown QP engine {name!r} (expected 'osqp' or 'clarabel')")
+    if name == "daqp":
+        return DAQPEngine(tpl, **settings)
+    if name in qp_solver_names():
+        return QpsolversEngine(tpl, name, **settings)
+    raise ValueError(f"unknown QP solver {name!r}; installed: " + ", ".join(qp_solver_names()))
+
+
+def lagrangian_qp(form: MPCFormulation) -> QPTemplate:
+    """Box-constrained Lagrangian of the dynamics, made convex by an alpha-BB term in sigma.
+
+    For multipliers ``lam`` of the dynamics (14), any ``x`` that satisfies them has
+    ``f(x) = f(x) + lam' g_bil(x)``, and on a box ``lo <= x <= hi``
+    ``alpha_k (sigma_k - lo_k)(sigma_k - hi_k) <= 0``; so the minimum of
+
+        f(x)/scale + lam' g_bil(x) + sum_k alpha_k (sigma_k - lo_k)(sigma_k - hi_k)
+
+    over the box and the linear rows is a lower bound on the (scaled) MPC restricted to the
+    box, a convex QP once ``alpha`` makes each coupled block ``{sigma^k, z^(k-1)}`` positive
+    semidefinite. Its error vanishes quadratically with the sigma widths (alpha-BB).
+    Inputs ``(lam, alpha, lo, hi, p)``; ``meta['const']`` is a function of the same inputs
+    returning the objective's constant term; ``meta['blocks']`` locates the coupled blocks.
+    """
+    x, p = form.x, form.p
+    n_bil = form.g_bil.shape[0]
+    N, V = form.N, form.vars
+    lam = ca.SX.sym("lam", n_bil)
+    alpha = ca.SX.sym("alpha", N)
+    lo, hi = ca.SX.sym("lo", form.n_x), ca.SX.sym("hi", form.n_x)
+    obj = form.f / form.scale + ca.dot(lam, form.g_bil)
+    for k in range(N):
+        i = int(V.sigma[k])
+        obj += alpha[k] * (x[i] - lo[i]) * (x[i] - hi[i])
+    rows = ca.vertcat(form.g_lin, x)
+    lo_r = ca.vertcat(form.lbg_lin, ca.fmax(lo, form.lbx))
+    hi_r = ca.vertcat(form.ubg_lin, ca.fmin(hi, form.ubx))
+    eq = np.zeros(rows.shape[0], dtype=bool)
+    inputs = [lam, alpha, lo, hi, p]
+    groups = _bilinear_groups(form)
+    tpl = _build("lagr_qp", inputs, x, obj, rows, lo_r, hi_r, eq, dense_groups=groups)
+    const = ca.substitute(obj, x, ca.SX.zeros(form.n_x))
+    tpl.meta["const"] = FastFunction(ca.Function("lagr_const", inputs, [const]))
+    tpl.meta["blocks"] = _hessian_blocks(form, tpl.P_pattern)
+    tpl.meta["groups"] = groups
+    return tpl

@@ -1,0 +1,440 @@
+"""``bnb``: spatial branch and bound on the timing variables, a certified global optimum.
+
+Fixing ``sigma^1..sigma^N`` makes the dynamics (14) linear, so the MPC is then a convex QP in
+``(z, u[, s])``: the only non-convexity is in the N timing variables. The tree therefore
+branches on sigma alone (boxes ``[lo_k, hi_k]`` inside (16)):
+
+* **lower bound of a node**: the McCormick relaxation (:mod:`.mccormick`) with the node's
+  sigma box in place of (16), after bound propagation through the linear rows and the
+  dynamics (so the ``z`` ranges, hence the envelopes, shrink with the box). Its value is
+  certified by weak duality from the QP multipliers where the relaxation's objective is
+  separable (paper stone mode); in exact stone mode it is the relaxed optimum's value,
+  exact to the QP solver's tolerance (see ``docs/backends.md``);
+* **upper bound**: the fixed-sigma QP (the problem itself at fixed timing) at the node
+  relaxation's sigma, a feasible point whose cost is (13); the root incumbent (and the
+  final one) is polished by a converged SQP from it, which ends on a KKT point;
+* best-first search, branching on the sigma whose McCormick products are most violated at
+  the relaxed point, at that relaxed value (kept inside the middle half of the box), so
+  that the relaxed point is cut off in both children;
+* it stops when ``UB - LB <= max(atol, rtol |UB|)`` (``gap`` is that difference relative
+  to ``max(|UB|, 1e-9)``), at ``max_nodes`` nodes, or after ``time_limit`` seconds; it is
+  anytime: the incumbent is returned with its certified gap.
+
+Every QP runs on persistent engines that are set up once and only updated (one for the
+node relaxations, one for the fixed-sigma QP, the SQP's own); nothing is rebuilt per node.
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+import time
+
+import numpy as np
+
+from footstep_opt.instance import ProblemInstance
+from footstep_opt.solvers.base import Backend, RawResult
+from footstep_opt.solvers.fixed_timing import LinearQPBackend
+from footstep_opt.solvers.mccormick import McCormickBackend
+from footstep_opt.solvers.qp import lagrangian_qp, make_engine
+from footstep_opt.solvers.sqp import SQPBackend
+
+RTOL = 1e-4
+"""Relative gap at which a solve counts as certified (DESIGN.md)."""
+
+ATOL = 1e-6
+"""Absolute gap at which a solve counts as certified (cost units of (13))."""
+
+MAX_POLISH = 8
+"""SQP descents from improved incumbents per solve (each about 0.5 ms)."""
+
+HARD_FEAS_TOL = 1e-6
+"""Largest z-bound violation (m) of a fixed-sigma QP point accepted as an incumbent in hard
+mode (the QP solver's own tolerance)."""
+
+
+class _NodeRelaxation(McCormickBackend):
+    """McCormick relaxation used as the node bound (its engine persists across nodes)."""
+
+    relaxation = True
+
+
+class _FixedSigma(LinearQPBackend):
+    """The fixed-sigma QP at a given sigma (``xbar``'s sigma is the pinned value)."""
+
+    pin_sigma = True
+    needs_start = False
+
+    def solve_at(self, p: np.ndarray, sigma: np.ndarray):
+        """``(x, dynamics multipliers)`` of the QP at this sigma, or None if infeasible."""
+        xbar = np.zeros(self.form.n_x)
+        xbar[self.form.vars.sigma] = sigma
+        P_nz, q, A_nz, lo, hi = self.tpl.evaluate(xbar, p)
+        ws = self._prev or (None, None)
+        res = self.engine.solve(P_nz, q, A_nz, lo, hi, x0=ws[0], y0=ws[1])
+        if res.status != "optimal":
+            return None
+        self._prev = (res.x, res.y)
+        return res.x, res.y[self.tpl.meta["bil_rows"]]
+
+
+class BranchAndBound(Backend):
+    """Spatial branch and bound on sigma with McCormick node bounds (see module doc).
+
+    Parameters
+    ----------
+    qp_solver : str
+        Engine of every QP (node relaxations, fixed-sigma QPs, SQP polish).
+    rtol, atol : float
+        Certification gap: stop when ``UB - LB <= max(atol, rtol |UB|)``.
+    max_nodes : int
+        Node limit (relaxations solved).
+    time_limit : float
+        Wall-time limit per solve, s (anytime: the incumbent is returned with its gap).
+    polish : bool
+        Polish the root and final incumbents with a converged SQP.
+    """
+
+    name = "bnb"
+    needs_start = True
+
+    def __init__(
+        self,
+        horizon: int,
+        z_bounds="hard",
+        stones="paper",
+        qp_solver: str = "daqp",
+        rtol: float = RTOL,
+        atol: float = ATOL,
+        max_nodes: int = 20000,
+        time_limit: float = 2.0,
+        polish: bool = True,
+        **engine_settings,
+    ):
+        super().__init__(horizon, z_bounds, stones)
+        self.rtol, self.atol = float(rtol), float(atol)
+        self.max_nodes, self.time_limit, self.polish = int(max_nodes), float(time_limit), polish
+        self.qp_solver = qp_solver
+        mc_settings = dict(engine_settings)
+        if qp_solver == "osqp":
+            # Node bounds are certified from the multipliers; tighter ADMM accuracy keeps
+            # them within the 1e-4 certification gap.
+            mc_settings = {"eps_abs": 1e-7, "eps_rel": 1e-7, **mc_settings}
+        relax = type("_R", (_NodeRelaxation,), {"engine_name": qp_solver})
+        fixed = type("_F", (_FixedSigma,), {"engine_name": qp_solver})
+        local = type("_S", (SQPBackend,), {"engine_name": qp_solver})
+        self.relax = relax(horizon, z_bounds, stones, **mc_settings)
+        self.fixed = fixed(horizon, z_bounds, stones, **engine_settings)
+        self.local = local(horizon, z_bounds, stones, **engine_settings)
+        self.lag_tpl = lagrangian_qp(self.form)
+        self.lag_tpl.evaluate(
+            *[
+                np.zeros(f.nnz_in(i))
+                for i, f in enumerate([self.lag_tpl.fn] * self.lag_tpl.fn.n_in())
+            ]
+        )
+        self.lag_engine = make_engine(qp_solver, self.lag_tpl, **engine_settings)
+        self._zero_alpha = np.zeros(self.form.N)
+        # The sigma of each coupled block, in the order of meta["blocks"].
+        sig_pos = {int(s_): k for k, s_ in enumerate(self.form.vars.sigma)}
+        self._blk_sigma = [
+            next(sig_pos[v] for v in g if v in sig_pos) for g in self.lag_tpl.meta["groups"]
+        ]
+        sl = self.form.params.slices()
+        self._smin, self._smax = sl["sigma_min"], sl["sigma_max"]
+        V = self.form.vars
+        self._sig = V.sigma
+        pairs = self.relax._pairs
+        # Which sigma (0..N-1) each bilinear pair multiplies.
+        pos = {int(s): k for k, s in enumerate(V.sigma)}
+        self._pair_sigma = np.array([pos[int(i)] for i in pairs[:, 0]], dtype=int)
+
+    def reset(self, full: bool = False) -> None:
+        super().reset(full)
+        for b in (self.relax, self.fixed, self.local):
+            b.reset(full)
+        if full:
+            self.lag_engine.reset()
+
+    # -- pieces -------------------------------------------------------------------------
+    def _prepare(self, inst: ProblemInstance, p: np.ndarray) -> None:
+        """Per-solve data of the bound tightening: the rows of (14) and the cost weights."""
+        *_, Jx, Jw, c0 = self.relax._struct(p)
+        jx, jw, c0 = Jx.tolist(), Jw.tolist(), c0.tolist()
+        rows = []
+        for r, st, k_st, xs, ws in self.relax._row_terms:
+            lin = [(st, jx[k_st])] + [(i, jx[k]) for i, k in xs]
+            bil = [(i, j, jw[k]) for (i, j), k in ws]
+            rows.append((c0[r], lin, bil))
+        self._rows = rows
+        # Cost-based bounds: every term of (13) is at most the incumbent's cost, so
+        # |x - x_des| <= sqrt(UB / weight) for each directly weighted variable.
+        V, N = self.form.vars, self.form.N
+        wz = inst.beta[:, None] * inst.alpha
+        idx = [*V.z.ravel(), *V.sigma]
+        tgt = [*inst.z_des.ravel(), *inst.sigma_des]
+        wts = [*wz[:, :2].ravel(), *wz[:, 2]]
+        if self.form.stones == "paper":
+            idx += [*V.u.ravel()]
+            tgt += [*inst.u_des.ravel()]
+            wts += [*wz[:, 3:5].ravel()]
+        keep = np.array(wts) > 0
+        self._cb_idx = np.array(idx)[keep]
+        self._cb_tgt = np.array(tgt)[keep]
+        self._cb_w = np.array(wts)[keep]
+        del N
+
+    def _tighten(self, lo: np.ndarray, hi: np.ndarray, ub: float):
+        """Cost-based bounds, then forward-backward interval propagation through (14).
+
+        Returns the tightened ``(lo, hi)`` or None if the box is empty (infeasible, or no
+        point in it can beat the incumbent).
+        """
+        if math.isfinite(ub):
+            r = np.sqrt(max(ub, 0.0) / self._cb_w)
+            i = self._cb_idx
+            lo[i] = np.maximum(lo[i], self._cb_tgt - r)
+            hi[i] = np.minimum(hi[i], self._cb_tgt + r)
+            if np.any(lo > hi + 1e-12):
+                return None
+        L, H = lo.tolist(), hi.tolist()
+        for _ in range(3):
+            changed = False
+            for c0, lin, bil in self._rows:
+                # Term ranges: a x (linear) and b x_i x_j (bilinear).
+                tr = []
+                for i, a in lin:
+                    t1, t2 = a * L[i], a * H[i]
+                    tr.append((t1, t2) if t1 <= t2 else (t2, t1))
+                for i, j, b in bil:
+                    cs = (L[i] * L[j], L[i] * H[j], H[i] * L[j], H[i] * H[j])
+                    t1, t2 = b * min(cs), b * max(cs)
+                    tr.append((t1, t2) if t1 <= t2 else (t2, t1))
+                smin = c0 + sum(t[0] for t in tr)
+                smax = c0 + sum(t[1] for t in tr)
+                for n, (i, a) in enumerate(lin):
+                    # a x_i = -(sum of the others)
+                    omin, omax = smin - tr[n][0], smax - tr[n][1]
+                    v1, v2 = -omax / a, -omin / a
+                    if v1 > v2:
+                        v1, v2 = v2, v1
+                    if v1 > L[i] + 1e-12:
+                        L[i], changed = v1, True
+                    if v2 < H[i] - 1e-12:
+                        H[i], changed = v2, True
+                    if L[i] > H[i] + 1e-12:
+                        return None
+                for n, (i, j, b) in enumerate(bil):
+                    m = len(lin) + n
+                    omin, omax = smin - tr[m][0], smax - tr[m][1]
+                    p1, p2 = -omax / b, -omin / b
+                    if p1 > p2:
+                        p1, p2 = p2, p1
+                    # x_i x_j in [p1, p2]: divide by a factor whose range excludes 0.
+                    for a_, b_ in ((i, j), (j, i)):
+                        dl, dh = L[b_], H[b_]
+                        if dl > 0 or dh < 0:
+                            qs = (p1 / dl, p1 / dh, p2 / dl, p2 / dh)
+                            v1, v2 = min(qs), max(qs)
+                            if v1 > L[a_] + 1e-12:
+                                L[a_], changed = v1, True
+                            if v2 < H[a_] - 1e-12:
+                                H[a_], changed = v2, True
+                            if L[a_] > H[a_] + 1e-12:
+                                return None
+            if not changed:
+                break
+        return np.array(L), np.array(H)
+
+    def _relax(self, inst, p, lo, hi, ub=math.inf):
+        """``(status, lower bound, relaxed x, w, box)`` of the node with sigma box [lo, hi]."""
+        pn = p.copy()
+        pn[self._smin], pn[self._smax] = lo, hi
+        b = self.relax.bounds(pn)
+        if b is not None:
+            b = self._tighten(b[0].copy(), b[1].copy(), ub)
+        if b is None:
+            return "infeasible", None, None, None, None
+        raw = self.relax.solve_in_box(pn, *b)
+        if raw.status != "optimal":
+            return raw.status, None, None, None, None
+        return "optimal", raw.certify(), raw.x, raw.info["w"], b
+
+    def _upper(self, inst, p, sigma):
+        """``(cost, point, multipliers)`` of the fixed-sigma QP at ``sigma`` (None if
+        infeasible); the multipliers of the dynamics feed the Lagrangian bound."""
+        out = self.fixed.solve_at(p, sigma)
+        if out is None:
+            return None
+        x, lam = out
+        xt, viol = self.form.true_point(inst, sigma, x[self.form.vars.u])
+        if not self.form.vars.soft and viol > HARD_FEAS_TOL:
+            return None
+        return self.form.cost(xt, p, with_penalty=self.form.vars.soft), xt, lam
+
+    def _lagrangian(self, p, lam, lo, hi):
+        """Lower bound of the box from the convexified Lagrangian (``lagrangian_qp``) and
+        the alpha of each sigma (None if the QP fails)."""
+        tpl = self.lag_tpl
+        zero = self._zero_alpha
+        P0, *_ = tpl._fast(lam, zero, lo, hi, p)
+        alpha = np.zeros(self.form.N)
+        v = P0.tolist()
+        for k, (ia, ib, ic, id_, ie, if_) in zip(
+            self._blk_sigma, tpl.meta["blocks"]["flat"], strict=True
+        ):
+            # Block over (z_x, z_y, sigma): Schur complement in sigma of the z part.
+            a, b, d = v[ia], v[ib] if ib >= 0 else 0.0, v[id_]
+            c, e, s = v[ic] if ic >= 0 else 0.0, v[ie] if ie >= 0 else 0.0, v[if_]
+            det = a * d - b * b
+            if a <= 0 or det <= 0:
+                return None, None
+            need = (d * c * c - 2 * b * c * e + a * e * e) / det - s
+            if need > 0:
+                alpha[k] = 0.5 * need * (1 + 1e-6) + 1e-12
+        P_nz, q, A_nz, l_, u_ = tpl.evaluate(lam, alpha, lo, hi, p)
+        res = self.lag_engine.solve(P_nz, q, A_nz, l_, u_)
+        if res.status != "optimal":
+            return None, alpha
+        const = float(tpl.meta["const"](lam, alpha, lo, hi, p)[0][0])
+        return (res.obj + const) * self._scale, alpha
+
+    def _sqp(self, inst, p, x0):
+        """Converged SQP from ``x0``: ``(cost, x)`` if it ends feasible, else None."""
+        try:
+            raw = self.local._solve(inst, p, x0)
+        except Exception:  # a local polish must never spoil the search
+            return None
+        if raw.status != "optimal" or raw.x is None or not np.all(np.isfinite(raw.x)):
+            return None
+        V = self.form.vars
+        sigma = np.clip(raw.x[V.sigma], inst.sigma_min_k, inst.sigma_max_k)
+        xt, viol = self.form.true_point(inst, sigma, raw.x[V.u])
+        if not V.soft and viol > HARD_FEAS_TOL:
+            return None
+        return self.form.cost(xt, p, with_penalty=V.soft), xt
+
+    def _mc_branch(self, lo, hi, x, w):
+        """McCormick rule: the sigma whose products are most violated at the relaxed
+        point (times its width), split at the relaxed value kept in the middle half."""
+        pairs = self.relax._pairs
+        viol = np.abs(w - x[pairs[:, 0]] * x[pairs[:, 1]])
+        score = np.bincount(self._pair_sigma, weights=viol, minlength=self.form.N)
+        width = hi - lo
+        score = score * width
+        if not np.any(score > 0):
+            score = width.copy()  # no measurable violation: split the widest box
+        k = int(np.argmax(score))
+        s = float(np.clip(x[self._sig[k]], lo[k] + 0.25 * width[k], hi[k] - 0.25 * width[k]))
+        return k, s
+
+    def _node(self, inst, p, lo, hi, parent_lb, offer, best):
+        """Bound one node; returns ``(lb, lo, hi, k, split)`` or None when it is pruned
+        (infeasible, or nothing in it beats the incumbent). ``best()`` is the incumbent."""
+        st, mc_lb, xr, w, box = self._relax(inst, p, lo, hi, best()[0])
+        self._count += 1
+        if st == "infeasible":
+            return None
+        if st != "optimal":
+            self._failed += 1  # no bound for this box: keep the parent's, split the widest
+            k = int(np.argmax(hi - lo))
+            return parent_lb, lo, hi, k, 0.5 * (lo[k] + hi[k])
+        lo = np.maximum(lo, box[0][self._sig])
+        hi = np.minimum(hi, box[1][self._sig])
+        up = self._upper(inst, p, np.clip(xr[self._sig], lo, hi))
+        offer(up)
+        lb = max(parent_lb, mc_lb)
+        lag_lb, alpha = (None, None)
+        if up is not None:
+            lag_lb, alpha = self._lagrangian(p, up[2], box[0], box[1])
+        width = hi - lo
+        if lag_lb is not None and lag_lb >= mc_lb:
+            lb = max(lb, lag_lb)
+            err = alpha * width * width
+            if np.any(err > 0):
+                k = int(np.argmax(err))
+                return lb, lo, hi, k, 0.5 * (lo[k] + hi[k])
+        k, s = self._mc_branch(lo, hi, xr, w)
+        return lb, lo, hi, k, s
+
+    # -- the search ---------------------------------------------------------------------
+    def _solve(self, inst: ProblemInstance, p: np.ndarray, x0: np.ndarray) -> RawResult:
+        t0 = time.perf_counter()
+        deadline = t0 + self.time_limit
+        lo0 = np.asarray(inst.sigma_min_k, float).copy()
+        hi0 = np.asarray(inst.sigma_max_k, float).copy()
+        inc = [math.inf, None]
+        polishes = [0]
+
+        def offer(cand, polish=True):
+            if cand is None or cand[0] >= inc[0]:
+                return
+            gain = inc[0] - cand[0]
+            inc[0], inc[1] = cand[0], cand[1]
+            # A clearly better timing: descend from it to its local optimum (a few times per
+            # solve), so the incumbent is a KKT point and prunes as much as it can.
+            if polish and self.polish and polishes[0] < MAX_POLISH and gain > self._tol(inc[0]):
+                polishes[0] += 1
+                offer(self._sqp(inst, p, inc[1]), polish=False)
+
+        def best():
+            return inc
+
+        self._prepare(inst, p)
+        self._scale = float(p[self.form.params.slices()["scale"]][0])
+        self._count = self._failed = 0
+        # Incumbent from the warm start's timing (the previous plan in a loop).
+        if x0 is not None and np.all(np.isfinite(x0)):
+            offer(self._upper(inst, p, np.clip(x0[self._sig], lo0, hi0)))
+        root = self._node(inst, p, lo0, hi0, -math.inf, offer, best)
+        heap: list = []
+        if root is not None:
+            heap.append((root[0], 0, root))
+        counter = 1
+        pruned_lb = math.inf  # smallest bound of nodes pruned by the gap tolerance
+        while heap:
+            if inc[1] is not None and inc[0] - heap[0][0] <= self._tol(inc[0]):
+                break
+            if self._count >= self.max_nodes or time.perf_counter() > deadline:
+                break
+            _, _, (node_lb, lo, hi, k, s) = heapq.heappop(heap)
+            for side in (0, 1):
+                clo, chi = lo.copy(), hi.copy()
+                if side == 0:
+                    chi[k] = s
+                else:
+                    clo[k] = s
+                child = self._node(inst, p, clo, chi, node_lb, offer, best)
+                if child is None:
+                    continue
+                if inc[1] is not None and inc[0] - child[0] <= self._tol(inc[0]):
+                    pruned_lb = min(pruned_lb, child[0])
+                    continue
+                heapq.heappush(heap, (child[0], counter, child))
+                counter += 1
+        nodes = self._count
+        if inc[1] is None:
+            if not heap and self._failed == 0:
+                return RawResult("infeasible", iterations=nodes, info={"nodes": nodes})
+            return RawResult("failed", iterations=nodes, info={"nodes": nodes})
+        if self.polish:
+            offer(self._sqp(inst, p, inc[1]), polish=False)
+        lower = min(pruned_lb, heap[0][0] if heap else math.inf, inc[0])
+        return self._result(inc[0], inc[1], lower, nodes, t0, failed=self._failed)
+
+    def _tol(self, ub: float) -> float:
+        return max(self.atol, self.rtol * abs(ub))
+
+    def _result(self, best_f, best_x, lower, nodes, t0, failed=0) -> RawResult:
+        gap_abs = best_f - lower
+        gap = gap_abs / max(abs(best_f), 1e-9)
+        certified = gap_abs <= self._tol(best_f)
+        info = {
+            "nodes": nodes,
+            "gap": gap,
+            "gap_abs": gap_abs,
+            "certified": bool(certified),
+            "failed_nodes": failed,
+            "search_ms": (time.perf_counter() - t0) * 1e3,
+        }
+        return RawResult("optimal", best_x, lower_bound=lower, iterations=nodes, info=info)

@@ -1,0 +1,108 @@
+"""Branch and bound on sigma: a certified global optimum, checked three independent ways."""
+
+import numpy as np
+import pytest
+
+from footstep_opt.instance_gen import random_instance
+from footstep_opt.solvers import make_backend
+from footstep_opt.solvers.bnb import _FixedSigma
+
+
+@pytest.fixture(scope="module")
+def small_instances():
+    rng = np.random.default_rng(5)
+    return [random_instance(rng, 2) for _ in range(6)]
+
+
+def _rel(a, b):
+    return abs(a - b) / max(abs(b), 1.0)
+
+
+@pytest.mark.parametrize("modes", [("hard", "paper"), ("soft", "exact")])
+def test_bnb_matches_a_dense_grid_over_sigma(small_instances, modes):
+    """N = 2: the fixed-sigma QP on a 60 x 20 grid of timings, refined around its three best
+    points, brackets the global optimum: its minimum is an upper bound, which bnb's cost and
+    bound never exceed, and it comes within 2% of bnb's cost."""
+    b = make_backend("bnb", 2, *modes, time_limit=0.5)
+    grid = _FixedSigma(2, *modes)
+    grid.engine_name = "daqp"
+    F = grid.form
+    for inst in small_instances[:3]:
+        sol = b.solve(inst)
+        assert sol.ok and sol.nodes >= 1
+        p = F.params.pack(inst)
+
+        def cost(sig, inst=inst, p=p):
+            out = grid.solve_at(p, sig)
+            if out is None:
+                return np.inf
+            xt, viol = F.true_point(inst, sig, out[0][F.vars.u])
+            if modes[0] == "hard" and viol > 1e-6:
+                return np.inf
+            return F.cost(xt, p, with_penalty=F.vars.soft)
+
+        lo, hi = inst.sigma_min_k, inst.sigma_max_k
+        h = (hi - lo) / np.array([59, 19])
+        coarse = [
+            (cost(np.array([a, c])), a, c)
+            for a in np.linspace(lo[0], hi[0], 60)
+            for c in np.linspace(lo[1], hi[1], 20)
+        ]
+        best = min(v for v, *_ in coarse)
+        for _, a, c in sorted(coarse)[:3]:  # refine around the three best grid points
+            for a2 in np.linspace(a - h[0], a + h[0], 15):
+                for c2 in np.linspace(c - h[1], c + h[1], 15):
+                    best = min(best, cost(np.clip(np.array([a2, c2]), lo, hi)))
+        assert np.isfinite(best)
+        assert sol.cost <= best + 1e-6 * abs(best)
+        assert sol.lower_bound <= best + 1e-6 * abs(best)
+        assert sol.lower_bound <= sol.cost + 1e-9 * abs(sol.cost)
+        assert best <= sol.cost * (1 + 2e-2)  # the refined grid comes close
+        if sol.info["certified"]:
+            assert sol.cost - sol.lower_bound <= max(1e-6, 1e-4 * abs(sol.cost)) + 1e-9
+
+
+def test_bnb_is_never_above_ipopt_and_bounds_it(instances):
+    b = make_backend("bnb", 4, "hard", "paper", time_limit=1.0)
+    ip = make_backend("ipopt", 4, "hard", "paper")
+    checked = 0
+    for inst in instances[:5]:
+        sol, ref = b.solve(inst), ip.solve(inst)
+        if not ref.ok:
+            continue
+        checked += 1
+        assert sol.ok
+        assert sol.cost <= ref.cost * (1 + 1e-6) + 1e-9
+        assert sol.lower_bound <= ref.cost * (1 + 1e-9)
+        assert (
+            0.0
+            <= sol.gap
+            == pytest.approx((sol.cost - sol.lower_bound) / abs(sol.cost), rel=1e-6, abs=1e-12)
+        )
+    assert checked >= 3
+
+
+def test_bnb_reports_infeasible_instances():
+    rng = np.random.default_rng(1)
+    inst = random_instance(rng, 3)
+    inst.z0 = np.array([2.0, 1.5])  # far outside any viable state
+    sol = make_backend("bnb", 3, "hard", "paper").solve(inst)
+    assert sol.status == "infeasible" and sol.cost is None
+
+
+def test_bnb_anytime_limit_returns_a_plan_with_its_gap(instances):
+    b = make_backend("bnb", 4, "soft", "exact", max_nodes=3)
+    sol = b.solve(instances[0])
+    assert sol.ok and sol.nodes <= 3 + 2
+    assert sol.lower_bound <= sol.cost and sol.gap >= 0.0
+    d = sol.to_dict()
+    assert d["gap"] == sol.gap and d["nodes"] == sol.nodes
+
+
+def test_bnb_runs_on_every_persistent_qp_solver(small_instances):
+    inst = small_instances[0]
+    costs = [
+        make_backend("bnb", 2, "hard", "paper", qp_solver=q).solve(inst).cost
+        for q in ("daqp", "osqp", "clarabel")
+    ]
+    assert max(costs) - min(costs) <= 1e-4 * abs(min(costs))
