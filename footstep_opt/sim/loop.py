@@ -73,7 +73,7 @@ import mujoco
 import numpy as np
 
 from footstep_opt.alip import ALIPParams, z_bounds_x, z_bounds_y
-from footstep_opt.episode import EpisodeResult, StepRecord, build_summary
+from footstep_opt.episode import EpisodeResult, StepRecord, build_summary, planner_model
 from footstep_opt.sim.model import FOOT_HALF, SCENE_XML, DigitModel
 from footstep_opt.sim.walker import StepRecord as WalkStep
 from footstep_opt.sim.walker import Walker, WalkerConfig
@@ -647,6 +647,7 @@ def run_mujoco_episode(
         solver_failures=adapter.n_fail,
         sim_s=sim_s,
         wall_s=wall_s,
+        model=planner_model(planner, params),
         exit_info={
             "steps": int(course.exit_steps),
             "reached": sum(1 for r in records if course.exit_index(r.course_step) is not None),
