@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from footstep_opt.instance_gen import random_instance
+from footstep_opt.experiments.instance_gen import random_instance
 from footstep_opt.solvers import make_backend
 from footstep_opt.solvers.bnb import _FixedSigma
 

@@ -10,8 +10,8 @@ from footstep_opt.solvers.base import Backend, Solution
 from footstep_opt.solvers.bnb import BranchAndBound
 from footstep_opt.solvers.fixed_timing import FixedTimingOSQP
 from footstep_opt.solvers.ipopt import IpoptBackend
-from footstep_opt.solvers.mccormick import McCormickClarabel, McCormickOSQP
-from footstep_opt.solvers.sqp import SQPOSQP, SQPClarabel
+from footstep_opt.solvers.mccormick import McCormickBackend, McCormickClarabel, McCormickOSQP
+from footstep_opt.solvers.sqp import SQPOSQP, SQPBackend, SQPClarabel
 
 BACKENDS: dict[str, type[Backend]] = {
     "ipopt": IpoptBackend,
@@ -32,20 +32,62 @@ def backend_names() -> list[str]:
     return list(BACKENDS)
 
 
+QP_FAMILIES: dict[str, type[Backend]] = {
+    "sqp": SQPBackend,
+    "mccormick": McCormickBackend,
+    "fixed-timing": FixedTimingOSQP,
+}
+"""QP-based families named ``<family>-<qp solver>`` (``sqp`` also ``-rti``)."""
+
+
+def _with_engine(cls: type[Backend], qp_solver: str) -> type[Backend]:
+    """``cls`` with its QP engine replaced (a subclass; the class name says which)."""
+    from footstep_opt.solvers.qp import qp_solver_names
+
+    if qp_solver not in qp_solver_names():
+        raise ValueError(
+            f"unknown QP solver {qp_solver!r}; installed: {', '.join(qp_solver_names())}"
+        )
+    return type(f"{cls.__name__}_{qp_solver}", (cls,), {"engine_name": qp_solver})
+
+
 def make_backend(
-    name: str, horizon: int, z_bounds: str = "hard", stones: str = "paper", **options
+    name: str,
+    horizon: int,
+    z_bounds: str = "hard",
+    stones: str = "paper",
+    qp_solver: str | None = None,
+    **options,
 ) -> Backend:
     """Compile backend ``name`` for this horizon and modes.
 
-    ``sqp-osqp-rti`` / ``sqp-clarabel-rti`` select the real-time-iteration mode of SQP.
-    Raises ``ValueError`` for an unknown name.
+    Names: :data:`BACKENDS`, ``alip-qp``, and ``<family>-<qp solver>`` for the QP families
+    (``sqp``, ``sqp-...-rti``, ``mccormick``, ``fixed-timing``) on any QP solver of
+    :func:`~footstep_opt.solvers.qp.qp_solver_names`. ``qp_solver`` (``--qp-solver``)
+    replaces the QP solver of any QP-based backend (for ``bnb``, of every node QP).
+    Raises ``ValueError`` for an unknown name or solver.
     """
-    if name.endswith("-rti") and name[:-4] in ("sqp-osqp", "sqp-clarabel"):
-        return BACKENDS[name[:-4]](horizon, z_bounds, stones, mode="rti", **options)
-    cls = BACKENDS.get(name) or EXTRA_BACKENDS.get(name)
+    from footstep_opt.solvers.qp import qp_solver_names
+
+    rti = name.endswith("-rti")
+    base = name[:-4] if rti else name
+    cls = BACKENDS.get(base) or EXTRA_BACKENDS.get(base)
+    engine = qp_solver
     if cls is None:
-        valid = ", ".join([*BACKENDS, *EXTRA_BACKENDS])
+        for fam, fcls in QP_FAMILIES.items():
+            if base.startswith(fam + "-") and base[len(fam) + 1 :] in qp_solver_names():
+                cls, engine = fcls, qp_solver or base[len(fam) + 1 :]
+                break
+    if cls is None or (rti and not issubclass(cls, SQPBackend)):
+        valid = ", ".join([*BACKENDS, *EXTRA_BACKENDS, "sqp-<qp>[-rti]", "mccormick-<qp>"])
         raise ValueError(f"unknown backend {name!r}; valid names: {valid}")
+    if rti:
+        options["mode"] = "rti"
+    if cls is BranchAndBound:
+        if engine is not None:
+            options["qp_solver"] = engine
+    elif engine is not None and engine != getattr(cls, "engine_name", None):
+        cls = _with_engine(cls, engine)
     return cls(horizon, z_bounds, stones, **options)
 
 

@@ -45,4 +45,6 @@ class LinearQPBackend(Backend):
 
 
 class FixedTimingOSQP(LinearQPBackend):
-    name = "fixed-timing-osqp"
+    @property
+    def name(self) -> str:  # type: ignore[override]
+        return f"fixed-timing-{self.engine_name}"

@@ -547,18 +547,27 @@ class DAQPEngine:
     def reset(self) -> None:
         self._model = None
 
+    def _setup(self, H, q, A, lo, hi) -> None:
+        model = self._daqp.Model()
+        model.settings = dict(self.settings)
+        flag = model.setup(H, q, A, hi, lo, self._sense.copy())
+        if isinstance(flag, int) and flag < 0:
+            raise RuntimeError(f"DAQP setup failed ({flag})")
+        self._model = model
+
     def solve(self, P_nz, q, A_nz, lo, hi, x0=None, y0=None) -> QPResult:
         H, A = self._maps.dense(P_nz, A_nz)
         lo = np.maximum(lo, -INF)
         hi = np.minimum(hi, INF)
-        if self._model is None:
-            self._model = self._daqp.Model()
-            for k, v in self.settings.items():
-                self._model.settings = {k: v}
-            self._model.setup(H, q, A, hi, lo, self._sense.copy())
-        else:
-            self._model.update(H=H, f=q, A=A, bupper=hi, blower=lo)
-        x, fval, flag, info = self._model.solve()
+        try:
+            if self._model is not None:
+                self._model.update(H=H, f=q, A=A, bupper=hi, blower=lo)
+            else:
+                self._setup(H, q, A, lo, hi)
+            x, fval, flag, info = self._model.solve()
+        except RuntimeError:  # a workspace whose setup failed (e.g. crossed bounds)
+            self._model = None
+            return QPResult("failed", None, None, None, 0)
         it = int(info.get("iterations", 0))
         if flag > 0:
             return QPResult("optimal", np.array(x), np.array(info["lam"]), float(fval), it)
