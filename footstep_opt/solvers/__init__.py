@@ -69,6 +69,12 @@ def make_backend(
     """
     from footstep_opt.solvers.qp import qp_solver_names
 
+    if name == "scip":  # optional extra: imported only when asked for
+        try:
+            from footstep_opt.solvers.scip import SCIPBackend
+        except ImportError as exc:
+            raise ValueError(str(exc)) from None
+        return SCIPBackend(horizon, z_bounds, stones, **options)
     rti = name.endswith("-rti")
     base = name[:-4] if rti else name
     cls = BACKENDS.get(base) or EXTRA_BACKENDS.get(base)
@@ -79,7 +85,7 @@ def make_backend(
                 cls, engine = fcls, qp_solver or base[len(fam) + 1 :]
                 break
     if cls is None or (rti and not issubclass(cls, SQPBackend)):
-        valid = ", ".join([*BACKENDS, *EXTRA_BACKENDS, "sqp-<qp>[-rti]", "mccormick-<qp>"])
+        valid = ", ".join([*BACKENDS, *EXTRA_BACKENDS, "scip", "sqp-<qp>[-rti]", "mccormick-<qp>"])
         raise ValueError(f"unknown backend {name!r}; valid names: {valid}")
     if rti:
         options["mode"] = "rti"

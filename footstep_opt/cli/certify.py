@@ -1,0 +1,95 @@
+"""Sub-command ``certify``: global optima by ``bnb`` against every local solver and relaxation."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from footstep_opt.cli.errors import UserError
+
+
+def _names(text: str | None) -> list[str] | None:
+    return None if text is None else [t for t in text.split(",") if t]
+
+
+def _add_certify(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "certify", help="certified global optima (bnb) vs local solvers, relaxations, SCIP"
+    )
+    p.add_argument("--instances", type=int, default=200, help="random instances")
+    p.add_argument("--seed", type=int, default=11)
+    p.add_argument("--horizon", type=int, default=4)
+    p.add_argument("--z-bounds", choices=("hard", "soft"), default="hard")
+    p.add_argument("--stones", choices=("paper", "exact"), default="paper")
+    p.add_argument("--time-limit", type=float, default=1.0, help="bnb limit per instance, s")
+    p.add_argument("--local", help="comma-separated local backends (default: ipopt, SQPs, RTI)")
+    p.add_argument("--relaxations", help="comma-separated relaxation backends")
+    p.add_argument("--scip-instances", type=int, default=20, help="0 skips SCIP")
+    p.add_argument("--scip-time-limit", type=float, default=10.0)
+    p.add_argument(
+        "--episodes",
+        metavar="PROFILE:A:B",
+        help="instead of random instances: the planner calls of ROM episodes of PROFILE, "
+        "seeds A..B-1 (their planner's z-bound and stone modes)",
+    )
+    p.add_argument("--episode-backend", default="ipopt", help="backend that drives the episodes")
+    p.add_argument("--out", required=True, help="output directory (certify.json, .txt, .csv)")
+    p.set_defaults(func=cmd_certify)
+
+
+def cmd_certify(args: argparse.Namespace) -> int:
+    from footstep_opt.experiments.certify import (
+        episode_instances,
+        format_report,
+        run_certify,
+        write_certify,
+    )
+
+    if args.instances < 1 or args.horizon < 1 or args.time_limit <= 0:
+        raise UserError("certify: --instances, --horizon and --time-limit must be positive")
+    insts, zb, st = None, args.z_bounds, args.stones
+    if args.episodes:
+        try:
+            prof, a, b = args.episodes.split(":")
+            seeds = range(int(a), int(b))
+        except ValueError:
+            raise UserError(
+                f"certify: --episodes {args.episodes!r}: expected PROFILE:A:B"
+            ) from None
+        insts = []
+        for s in seeds:
+            try:
+                got, zb, st = episode_instances(prof, s, args.episode_backend)
+            except ValueError as exc:
+                raise UserError(f"certify: --episodes: {exc}") from None
+            insts += got
+        if not insts:
+            raise UserError("certify: --episodes gave no planner calls")
+    try:
+        doc, rows = run_certify(
+            args.instances,
+            args.seed,
+            args.horizon,
+            zb,
+            st,
+            time_limit=args.time_limit,
+            local=_names(args.local),
+            relaxations=_names(args.relaxations),
+            scip_instances=args.scip_instances,
+            scip_time_limit=args.scip_time_limit,
+            insts=insts,
+            progress=sys.stderr.isatty(),
+        )
+    except ValueError as exc:
+        raise UserError(f"certify: {exc}") from None
+    if args.episodes:
+        doc["source"] = f"ROM planner calls {args.episodes} ({args.episode_backend})"
+    path = write_certify(doc, rows, args.out)
+    print(format_report(doc))
+    print(f"-> {path}")
+    return 0
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add ``certify`` to the ``footstep-opt`` parser."""
+    _add_certify(sub)
