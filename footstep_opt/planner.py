@@ -119,12 +119,17 @@ class PlannerOptions:
 
 _BACKEND_CACHE: dict[tuple, Backend] = {}
 
+BNB_BUDGET_S = 0.04
+"""Time limit of the anytime ``bnb`` backend per planner call, s (one planner period)."""
+
 
 def cached_backend(name: str, horizon: int, z_bounds: str, stones: str) -> Backend:
     """One compiled backend per (name, N, modes) per process, reused across episodes."""
     key = (name, horizon, z_bounds, stones)
     if key not in _BACKEND_CACHE:
-        _BACKEND_CACHE[key] = make_backend(name, horizon, z_bounds, stones)
+        # bnb is anytime: in the loop it returns its best plan within one planner period.
+        extra = {"time_limit": BNB_BUDGET_S} if name == "bnb" else {}
+        _BACKEND_CACHE[key] = make_backend(name, horizon, z_bounds, stones, **extra)
     b = _BACKEND_CACHE[key]
     b.reset(full=True)
     return b

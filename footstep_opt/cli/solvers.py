@@ -27,6 +27,10 @@ def _add_solve(sub: argparse._SubParsersAction) -> None:
         default="paper",
         help="paper: boxes on each u^k; exact: boxes on cumulative touchdowns",
     )
+    p.add_argument(
+        "--qp-solver",
+        help="QP solver of a QP-based backend (osqp, clarabel, daqp, or any qpsolvers one)",
+    )
     p.add_argument("--json", required=True, help="output JSON file ('-' for stdout)")
     p.set_defaults(func=cmd_solve)
 
@@ -37,7 +41,9 @@ def cmd_solve(args: argparse.Namespace) -> int:
 
     inst = ProblemInstance.load(args.instance)
     try:
-        backend = make_backend(args.backend, inst.horizon, args.z_bounds, args.stones)
+        backend = make_backend(
+            args.backend, inst.horizon, args.z_bounds, args.stones, qp_solver=args.qp_solver
+        )
     except ValueError as exc:
         raise UserError(str(exc)) from None
     sol = backend.solve(inst)
@@ -59,6 +65,12 @@ def _add_bench(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--z-bounds", choices=("hard", "soft"), default="hard")
     p.add_argument("--no-scaling", action="store_true", help="skip the time-vs-N table")
     p.add_argument("--scaling-instances", type=int, default=40)
+    p.add_argument(
+        "--qp-solvers",
+        default="daqp",
+        help="comma-separated QP solvers whose sqp/mccormick/fixed-timing variants are also "
+        "benchmarked ('all': every installed one)",
+    )
     p.add_argument("--out", required=True, help="output directory (bench.json, bench.txt)")
     p.set_defaults(func=cmd_bench)
 
@@ -68,6 +80,15 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
     if args.instances < 1 or args.horizon < 1 or args.scaling_instances < 1:
         raise UserError("--instances, --horizon and --scaling-instances must be positive")
+    from footstep_opt.solvers.qp import qp_solver_names
+
+    qps = qp_solver_names() if args.qp_solvers == "all" else args.qp_solvers.split(",")
+    bad = [q for q in qps if q and q not in qp_solver_names()]
+    if bad:
+        raise UserError(
+            f"bench: --qp-solvers: unknown {', '.join(bad)}; installed: "
+            + ", ".join(qp_solver_names())
+        )
     doc = run_bench(
         args.instances,
         args.seed,
@@ -76,6 +97,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
         scaling=not args.no_scaling,
         scaling_instances=args.scaling_instances,
         progress=sys.stderr.isatty(),
+        qp_solvers=[q for q in qps if q],
     )
     path = write_bench(doc, args.out)
     print(format_table(doc))

@@ -22,8 +22,20 @@ from footstep_opt.instance import ProblemInstance
 from footstep_opt.solvers import BACKENDS, make_backend
 from footstep_opt.solvers.base import STATUSES, Solution
 
-BENCH_BACKENDS = [*BACKENDS, "sqp-osqp-rti", "sqp-clarabel-rti"]
-"""The six backends plus the real-time-iteration mode of both SQPs."""
+BENCH_BACKENDS = [*(b for b in BACKENDS if b != "bnb"), "sqp-osqp-rti", "sqp-clarabel-rti"]
+"""The backends (bnb has its own study, ``certify``) plus the RTI mode of both SQPs."""
+
+
+def qp_variants(qp_solvers: list[str]) -> list[str]:
+    """The QP families on further QP solvers: ``sqp-Q``, ``sqp-Q-rti``, ``mccormick-Q``,
+    ``fixed-timing-Q`` for each ``Q`` (osqp and clarabel are already in the list)."""
+    out = []
+    for q in qp_solvers:
+        if q in ("osqp", "clarabel"):
+            continue
+        out += [f"sqp-{q}", f"sqp-{q}-rti", f"mccormick-{q}", f"fixed-timing-{q}"]
+    return out
+
 
 SCALING_HORIZONS = (1, 2, 4, 8, 16)
 
@@ -119,13 +131,19 @@ def run_bench(
     scaling: bool = True,
     scaling_instances: int = 40,
     progress: bool = True,
+    qp_solvers: list[str] | None = None,
 ) -> dict[str, Any]:
-    """The whole benchmark; returns the ``bench.json`` document."""
+    """The whole benchmark; returns the ``bench.json`` document.
+
+    ``qp_solvers`` adds the QP families on those QP solvers (default: DAQP, the persistent
+    active-set engine; the one-shot qpsolvers paths are slow and opt-in).
+    """
     if instances < 1:
         raise ValueError("--instances must be at least 1")
     rng = np.random.default_rng(seed)
     insts = [random_instance(rng, horizon) for _ in range(instances)]
-    results = solve_all(insts, BENCH_BACKENDS, z_bounds, progress=progress)
+    names = BENCH_BACKENDS + qp_variants(["daqp"] if qp_solvers is None else qp_solvers)
+    results = solve_all(insts, names, z_bounds, progress=progress)
     doc: dict[str, Any] = {
         "instances": instances,
         "seed": seed,

@@ -1,0 +1,75 @@
+"""certify (bnb against the local solvers), the scip backend and the QP-solver names."""
+
+import json
+
+import numpy as np
+import pytest
+
+from footstep_opt.cli import main
+from footstep_opt.experiments.instance_gen import random_instance
+from footstep_opt.solvers import make_backend
+from footstep_opt.solvers.qp import qp_solver_names
+
+
+def test_certify_writes_the_design_schema(tmp_path, capsys):
+    out = tmp_path / "c"
+    rc = main(
+        [
+            "certify", "--instances", "3", "--seed", "2", "--horizon", "2",
+            "--time-limit", "0.3", "--local", "ipopt,sqp-daqp",
+            "--relaxations", "mccormick-daqp", "--scip-instances", "0", "--out", str(out),
+        ]
+    )  # fmt: skip
+    assert rc == 0
+    doc = json.loads((out / "certify.json").read_text())
+    assert doc["instances"] == 3 and doc["seed"] == 2
+    assert set(doc["global"]) >= {"backend", "certified", "median_ms", "p99_ms", "nodes_median"}
+    assert doc["global"]["backend"] == "bnb"
+    for e in doc["local"].values():
+        assert 0.0 <= e["global_fraction"] <= 1.0 and "worst_gap" in e
+    for e in doc["relaxations"].values():
+        # A lower bound never exceeds the certified optimum.
+        assert e["lb_ratio_median"] is None or e["lb_ratio_median"] <= 1.0 + 1e-4
+        assert e["lb_above_global"] == 0
+    assert doc["ipopt_median_ms"] > 0
+    assert (out / "certify.txt").exists() and (out / "instances.csv").exists()
+
+
+def test_certify_rejects_bad_episode_spec(tmp_path, capsys):
+    rc = main(["certify", "--episodes", "II:zero", "--out", str(tmp_path)])
+    assert rc == 2
+    assert capsys.readouterr().err.startswith("error: certify")
+
+
+def test_qp_solver_names_and_unknown_solver():
+    names = qp_solver_names()
+    assert names[:3] == ["osqp", "clarabel", "daqp"]
+    with pytest.raises(ValueError, match="installed"):
+        make_backend("sqp-osqp", 4, qp_solver="nosuchqp")
+    assert make_backend("mccormick-daqp", 2).name == "mccormick-daqp"
+    assert make_backend("fixed-timing-daqp", 2).name == "fixed-timing-daqp"
+    assert make_backend("sqp-daqp-rti", 2).name == "sqp-daqp-rti"
+
+
+@pytest.mark.parametrize("qp", [q for q in qp_solver_names() if q not in ("scs",)])
+def test_sqp_agrees_with_ipopt_on_every_qp_solver(qp):
+    rng = np.random.default_rng(3)
+    inst = random_instance(rng, 3)
+    ref = make_backend("ipopt", 3).solve(inst)
+    sol = make_backend("sqp-osqp", 3, qp_solver=qp).solve(inst)
+    assert sol.ok and ref.ok
+    assert sol.cost == pytest.approx(ref.cost, rel=1e-4)  # as test_backends: 1e-4
+
+
+def test_scip_brackets_bnb():
+    pytest.importorskip("pyscipopt")
+    rng = np.random.default_rng(4)
+    scip = make_backend("scip", 2, "hard", "paper", time_limit=2.0)
+    bnb = make_backend("bnb", 2, "hard", "paper")
+    for _ in range(3):
+        inst = random_instance(rng, 2)
+        s, b = scip.solve(inst), bnb.solve(inst)
+        assert s.ok and b.ok
+        assert b.cost <= s.cost * (1 + 1e-6)  # bnb never above SCIP's best point
+        assert s.lower_bound <= b.cost * (1 + 1e-6)  # SCIP's bound never above bnb's optimum
+        assert s.lower_bound <= s.cost * (1 + 1e-9)
