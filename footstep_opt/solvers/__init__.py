@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from footstep_opt.solvers.alip_qp import ALIPQP
 from footstep_opt.solvers.base import Backend, Solution
-from footstep_opt.solvers.bnb import BranchAndBound
+from footstep_opt.solvers.bnb import BranchAndBound, PolishedMcCormick
 from footstep_opt.solvers.fixed_timing import FixedTimingOSQP
 from footstep_opt.solvers.ipopt import IpoptBackend
 from footstep_opt.solvers.mccormick import McCormickBackend, McCormickClarabel, McCormickOSQP
@@ -33,6 +33,7 @@ def backend_names() -> list[str]:
 
 
 QP_FAMILIES: dict[str, type[Backend]] = {
+    "mccormick-polished": PolishedMcCormick,
     "sqp": SQPBackend,
     "mccormick": McCormickBackend,
     "fixed-timing": FixedTimingOSQP,

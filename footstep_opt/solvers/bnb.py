@@ -45,6 +45,9 @@ RTOL = 1e-4
 ATOL = 1e-6
 """Absolute gap at which a solve counts as certified (cost units of (13))."""
 
+POLISH_SQP_ITERS = 3
+"""SQP iterations after the fixed-sigma polish of ``mccormick-polished``."""
+
 MAX_POLISH = 8
 """SQP descents from improved incumbents per solve (each about 0.5 ms)."""
 
@@ -438,3 +441,57 @@ class BranchAndBound(Backend):
             "search_ms": (time.perf_counter() - t0) * 1e3,
         }
         return RawResult("optimal", best_x, lower_bound=lower, iterations=nodes, info=info)
+
+
+class PolishedMcCormick(Backend):
+    """``mccormick-polished-<qp>``: the McCormick relaxation's timing, polished to a
+    feasible plan by the fixed-sigma QP at that timing (a convex method end to end: two QPs).
+
+    ``lower_bound`` is the relaxation's certified bound; the plan is feasible for the NLP
+    (z from the true dynamics; in hard mode, if the QP at the relaxed timing is infeasible,
+    the QP at the desired timing is tried before giving up).
+    """
+
+    engine_name = "daqp"
+    needs_start = False
+
+    def __init__(self, horizon: int, z_bounds="hard", stones="paper", **engine_settings):
+        super().__init__(horizon, z_bounds, stones)
+        relax = type("_R", (_NodeRelaxation,), {"engine_name": self.engine_name})
+        fixed = type("_F", (_FixedSigma,), {"engine_name": self.engine_name})
+        self.relax = relax(horizon, z_bounds, stones, **engine_settings)
+        self.fixed = fixed(horizon, z_bounds, stones, **engine_settings)
+        step = type("_S", (SQPBackend,), {"engine_name": self.engine_name})
+        self.step = step(horizon, z_bounds, stones, max_iter=POLISH_SQP_ITERS, **engine_settings)
+
+    @property
+    def name(self) -> str:  # type: ignore[override]
+        return f"mccormick-polished-{self.engine_name}"
+
+    def reset(self, full: bool = False) -> None:
+        super().reset(full)
+        self.relax.reset(full)
+        self.fixed.reset(full)
+
+    def _solve(self, inst: ProblemInstance, p: np.ndarray, x0: np.ndarray) -> RawResult:
+        raw = self.relax._solve(inst, p, x0)
+        if raw.status != "optimal":
+            return raw
+        lo, hi = inst.sigma_min_k, inst.sigma_max_k
+        for sigma in (raw.x[self.form.vars.sigma], inst.sigma_des):
+            out = self.fixed.solve_at(p, np.clip(sigma, lo, hi))
+            if out is None:
+                continue
+            x = out[0]
+            # A few line-searched SQP steps from the polished point (each one QP): the merit
+            # decreases, and the fixed-sigma point stays the answer if they fail.
+            st = self.step._solve(inst, p, x)
+            if st.status == "optimal" and st.x is not None and np.all(np.isfinite(st.x)):
+                V = self.form.vars
+                xa, _ = self.form.true_point(inst, np.clip(st.x[V.sigma], lo, hi), st.x[V.u])
+                xb, _ = self.form.true_point(inst, np.clip(x[V.sigma], lo, hi), x[V.u])
+                soft = V.soft
+                if self.form.cost(xa, p, soft) <= self.form.cost(xb, p, soft):
+                    x = st.x
+            return RawResult("optimal", x, certify=raw.certify, iterations=2 + st.iterations)
+        return RawResult("infeasible", iterations=2)
