@@ -106,3 +106,14 @@ def test_bnb_runs_on_every_persistent_qp_solver(small_instances):
         for q in ("daqp", "osqp", "clarabel")
     ]
     assert max(costs) - min(costs) <= 1e-4 * abs(min(costs))
+
+
+def test_polished_relaxation_is_feasible_and_bounded(instances):
+    b = make_backend("mccormick-polished-daqp", 4, "hard", "paper")
+    g = make_backend("bnb", 4, "hard", "paper", time_limit=0.5)
+    for inst in instances[:3]:
+        s, ref = b.solve(inst), g.solve(inst)
+        assert s.ok and ref.ok
+        assert s.z_violation <= 1e-6  # a feasible plan, z from the true dynamics
+        assert s.cost >= ref.lower_bound * (1 - 1e-9)  # never below the certified bound
+        assert s.lower_bound <= ref.cost * (1 + 1e-6)
