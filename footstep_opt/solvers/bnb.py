@@ -110,7 +110,7 @@ class BranchAndBound(Backend):
         rtol: float = RTOL,
         atol: float = ATOL,
         max_nodes: int = 20000,
-        time_limit: float = 2.0,
+        time_limit: float = 1.0,
         polish: bool = True,
         **engine_settings,
     ):
@@ -129,6 +129,8 @@ class BranchAndBound(Backend):
         self.relax = relax(horizon, z_bounds, stones, **mc_settings)
         self.fixed = fixed(horizon, z_bounds, stones, **engine_settings)
         self.local = local(horizon, z_bounds, stones, **engine_settings)
+        self._nlp = None
+        self._sqp_converged = False
         self.lag_tpl = lagrangian_qp(self.form)
         self.lag_tpl.evaluate(
             *[
@@ -302,12 +304,31 @@ class BranchAndBound(Backend):
         const = float(tpl.meta["const"](lam, alpha, lo, hi, p)[0][0])
         return (res.obj + const) * self._scale, alpha
 
+    def _ipopt(self, inst, x0):
+        """IPOPT from ``x0`` (compiled on first use): ``(cost, x)`` or None."""
+        if self._nlp is None:
+            from footstep_opt.solvers.ipopt import IpoptBackend
+
+            self._nlp = IpoptBackend(self.horizon, self.z_bounds, self.stones)
+        sol = self._nlp.solve(inst, warm_start=x0)
+        if not sol.ok or (not self.form.vars.soft and sol.z_violation > HARD_FEAS_TOL):
+            return None
+        return sol.cost, sol.x
+
+    def _lam_at(self, p, x):
+        """Multipliers of (14) of the fixed-sigma QP at the timing of ``x``."""
+        out = self.fixed.solve_at(p, x[self._sig])
+        return None if out is None else out[1]
+
     def _sqp(self, inst, p, x0):
         """Converged SQP from ``x0``: ``(cost, x)`` if it ends feasible, else None."""
+        self._sqp_converged = False
         try:
             raw = self.local._solve(inst, p, x0)
         except Exception:  # a local polish must never spoil the search
             return None
+        # "stalled": the merit cannot decrease beyond the QP accuracy (a KKT point too).
+        self._sqp_converged = bool(raw.info.get("converged") or raw.info.get("stalled"))
         if raw.status != "optimal" or raw.x is None or not np.all(np.isfinite(raw.x)):
             return None
         V = self.form.vars
@@ -350,6 +371,13 @@ class BranchAndBound(Backend):
         lag_lb, alpha = (None, None)
         if up is not None:
             lag_lb, alpha = self._lagrangian(p, up[2], box[0], box[1])
+        lam_inc = best()[2] if len(best()) > 2 else None
+        if lam_inc is not None:
+            # The incumbent's multipliers: the right ones near the optimum, where the
+            # boxes that are hard to prune sit.
+            l2, a2 = self._lagrangian(p, lam_inc, box[0], box[1])
+            if l2 is not None and (lag_lb is None or l2 > lag_lb):
+                lag_lb, alpha = l2, a2
         width = hi - lo
         if lag_lb is not None and lag_lb >= mc_lb:
             lb = max(lb, lag_lb)
@@ -366,7 +394,7 @@ class BranchAndBound(Backend):
         deadline = t0 + self.time_limit
         lo0 = np.asarray(inst.sigma_min_k, float).copy()
         hi0 = np.asarray(inst.sigma_max_k, float).copy()
-        inc = [math.inf, None]
+        inc = [math.inf, None, None]
         polishes = [0]
 
         def offer(cand, polish=True):
@@ -374,6 +402,7 @@ class BranchAndBound(Backend):
                 return
             gain = inc[0] - cand[0]
             inc[0], inc[1] = cand[0], cand[1]
+            inc[2] = cand[2] if len(cand) > 2 else self._lam_at(p, inc[1])
             # A clearly better timing: descend from it to its local optimum (a few times per
             # solve), so the incumbent is a KKT point and prunes as much as it can.
             if polish and self.polish and polishes[0] < MAX_POLISH and gain > self._tol(inc[0]):
@@ -422,6 +451,10 @@ class BranchAndBound(Backend):
             return RawResult("failed", iterations=nodes, info={"nodes": nodes})
         if self.polish:
             offer(self._sqp(inst, p, inc[1]), polish=False)
+            if not self._sqp_converged:
+                # The SQP crawls along flat valleys (linear steps on a convexified
+                # Hessian); IPOPT from the incumbent ends on the KKT point instead.
+                offer(self._ipopt(inst, inc[1]), polish=False)
         lower = min(pruned_lb, heap[0][0] if heap else math.inf, inc[0])
         return self._result(inc[0], inc[1], lower, nodes, t0, failed=self._failed)
 
