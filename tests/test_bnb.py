@@ -117,3 +117,22 @@ def test_polished_relaxation_is_feasible_and_bounded(instances):
         assert s.z_violation <= 1e-6  # a feasible plan, z from the true dynamics
         assert s.cost >= ref.lower_bound * (1 - 1e-9)  # never below the certified bound
         assert s.lower_bound <= ref.cost * (1 + 1e-6)
+
+
+@pytest.mark.parametrize(
+    "name", ["mccormick-obbt-daqp", "mccormick-pw2-daqp", "lagrangian-daqp", "shor"]
+)
+def test_tighter_relaxations_bound_the_global_optimum(name, small_instances):
+    pytest.importorskip("cvxpy")
+    modes = ("hard", "paper")
+    r = make_backend(name, 2, *modes)
+    mc = make_backend("mccormick-daqp", 2, *modes)
+    g = make_backend("bnb", 2, *modes)
+    for inst in small_instances[:3]:
+        s, ref, plain = r.solve(inst), g.solve(inst), mc.solve(inst)
+        assert s.ok and ref.ok and plain.ok
+        tol = 1e-6 * abs(ref.cost)
+        assert s.lower_bound <= ref.cost + tol  # below the certified optimum
+        assert s.cost >= ref.lower_bound - tol  # its plan is feasible
+        if name.startswith("mccormick-"):  # a tightened box only tightens McCormick
+            assert s.lower_bound >= plain.lower_bound - tol

@@ -70,12 +70,35 @@ def make_backend(
     """
     from footstep_opt.solvers.qp import qp_solver_names
 
+    if name in ("shor", "shor-scs"):  # cvxpy (test extra)
+        from footstep_opt.solvers.shor import ShorSDP
+
+        solver = "SCS" if name == "shor-scs" else "CLARABEL"
+        return ShorSDP(horizon, z_bounds, stones, solver=solver, **options)
     if name == "scip":  # optional extra: imported only when asked for
         try:
             from footstep_opt.solvers.scip import SCIPBackend
         except ImportError as exc:
             raise ValueError(str(exc)) from None
         return SCIPBackend(horizon, z_bounds, stones, **options)
+    import re
+
+    m = re.fullmatch(r"mccormick-pw(\d+)-(\w+)", name)
+    if m and m.group(2) in qp_solver_names():
+        from footstep_opt.solvers.relaxations import PiecewiseMcCormick
+
+        return PiecewiseMcCormick(
+            horizon, z_bounds, stones, partitions=int(m.group(1)),
+            qp_solver=qp_solver or m.group(2), **options,
+        )  # fmt: skip
+    for fam in ("mccormick-obbt", "lagrangian"):
+        q = name[len(fam) + 1 :]
+        if name.startswith(fam + "-") and q in qp_solver_names():
+            from footstep_opt.solvers import relaxations
+
+            cls = {"mccormick-obbt": relaxations.McCormickOBBT,
+                   "lagrangian": relaxations.LagrangianBound}[fam]  # fmt: skip
+            return cls(horizon, z_bounds, stones, qp_solver=qp_solver or q, **options)
     rti = name.endswith("-rti")
     base = name[:-4] if rti else name
     cls = BACKENDS.get(base) or EXTRA_BACKENDS.get(base)
