@@ -82,10 +82,12 @@ def parse_ankle(v: str) -> bool:
 
 def validate_backend(name: str) -> None:
     """Refuse an unknown MPC backend name, listing the valid ones."""
-    from footstep_opt.solvers import BACKENDS
+    from footstep_opt.solvers import BACKENDS, is_backend_name
 
-    if name not in BACKENDS and not (name.endswith("-rti") and name[:-4] in BACKENDS):
-        valid = ", ".join([*BACKENDS, "sqp-osqp-rti", "sqp-clarabel-rti"])
+    if not is_backend_name(name):
+        valid = ", ".join(
+            [*BACKENDS, "sqp-osqp-rti", "sqp-clarabel-rti", "<family>-<qp solver>", "scip"]
+        )
         raise err(f"unknown backend {name!r}; valid names: {valid}")
 
 

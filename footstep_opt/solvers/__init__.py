@@ -41,6 +41,25 @@ QP_FAMILIES: dict[str, type[Backend]] = {
 """QP-based families named ``<family>-<qp solver>`` (``sqp`` also ``-rti``)."""
 
 
+def is_backend_name(name: str) -> bool:
+    """Whether :func:`make_backend` knows ``name`` (without compiling anything)."""
+    import re
+
+    from footstep_opt.solvers.qp import qp_solver_names
+
+    if name in BACKENDS or name in EXTRA_BACKENDS or name in ("scip", "shor", "shor-scs"):
+        return True
+    base = name[:-4] if name.endswith("-rti") else name
+    fams = ["sqp"] if base != name else [*QP_FAMILIES, "mccormick-obbt", "lagrangian"]
+    if base != name and base in BACKENDS:
+        return base.startswith("sqp-")
+    qs = "|".join(re.escape(q) for q in qp_solver_names())
+    pat = "|".join(re.escape(f) for f in fams)
+    if re.fullmatch(rf"(?:{pat})-(?:{qs})", base):
+        return True
+    return base == name and re.fullmatch(rf"mccormick-pw\d+-(?:{qs})", name) is not None
+
+
 def _with_engine(cls: type[Backend], qp_solver: str) -> type[Backend]:
     """``cls`` with its QP engine replaced (a subclass; the class name says which)."""
     from footstep_opt.solvers.qp import qp_solver_names

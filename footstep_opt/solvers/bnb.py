@@ -405,7 +405,13 @@ class BranchAndBound(Backend):
             inc[2] = cand[2] if len(cand) > 2 else self._lam_at(p, inc[1])
             # A clearly better timing: descend from it to its local optimum (a few times per
             # solve), so the incumbent is a KKT point and prunes as much as it can.
-            if polish and self.polish and polishes[0] < MAX_POLISH and gain > self._tol(inc[0]):
+            if (
+                polish
+                and self.polish
+                and polishes[0] < MAX_POLISH
+                and gain > self._tol(inc[0])
+                and time.perf_counter() < deadline
+            ):
                 polishes[0] += 1
                 offer(self._sqp(inst, p, inc[1]), polish=False)
 
@@ -449,9 +455,9 @@ class BranchAndBound(Backend):
             if not heap and self._failed == 0:
                 return RawResult("infeasible", iterations=nodes, info={"nodes": nodes})
             return RawResult("failed", iterations=nodes, info={"nodes": nodes})
-        if self.polish:
+        if self.polish and time.perf_counter() < deadline:  # anytime: never past the limit
             offer(self._sqp(inst, p, inc[1]), polish=False)
-            if not self._sqp_converged:
+            if not self._sqp_converged and time.perf_counter() < deadline:
                 # The SQP crawls along flat valleys (linear steps on a convexified
                 # Hessian); IPOPT from the incumbent ends on the KKT point instead.
                 offer(self._ipopt(inst, inc[1]), polish=False)
