@@ -36,6 +36,9 @@ RELAXATIONS = ["mccormick-osqp", "mccormick-clarabel", "mccormick-daqp"]
 GLOBAL_REL = 1e-6
 """A local answer is global when its cost is within this relative distance of bnb's."""
 
+SCIP_FEAS_M = 1e-8
+"""z-bound violation (m) beyond which a SCIP point is not counted against bnb."""
+
 HIST_EDGES = (0.0, 1e-8, 1e-6, 1e-4, 1e-3, 1e-2, 1e-1, np.inf)
 
 
@@ -208,18 +211,25 @@ def _scip_block(insts, rows, z_bounds, stones, count, limit, progress):
     if count <= 0:
         return None
     b = SCIPBackend(insts[0].horizon, z_bounds, stones, time_limit=limit)
-    times, gaps, above, bound_above, solved = [], [], 0, 0, 0
+    times, gaps, above, bound_above, solved, scip_infeasible = [], [], 0, 0, 0, 0
     sub = list(zip(insts[:count], rows[:count], strict=True))
     for inst, r in _progress(sub, len(sub), "scip", progress):
         s = b.solve(inst)
         times.append(s.solve_ms)
         r["scip_status"], r["scip_cost"], r["scip_lb"] = s.status, s.cost, s.lower_bound
         r["scip_ms"], r["scip_gap"] = s.solve_ms, s.gap
+        r["scip_z_violation"] = s.z_violation if s.ok else None
         if s.gap is not None:
             gaps.append(s.gap)
         if s.ok and r["bnb_cost"] is not None:
             solved += 1
-            above += r["bnb_cost"] > s.cost + GLOBAL_REL * abs(s.cost)
+            lower = r["bnb_cost"] > s.cost + GLOBAL_REL * abs(s.cost)
+            # SCIP accepts points within its feasibility tolerance (1e-6): a z bound
+            # violated by 1e-6 m can buy a 1e-6 relative lower cost. Counted apart.
+            if lower and s.z_violation > SCIP_FEAS_M:
+                scip_infeasible += 1
+            else:
+                above += lower
         if s.lower_bound is not None and r["bnb_cost"] is not None and r["certified"]:
             bound_above += s.lower_bound > r["bnb_cost"] + max(ATOL, 1e-6 * abs(r["bnb_cost"]))
     return {
@@ -229,6 +239,7 @@ def _scip_block(insts, rows, z_bounds, stones, count, limit, progress):
         "gap_median": _med(gaps),
         "solved": solved,
         "bnb_above_scip": int(above),
+        "scip_lower_by_z_violation": int(scip_infeasible),
         "scip_bound_above_bnb": int(bound_above),
         "bnb_median_ms_same_instances": float(np.median([r["bnb_ms"] for _, r in sub])),
     }

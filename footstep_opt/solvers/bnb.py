@@ -48,6 +48,10 @@ ATOL = 1e-6
 POLISH_SQP_ITERS = 3
 """SQP iterations after the fixed-sigma polish of ``mccormick-polished``."""
 
+SQP_POLISH_S = 0.002
+IPOPT_POLISH_S = 0.02
+"""Time left (s) below which the final SQP / IPOPT polish is skipped."""
+
 MAX_POLISH = 8
 """SQP descents from improved incumbents per solve (each about 0.5 ms)."""
 
@@ -455,9 +459,11 @@ class BranchAndBound(Backend):
             if not heap and self._failed == 0:
                 return RawResult("infeasible", iterations=nodes, info={"nodes": nodes})
             return RawResult("failed", iterations=nodes, info={"nodes": nodes})
-        if self.polish and time.perf_counter() < deadline:  # anytime: never past the limit
+        # Anytime: polish only with the time for it left (about 2 ms for the SQP, 20 ms
+        # for IPOPT on this machine), so a budgeted call ends near its limit.
+        if self.polish and deadline - time.perf_counter() > SQP_POLISH_S:
             offer(self._sqp(inst, p, inc[1]), polish=False)
-            if not self._sqp_converged and time.perf_counter() < deadline:
+            if not self._sqp_converged and deadline - time.perf_counter() > IPOPT_POLISH_S:
                 # The SQP crawls along flat valleys (linear steps on a convexified
                 # Hessian); IPOPT from the incumbent ends on the KKT point instead.
                 offer(self._ipopt(inst, inc[1]), polish=False)
