@@ -48,6 +48,8 @@ ATOL = 1e-6
 POLISH_SQP_ITERS = 3
 """SQP iterations after the fixed-sigma polish of ``mccormick-polished``."""
 
+POLISH_RESERVE_S = 0.03
+
 SQP_POLISH_S = 0.002
 IPOPT_POLISH_S = 0.02
 """Time left (s) below which the final SQP / IPOPT polish is skipped."""
@@ -396,6 +398,9 @@ class BranchAndBound(Backend):
     def _solve(self, inst: ProblemInstance, p: np.ndarray, x0: np.ndarray) -> RawResult:
         t0 = time.perf_counter()
         deadline = t0 + self.time_limit
+        # The search stops early enough to leave the final polish its time (a quarter of
+        # the budget, at most POLISH_RESERVE_S).
+        search_end = deadline - min(0.25 * self.time_limit, POLISH_RESERVE_S)
         lo0 = np.asarray(inst.sigma_min_k, float).copy()
         hi0 = np.asarray(inst.sigma_max_k, float).copy()
         inc = [math.inf, None, None]
@@ -437,7 +442,7 @@ class BranchAndBound(Backend):
         while heap:
             if inc[1] is not None and inc[0] - heap[0][0] <= self._tol(inc[0]):
                 break
-            if self._count >= self.max_nodes or time.perf_counter() > deadline:
+            if self._count >= self.max_nodes or time.perf_counter() > search_end:
                 break
             _, _, (node_lb, lo, hi, k, s) = heapq.heappop(heap)
             for side in (0, 1):
