@@ -15,14 +15,19 @@ Definitions (DESIGN.md)
   against the last plan before it (position; duration).
 * ``failure``: ``null`` or ``{"step": k, "reason": text}`` with ``k`` the stone number
   (1-based) of the step in progress when the episode failed, ``0`` when it failed during
-  the approach steps.
+  the approach steps, ``n_stones + j`` on exit step ``j`` (and after the exit).
+* ``completed``: every stone reached without a failed step, and the exit after them
+  walked (``exit``: two steps onto the exit strip, then MuJoCo 1 s standing, ROM the DCM
+  inside its bounds).
 """
 
 from __future__ import annotations
 
 import csv
+import io
 import json
 import math
+import os
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -73,6 +78,7 @@ SUMMARY_FIELDS: tuple[str, ...] = (
     "realtime_factor",
     "model_residual_rms_m",
     "planner_model",
+    "exit",
 )
 """Fields of ``summary.json``, in order."""
 
@@ -195,14 +201,14 @@ class EpisodeResult:
         out.mkdir(parents=True, exist_ok=True)
         sp = out / "summary.json"
         cp = out / "steps.csv"
-        with sp.open("w", encoding="utf-8") as f:
-            json.dump(json_safe(self.summary), f, indent=2, allow_nan=False)
-            f.write("\n")
-        with cp.open("w", encoding="utf-8", newline="") as f:
-            wr = csv.writer(f)
-            wr.writerow(STEPS_COLUMNS)
-            for s in self.stone_steps:
-                wr.writerow([_fmt(v) for v in s.csv_row()])
+        buf = io.StringIO()
+        wr = csv.writer(buf)
+        wr.writerow(STEPS_COLUMNS)
+        for s in self.stone_steps:
+            wr.writerow([_fmt(v) for v in s.csv_row()])
+        write_atomic(cp, buf.getvalue())
+        # summary.json last: its presence means the run directory is complete
+        write_atomic(sp, json.dumps(json_safe(self.summary), indent=2, allow_nan=False) + "\n")
         if self.trace:
             arrays = {k: np.asarray(v) for k, v in self.trace.items()}
             # start times of the steps.csv rows (not a steps.csv column: that file's columns
@@ -210,6 +216,20 @@ class EpisodeResult:
             arrays["stone_t_start"] = np.array([s.t_start for s in self.stone_steps], float)
             np.savez_compressed(out / "trace.npz", **arrays)
         return sp, cp
+
+
+def write_atomic(path: str | Path, text: str) -> Path:
+    """Write ``text`` to ``path`` through a temporary file in the same directory and a
+    rename, so that a reader (or a resumed run after a crash) sees the old file or the new
+    one, never half of it."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    with tmp.open("w", encoding="utf-8", newline="") as f:
+        f.write(text)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+    return path
 
 
 def planner_identity(planner: Any) -> tuple[str, str | None, int | None]:
@@ -242,6 +262,7 @@ def build_summary(
     wall_s: float,
     violations: int | None = None,
     model: dict[str, Any] | None = None,
+    exit_info: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """Assemble the ``summary.json`` dict (field order of :data:`SUMMARY_FIELDS`).
 
@@ -273,6 +294,11 @@ def build_summary(
         The planner's model (:func:`planner_model`; default: from ``planner``). Its
         ``lambda`` gives the model residuals (:func:`model_residuals`, written into
         ``records``).
+    exit_info : dict, optional
+        The exit after the last stone: ``steps`` (exit steps of the course), ``reached``
+        (exit touchdowns), ``ok`` (exit walked and stood, DESIGN.md), MuJoCo also
+        ``stand_s`` (time stood in double support after it, s). A failed exit is a
+        ``failure`` (step ``n_stones + j``), so ``completed`` needs it.
     """
     if model is None:
         model = planner_model(planner)
@@ -318,6 +344,7 @@ def build_summary(
         "realtime_factor": _f(sim_s / wall_s) if wall_s > 0 else None,
         "model_residual_rms_m": residual_rms(records),
         "planner_model": model,
+        "exit": exit_info,
     }
 
 
