@@ -38,7 +38,7 @@ def test_certify_writes_the_design_schema(tmp_path, capsys):
 def test_certify_rejects_bad_episode_spec(tmp_path, capsys):
     rc = main(["certify", "--episodes", "II:zero", "--out", str(tmp_path)])
     assert rc == 2
-    assert capsys.readouterr().err.startswith("error: certify")
+    assert capsys.readouterr().err.startswith("error: --episodes")
 
 
 def test_qp_solver_names_and_unknown_solver():

@@ -46,25 +46,23 @@ def cmd_certify(args: argparse.Namespace) -> int:
     )
 
     if args.instances < 1 or args.horizon < 1 or args.time_limit <= 0:
-        raise UserError("certify: --instances, --horizon and --time-limit must be positive")
+        raise UserError("--instances/--horizon/--time-limit: must be positive")
     insts, zb, st = None, args.z_bounds, args.stones
     if args.episodes:
         try:
             prof, a, b = args.episodes.split(":")
             seeds = range(int(a), int(b))
         except ValueError:
-            raise UserError(
-                f"certify: --episodes {args.episodes!r}: expected PROFILE:A:B"
-            ) from None
+            raise UserError(f"--episodes: expected PROFILE:A:B, got {args.episodes!r}") from None
         insts = []
         for s in seeds:
             try:
                 got, zb, st = episode_instances(prof, s, args.episode_backend)
             except ValueError as exc:
-                raise UserError(f"certify: --episodes: {exc}") from None
+                raise UserError(f"--episodes: {exc}") from None
             insts += got
         if not insts:
-            raise UserError("certify: --episodes gave no planner calls")
+            raise UserError("--episodes: the episodes made no planner calls")
     try:
         doc, rows = run_certify(
             args.instances,

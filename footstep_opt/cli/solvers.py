@@ -79,15 +79,14 @@ def cmd_bench(args: argparse.Namespace) -> int:
     from footstep_opt.experiments.bench import format_table, run_bench, write_bench
 
     if args.instances < 1 or args.horizon < 1 or args.scaling_instances < 1:
-        raise UserError("--instances, --horizon and --scaling-instances must be positive")
+        raise UserError("--instances/--horizon/--scaling-instances: must be positive")
     from footstep_opt.solvers.qp import qp_solver_names
 
     qps = qp_solver_names() if args.qp_solvers == "all" else args.qp_solvers.split(",")
     bad = [q for q in qps if q and q not in qp_solver_names()]
     if bad:
         raise UserError(
-            f"bench: --qp-solvers: unknown {', '.join(bad)}; installed: "
-            + ", ".join(qp_solver_names())
+            f"--qp-solvers: unknown {', '.join(bad)}; installed: " + ", ".join(qp_solver_names())
         )
     doc = run_bench(
         args.instances,

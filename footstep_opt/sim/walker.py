@@ -35,7 +35,7 @@ from footstep_opt.alip import (
     plan_cop_offset,
 )
 from footstep_opt.sim.estimation import StateEstimator, TouchdownDetector
-from footstep_opt.sim.model import DigitModel, side_name
+from footstep_opt.sim.model import WARNING_NAMES, DigitModel, side_name, warning_counts
 from footstep_opt.sim.phase import PhaseVariable
 from footstep_opt.sim.swing import SwingTrajectory
 from footstep_opt.sim.wbc import WBCCommand, WBCGains, WholeBodyController
@@ -266,6 +266,10 @@ class WalkResult:
         frame, m; zeros in double support), ``phase`` (0: stand, 1: shift, 2: walk).
     wbc_failures : int
         QP solves without a usable solution.
+    unstable_tick : int or None
+        The tick (1-based) at which MuJoCo raised a warning (bad ``qpos``/``qvel``/``qacc``,
+        a full contact or constraint buffer ...): the run ended there with failure
+        ``"simulation unstable: ..."``; None otherwise.
     """
 
     steps: list[StepRecord]
@@ -277,6 +281,7 @@ class WalkResult:
     ticks: int
     log: dict[str, np.ndarray] = field(default_factory=dict)
     wbc_failures: int = 0
+    unstable_tick: int | None = None
 
     @property
     def realtime_factor(self) -> float:
@@ -328,6 +333,7 @@ class Walker:
         stand_time: float | None = None,
         callback=None,
         on_touchdown=None,
+        final_stand: float = 0.0,
     ) -> WalkResult:
         """Simulate from standing until ``n_steps`` steps are completed or a fall.
 
@@ -345,6 +351,11 @@ class Walker:
         on_touchdown : callable, optional
             ``on_touchdown(walker, record) -> str | None`` after each detected touchdown;
             a string ends the run with that failure reason.
+        final_stand : float
+            After the last step, stand in double support this long (s; 0: end at the last
+            touchdown): both feet in contact, ankles torque controlled, the CoM driven to
+            the middle of the feet at rest. ``final`` is True meanwhile and
+            ``final_stand_s`` is the time stood (s).
         """
         cfg, dm = self.cfg, self.dm
         m, d = dm.model, dm.data
@@ -368,6 +379,9 @@ class Walker:
         steps: list[StepRecord] = []
         self.steps = steps
         self.walking, self.t_step, self.step_idx, self.side = False, 0.0, 0, cfg.first_swing
+        self.final = False
+        self.final_stand_s = 0.0
+        final, t_final0 = False, 0.0
         self.z0 = np.zeros(2)
         logs: dict[str, list] = {
             k: [] for k in ("t", "pelvis", "tilt", "com", "xi", "phase", "cop")
@@ -377,9 +391,14 @@ class Walker:
         cop_lim = np.asarray(cfg.cop_limit, dtype=float)
         self.ankle_ticks = 0
         """Single-support ticks with the ankle strategy's CoP offset active."""
+        self.ankle_limit_ticks = 0
+        """Single-support ticks on which the stance ankle's joint limit carried a moment
+        (with zero ankle torque the only way the stance ankle pushes)."""
         self.cop = cop
         """The current CoP offset of the ankle strategy (world x, y from the sole centre), m."""
         fell, failure = False, None
+        unstable_tick: int | None = None
+        warn0 = warning_counts(d)  # MuJoCo's warnings, read every tick (autoreset is off)
 
         # first stance foot and the CoM target of the weight shift
         side = cfg.first_swing  # swing side
@@ -423,7 +442,16 @@ class Walker:
             timing["sim"] += tb - ta
             phase_id = 2 if walking else (0 if t < cfg.t_settle else 1)
 
-            if not walking:
+            if final:
+                # ---------------- standing after the last step ----------------
+                cmd.com_xy = 0.5 * (dm.foot_pos("left")[:2] + dm.foot_pos("right")[:2])
+                cmd.com_xy_vel = np.zeros(2)
+                cmd.f_max = np.array([2000.0, 2000.0])
+                cmd.contact[:] = True
+                cmd.zero_ankle[:] = False
+                cmd.cop_active[:] = False
+                cmd.swing_side = None
+            elif not walking:
                 # ---------------- double support ----------------
                 s, ds = _smooth((t - cfg.t_settle) / cfg.t_shift)
                 cmd.com_xy = com0 + s * (shift_target - com0) if n_steps > 0 else com0
@@ -533,6 +561,8 @@ class Walker:
             te = time.perf_counter()
             mujoco.mj_step2(m, d)
             est.read_contacts()
+            if walking and dm.ankle_limit_active(stance):
+                self.ankle_limit_ticks += 1
             tf = time.perf_counter()
             timing["sim"] += tf - te
             ticks += 1
@@ -552,14 +582,24 @@ class Walker:
             R = d.xmat[dm.pelvis_body].reshape(3, 3)
             tilt = float(np.arccos(np.clip(R[2, 2], -1.0, 1.0)))
             hz = d.qpos[2] - dm.ground_z
-            if hz < cfg.fall_height:
+            warn = warning_counts(d)
+            if np.any(warn > warn0) or not (
+                np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))
+            ):
+                names = [WARNING_NAMES[i] for i in np.flatnonzero(warn > warn0)]
+                fell, unstable_tick = True, ticks
+                failure = (
+                    f"simulation unstable: {', '.join(names) or 'non-finite state'} at tick "
+                    f"{ticks} (t = {t:.3f} s)"
+                )
+            elif hz < cfg.fall_height:
                 fell, failure = True, f"fell: pelvis height {hz:.3f} m < {cfg.fall_height} m"
             elif tilt > cfg.fall_tilt:
                 fell, failure = True, f"fell: torso tilt {tilt:.3f} rad > {cfg.fall_tilt} rad"
+            elif est.self_contact:
+                fell, failure = True, "fell: self-collision"
             elif est.other_contact:
                 fell, failure = True, "fell: non-foot contact"
-            elif not np.all(np.isfinite(d.qpos)):
-                fell, failure = True, "non-finite state"
             self.walking, self.t_step, self.step_idx, self.side = walking, t_step, step_idx, side
             self.cop = cop
             if callback is not None and callback(self, phase_id):
@@ -567,6 +607,11 @@ class Walker:
             if fell:
                 break
 
+            if final:
+                self.final_stand_s = t - t_final0
+                if self.final_stand_s >= final_stand - 1e-9:
+                    break
+                continue
             if not walking:
                 if t >= t_total - 1e-9:
                     if n_steps == 0:
@@ -603,7 +648,11 @@ class Walker:
                         fell, failure = False, str(why)
                         break
                 if step_idx >= n_steps:
-                    break
+                    if final_stand <= 0.0:
+                        break
+                    walking, final, t_final0 = False, True, t
+                    self.walking, self.final = False, True
+                    continue
                 # new step: the old swing foot is the stance foot
                 side = -side
                 stance, swing = swing, stance
@@ -634,4 +683,5 @@ class Walker:
             ticks=ticks,
             log=log,
             wbc_failures=wbc.fail_count,
+            unstable_tick=unstable_tick,
         )
