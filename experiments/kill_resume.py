@@ -1,12 +1,14 @@
 """Kill a running sweep with SIGKILL at random moments, resume it each time, and compare
 with an uninterrupted sweep: every episode exactly once, the same aggregate.
 
-    python experiments/kill_resume.py --kills 20 --seeds 30 --out runs/kill_resume
+    python experiments/kill_resume.py --kills 20 --seeds 60 --out runs/kill_resume
 
 A small fast reduced-order sweep (Profile II, ALIP-MPC on ``sqp-osqp``, the first 2 stones,
-seeds ``0..seeds-1``) runs as ``python -m footstep_opt.cli sweep ...`` in a subprocess; it
-is killed after a random time in ``[min_s, max_s]`` s (uniform, seeded by ``--seed``), then
-started again on the same directory, ``--kills`` times, and finally run to the end. The
+seeds ``0..seeds-1``) runs as ``python -m footstep_opt.cli sweep ...`` in a subprocess; once
+it has written a new row, it is killed after a further random time in ``[min_s, max_s]`` s
+(uniform, seeded by ``--seed``: a moment inside the episodes, not inside the interpreter's
+start-up, whatever the machine's speed), then started again on the same directory,
+``--kills`` times, and finally run to the end. The
 uninterrupted reference sweep runs in ``OUT/reference``. The aggregates are compared
 without their wall-time fields (``solve_ms_median``, ``solve_ms_p99``: solve times differ
 between any two runs); every other field must be identical. Exit status 0 when they are.
@@ -54,8 +56,8 @@ def kill_and_resume(
     kills: int = 20,
     seeds: int = 30,
     seed: int = 0,
-    min_s: float = 1.0,
-    max_s: float = 5.0,
+    min_s: float = 0.0,
+    max_s: float = 0.5,
     steps: int = 2,
     backend: str = "sqp-osqp",
     log=sys.stderr,
@@ -85,9 +87,18 @@ def kill_and_resume(
 
     while report["kills"] < kills:
         with err_path.open("w") as ferr:
+            n_before = len(_rows(out))
+            if n_before >= seeds:
+                print(f"every episode was written before kill {report['kills'] + 1}: "
+                      "stop killing", file=log)  # fmt: skip
+                break
             proc = subprocess.Popen(_cmd(out, seeds, steps, backend), stdout=subprocess.DEVNULL,
                                     stderr=ferr, env=env)  # fmt: skip
             wait = rng.uniform(min_s, max_s)
+            # the random moment counts from the sweep's first new row: a kill inside the
+            # interpreter's start-up would test nothing, and its length varies with the load
+            while proc.poll() is None and len(_rows(out)) <= n_before:
+                time.sleep(0.01)
             try:
                 proc.wait(timeout=wait)
                 finished = True
@@ -104,7 +115,7 @@ def kill_and_resume(
             break
         report["kills"] += 1
         report["rows_at_kill"].append(len(_rows(out)))
-        print(f"kill {report['kills']}/{kills} after {wait:.2f} s: "
+        print(f"kill {report['kills']}/{kills} {wait:.2f} s after a new row: "
               f"{report['rows_at_kill'][-1]} rows", file=log)  # fmt: skip
     with err_path.open("w") as ferr:
         code = subprocess.run(_cmd(out, seeds, steps, backend), stdout=subprocess.DEVNULL,
@@ -119,10 +130,10 @@ def kill_and_resume(
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--kills", type=int, default=20)
-    ap.add_argument("--seeds", type=int, default=30, help="episodes (seeds 0..N-1)")
+    ap.add_argument("--seeds", type=int, default=60, help="episodes (seeds 0..N-1)")
     ap.add_argument("--seed", type=int, default=0, help="seed of the kill moments")
-    ap.add_argument("--min-s", type=float, default=1.0)
-    ap.add_argument("--max-s", type=float, default=5.0)
+    ap.add_argument("--min-s", type=float, default=0.0, help="kill delay after a new row, s")
+    ap.add_argument("--max-s", type=float, default=0.5)
     ap.add_argument("--steps", type=int, default=2)
     ap.add_argument("--backend", default="sqp-osqp")
     ap.add_argument("--out", default="runs/kill_resume")

@@ -332,6 +332,7 @@ def build_course(
     seed: int | None = None,
     step_width: float = STEP_WIDTH,
     exit_steps: int = EXIT_STEPS,
+    reach_check: bool = True,
 ) -> Course:
     """Lay out a course from its stone dimensions (see the module docstring).
 
@@ -353,6 +354,10 @@ def build_course(
         ``w``, m.
     exit_steps : int
         Exit steps after the last stone (>= 0; see the module docstring).
+    reach_check : bool
+        Refuse stones beyond the reach limit (``REACH_L``, ``REACH_W_OUT``). Only studies
+        of deliberately unreachable courses (the oracle's infeasibility certificates) turn
+        it off; every profile a user names or writes is checked.
 
     Raises
     ------
@@ -397,14 +402,14 @@ def build_course(
                 f" (need side*(side*w + W) >= {MIN_LATERAL} m)"
             )
         hx, hy = STONE_HALF_SIZE
-        if not REACH_L[0] - hx <= Lk <= REACH_L[1] + hx:
+        if reach_check and not REACH_L[0] - hx <= Lk <= REACH_L[1] + hx:
             raise ProfileError(
                 f"L[{k}]: L = {Lk:g} m on stone {k + 1} is beyond the reach limit: a stone "
                 f"is reachable for L in [{REACH_L[0] - hx:g}, {REACH_L[1] + hx:g}] m (step "
                 f"limits L in [{REACH_L[0]:g}, {REACH_L[1]:g}] m (21) plus the {hx:g} m box "
                 "half length)"
             )
-        if side * Wk > REACH_W_OUT + hy + 1e-12:
+        if reach_check and side * Wk > REACH_W_OUT + hy + 1e-12:
             raise ProfileError(
                 f"W[{k}]: W = {Wk:+g} m on stone {k + 1} is beyond the reach limit: the "
                 f"outward lateral deviation is at most {REACH_W_OUT + hy:g} m (W_l_max = "

@@ -76,7 +76,7 @@ def test_solver_failure_keeps_the_last_plan_and_is_counted():
 
 
 def test_options_are_validated():
-    with pytest.raises(ValueError, match="z_target"):
+    with pytest.raises(ValueError, match="z-target"):
         PlannerOptions(z_target="later")
     with pytest.raises(ValueError, match="preset"):
         PlannerOptions.preset("fast")

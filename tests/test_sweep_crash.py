@@ -23,6 +23,7 @@ from footstep_opt.experiments.sweep import (
 )
 
 TIMING = ("solve_ms_median", "solve_ms_p99")
+N_KILL_SEEDS = 10  # enough episodes that three kills, each after a new row, fall mid-sweep
 
 
 def _specs(n=4):
@@ -134,7 +135,7 @@ def test_lock_is_reentrant_for_its_own_process(tmp_path):
 
 
 @pytest.mark.slow
-def test_sigkill_at_random_moments_then_resume(tmp_path, reference):
+def test_sigkill_at_random_moments_then_resume(tmp_path):
     """Three SIGKILLs of a running sweep (the full 20 in experiments/kill_resume.py)."""
     import importlib.util
 
@@ -143,12 +144,13 @@ def test_sigkill_at_random_moments_then_resume(tmp_path, reference):
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     kill_and_resume = mod.kill_and_resume
-    ref_dir, ref_doc = reference
+    ref_doc = run_sweep(_specs(N_KILL_SEEDS), tmp_path / "ref", progress=False)
     out = tmp_path / "killed"
     report = kill_and_resume(
-        out, kills=3, seeds=4, seed=1, min_s=1.5, max_s=4.0, steps=2, backend="sqp-osqp"
-    )
+        out, kills=3, seeds=N_KILL_SEEDS, seed=1, min_s=0.0, max_s=0.2, steps=2,
+        backend="sqp-osqp",
+    )  # fmt: skip
     assert report["kills"] == 3
-    assert _seeds(out) == [0, 1, 2, 3]
+    assert _seeds(out) == list(range(N_KILL_SEEDS))
     doc = json.loads((out / "aggregate.json").read_text())
     assert _strip(doc) == _strip(ref_doc)

@@ -109,7 +109,7 @@ def test_oracle_plan_crosses_course_in_rom_loop(course: Course) -> None:
 
 @pytest.mark.parametrize("L", [6.0])
 def test_impossible_forward_steps_certified_by_intervals(L: float) -> None:
-    c = build_course("huge", np.full(10, L), np.zeros(10))
+    c = build_course("huge", np.full(10, L), np.zeros(10), reach_check=False)
     r = V.viability_for_course(c)
     assert not r.viable and not r.viable_strict
     assert r.certified and r.certified_strict
@@ -119,7 +119,7 @@ def test_impossible_forward_steps_certified_by_intervals(L: float) -> None:
 
 def test_strict_differs_from_rom_rule() -> None:
     """L = 2.5 m steps fit the widened (ROM) bounds but not the paper's (24)."""
-    c = build_course("big", np.full(10, 2.5), np.zeros(10))
+    c = build_course("big", np.full(10, 2.5), np.zeros(10), reach_check=False)
     r = V.viability_for_course(c)
     assert r.viable and not r.viable_strict and r.certified_strict
     _check_plan(c, r.T, r.touchdowns, r.z, 3.0)
@@ -128,7 +128,7 @@ def test_strict_differs_from_rom_rule() -> None:
 def test_lateral_jump_certified_by_relaxation() -> None:
     """One approach step then a stone 1.1 m ahead and 0.92 m to the right: intervals alone
     do not prove it, the McCormick LP's Farkas certificate does."""
-    c = build_course("jump", [1.1], [-0.64], approach_steps=1)
+    c = build_course("jump", [1.1], [-0.64], approach_steps=1, reach_check=False)
     prob = V._problem(c, P, 3.0)
     assert V._intervals(prob) is not None
     r = V.viability_for_course(c)
@@ -137,7 +137,7 @@ def test_lateral_jump_certified_by_relaxation() -> None:
 
 
 def test_lateral_jump_too_wide_not_viable() -> None:
-    c = build_course("wide", np.full(5, 0.3), [0.0, 0.0, 3.0, 0.0, 0.0])
+    c = build_course("wide", np.full(5, 0.3), [0.0, 0.0, 3.0, 0.0, 0.0], reach_check=False)
     r = V.viability_for_course(c)
     assert not r.viable and r.certified
 
