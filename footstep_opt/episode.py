@@ -333,23 +333,28 @@ def planner_model(planner: Any, default: Any = None) -> dict[str, Any]:
     wrapper such as :class:`~footstep_opt.planner.ReferenceApproach`), else ``default``
     (an :class:`~footstep_opt.alip.ALIPParams`, the loop's). Fields: ``map`` (the map the
     model residual tests), ``lambda`` ``[lx, ly]`` (1/s), ``height_m`` ``[Hx, Hy]`` (the
-    ALIP heights ``g / lambda^2``), ``mass_kg``, ``g``.
+    ALIP heights ``g / lambda^2``), ``mass_kg``, ``g``; with an identified step model
+    (``planner.step_model``) also its ``describe()`` fields (the estimator's DCM heights and
+    the in-step offset profile of the first step's map, which is 0 at ``t = 0``).
     """
-    p = getattr(planner, "params", None)
-    if p is None:
-        p = getattr(getattr(planner, "planner", None), "params", None)
+    inner = planner if hasattr(planner, "params") else getattr(planner, "planner", None)
+    p = getattr(inner, "params", None)
     if p is None:
         p = default
     if p is None:
         return {"map": MODEL_MAP, "lambda": None}
     lam = model_lambda(p)
-    return {
+    out = {
         "map": MODEL_MAP,
         "lambda": [float(lam[0]), float(lam[1])],
         "height_m": [float(p.g / lam[0] ** 2), float(p.g / lam[1] ** 2)],
         "mass_kg": float(p.mass),
         "g": float(p.g),
     }
+    sm = getattr(inner, "step_model", None)
+    if sm is not None and hasattr(sm, "describe"):
+        out.update(sm.describe())
+    return out
 
 
 def model_lambda(params: Any) -> np.ndarray:

@@ -49,6 +49,9 @@ class EpisodeSpec:
         MuJoCo only: the walker's ankle strategy (``WalkerConfig.ankle_strategy``): the
         stance foot's centre of pressure helps when stepping cannot keep the DCM near the
         planner's target. False: zero stance-ankle torque (the paper's setting).
+    model : str or None
+        MuJoCo only: the model file (``footstep-opt calibrate``) of the loop and its
+        planner; None: the shipped ``footstep_opt/sim/model.toml``.
     """
 
     sim: str = "rom"
@@ -67,6 +70,7 @@ class EpisodeSpec:
     approach: str = "reference"
     beta_base: float | None = None
     ankle: bool = False
+    model: str | None = None
     extra: dict[str, Any] = field(default_factory=dict, compare=False, hash=False)
 
     def normalized(self) -> EpisodeSpec:
@@ -99,12 +103,14 @@ def spec_key(values: dict[str, Any]) -> tuple:
     """Episode identity from field values (an :class:`EpisodeSpec`'s, or the ``spec_*``
     strings of a sweep CSV row; None, "None" and a missing column are all empty).
 
-    ``ankle`` is left out when off, so that the keys of sweeps written before the option
-    existed stay valid.
+    ``ankle`` is left out when off and ``model`` when unset, so that the keys of sweeps
+    written before the options existed stay valid.
     """
     key = []
     for k, v in values.items():
         if k == "ankle" and v in (None, "", False, "False"):
+            continue
+        if k == "model" and v in (None, "", "None"):
             continue
         key.append((k, "" if v is None or v == "None" else str(v)))
     return tuple(key)
@@ -155,18 +161,13 @@ def run_spec(
         rom_opts = ROMOptions(ankle_strategy=True, **ankle_kw) if spec.ankle else None
         result = run_episode(course, planner, spec.seed, options=rom_opts)
     elif spec.sim == "mujoco":
-        from footstep_opt.sim.loop import (
-            MUJOCO_DCM_GROWTH_HEIGHT,
-            MujocoOptions,
-            mujoco_alip_params,
-            run_mujoco_episode,
-        )
+        from footstep_opt.sim.calibration import load_model
+        from footstep_opt.sim.loop import MujocoOptions, mujoco_alip_params, run_mujoco_episode
 
-        # The MuJoCo Digit is an ALIP of effective height MUJOCO_ALIP_HEIGHT (measured,
-        # docs/mujoco.md): the planner and the loop's DCM estimate use those parameters;
-        # the DCM handed to the planner is corrected for its faster measured growth in x
-        # (MUJOCO_DCM_GROWTH_HEIGHT).
-        params = mujoco_alip_params()
+        # The calibrated model (footstep-opt calibrate; docs/mujoco.md): the planner's ALIP
+        # and the estimator's DCM coordinates in which the robot walks that ALIP.
+        model = load_model(spec.model)
+        params = mujoco_alip_params(model)
         s = spec.normalized()
         planner = make_planner(
             s.planner,
@@ -175,6 +176,7 @@ def run_spec(
             preset=s.preset,
             approach=s.approach,
             params=params,
+            step_model=model,
             z_target=s.z_target,
             z_bounds=s.z_bounds,
             stones=s.stones,
@@ -186,7 +188,7 @@ def run_spec(
             spec.seed,
             options=MujocoOptions(
                 alip=params,
-                dcm_growth_height=MUJOCO_DCM_GROWTH_HEIGHT,
+                dcm_height=model.dcm_height,
                 walker=replace(MujocoOptions().walker, ankle_strategy=spec.ankle, **ankle_kw),
             ),
             render=render,

@@ -63,6 +63,11 @@ class ProblemInstance:
         Weights for (z_x, z_y, sigma, u_x, u_y).
     beta : (N,) array
         Step weights.
+    z_offset : (2,) array
+        Affine term of the first step's map, ``z^1 = sigma^1 z^0 - u^1 + z_offset`` (m;
+        default 0: the ALIP map (10)). An identified robot model's prediction of what the
+        current step adds from the planner call to touchdown beyond the ALIP
+        (``footstep_opt.sim.calibration``); optional key ``"z_offset"`` in JSON.
     """
 
     horizon: int
@@ -80,6 +85,7 @@ class ProblemInstance:
     alpha: np.ndarray
     beta: np.ndarray
     meta: dict[str, Any] = field(default_factory=dict)
+    z_offset: np.ndarray = field(default_factory=lambda: np.zeros(2))
 
     def __post_init__(self) -> None:
         self.validate()
@@ -95,6 +101,7 @@ class ProblemInstance:
         if self.lam <= 0:
             raise InstanceError(f"'lambda' must be positive, got {self.lam}")
         self.z0 = _array("z0", self.z0, (2,))
+        self.z_offset = _array("z_offset", self.z_offset, (2,))
         for name, shape in (
             ("u_des", (N, 2)),
             ("z_des", (N, 2)),
@@ -146,6 +153,8 @@ class ProblemInstance:
             d[name] = float(v) if np.ndim(v) == 0 else [float(a) for a in v]
         d["alpha"] = lst(self.alpha)
         d["beta"] = lst(self.beta)
+        if np.any(self.z_offset != 0.0):
+            d["z_offset"] = lst(self.z_offset)
         return d
 
     @classmethod
@@ -172,7 +181,7 @@ class ProblemInstance:
         missing = [k for k in required if k not in d]
         if missing:
             raise InstanceError(f"missing key(s): {', '.join(repr(k) for k in missing)}")
-        unknown = sorted(set(d) - set(required) - {"meta"})
+        unknown = sorted(set(d) - set(required) - {"meta", "z_offset"})
         if unknown:
             raise InstanceError(f"unknown key(s): {', '.join(repr(k) for k in unknown)}")
         return cls(
@@ -191,6 +200,7 @@ class ProblemInstance:
             alpha=d["alpha"],
             beta=d["beta"],
             meta=dict(d.get("meta") or {}),
+            z_offset=d.get("z_offset", [0.0, 0.0]),
         )
 
     @classmethod

@@ -139,6 +139,11 @@ class MPCPlanner:
         Backend name (:data:`footstep_opt.solvers.BACKENDS`, or ``sqp-*-rti``).
     options : PlannerOptions
     params : alip.ALIPParams
+    step_model : object, optional
+        An identified robot model with ``offset(t, side) -> (2,)``: the affine term of the
+        first step's map ``z^1 = sigma^1 z^0 - u^1 + d`` for a call at step time ``t``
+        (:class:`footstep_opt.sim.calibration.LoopModel`; ``ProblemInstance.z_offset``).
+        None: the ALIP map (10).
     """
 
     name = "mpc"
@@ -148,9 +153,11 @@ class MPCPlanner:
         backend: str = "ipopt",
         options: PlannerOptions | None = None,
         params: alip.ALIPParams | None = None,
+        step_model=None,
     ):
         self.options = options or PlannerOptions()
         self.params = params or alip.ALIPParams()
+        self.step_model = step_model
         self.backend_name = backend
         self.horizon = self.options.horizon
         self.backend = cached_backend(
@@ -242,6 +249,11 @@ class MPCPlanner:
             sigma_max=sig_max,
             alpha=alpha,
             beta=self._beta,
+            z_offset=(
+                np.zeros(2)
+                if self.step_model is None
+                else self.step_model.offset(inp.t, inp.swing_side)
+            ),
         )
 
     def _previous_touchdowns(self, inp: PlannerInput) -> np.ndarray:
@@ -298,7 +310,7 @@ class MPCPlanner:
         # of the stance foot): the initial DCM of the next step that this plan gives with a
         # zero CoP offset, and its nominal target (6), (7).
         td_rel = np.asarray(plan.touchdown_world, float) - np.asarray(inp.stance_world, float)
-        plan.extra["z_pred"] = math.exp(self.params.lam * plan.T) * inst.z0 - td_rel
+        plan.extra["z_pred"] = math.exp(self.params.lam * plan.T) * inst.z0 - td_rel + inst.z_offset
         plan.extra["z_des"] = inst.z_des[0].copy()
         return plan
 
@@ -345,11 +357,14 @@ class ALIPQPPlanner(MPCPlanner):
     name = "qp"
 
     def __init__(
-        self, options: PlannerOptions | None = None, params: alip.ALIPParams | None = None
+        self,
+        options: PlannerOptions | None = None,
+        params: alip.ALIPParams | None = None,
+        step_model=None,
     ):
         base = options or PlannerOptions()
         opts = replace(base, horizon=1, z_target="paper", alpha=QP_ALPHA)
-        super().__init__("alip-qp", opts, params)
+        super().__init__("alip-qp", opts, params, step_model)
 
 
 class ReferenceApproach:
@@ -394,6 +409,7 @@ def make_planner(
     preset: str | None = None,
     params: alip.ALIPParams | None = None,
     approach: str = "reference",
+    step_model=None,
     **options,
 ) -> MPCPlanner | ReferenceApproach:
     """Planner by name: ``"mpc"`` (any backend) or ``"qp"`` (the one-step ALIP-QP).
@@ -402,18 +418,20 @@ def make_planner(
     ``stones``, ...); ``preset="paper"`` starts from the paper's reading. ``approach``:
     ``"reference"`` (default) plans the approach steps with the default ALIP-MPC for every
     planner, so that all meet the first stone from the same state; ``"self"`` lets the
-    planner plan its own approach.
+    planner plan its own approach. ``step_model``: see :class:`MPCPlanner` (both planners).
     """
     options = {k: v for k, v in options.items() if v is not None}
     opts = PlannerOptions.preset(preset or "best", horizon=horizon, **options)
     if kind == "mpc":
-        planner: MPCPlanner = MPCPlanner(backend, opts, params)
+        planner: MPCPlanner = MPCPlanner(backend, opts, params, step_model)
     elif kind == "qp":
-        planner = ALIPQPPlanner(opts, params)
+        planner = ALIPQPPlanner(opts, params, step_model)
     else:
         raise ValueError(f"unknown planner {kind!r} (expected 'mpc' or 'qp')")
     if approach == "self":
         return planner
     if approach != "reference":
         raise ValueError(f"approach must be 'reference' or 'self', got {approach!r}")
-    return ReferenceApproach(planner, MPCPlanner(REFERENCE_BACKEND, PlannerOptions(), params))
+    return ReferenceApproach(
+        planner, MPCPlanner(REFERENCE_BACKEND, PlannerOptions(), params, step_model)
+    )

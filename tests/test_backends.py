@@ -153,3 +153,27 @@ def test_unknown_backend_lists_valid_names():
 
 def test_formulation_is_built_once():
     assert build_formulation(4, "soft", "exact") is build_formulation(4, "soft", "exact")
+
+
+@pytest.mark.parametrize("name", list(BACKENDS))
+@pytest.mark.parametrize("modes", [("hard", "paper"), ("soft", "paper")])
+def test_first_step_offset_enters_every_backend(name, modes):
+    """With the affine first step z^1 = sigma z^0 - u^1 + d, the nominal gait with its
+    first step (target and box) moved by d is again the optimum at zero cost."""
+    from dataclasses import replace
+
+    base = nominal_instance()
+    d = np.array([0.012, -0.007])
+    u_des, u_min, u_max = base.u_des.copy(), base.u_min.copy(), base.u_max.copy()
+    for a in (u_des, u_min, u_max):
+        a[0] += d
+    inst = replace(base, u_des=u_des, u_min=u_min, u_max=u_max, z_offset=d)
+    sol = make_backend(name, 4, *modes).solve(inst)
+    assert sol.status == "optimal"
+    np.testing.assert_allclose(sol.u[0], base.u_des[0] + d, atol=2e-4)
+    np.testing.assert_allclose(sol.z[0], base.z_des[0], atol=2e-4)
+    np.testing.assert_allclose(sol.T[0], 0.5, atol=2e-4)
+    # the reported z is the true (affine) rollout
+    assert (sol.lower_bound if sol.lower_bound is not None else sol.cost) == pytest.approx(
+        0.0, abs=20.0
+    )

@@ -76,11 +76,12 @@ class ParamLayout:
             ("beta", N),
             ("rho", 1),
             ("scale", 1),
+            ("z_offset", 2),
         ]
 
     @property
     def size(self) -> int:
-        return 21 * self.N + 4
+        return 21 * self.N + 6
 
     def slices(self) -> dict[str, slice]:
         out, i = {}, 0
@@ -112,6 +113,7 @@ class ParamLayout:
                 inst.alpha.ravel(),
                 inst.beta,
                 (rho, scale),
+                inst.z_offset,
             )
         )
 
@@ -173,6 +175,7 @@ class MPCFormulation:
         u_min, u_max, z_min, z_max = pm("u_min", 2), pm("u_max", 2), pm("z_min", 2), pm("z_max", 2)
         alpha, beta = pm("alpha", 5), pm("beta")
         rho, self.scale = p[sl["rho"]], p[sl["scale"]]
+        z_off = pm("z_offset")
 
         V = self.vars
         z = [ca.vertcat(x[V.z[k, 0]], x[V.z[k, 1]]) for k in range(N)]
@@ -223,7 +226,8 @@ class MPCFormulation:
         for k in range(N):
             for d in range(2):
                 if k == 0:
-                    prod_w = prod = sig[0] * z0[d]
+                    # affine first-step map: z^1 = sigma^1 z^0 - u^1 + z_offset
+                    prod_w = prod = sig[0] * z0[d] + z_off[d]
                 else:
                     j = pairs.index((int(V.sigma[k]), int(V.z[k - 1, d])))
                     prod_w, prod = self.w[j], sig[k] * z[k - 1][d]
@@ -295,12 +299,13 @@ class MPCFormulation:
         """
         # Plain floats: for a handful of steps this is several times faster than numpy.
         zx, zy = inst.z0.tolist()
+        ox, oy = inst.z_offset.tolist()
         sl, ul = sigma.tolist(), u.tolist()
         lo, hi = inst.z_min.tolist(), inst.z_max.tolist()
         z, viol, vmax = [], [], 0.0
         for k in range(self.N):
-            zx = sl[k] * zx - ul[k][0]
-            zy = sl[k] * zy - ul[k][1]
+            zx = sl[k] * zx - ul[k][0] + (ox if k == 0 else 0.0)
+            zy = sl[k] * zy - ul[k][1] + (oy if k == 0 else 0.0)
             vx = max(lo[k][0] - zx, zx - hi[k][0], 0.0)
             vy = max(lo[k][1] - zy, zy - hi[k][1], 0.0)
             z += (zx, zy)

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from footstep_opt.alip import ALIPParams, dcm_from_state
+from footstep_opt.alip import ALIPParams
 from footstep_opt.sim.model import SIDES, DigitModel
 
 
@@ -111,6 +111,13 @@ class StateEstimator:
     dm : DigitModel
     params : ALIPParams, optional
         ALIP parameters for the DCM (2); default: the robot's mass and height 0.9 m.
+    dcm_height : (float, float), optional
+        Per-axis heights ``(H_x, H_y)`` (m) of the DCM's angular-momentum term: the estimate
+        is ``xi_x = x + L_y / (m sqrt(g H_x))``, ``xi_y = y - L_x / (m sqrt(g H_y))``
+        (``L`` about the stance sole centre). These are the coordinates in which the robot's
+        measured step-to-step map is the planner's ALIP map (10) (identified by
+        ``footstep-opt calibrate``, ``footstep_opt/sim/model.toml``). None: ``params.height``
+        on both axes, the DCM (2) of the planner's own ALIP.
 
     Notes
     -----
@@ -118,9 +125,18 @@ class StateEstimator:
     :meth:`estimate` when the kinematics are current (after ``mj_step1``/``mj_forward``).
     """
 
-    def __init__(self, dm: DigitModel, params: ALIPParams | None = None) -> None:
+    def __init__(
+        self,
+        dm: DigitModel,
+        params: ALIPParams | None = None,
+        dcm_height: tuple[float, float] | None = None,
+    ) -> None:
         self.dm = dm
         self.params = params if params is not None else ALIPParams(mass=dm.mass)
+        p = self.params
+        H = (p.height, p.height) if dcm_height is None else dcm_height
+        # xi = c + k (L_y, -L_x): k_a = 1 / (m sqrt(g H_a)) (= 1 / (m H lambda) for H_a = H)
+        self._k = 1.0 / (p.mass * np.sqrt(p.g * np.asarray(H, dtype=float)))
         self.root = dm.pelvis_body
         self._foot_geoms = np.array([dm.legs[s].foot_geom for s in SIDES])
         self._f6 = np.zeros(6)
@@ -165,5 +181,6 @@ class StateEstimator:
         L = d.subtree_angmom[self.root].copy()
         p = d.site_xpos[self.dm.legs[stance].foot_site].copy()
         Lp = L + self.dm.mass * np.cross(c - p, cd)
-        xi = dcm_from_state(self.params, np.array([c[0] - p[0], c[1] - p[1], Lp[0], Lp[1]]))
-        return Estimate(c, cd, L, p, Lp, np.asarray(xi), self.foot_force.copy())
+        k = self._k
+        xi = np.array([c[0] - p[0] + k[0] * Lp[1], c[1] - p[1] - k[1] * Lp[0]])
+        return Estimate(c, cd, L, p, Lp, xi, self.foot_force.copy())

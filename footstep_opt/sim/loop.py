@@ -81,33 +81,16 @@ or fast step behind a body moving at ~1 m/s: its knee reached the straight limit
 7-10 cm, then the stance knee straightened and the swing foot could not reach the ground
 (I (0.55, +0.15) stone 2, the +150 N push). See docs/mujoco.md."""
 
-MUJOCO_ALIP_HEIGHT = 1.02
-"""Effective ALIP height of the MuJoCo Digit for the planner and the loop's DCM, m.
+def mujoco_alip_params(model: Any = None, mass: float = 47.96) -> ALIPParams:
+    """The planner's ALIP for the MuJoCo loop: the calibrated model's ``alip_height``.
 
-Measured (``docs/mujoco.md``): while walking, the centroidal angular momentum is largely
-proportional to the CoM velocity (``L_com,x ~ -k ydot``, ``k`` ~ 5-8 kg m, from the legs that
-stay behind below the CoM), so ``L_p ~ -(m H + k) ydot`` and the pendulum behaves as one of
-height ``H + k / m`` ~ ``MUJOCO_COM_HEIGHT`` + 0.1-0.16 m. With the CoM held at 0.85 m,
-1.0 and 1.02 m both walk flat L = 0.2-0.5 (stone RMSE 1-17 mm); 0.9 m falls on stone 3.
-"""
+    ``model``: a :class:`~footstep_opt.sim.calibration.LoopModel` (None: the shipped
+    ``footstep_opt/sim/model.toml``).
+    """
+    from footstep_opt.sim.calibration import load_model
 
-
-MUJOCO_DCM_GROWTH_HEIGHT = (0.85, 1.02)
-"""Per-axis (x, y) heights for ``MujocoOptions.dcm_growth_height`` used by ``run_spec``, m.
-
-Measured (``docs/mujoco.md``): the loop's DCM (estimated with ``MUJOCO_ALIP_HEIGHT``) grows
-faster than the planner's ``e^(lambda T)``: the step-to-step map ``z^1 = e^(lambda_a T) z^0 - u``
-fits ``g / lambda_a^2`` = 0.74 m in x and 0.90 m in y (flat L = 0.2, Profile I (0.4, -0.15);
-in-step fits 0.67 / 0.86 m). Correcting with the full measured values biases the plans away
-from the stone centres (the planner's nominal DCM targets stay those of its own model: stone
-RMSE 0.04-0.05 m on flat and II), so only a partial x correction is applied: 0.85 m in x,
-none in y; it removes the forward DCM runaway of Profile I (L = 0.2, W = -0.15) (0.90 m did
-with the swing foot leaving at rest, not with ``MUJOCO_SWING_FOLLOW``)."""
-
-
-def mujoco_alip_params(mass: float = 47.96) -> ALIPParams:
-    """ALIP parameters for planning and estimating in the MuJoCo loop (see above)."""
-    return ALIPParams(mass=mass, height=MUJOCO_ALIP_HEIGHT)
+    m = model if model is not None else load_model()
+    return ALIPParams(mass=mass, height=m.alip_height)
 
 
 @dataclass(frozen=True)
@@ -133,13 +116,11 @@ class MujocoOptions:
         ALIP parameters of the loop's DCM estimate (2) and viability check (None: the
         robot's mass, ``walker.com_height``). Pass the planner's effective parameters so
         that the planner receives the DCM it models (see ``docs/mujoco.md``).
-    dcm_growth_height : (float, float) or None
-        Per-axis heights ``(H_x, H_y)`` (m) whose ``lambda_a = sqrt(g / H_a)`` is the measured
-        growth rate of the loop's DCM. When given, the DCM passed to the planner is
-        ``xi_a exp((lambda_a - lambda) r)`` with ``r`` the time left to the step's last
-        planned touchdown (``T_des`` at the step start, before any plan), so that the planner's
-        ``e^(lambda r)`` predicts the touchdown DCM of the real robot (None: the measured DCM
-        as is). See ``MUJOCO_DCM_GROWTH_HEIGHT``.
+    dcm_height : (float, float) or None
+        Per-axis heights ``(H_x, H_y)`` (m) of the estimator's DCM
+        (:class:`~footstep_opt.sim.estimation.StateEstimator`): the coordinates in which the
+        robot's step-to-step map is the planner's ALIP map (identified by ``footstep-opt
+        calibrate``). None: the ALIP's own height on both axes.
     walker : WalkerConfig
         Controller timing and fall thresholds.
     gains : WBCGains or None
@@ -159,7 +140,7 @@ class MujocoOptions:
     viability_factor: float = 3.0
     T_des: float = 0.5
     alip: ALIPParams | None = None
-    dcm_growth_height: tuple[float, float] | None = None
+    dcm_height: tuple[float, float] | None = None
     walker: WalkerConfig = field(
         default_factory=lambda: WalkerConfig(
             com_height=MUJOCO_COM_HEIGHT, swing_follow=MUJOCO_SWING_FOLLOW
@@ -242,19 +223,8 @@ def build_scene(
 class _PlannerAdapter:
     """Calls the project planner with the ROM loop's failure semantics."""
 
-    def __init__(
-        self,
-        planner: Any,
-        course: Course,
-        T_des: float,
-        params: ALIPParams | None = None,
-        growth_height: tuple[float, float] | None = None,
-    ) -> None:
+    def __init__(self, planner: Any, course: Course, T_des: float) -> None:
         self.planner, self.course, self.T_des = planner, course, float(T_des)
-        self.dlam: np.ndarray | None = None
-        if growth_height is not None and params is not None:
-            lam_a = np.sqrt(params.g / np.asarray(growth_height, dtype=float))
-            self.dlam = lam_a - params.lam
         self.solve_ms: list[float] = []
         self.errors: list[str] = []
         self.n_fail = 0
@@ -269,11 +239,6 @@ class _PlannerAdapter:
     def plan(self, inp: PlannerInput) -> StepPlan:
         if inp.step != self._step:
             self._step, self._last = inp.step, None
-        if self.dlam is not None:
-            T_ref = float(self._last.T) if self._last is not None else self.T_des
-            rem = max(T_ref - float(inp.t), 0.0)
-            xi = np.asarray(inp.xi, dtype=float) * np.exp(self.dlam * rem)
-            inp = replace(inp, xi=xi)
         self.last_inp = inp
         t0 = time.perf_counter()
         try:
@@ -433,6 +398,7 @@ def run_mujoco_episode(
     options: MujocoOptions | None = None,
     render: str | Path | None = None,
     progress: bool = False,
+    tick_hook: Any = None,
 ) -> EpisodeResult:
     """Run one MuJoCo episode on ``course``.
 
@@ -450,6 +416,9 @@ def run_mujoco_episode(
         Write an MP4 video there (offscreen EGL, OSMesa fallback; RuntimeError if neither).
     progress : bool
         tqdm progress bar on stderr (touchdowns out of ``course.n_steps``).
+    tick_hook : callable, optional
+        ``tick_hook(walker)`` every tick after the physics step (recording: the walker's
+        ``estimate``, ``t_step``, ``step_idx``, ``walking``), e.g. for calibration.
 
     Returns
     -------
@@ -479,8 +448,8 @@ def run_mujoco_episode(
         params = _replace(o.alip, mass=dm.mass)
     else:
         params = ALIPParams(mass=dm.mass, height=cfg.com_height)
-    adapter = _PlannerAdapter(planner, course, o.T_des, params, o.dcm_growth_height)
-    walker = Walker(dm, adapter, params=params, config=cfg, gains=o.gains)
+    adapter = _PlannerAdapter(planner, course, o.T_des)
+    walker = Walker(dm, adapter, params=params, config=cfg, gains=o.gains, dcm_height=o.dcm_height)
     dt = dm.dt
 
     # push windows per course step: (tick_start, tick_end, force)
@@ -511,6 +480,8 @@ def run_mujoco_episode(
     d = dm.data
 
     def callback(w: Walker, phase_id: int) -> bool:
+        if tick_hook is not None:
+            tick_hook(w)
         ticks[0] += 1
         n = ticks[0]
         if w.walking:
@@ -607,6 +578,8 @@ def run_mujoco_episode(
         wall_s=wall_s,
         model=planner_model(planner, params),
     )
+    if o.dcm_height is not None:
+        summary["planner_model"]["dcm_height_m"] = [float(h) for h in o.dcm_height]
     n = max(res.ticks, 1)
     tm = res.timing
     per = {

@@ -303,6 +303,9 @@ class Walker:
         ALIP parameters (default: robot mass, height ``config.com_height``).
     config : WalkerConfig, optional
     gains : WBCGains, optional
+    dcm_height : (float, float), optional
+        Per-axis heights of the estimator's DCM (:class:`StateEstimator`); None:
+        ``params.height``.
     """
 
     def __init__(
@@ -312,6 +315,7 @@ class Walker:
         params: ALIPParams | None = None,
         config: WalkerConfig | None = None,
         gains: WBCGains | None = None,
+        dcm_height: tuple[float, float] | None = None,
     ) -> None:
         self.dm = dm
         self.planner = planner
@@ -320,6 +324,9 @@ class Walker:
             params if params is not None else ALIPParams(mass=dm.mass, height=self.cfg.com_height)
         )
         self.gains = gains
+        self.dcm_height = dcm_height
+        self.estimate = None
+        """The last single-support state estimate (:class:`StateEstimator`), for recording."""
 
     # ---------------------------------------------------------------------------------
     def run(
@@ -354,7 +361,7 @@ class Walker:
         wbc = WholeBodyController(dm, gains=self.gains, q_nominal=q0)
         self.wbc = wbc
         self.cmd = None
-        est = StateEstimator(dm, self.params)
+        est = StateEstimator(dm, self.params, self.dcm_height)
         self.est = est
         self.planner.reset()
         h0 = float(d.qpos[2])
@@ -442,6 +449,7 @@ class Walker:
                 # ---------------- single support (ALIP) ----------------
                 tc = time.perf_counter()
                 e = est.estimate(stance)
+                self.estimate = e
                 xi = e.xi
                 td_ = time.perf_counter()
                 timing["estimator"] += td_ - tc

@@ -129,9 +129,12 @@ def _build(
     # ``extra_P`` the caller corrects q for the linearisation point, see SQP.)
     q = ca.substitute(g, y, ca.SX.zeros(y.shape[0]))
     A = ca.jacobian(rows, y)
+    # Rows are affine in y: their constant part (e.g. the first step's offset z_offset in
+    # the dynamics) moves to the bounds, lo - c <= A y <= hi - c.
+    c = ca.substitute(rows, y, ca.SX.zeros(y.shape[0]))
     Pp, P_nz = _pattern(P)
     Ap, A_nz = _pattern(A)
-    fn = ca.Function(name, inputs, [P_nz, q, A_nz, lo, hi])
+    fn = ca.Function(name, inputs, [P_nz, q, A_nz, lo - c, hi - c])
     return QPTemplate(
         n=y.shape[0],
         m=rows.shape[0],

@@ -1,0 +1,496 @@
+"""The MuJoCo loop's model constants: the calibrated step-to-step model and its file.
+
+The MuJoCo Digit does not walk the ALIP of its CoM height: the legs' centroidal angular
+momentum makes the CoM velocity differ from ``L / (m H)`` (docs/mujoco.md). What the
+planner needs is a map of the measured state from one step to the next of the ALIP's form
+(10). The loop identifies it (``footstep-opt calibrate``) as
+
+* the state ``z_a = c_a + k_a L_a`` of each axis ``a`` (CoM ``c`` relative to the stance
+  sole centre, angular momentum ``L`` about it: ``L_a = L_y`` for x, ``-L_x`` for y) with
+  ``k_a = 1 / (m sqrt(g H_a))``: the DCM (2) of an ALIP of height ``H_a``
+  (``dcm_height``), computed by :class:`~footstep_opt.sim.estimation.StateEstimator`;
+* the planner's ALIP ``z^k = exp(lambda T) z^(k-1) - u`` with ``lambda = sqrt(g /
+  alip_height)``, the same on both axes, so that the one symbolic formulation with its
+  single ``sigma = exp(lambda T)`` (every backend, the ALIP-QP, the ROM and the viability
+  oracle) is the robot's model with ``ALIPParams(height=alip_height)``.
+
+For a fixed ``lambda`` the residual of an axis is affine in ``k_a`` (least squares in
+closed form), so the fit is a one-dimensional search over ``alip_height``
+(:func:`fit_step_model`). The model file is TOML (:func:`write_model`,
+:func:`load_model`); the shipped default ``footstep_opt/sim/model.toml`` is the output of
+``footstep-opt calibrate --seed 0``.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from footstep_opt.alip import GRAVITY, nominal_dcm_x, nominal_dcm_y
+
+MODEL_TOML = Path(__file__).with_name("model.toml")
+"""The shipped model file (output of ``footstep-opt calibrate --seed 0``)."""
+
+
+class ModelFileError(ValueError):
+    """A model file that cannot be read (message names the file and the field)."""
+
+
+@dataclass(frozen=True)
+class LoopModel:
+    """Model constants of the MuJoCo loop and its planner.
+
+    Attributes
+    ----------
+    alip_height : float
+        Height ``H`` of the planner's ALIP, ``lambda = sqrt(g / H)``, m.
+    dcm_height : (float, float)
+        Per-axis heights of the estimator's DCM (see the module docstring), m.
+    fit : dict
+        How the constants were fitted (seed, steps, residual RMS and max per axis, m,
+        tolerance of a re-run, m); informational.
+    source : str
+        Where the model came from (file path).
+    """
+
+    alip_height: float
+    dcm_height: tuple[float, float]
+    offset_t: tuple[float, ...] = (0.0,)
+    offset_x: tuple[float, ...] = (0.0,)
+    offset_y: tuple[float, ...] = (0.0,)
+    fit: dict[str, Any] = field(default_factory=dict, compare=False, hash=False)
+    source: str = field(default="", compare=False, hash=False)
+
+    @property
+    def lam(self) -> float:
+        """Planner lambda, 1/s."""
+        return math.sqrt(GRAVITY / self.alip_height)
+
+    def offset(self, t: float, side: int) -> np.ndarray:
+        """In-step offset ``d(t)`` of the first step's map (x, y), m.
+
+        ``z^1 = exp(lambda (T - t)) xi(t) - u + d(t)`` for a planner call at step time
+        ``t`` (s): linear interpolation of the fitted profile (held beyond its ends); the
+        lateral part changes sign with the swing ``side`` (+1: left foot swings).
+        """
+        tt = self.offset_t
+        return np.array(
+            [np.interp(t, tt, self.offset_x), side * np.interp(t, tt, self.offset_y)]
+        )
+
+    def describe(self) -> dict[str, Any]:
+        """Fields for ``summary.json`` (``planner_model``)."""
+        return {
+            "dcm_height_m": list(self.dcm_height),
+            "in_step_offset": {
+                "t_s": list(self.offset_t),
+                "x_m": list(self.offset_x),
+                "y_side_m": list(self.offset_y),
+            },
+            "model_file": self.source,
+        }
+
+
+def write_model(path: str | Path, model: LoopModel, header: str = "") -> Path:
+    """Write ``model`` as TOML (``[model]`` constants, ``[fit]`` how they were fitted)."""
+    p = Path(path)
+    if p.parent and not p.parent.exists():
+        p.parent.mkdir(parents=True, exist_ok=True)
+    lines = [f"# {ln}" for ln in header.splitlines()] if header else []
+    lines += [
+        "[model]",
+        "# planner ALIP: lambda = sqrt(g / alip_height_m) (both axes)",
+        f"alip_height_m = {model.alip_height:.6f}",
+        "# estimator DCM: z_a = c_a + L_a / (m sqrt(g H_a)), H = dcm_height_m (x, y)",
+        f"dcm_height_m = [{model.dcm_height[0]:.6f}, {model.dcm_height[1]:.6f}]",
+        "# first-step map from a planner call at step time t (s):",
+        "#   z1 = exp(lambda (T - t)) xi(t) - u + (d_x(t), side d_y(t)), d(0) = 0",
+        f"offset_t_s = {_toml_value([round(v, 6) for v in model.offset_t])}",
+        f"offset_x_m = {_toml_value([round(v, 6) for v in model.offset_x])}",
+        f"offset_y_side_m = {_toml_value([round(v, 6) for v in model.offset_y])}",
+        "",
+        "[fit]",
+    ]
+    for k, v in model.fit.items():
+        lines.append(f"{k} = {_toml_value(v)}")
+    p.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    return p
+
+
+def _toml_value(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        return repr(float(v))
+    if isinstance(v, list | tuple):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    return '"' + str(v).replace("\\", "\\\\").replace('"', '\\"') + '"'
+
+
+def load_model(path: str | Path | None = None) -> LoopModel:
+    """Read a model file (None: the shipped :data:`MODEL_TOML`).
+
+    Raises
+    ------
+    ModelFileError
+        Missing file, bad TOML or a missing/invalid field (the message names it).
+    """
+    p = Path(path) if path is not None else MODEL_TOML
+    try:
+        data = tomllib.loads(p.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise ModelFileError(f"{p}: no such file") from None
+    except (OSError, UnicodeDecodeError) as e:
+        raise ModelFileError(f"{p}: {e}") from None
+    except tomllib.TOMLDecodeError as e:
+        raise ModelFileError(f"{p}: invalid TOML: {e}") from None
+    m = data.get("model")
+    if not isinstance(m, dict):
+        raise ModelFileError(f"{p}: missing table [model]")
+    H = m.get("alip_height_m")
+    if not isinstance(H, int | float) or not 0.3 <= H <= 3.0:
+        raise ModelFileError(f"{p}: model.alip_height_m must be a number in [0.3, 3] m")
+    dh = m.get("dcm_height_m")
+    if (
+        not isinstance(dh, list)
+        or len(dh) != 2
+        or not all(isinstance(h, int | float) and 0.3 <= h <= 3.0 for h in dh)
+    ):
+        raise ModelFileError(f"{p}: model.dcm_height_m must be two numbers in [0.3, 3] m")
+    prof = []
+    for key in ("offset_t_s", "offset_x_m", "offset_y_side_m"):
+        v = m.get(key, [0.0])
+        if not isinstance(v, list) or not v or not all(isinstance(x, int | float) for x in v):
+            raise ModelFileError(f"{p}: model.{key} must be a non-empty list of numbers")
+        prof.append(tuple(float(x) for x in v))
+    if len({len(v) for v in prof}) != 1:
+        raise ModelFileError(f"{p}: model.offset_*: the three lists must have equal lengths")
+    if any(b <= a for a, b in zip(prof[0], prof[0][1:], strict=False)):
+        raise ModelFileError(f"{p}: model.offset_t_s must be increasing")
+    fit = data.get("fit", {})
+    return LoopModel(
+        alip_height=float(H),
+        dcm_height=(float(dh[0]), float(dh[1])),
+        offset_t=prof[0],
+        offset_x=prof[1],
+        offset_y=prof[2],
+        fit=dict(fit) if isinstance(fit, dict) else {},
+        source=str(p),
+    )
+
+
+# ---------------------------------------------------------------------------------------
+# Data: randomised flat-ground walking
+# ---------------------------------------------------------------------------------------
+
+CAL_L = (0.15, 0.4)
+"""Range of the commanded forward steps of the calibration walk, m."""
+CAL_W = (-0.05, 0.05)
+"""Range of the commanded lateral deviations, m."""
+CAL_T = (0.42, 0.58)
+"""Range of the commanded step durations, s."""
+CAL_BOX = (0.5, 0.2)
+"""Half sizes of the boxes around the commanded steps, m (flat ground: wide enough never to
+bind, so that the DCM targets of the commanded gait, not the course positions, decide)."""
+
+
+@dataclass
+class StepSample:
+    """One step of calibration data (stance frame of the step, m, kg m^2/s, s).
+
+    ``c[j]``, ``L[j]``: CoM and angular momentum about the stance sole centre (the
+    per-axis pairs ``(c_x, L_y)``, ``(c_y, -L_x)``) at the planner-call ticks ``t[j]``;
+    ``c_next``, ``L_next``: the same at the first tick of the next step (its own frame);
+    ``T``: actual duration; ``u``: actual step; ``side``: swing side (+1 left).
+    """
+
+    t: np.ndarray
+    c: np.ndarray
+    L: np.ndarray
+    c_next: np.ndarray
+    L_next: np.ndarray
+    T: float
+    u: np.ndarray
+    side: int
+
+
+def calibration_course(seed: int, n_steps: int):
+    """Flat course with uniformly random commanded steps and durations.
+
+    Returns ``(course, T_cmd)``: ``course`` (``flat``; the usual approach, then ``n_steps``
+    steps with L in :data:`CAL_L`, W in :data:`CAL_W`) and the commanded duration of every
+    course step (approach steps: 0.5 s), s.
+    """
+    from footstep_opt.terrain import build_course
+
+    rng = np.random.default_rng(seed)
+    L = rng.uniform(*CAL_L, n_steps)
+    W = rng.uniform(*CAL_W, n_steps)
+    course = build_course("calibration", L, W, flat=True)
+    T = np.concatenate([np.full(course.approach_steps, 0.5), rng.uniform(*CAL_T, n_steps)])
+    return course, T
+
+
+CAL_TIMING_WEIGHT = 20.0
+"""Weight of the commanded duration in the calibration walk (the MPC's is 1 per sigma^2)."""
+CAL_POSITION_FACTOR = 0.01
+"""Factor on the MPC's position weights in the calibration walk: the commanded gait is
+followed through its nominal DCM targets; where the feet land matters little on flat
+ground (the data are the actual steps)."""
+
+
+class CommandedTimingPlanner:
+    """The MPC steered towards each step's commanded duration, with wide boxes.
+
+    Wraps an :class:`~footstep_opt.planner.MPCPlanner` (``approach="self"``): every call's
+    instance has ``sigma_des = exp(lambda T_cmd)`` per step with the timing weight
+    :data:`CAL_TIMING_WEIGHT` (the bounds stay the MPC's, so the planner can still save a
+    step), and boxes grown to :data:`CAL_BOX`.
+    """
+
+    name = "calibration"
+
+    def __init__(self, mpc: Any, T_cmd: np.ndarray) -> None:
+        self.mpc, self.T_cmd = mpc, np.asarray(T_cmd, dtype=float)
+        self.params = mpc.params
+        self.backend_name = mpc.backend_name
+        self.horizon = mpc.horizon
+        base = mpc.build_instance
+
+        def build(inp):
+            inst = base(inp)
+            P = mpc.params
+            N = inst.horizon
+            last = len(self.T_cmd) - 1
+            idx = np.minimum(inp.step + np.arange(N + 1), last)
+            sig_all = np.exp(P.lam * self.T_cmd[idx])
+            sig = sig_all[:N]
+            # z targets: the nominal DCM (6), (7) of the next step's commanded L, W and T
+            nxt = [mpc._target(inp.step + k + 1) for k in range(N)]
+            z_des = np.array(
+                [
+                    [nominal_dcm_x(t.L, sg), nominal_dcm_y(t.side, t.W, sg, P.step_width)]
+                    for t, sg in zip(nxt, sig_all[1:], strict=True)
+                ]
+            )
+            # commanded steps relative to the stance foot (not the course's world positions:
+            # the robot drifts from them on flat ground), boxes CAL_BOX around them
+            cur = [mpc._target(inp.step + k) for k in range(N)]
+            u_des = np.array([[t.L, t.side * P.step_width + t.W] for t in cur])
+            if inp.step < 2:  # from standing: the course's own first steps
+                u_des = inst.u_des
+            box = np.asarray(CAL_BOX)
+            alpha = np.asarray(inst.alpha, dtype=float).copy()
+            alpha[:, 2] = np.maximum(alpha[:, 2], CAL_TIMING_WEIGHT)
+            alpha[:, 3:] *= CAL_POSITION_FACTOR
+            return replace_instance(
+                inst, sigma_des=sig, alpha=alpha, z_des=z_des,
+                u_des=u_des, u_min=u_des - box, u_max=u_des + box,
+            )  # fmt: skip
+
+        mpc.build_instance = build
+
+    def reset(self, course) -> None:
+        self.mpc.reset(course)
+
+    def plan(self, inp):
+        return self.mpc.plan(inp)
+
+
+def replace_instance(inst, **kw):
+    """A copy of a :class:`~footstep_opt.instance.ProblemInstance` with fields replaced."""
+    from dataclasses import fields
+
+    vals = {f.name: getattr(inst, f.name) for f in fields(inst) if f.init}
+    vals.update(kw)
+    return type(inst)(**vals)
+
+
+def collect(
+    model: LoopModel, seed: int, n_steps: int, backend: str = "ipopt"
+) -> tuple[list[StepSample], dict[str, Any]]:
+    """Walk the calibration course of ``seed`` in MuJoCo with ``model``; the step samples.
+
+    The first two steps from standing and the last step before a fall are left out.
+
+    Returns
+    -------
+    samples : list of StepSample
+    info : dict
+        ``steps`` walked, ``failure`` (None or the reason).
+    """
+    from footstep_opt.planner import make_planner
+    from footstep_opt.sim.loop import MujocoOptions, run_mujoco_episode
+    from footstep_opt.alip import ALIPParams
+
+    course, T_cmd = calibration_course(seed, n_steps)
+    params = ALIPParams(mass=MASS, height=model.alip_height)
+    mpc = make_planner("mpc", backend, 4, params=params, approach="self", step_model=model)
+    planner = CommandedTimingPlanner(mpc, T_cmd)
+    ticks: list[tuple[int, float, np.ndarray, np.ndarray]] = []
+
+    def on_tick(w) -> None:
+        e = w.estimate
+        if e is None or not w.walking:
+            return
+        rel = e.com[:2] - e.stance_pos[:2]
+        Lp = e.L_contact
+        ticks.append((w.step_idx, w.t_step, rel.copy(), np.array([Lp[1], -Lp[0]])))
+
+    opts = MujocoOptions(alip=params, dcm_height=model.dcm_height)
+    res = run_mujoco_episode(course, planner, seed, options=opts, tick_hook=on_tick)
+    samples = samples_from_ticks(res.steps, ticks, period=0.04, lock=0.08)
+    fail = res.summary["failure"]
+    if fail is not None and samples:
+        samples = samples[:-1]
+    return samples[2:], {"steps": len(res.steps), "failure": fail and fail["reason"]}
+
+
+def samples_from_ticks(records, ticks, period: float, lock: float) -> list[StepSample]:
+    """Step samples from episode records and per-tick ``(step, t, c, L)`` states."""
+    by_step: dict[int, list] = {}
+    for k, t, c, L in ticks:
+        by_step.setdefault(k, []).append((t, c, L))
+    out = []
+    for r in records:
+        k = r.course_step
+        cur, nxt = by_step.get(k), by_step.get(k + 1)
+        if not cur or not nxt or nxt[0][0] != 0.0:
+            continue
+        T = float(r.actual_T)
+        sel = [
+            s for s in cur
+            if abs(s[0] / period - round(s[0] / period)) < 1e-6 and s[0] <= T - lock + 1e-9
+        ]  # fmt: skip
+        if not sel or sel[0][0] != 0.0:
+            continue
+        out.append(
+            StepSample(
+                t=np.array([s[0] for s in sel]),
+                c=np.array([s[1] for s in sel]),
+                L=np.array([s[2] for s in sel]),
+                c_next=nxt[0][1],
+                L_next=nxt[0][2],
+                T=T,
+                u=np.array([r.touchdown_x - r.stance_x, r.touchdown_y - r.stance_y]),
+                side=int(r.side),
+            )
+        )
+    return out
+
+
+# ---------------------------------------------------------------------------------------
+# Fit
+# ---------------------------------------------------------------------------------------
+
+
+OFFSET_GRID = tuple(round(0.04 * j, 2) for j in range(17))
+"""Planner-call times of the in-step offset profile, s (0 to 0.64 s, every 40 ms)."""
+
+
+def _terms(samples: list[StepSample], lam: float, starts_only: bool):
+    """Prediction terms of every (step, planner call): per axis the error of the next
+    initial DCM is ``a + k b - sgn d(t)`` (``sgn`` = 1 for x, the swing side for y).
+
+    Returns ``a (n, 2), b (n, 2), j (n,) index into OFFSET_GRID, side (n,)``.
+    """
+    a_l, b_l, j_l, s_l = [], [], [], []
+    for s in samples:
+        n = 1 if starts_only else len(s.t)
+        e = np.exp(lam * (s.T - s.t[:n]))[:, None]
+        a_l.append(s.c_next[None, :] - e * s.c[:n] + s.u[None, :])
+        b_l.append(s.L_next[None, :] - e * s.L[:n])
+        j_l.append(np.rint(s.t[:n] / 0.04).astype(int))
+        s_l.append(np.full(n, s.side, dtype=float))
+    return np.vstack(a_l), np.vstack(b_l), np.concatenate(j_l), np.concatenate(s_l)
+
+
+def residuals(samples: list[StepSample], model: LoopModel, starts_only: bool = True) -> np.ndarray:
+    """Prediction errors of the next initial DCM under ``model`` ((n, 2), m): from each
+    step's start (the model residual of DESIGN.md) or from every planner-call tick."""
+    a, b, j, side = _terms(samples, model.lam, starts_only)
+    k = 1.0 / (MASS * np.sqrt(GRAVITY * np.asarray(model.dcm_height)))
+    t = np.asarray(OFFSET_GRID)[np.minimum(j, len(OFFSET_GRID) - 1)]
+    d = np.array([model.offset(tt, int(sd)) for tt, sd in zip(t, side, strict=True)])
+    return a + k[None, :] * b - d.reshape(-1, 2)
+
+
+MASS = 47.96
+"""Mass of the MuJoCo Digit (``DigitModel.mass``), kg."""
+
+
+def _fit_fixed_lambda(samples: list[StepSample], lam: float):
+    """Least squares in ``k_a`` and the offset profile ``d_a(t_j)``, ``d(0) = 0``."""
+    a, b, j, side = _terms(samples, lam, starts_only=False)
+    J = len(OFFSET_GRID)
+    j = np.minimum(j, J - 1)
+    used = sorted(set(j.tolist()) - {0})
+    k, prof, res = np.zeros(2), np.zeros((J, 2)), np.zeros_like(a)
+    for ax in range(2):
+        sgn = np.ones_like(side) if ax == 0 else side
+        cols = [b[:, ax]] + [-(sgn * (j == jj)) for jj in used]
+        A = np.column_stack(cols)
+        sol, *_ = np.linalg.lstsq(A, -a[:, ax], rcond=None)
+        k[ax] = sol[0]
+        prof[used, ax] = sol[1:]
+        res[:, ax] = a[:, ax] + A @ sol
+    # unused grid points: hold the last fitted value (the planner holds it, too)
+    last = 0
+    for jj in range(J):
+        if jj in used:
+            last = jj
+        else:
+            prof[jj] = prof[last] if jj > 0 else 0.0
+    return k, prof, res
+
+
+def fit_step_model(
+    samples: list[StepSample], H_range: tuple[float, float] = (0.6, 1.3)
+) -> tuple[LoopModel, dict[str, Any]]:
+    """Least-squares fit of ``alip_height``, ``dcm_height`` and the in-step offset profile.
+
+    The objective is the sum of squared prediction errors of the next initial DCM from
+    every planner-call tick of every step (what the planner uses), both axes. For a fixed
+    ``lambda`` the problem is linear in ``k_a`` and the profile (``d(0) = 0``: the
+    step-to-step map is the ALIP's); ``alip_height`` is found by a grid (2 cm) and a
+    bounded scalar search.
+    """
+    from scipy.optimize import minimize_scalar
+
+    def cost(H: float) -> float:
+        return float(np.sum(_fit_fixed_lambda(samples, math.sqrt(GRAVITY / H))[2] ** 2))
+
+    grid = np.arange(H_range[0], H_range[1] + 1e-9, 0.02)
+    j = int(np.argmin([cost(h) for h in grid]))
+    lo, hi = grid[max(j - 1, 0)], grid[min(j + 1, len(grid) - 1)]
+    opt = minimize_scalar(cost, bounds=(lo, hi), method="bounded", options={"xatol": 1e-5})
+    H = float(opt.x)
+    k, prof, r_all = _fit_fixed_lambda(samples, math.sqrt(GRAVITY / H))
+    if np.any(k <= 0):
+        raise ValueError(f"calibration fit: non-positive DCM gain {k} (data too poor)")
+    dcm_h = tuple(float(1.0 / (GRAVITY * (ka * MASS) ** 2)) for ka in k)
+    model = LoopModel(
+        alip_height=H,
+        dcm_height=dcm_h,  # type: ignore[arg-type]
+        offset_t=OFFSET_GRID,
+        offset_x=tuple(float(v) for v in prof[:, 0]),
+        offset_y=tuple(float(v) for v in prof[:, 1]),
+    )
+    r0 = residuals(samples, model, starts_only=True)
+    r1 = residuals(samples, model, starts_only=False)
+    stats = {
+        "steps": len(samples),
+        "planner_calls": int(r1.shape[0]),
+        "residual_rms_m": [float(v) for v in np.sqrt(np.mean(r0**2, axis=0))],
+        "residual_max_m": [float(v) for v in np.max(np.abs(r0), axis=0)],
+        "residual_mean_m": [float(v) for v in np.mean(r0, axis=0)],
+        "planner_call_rms_m": [float(v) for v in np.sqrt(np.mean(r1**2, axis=0))],
+    }
+    return model, stats
