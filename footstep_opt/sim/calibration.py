@@ -79,9 +79,7 @@ class LoopModel:
         lateral part changes sign with the swing ``side`` (+1: left foot swings).
         """
         tt = self.offset_t
-        return np.array(
-            [np.interp(t, tt, self.offset_x), side * np.interp(t, tt, self.offset_y)]
-        )
+        return np.array([np.interp(t, tt, self.offset_x), side * np.interp(t, tt, self.offset_y)])
 
     def describe(self) -> dict[str, Any]:
         """Fields for ``summary.json`` (``planner_model``)."""
@@ -326,9 +324,9 @@ def collect(
     info : dict
         ``steps`` walked, ``failure`` (None or the reason).
     """
+    from footstep_opt.alip import ALIPParams
     from footstep_opt.planner import make_planner
     from footstep_opt.sim.loop import MujocoOptions, run_mujoco_episode
-    from footstep_opt.alip import ALIPParams
 
     course, T_cmd = calibration_course(seed, n_steps)
     params = ALIPParams(mass=MASS, height=model.alip_height)

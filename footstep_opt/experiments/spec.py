@@ -9,8 +9,10 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, field, replace
 from typing import Any
 
+from footstep_opt.alip import ALIPParams
 from footstep_opt.episode import EpisodeResult
 from footstep_opt.planner import make_planner
+from footstep_opt.rom.simulator import PlannerLike
 from footstep_opt.terrain import Course, make_course
 
 
@@ -124,16 +126,52 @@ def course_for(spec: EpisodeSpec) -> Course:
     return course
 
 
-def planner_for(spec: EpisodeSpec):
+def loop_model(spec: EpisodeSpec):
+    """The MuJoCo loop's calibrated model of a spec (``spec.model`` or the shipped file;
+    :class:`footstep_opt.sim.calibration.LoopModel`); raises ModelFileError."""
+    from footstep_opt.sim.calibration import load_model
+
+    return load_model(spec.model)
+
+
+def planner_model(sim: str, model_file: str | None = None) -> ALIPParams:
+    """The ALIP model that the planner of an episode in simulator ``sim`` plans with.
+
+    The one place where the simulator decides the planner's model parameters: the ROM is
+    the exact ALIP of the default parameters; the MuJoCo Digit is planned as the ALIP of
+    its calibrated model (``model_file``, default the shipped
+    ``footstep_opt/sim/model.toml``; :func:`footstep_opt.sim.loop.mujoco_alip_params`,
+    ``docs/mujoco.md``).
+    """
+    if sim == "rom":
+        return ALIPParams()
+    if sim == "mujoco":
+        from footstep_opt.sim.calibration import load_model
+        from footstep_opt.sim.loop import mujoco_alip_params
+
+        return mujoco_alip_params(load_model(model_file))
+    raise ValueError(f"unknown simulator {sim!r} (expected 'rom' or 'mujoco')")
+
+
+def planner_for(spec: EpisodeSpec) -> PlannerLike:
+    """The planner of an episode, built with its simulator's model (:func:`planner_model`).
+
+    Raises ValueError for an unknown planner, backend, simulator or option value, so that
+    the command line can check a spec before it runs anything.
+    """
     s = spec.normalized()
-    opts = {
-        "z_target": s.z_target,
-        "z_bounds": s.z_bounds,
-        "stones": s.stones,
-        "beta_base": s.beta_base,
-    }
     return make_planner(
-        s.planner, s.backend, s.horizon, preset=s.preset, approach=s.approach, **opts
+        s.planner,
+        s.backend,
+        s.horizon,
+        preset=s.preset,
+        approach=s.approach,
+        params=planner_model(s.sim, s.model),
+        step_model=loop_model(s) if s.sim == "mujoco" else None,
+        z_target=s.z_target,
+        z_bounds=s.z_bounds,
+        stones=s.stones,
+        beta_base=s.beta_base,
     )
 
 
@@ -143,9 +181,12 @@ def run_spec(
     progress: bool = False,
     course: Course | None = None,
     ankle_options: dict[str, Any] | None = None,
+    planner: PlannerLike | None = None,
 ) -> EpisodeResult:
     """Run one episode in the ROM or MuJoCo loop.
 
+    ``planner`` is the episode's planner when the caller has already built it with
+    :func:`planner_for` (as ``run`` does to check the options); otherwise it is built here.
     ``ankle_options`` overrides the ankle strategy's ``ankle_band`` and ``cop_limit`` (m,
     (x, y) each; ``WalkerConfig`` / ``ROMOptions``) for studies of those settings.
     """
@@ -154,34 +195,20 @@ def run_spec(
     if unknown:
         raise ValueError(f"ankle_options: unknown keys {sorted(unknown)}")
     course = course or course_for(spec)
-    planner = planner_for(spec)
+    params = planner_model(spec.sim, spec.model)
+    planner = planner or planner_for(spec)
     if spec.sim == "rom":
         from footstep_opt.rom import ROMOptions, run_episode
 
         rom_opts = ROMOptions(ankle_strategy=True, **ankle_kw) if spec.ankle else None
         result = run_episode(course, planner, spec.seed, options=rom_opts)
-    elif spec.sim == "mujoco":
-        from footstep_opt.sim.calibration import load_model
-        from footstep_opt.sim.loop import MujocoOptions, mujoco_alip_params, run_mujoco_episode
+    else:
+        from footstep_opt.sim.loop import MujocoOptions, run_mujoco_episode
 
-        # The calibrated model (footstep-opt calibrate; docs/mujoco.md): the planner's ALIP
-        # and the estimator's DCM coordinates in which the robot walks that ALIP.
-        model = load_model(spec.model)
-        params = mujoco_alip_params(model)
-        s = spec.normalized()
-        planner = make_planner(
-            s.planner,
-            s.backend,
-            s.horizon,
-            preset=s.preset,
-            approach=s.approach,
-            params=params,
-            step_model=model,
-            z_target=s.z_target,
-            z_bounds=s.z_bounds,
-            stones=s.stones,
-            beta_base=s.beta_base,
-        )
+        # The calibrated model (footstep-opt calibrate, docs/mujoco.md): the estimator's DCM
+        # coordinates in which the robot walks the planner's ALIP, and the planner's
+        # first-step offset (in planner_for). No correction of the measured DCM.
+        model = loop_model(spec)
         result = run_mujoco_episode(
             course,
             planner,
@@ -194,7 +221,5 @@ def run_spec(
             render=render,
             progress=progress,
         )
-    else:
-        raise ValueError(f"unknown simulator {spec.sim!r} (expected 'rom' or 'mujoco')")
     result.summary["options"] = spec.normalized().options_label()
     return result

@@ -1,0 +1,216 @@
+"""MuJoCo loop hardening: blow-ups end the episode, WBC fallbacks, self-collision."""
+
+import numpy as np
+import pytest
+
+import footstep_opt.sim.loop as loop
+from footstep_opt.sim.standin import CourseCapturePlanner
+from footstep_opt.terrain import build_course
+
+
+def _short_flat():
+    return build_course("flat", [0.3], [0.0], approach_steps=2, flat=True)
+
+
+class _Injector(CourseCapturePlanner):
+    """On its ``at``-th call, writes ``value`` into the MuJoCo state (mid-episode)."""
+
+    def __init__(self, box, at, value, field="qvel", index=7):
+        super().__init__()
+        self.box, self.at, self.value, self.field, self.index = box, at, value, field, index
+        self.n = 0
+        self.tick = None
+
+    def plan(self, inp):
+        self.n += 1
+        if self.n == self.at:
+            d = self.box["dm"].data
+            getattr(d, self.field)[self.index] = self.value
+            self.tick = round(d.time / self.box["dm"].dt) + 1  # the tick in progress
+        return super().plan(inp)
+
+
+@pytest.fixture()
+def capture_dm(monkeypatch):
+    box = {}
+
+    class DM(loop.DigitModel):
+        def __init__(self, *a, **k):
+            super().__init__(*a, **k)
+            box["dm"] = self
+
+    monkeypatch.setattr(loop, "DigitModel", DM)
+    return box
+
+
+@pytest.mark.parametrize("value", [np.nan, 1e12])
+def test_injected_blowup_is_simulation_unstable_at_that_tick(capture_dm, value):
+    """A NaN or a huge joint velocity mid-episode ends it as 'simulation unstable' at the
+    tick of the injection (or the next one, when MuJoCo's check of the new state fires);
+    with MuJoCo's auto-reset on, the huge value reset the robot to qpos0 and the episode
+    went on to fail as 'fell: non-foot contact'."""
+    pl = _Injector(capture_dm, at=5, value=value)
+    res = loop.run_mujoco_episode(_short_flat(), pl)
+    s = res.summary
+    assert s["failure"] is not None
+    assert s["failure"]["reason"].startswith("simulation unstable"), s["failure"]
+    assert s["unstable_tick"] in (pl.tick, pl.tick + 1)
+    assert s["ticks"] == s["unstable_tick"]  # the episode ended there
+    assert not s["completed"]
+    m = capture_dm["dm"].model
+    assert m.opt.disableflags & loop.mujoco.mjtDisableBit.mjDSBL_AUTORESET
+
+
+# --------------------------------------------------------------------------------------
+# WBC double failure: a defined safe command; ankle-limit ticks
+# --------------------------------------------------------------------------------------
+
+
+class _Failed:
+    x = None
+
+    class info:  # noqa: N801 - mimics OSQP's result
+        status = "primal infeasible"
+
+
+def test_wbc_double_failure_gives_the_safe_command_not_the_previous_torque():
+    import mujoco
+
+    from footstep_opt.sim.model import DigitModel
+    from footstep_opt.sim.wbc import WBCCommand, WholeBodyController
+
+    dm = DigitModel()
+    dm.reset_standing()
+    m, d = dm.model, dm.data
+    wbc = WholeBodyController(dm, q_nominal=d.qpos.copy())
+    mujoco.mj_forward(m, d)
+    ds = WBCCommand(
+        contact=np.array([True, True]),
+        zero_ankle=np.array([False, False]),
+        pelvis_height=float(d.qpos[2]) + 0.05,  # a task that needs ankle torque
+        torso_R=np.eye(3),
+        com_xy=d.subtree_com[dm.pelvis_body][:2] + np.array([0.03, 0.0]),
+    )
+    tau0 = wbc.compute(ds).copy()
+    left_ankle = dm.legs["left"].act[4:6]
+    assert np.any(np.abs(tau0[left_ankle]) > 0.1)  # double support: the ankles work
+    # next tick: left stance, zero ankle; both QP solves fail
+    d.qvel[dm.act_dof] = np.linspace(-1.0, 1.0, dm.nu)
+    mujoco.mj_forward(m, d)
+    wbc.solver.solve = lambda **kw: _Failed()
+    ss = WBCCommand(
+        contact=np.array([True, False]),
+        zero_ankle=np.array([True, True]),
+        pelvis_height=float(d.qpos[2]),
+        torso_R=np.eye(3),
+    )
+    tau = wbc.compute(ss)
+    assert wbc.safe_count == 1 and wbc.fail_count == 1
+    assert np.all(tau[left_ankle] == 0.0)  # zero stance-ankle torque
+    others = np.setdiff1d(np.arange(dm.nu), left_ankle)
+    want = np.clip(-wbc.safe_damping * d.qvel[dm.act_dof], -dm.torque_limit, dm.torque_limit)
+    np.testing.assert_allclose(tau[others], want[others])  # damping, not tau0
+    assert not np.allclose(tau, tau0)
+
+
+def test_wbc_non_finite_state_gives_the_safe_command():
+    import mujoco
+
+    from footstep_opt.sim.model import DigitModel
+    from footstep_opt.sim.wbc import WBCCommand, WholeBodyController
+
+    dm = DigitModel()
+    dm.reset_standing()
+    wbc = WholeBodyController(dm)
+    mujoco.mj_forward(dm.model, dm.data)
+    dm.data.qvel[8] = np.nan
+    cmd = WBCCommand(
+        contact=np.array([False, True]),
+        zero_ankle=np.array([True, True]),
+        pelvis_height=1.0,
+        torso_R=np.eye(3),
+    )
+    tau = wbc.compute(cmd)
+    assert np.all(np.isfinite(tau)) and wbc.safe_count == 1
+    assert np.all(tau[dm.legs["right"].act[4:6]] == 0.0)
+
+
+def test_ankle_limit_moment_is_detected():
+    import mujoco
+
+    from footstep_opt.sim.model import DigitModel
+
+    dm = DigitModel()
+    dm.reset_standing()
+    m, d = dm.model, dm.data
+    d.qpos[2] += 0.5  # feet in the air
+    d.qpos[dm.legs["left"].qpos[4]] = m.jnt_range[dm.ankle_joints["left"][0], 1] + 0.005
+    mujoco.mj_forward(m, d)
+    d.ctrl[dm.legs["left"].act[4]] = 80.0  # pushes the ankle into its upper limit
+    mujoco.mj_step(m, d)
+    assert dm.ankle_limit_active("left") and not dm.ankle_limit_active("right")
+    d.ctrl[:] = 0.0
+    d.ctrl[dm.legs["left"].act[4]] = -80.0  # away from it
+    mujoco.mj_step(m, d)
+    assert not dm.ankle_limit_active("left")
+
+
+def test_summary_reports_safe_and_ankle_limit_ticks():
+    res = loop.run_mujoco_episode(_short_flat(), CourseCapturePlanner())
+    s = res.summary
+    assert s["completed"], s["failure"]
+    assert s["wbc_safe_ticks"] == s["wbc_failures"] == 0
+    # the ALIP stance ankle on flat ground never leans on its joint limit
+    assert s["ankle_limit_ticks"] == 0
+    assert s["unstable_tick"] is None
+
+
+# --------------------------------------------------------------------------------------
+# Self-collision
+# --------------------------------------------------------------------------------------
+
+
+class _Crossing(CourseCapturePlanner):
+    """Commands the swing foot of course step 2 to the far side of the stance foot."""
+
+    def plan(self, inp):
+        p = super().plan(inp)
+        if inp.step == 2:
+            cross = np.array([0.15, -inp.swing_side * 0.12])
+            p.touchdown_world = np.asarray(inp.stance_world, float) + cross
+        return p
+
+
+def test_commanded_leg_crossing_is_a_self_collision_fall():
+    course = build_course("flat", [0.3], [0.0], approach_steps=4, flat=True)
+    res = loop.run_mujoco_episode(course, _Crossing())
+    s = res.summary
+    assert s["failure"] == {"step": 0, "reason": "fell: self-collision"}
+    assert len(res.steps) == 2  # it fell during the crossing step (course step 2)
+    # the same course without the crossing completes: the pairs do not fire while walking
+    ok = loop.run_mujoco_episode(course, CourseCapturePlanner()).summary
+    assert ok["completed"], ok["failure"]
+
+
+def test_leg_pairs_are_in_the_model_and_idle_when_standing():
+    import mujoco
+
+    from footstep_opt.sim.model import DigitModel
+
+    dm = DigitModel()
+    m = dm.model
+    names = {
+        frozenset((m.geom(int(a)).name, m.geom(int(b)).name))
+        for a, b in zip(m.pair_geom1, m.pair_geom2, strict=True)
+    }
+    for a in ("foot", "shin", "thigh"):
+        for b in ("foot", "shin", "thigh"):
+            assert frozenset((f"left_{a}", f"right_{b}")) in names
+    assert m.npair == 9
+    dm.reset_standing()
+    d = dm.data
+    for _ in range(20):
+        mujoco.mj_step(m, d)
+    assert d.ncon > 0  # the feet on the floor
+    robot_pairs = [g for g in d.contact.geom[: d.ncon] if not dm.env_geom[g].any()]
+    assert robot_pairs == []
