@@ -3,7 +3,8 @@
 One module per group of sub-commands, each with a ``register(sub)``:
 :mod:`~footstep_opt.cli.solvers` (``solve``, ``bench``), :mod:`~footstep_opt.cli.episodes`
 (``run``, ``sweep``, ``viability``, ``plot``), :mod:`~footstep_opt.cli.studies`
-(``compare``, ``paper``); shared episode options in :mod:`~footstep_opt.cli.options`.
+(``compare``, ``paper``), :mod:`~footstep_opt.cli.calibrate` (``calibrate``); shared
+episode options in :mod:`~footstep_opt.cli.options`.
 
 Every user error (bad instance, bad profile, bad option) prints one line ``error: ...``
 on stderr and exits with status 2; nothing raises a traceback at the user.
@@ -14,14 +15,14 @@ from __future__ import annotations
 import argparse
 import sys
 
-from footstep_opt.cli import episodes, solvers, studies
+from footstep_opt.cli import calibrate, episodes, solvers, studies
 from footstep_opt.cli.errors import UserError
 from footstep_opt.instance import InstanceError
 
 __all__ = ["UserError", "build_parser", "main"]
 
 #: The groups of sub-commands, in the order ``--help`` lists them.
-COMMAND_GROUPS = (solvers, episodes, studies)
+COMMAND_GROUPS = (solvers, episodes, studies, calibrate)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -8,6 +8,8 @@ import sys
 from pathlib import Path
 
 from footstep_opt.cli.options import (
+    check_model,
+    check_pushes,
     err,
     parse_ankle,
     planner_options,
@@ -138,6 +140,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         "stones": split_list(args.stones),
         "ankle": [parse_ankle(v) for v in split_list(args.ankle)],
     }
+    check_model(args.model)
+    check_pushes(args.pushes)
     base = EpisodeSpec(
         sim=args.sim,
         L=args.L,
@@ -146,10 +150,12 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         steps=args.steps,
         approach=args.approach,
         beta_base=args.beta_base,
+        model=args.model,
+        pushes=args.pushes,
     )
     specs = expand(base, seeds, **lists)
     try:  # validate every distinct course and option set once, before running anything
-        for s in {(x.profile, x.L, x.W): x for x in specs}.values():
+        for s in {(x.profile, x.L, x.W, x.seed): x for x in specs}.values():
             course_for(s)
         for s in {
             (x.planner, x.z_target, x.z_bounds, x.stones, x.horizon): x for x in specs

@@ -42,6 +42,46 @@ def planner_options(p: argparse.ArgumentParser, lists: bool) -> None:
         default="off",
         help="MuJoCo: stance-ankle strategy, off (zero ankle torque, the paper's) or on" + suffix,
     )
+    model_option(p)
+    p.add_argument(
+        "--pushes",
+        default=None,
+        help="random:K:FMIN:FMAX: K seeded random pushes per episode (stones, directions, "
+        "magnitudes in [FMIN, FMAX] N, 0.1 s each)",
+    )
+
+
+def model_option(p: argparse.ArgumentParser) -> None:
+    """``--model FILE``: the MuJoCo loop's calibrated model (``footstep-opt calibrate``)."""
+    p.add_argument(
+        "--model",
+        default=None,
+        help="MuJoCo: model file from footstep-opt calibrate (default: the shipped one)",
+    )
+
+
+def check_model(path: str | None) -> None:
+    """Refuse a model file that cannot be read (one-line error)."""
+    if path is None:
+        return
+    from footstep_opt.sim.calibration import ModelFileError, load_model
+
+    try:
+        load_model(path)
+    except ModelFileError as exc:
+        raise err(f"--model: {exc}") from None
+
+
+def check_pushes(text: str | None) -> None:
+    """Refuse a malformed ``--pushes`` spec (one-line error)."""
+    if text is None:
+        return
+    from footstep_opt.terrain import ProfileError, parse_pushes
+
+    try:
+        parse_pushes(text)
+    except ProfileError as exc:
+        raise err(str(exc)) from None
 
 
 def err(msg: str) -> UserError:
@@ -53,6 +93,8 @@ def spec_from(args: argparse.Namespace) -> EpisodeSpec:
     """The episode of ``run``'s parsed arguments."""
     from footstep_opt.experiments.spec import EpisodeSpec
 
+    check_model(args.model)
+    check_pushes(args.pushes)
     return EpisodeSpec(
         sim=args.sim,
         profile=args.profile,
@@ -70,6 +112,8 @@ def spec_from(args: argparse.Namespace) -> EpisodeSpec:
         approach=args.approach,
         beta_base=args.beta_base,
         ankle=parse_ankle(args.ankle),
+        model=args.model,
+        pushes=args.pushes,
     )
 
 

@@ -6,7 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from footstep_opt.cli.options import err, parse_ankle, validate_backend
+from footstep_opt.cli.options import check_model, err, model_option, parse_ankle, validate_backend
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -21,6 +21,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--steps", type=int, default=None)
     p.add_argument("--no-video", action="store_true", help="skip the MP4 (MuJoCo only)")
     p.add_argument("--ankle", default="off", help="stance-ankle strategy for both planners: off|on")
+    model_option(p)
     p.add_argument("--out", default="runs/compare")
     p.set_defaults(func=cmd_compare)
 
@@ -29,6 +30,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--config", default=None, help="experiment TOML (default: packaged)")
     p.add_argument("--workers", type=int, default=None, help="default: all cores")
     p.add_argument("--videos", action="store_true", help="MP4 of every MuJoCo episode")
+    model_option(p)
     p.add_argument("--out", default="runs/paper", help="output directory (default: runs/paper)")
     p.set_defaults(func=cmd_paper)
 
@@ -41,8 +43,10 @@ def cmd_compare(args: argparse.Namespace) -> int:
     from footstep_opt.terrain import ProfileError
 
     validate_backend(args.backend)
+    check_model(args.model)
     out = Path(args.out)
     common = dict(
+        model=args.model,
         sim=args.sim,
         profile=args.profile,
         seed=args.seed,
@@ -105,9 +109,11 @@ def cmd_paper(args: argparse.Namespace) -> int:
     from footstep_opt.experiments.paper import ConfigError, run_paper
     from footstep_opt.terrain import ProfileError
 
+    check_model(args.model)
     try:
         rows = run_paper(
             args.out,
+            model=args.model,
             sim=args.sim,
             config=args.config,
             workers=args.workers,

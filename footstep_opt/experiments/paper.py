@@ -55,8 +55,9 @@ def default_config() -> Path:
     return Path(str(resources.files("footstep_opt") / "experiments" / "paper.toml"))
 
 
-def load_config(path: str | Path | None, sim: str) -> list[Experiment]:
-    """Experiments of a config file, one per (course, planner)."""
+def load_config(path: str | Path | None, sim: str, model: str | None = None) -> list[Experiment]:
+    """Experiments of a config file, one per (course, planner); ``model``: the MuJoCo
+    loop's model file (None: the shipped one)."""
     path = Path(path) if path else default_config()
     try:
         data = tomllib.loads(path.read_text())
@@ -86,6 +87,7 @@ def load_config(path: str | Path | None, sim: str) -> list[Experiment]:
                 W=e.get("W"),
                 steps=e.get("steps"),
                 ankle=ankle,
+                model=model,
             )
             out.append(Experiment(e["name"], spec, e.get("figure", ""), dict(e.get("paper", {}))))
     if not out:
@@ -108,13 +110,16 @@ def run_paper(
     workers: int | None = None,
     videos: bool = False,
     progress: bool = True,
+    model: str | None = None,
 ) -> list[dict[str, Any]]:
-    """Run every experiment and write the figures and tables; returns the result rows."""
+    """Run every experiment and write the figures and tables; returns the result rows.
+
+    ``model``: the MuJoCo loop's model file (``footstep-opt calibrate``; None: shipped)."""
     from footstep_opt.analysis import figures
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    exps = load_config(config, sim)
+    exps = load_config(config, sim, model)
     for e in exps:  # every course must build before anything runs
         course_for(e.spec)
     workers = workers or os.cpu_count() or 1

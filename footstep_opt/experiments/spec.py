@@ -13,7 +13,7 @@ from footstep_opt.alip import ALIPParams
 from footstep_opt.episode import EpisodeResult
 from footstep_opt.planner import make_planner
 from footstep_opt.rom.simulator import PlannerLike
-from footstep_opt.terrain import Course, make_course
+from footstep_opt.terrain import Course, make_course, with_random_pushes
 
 
 @dataclass(frozen=True)
@@ -54,6 +54,9 @@ class EpisodeSpec:
     model : str or None
         MuJoCo only: the model file (``footstep-opt calibrate``) of the loop and its
         planner; None: the shipped ``footstep_opt/sim/model.toml``.
+    pushes : str or None
+        ``random:K:FMIN:FMAX``: K generated pushes added to the course
+        (:func:`footstep_opt.terrain.random_pushes`, drawn from ``seed``).
     """
 
     sim: str = "rom"
@@ -73,6 +76,7 @@ class EpisodeSpec:
     beta_base: float | None = None
     ankle: bool = False
     model: str | None = None
+    pushes: str | None = None
     extra: dict[str, Any] = field(default_factory=dict, compare=False, hash=False)
 
     def normalized(self) -> EpisodeSpec:
@@ -98,6 +102,10 @@ class EpisodeSpec:
             parts.append(f"approach={self.approach}")
         if self.ankle:
             parts.append("ankle")
+        if self.pushes:
+            parts.append(f"pushes={self.pushes}")
+        if self.model:
+            parts.append(f"model={self.model}")
         return ",".join(parts) or "default"
 
 
@@ -105,14 +113,14 @@ def spec_key(values: dict[str, Any]) -> tuple:
     """Episode identity from field values (an :class:`EpisodeSpec`'s, or the ``spec_*``
     strings of a sweep CSV row; None, "None" and a missing column are all empty).
 
-    ``ankle`` is left out when off and ``model`` when unset, so that the keys of sweeps
-    written before the options existed stay valid.
+    ``ankle`` is left out when off and ``model``, ``pushes`` when unset, so that the keys
+    of sweeps written before the options existed stay valid.
     """
     key = []
     for k, v in values.items():
         if k == "ankle" and v in (None, "", False, "False"):
             continue
-        if k == "model" and v in (None, "", "None"):
+        if k in ("model", "pushes") and v in (None, "", "None"):
             continue
         key.append((k, "" if v is None or v == "None" else str(v)))
     return tuple(key)
@@ -123,6 +131,8 @@ def course_for(spec: EpisodeSpec) -> Course:
     course = make_course(spec.profile, spec.seed, spec.L, spec.W)
     if spec.steps is not None:
         course = course.truncated(min(spec.steps, course.n_stones))
+    if spec.pushes:
+        course = with_random_pushes(course, spec.pushes, spec.seed)
     return course
 
 

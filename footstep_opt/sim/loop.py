@@ -87,6 +87,7 @@ or fast step behind a body moving at ~1 m/s: its knee reached the straight limit
 7-10 cm, then the stance knee straightened and the swing foot could not reach the ground
 (I (0.55, +0.15) stone 2, the +150 N push). See docs/mujoco.md."""
 
+
 def mujoco_alip_params(model: Any = None, mass: float = 47.96) -> ALIPParams:
     """The planner's ALIP for the MuJoCo loop: the calibrated model's ``alip_height``.
 

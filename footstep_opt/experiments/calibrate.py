@@ -1,0 +1,119 @@
+"""``footstep-opt calibrate``: identify the MuJoCo loop's model on randomised flat walking.
+
+The robot walks flat ground (:func:`footstep_opt.sim.calibration.calibration_course`:
+commanded step lengths, lateral offsets and durations drawn uniformly from
+``CAL_L``, ``CAL_W``, ``CAL_T``) with the MPC and the current model; every constant of
+the model (:class:`~footstep_opt.sim.calibration.LoopModel`: the planner's ALIP height,
+the estimator's DCM heights, the in-step offset profile of the first step's map) is fitted
+from the walked steps by least squares (:func:`~footstep_opt.sim.calibration.fit_step_model`),
+and the walk is repeated with the fitted model (a fixed-point iteration: the data depend
+on the model that walks). No scored course (Profiles I-IV, the push test) is used.
+"""
+
+from __future__ import annotations
+
+import sys
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from footstep_opt.sim.calibration import (
+    CAL_L,
+    CAL_T,
+    CAL_W,
+    LoopModel,
+    collect,
+    fit_step_model,
+    write_model,
+)
+
+PRIOR = LoopModel(alip_height=0.88, dcm_height=(0.87, 0.97))
+"""Starting model of the iteration (no in-step offset): a first fit of the two DCM gains
+and the ALIP height on flat-ground walking (L = 0.2 and 0.4 m) of the earlier loop."""
+
+TOLERANCE = {"alip_height_m": 0.03, "dcm_height_m": 0.05, "offset_m": 0.008}
+"""How far a re-run calibration (another seed, fewer steps) may land from the shipped
+model (measured: seed 0 against seed 1, docs/mujoco.md)."""
+
+
+def calibrate(
+    seed: int,
+    steps: int = 36,
+    episodes: int = 2,
+    iterations: int = 2,
+    prior: LoopModel | None = None,
+    progress: bool = False,
+) -> tuple[LoopModel, dict[str, Any]]:
+    """Fit the model; returns ``(model, stats)`` (``stats`` as written in ``[fit]``).
+
+    Parameters
+    ----------
+    seed : int
+        Episode ``e`` of the calibration walk uses course seed ``1000 seed + e``.
+    steps : int
+        Commanded steps per walk (after the 6 approach steps).
+    episodes : int
+        Walks per iteration (their steps are pooled).
+    iterations : int
+        Walk-and-fit rounds, each walking with the previous round's model.
+    prior : LoopModel, optional
+        The model of the first walk (default :data:`PRIOR`).
+    """
+    model = prior or PRIOR
+    history = []
+    for it in range(iterations):
+        samples, walks = [], []
+        for e in range(episodes):
+            s, info = collect(model, 1000 * seed + e, steps)
+            samples += s
+            walks.append(info)
+            if progress:
+                print(
+                    f"calibrate: round {it + 1}/{iterations}, walk {e + 1}/{episodes}: "
+                    f"{info['steps']} steps, {len(s)} used"
+                    + (f" (ended: {info['failure']})" if info["failure"] else ""),
+                    file=sys.stderr,
+                )
+        if len(samples) < 10:
+            raise RuntimeError(f"calibration: only {len(samples)} usable steps in round {it + 1}")
+        model, stats = fit_step_model(samples)
+        history.append({"alip_height_m": model.alip_height, "walk_failures": sum(
+            1 for w in walks if w["failure"])})  # fmt: skip
+    stats.update(
+        seed=int(seed),
+        walks_per_round=int(episodes),
+        steps_per_walk=int(steps),
+        rounds=int(iterations),
+        commanded_L_m=list(CAL_L),
+        commanded_W_m=list(CAL_W),
+        commanded_T_s=list(CAL_T),
+        walk_failures_last_round=history[-1]["walk_failures"],
+        alip_height_by_round_m=[h["alip_height_m"] for h in history],
+        tolerance_alip_height_m=TOLERANCE["alip_height_m"],
+        tolerance_dcm_height_m=TOLERANCE["dcm_height_m"],
+        tolerance_offset_m=TOLERANCE["offset_m"],
+    )
+    return replace(model, fit=stats), stats
+
+
+def run_calibrate(seed: int, out: str | Path, progress: bool = False, **kw: Any) -> Path:
+    """:func:`calibrate` and write the model file ``out``."""
+    model, _ = calibrate(seed, progress=progress, **kw)
+    cmd = f"footstep-opt calibrate --seed {seed} --out {Path(out).name}"
+    if kw:
+        cmd += " (" + ", ".join(f"{k}={v}" for k, v in kw.items()) + ")"
+    return write_model(out, model, header=f"written by {cmd}\nsee footstep_opt/sim/calibration.py")
+
+
+def compare_models(a: LoopModel, b: LoopModel) -> dict[str, float]:
+    """Largest differences between two models (m): ALIP height, DCM heights, offsets."""
+    t = np.union1d(a.offset_t, b.offset_t)
+    da = np.array([a.offset(x, 1) for x in t])
+    db = np.array([b.offset(x, 1) for x in t])
+    return {
+        "alip_height_m": abs(a.alip_height - b.alip_height),
+        "dcm_height_m": float(np.max(np.abs(np.subtract(a.dcm_height, b.dcm_height)))),
+        "offset_m": float(np.max(np.abs(da - db))),
+    }
