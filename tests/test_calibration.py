@@ -1,0 +1,115 @@
+"""The MuJoCo loop's calibrated model: file, fit, and the shipped file against a re-run."""
+
+import math
+
+import numpy as np
+import pytest
+
+from footstep_opt.alip import GRAVITY
+from footstep_opt.cli import main
+from footstep_opt.sim.calibration import (
+    MASS,
+    OFFSET_GRID,
+    LoopModel,
+    ModelFileError,
+    StepSample,
+    fit_step_model,
+    load_model,
+    residuals,
+    write_model,
+)
+
+
+def synthetic(model: LoopModel, n: int, seed: int = 0) -> list[StepSample]:
+    """Steps whose every planner call obeys ``model`` exactly (random states)."""
+    rng = np.random.default_rng(seed)
+    k = 1.0 / (MASS * np.sqrt(GRAVITY * np.asarray(model.dcm_height)))
+    out = []
+    for i in range(n):
+        side = 1 if i % 2 else -1
+        T = rng.uniform(0.4, 0.6)
+        t = np.arange(0.0, T - 0.08 + 1e-9, 0.04)
+        u = np.array([rng.uniform(0.1, 0.45), side * 0.28 + rng.uniform(-0.05, 0.05)])
+        z_next = rng.normal([0.07, -side * 0.05], 0.02)
+        L_next = rng.normal(0, 10, 2)
+        c_next = z_next - k * L_next
+        z_t = np.array(
+            [np.exp(-model.lam * (T - tt)) * (z_next + u - model.offset(tt, side)) for tt in t]
+        )
+        L = rng.normal(0, 10, (len(t), 2))
+        out.append(StepSample(t, z_t - k * L, L, c_next, L_next, T, u, side))
+    return out
+
+
+TRUE = LoopModel(
+    alip_height=0.86,
+    dcm_height=(0.88, 0.99),
+    offset_t=OFFSET_GRID,
+    offset_x=tuple(0.01 * math.sin(4 * t) for t in OFFSET_GRID),
+    offset_y=tuple(-0.015 * t for t in OFFSET_GRID),
+)
+
+
+def test_fit_recovers_a_known_model():
+    samples = synthetic(TRUE, 40)
+    assert np.max(np.abs(residuals(samples, TRUE, starts_only=False))) < 1e-12
+    m, stats = fit_step_model(samples)
+    assert m.alip_height == pytest.approx(TRUE.alip_height, abs=1e-4)
+    assert m.dcm_height == pytest.approx(TRUE.dcm_height, abs=1e-4)
+    used = [j for j, t in enumerate(OFFSET_GRID) if t <= 0.48]  # calls up to T - 80 ms
+    assert np.allclose(np.array(m.offset_x)[used], np.array(TRUE.offset_x)[used], atol=1e-6)
+    assert np.allclose(np.array(m.offset_y)[used], np.array(TRUE.offset_y)[used], atol=1e-6)
+    assert max(stats["residual_rms_m"]) < 1e-6
+    assert m.offset(0.0, 1)[0] == 0.0  # the step-to-step map is the ALIP's
+
+
+def test_model_file_round_trip_and_errors(tmp_path):
+    p = write_model(tmp_path / "m.toml", LoopModel(**{**TRUE.__dict__, "fit": {"steps": 3}}))
+    m = load_model(p)
+    assert m.alip_height == pytest.approx(TRUE.alip_height, abs=1e-6)
+    assert m.offset(0.13, -1) == pytest.approx(TRUE.offset(0.13, -1), abs=1e-6)
+    assert m.fit == {"steps": 3}
+    bad = tmp_path / "bad.toml"
+    for text, field in [
+        ("[model]\ndcm_height_m = [0.9, 0.9]\n", "alip_height_m"),
+        ("[model]\nalip_height_m = 0.9\ndcm_height_m = [0.9]\n", "dcm_height_m"),
+        ("[model]\nalip_height_m = 0.9\ndcm_height_m = [0.9, 0.9]\noffset_t_s = [0, 1]\n",
+         "offset_"),
+        ("alip_height_m = 0.9\n", "[model]"),
+        ("[model\n", "invalid TOML"),
+    ]:  # fmt: skip
+        bad.write_text(text)
+        with pytest.raises(ModelFileError, match=field.replace("[", r"\[")):
+            load_model(bad)
+
+
+def test_model_option_errors_are_one_line(tmp_path, capsys):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[model]\nalip_height_m = 'x'\n")
+    assert main(["run", "--sim", "mujoco", "--model", str(bad), "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("error: --model:") and "alip_height_m" in err and "\n" not in err
+
+
+def test_shipped_model_is_calibrate_output():
+    m = load_model()
+    f = m.fit
+    assert f["seed"] == 0 and f["steps"] >= 30
+    # the planner's predictions the model makes are good to about a centimetre
+    assert max(f["residual_rms_m"]) < 0.015 and max(f["planner_call_rms_m"]) < 0.015
+    assert 0.6 < m.alip_height < 1.3
+
+
+@pytest.mark.slow
+def test_a_short_recalibration_lands_on_the_shipped_model():
+    """Another seed, one walk of 24 steps, one round from the shipped model: within the
+    tolerances the shipped file states."""
+    from footstep_opt.experiments.calibrate import calibrate, compare_models
+
+    shipped = load_model()
+    m, stats = calibrate(seed=7, steps=24, episodes=1, iterations=1, prior=shipped)
+    d = compare_models(m, shipped)
+    f = shipped.fit
+    assert d["alip_height_m"] <= f["tolerance_alip_height_m"], d
+    assert d["dcm_height_m"] <= f["tolerance_dcm_height_m"], d
+    assert d["offset_m"] <= f["tolerance_offset_m"], d
