@@ -68,6 +68,10 @@ class ProblemInstance:
         default 0: the ALIP map (10)). An identified robot model's prediction of what the
         current step adds from the planner call to touchdown beyond the ALIP
         (``footstep_opt.sim.calibration``); optional key ``"z_offset"`` in JSON.
+    z_u_gain : (2,) array
+        Gain ``g`` of the first step's map on its own step, per axis:
+        ``z^1 = sigma^1 z^0 - (1 - g) u^1 + z_offset`` (default 0; optional JSON key
+        ``"z_u_gain"``).
     """
 
     horizon: int
@@ -86,6 +90,7 @@ class ProblemInstance:
     beta: np.ndarray
     meta: dict[str, Any] = field(default_factory=dict)
     z_offset: np.ndarray = field(default_factory=lambda: np.zeros(2))
+    z_u_gain: np.ndarray = field(default_factory=lambda: np.zeros(2))
 
     def __post_init__(self) -> None:
         self.validate()
@@ -102,6 +107,7 @@ class ProblemInstance:
             raise InstanceError(f"'lambda' must be positive, got {self.lam}")
         self.z0 = _array("z0", self.z0, (2,))
         self.z_offset = _array("z_offset", self.z_offset, (2,))
+        self.z_u_gain = _array("z_u_gain", self.z_u_gain, (2,))
         for name, shape in (
             ("u_des", (N, 2)),
             ("z_des", (N, 2)),
@@ -155,6 +161,8 @@ class ProblemInstance:
         d["beta"] = lst(self.beta)
         if np.any(self.z_offset != 0.0):
             d["z_offset"] = lst(self.z_offset)
+        if np.any(self.z_u_gain != 0.0):
+            d["z_u_gain"] = lst(self.z_u_gain)
         return d
 
     @classmethod
@@ -181,7 +189,7 @@ class ProblemInstance:
         missing = [k for k in required if k not in d]
         if missing:
             raise InstanceError(f"missing key(s): {', '.join(repr(k) for k in missing)}")
-        unknown = sorted(set(d) - set(required) - {"meta", "z_offset"})
+        unknown = sorted(set(d) - set(required) - {"meta", "z_offset", "z_u_gain"})
         if unknown:
             raise InstanceError(f"unknown key(s): {', '.join(repr(k) for k in unknown)}")
         return cls(
@@ -201,6 +209,7 @@ class ProblemInstance:
             beta=d["beta"],
             meta=dict(d.get("meta") or {}),
             z_offset=d.get("z_offset", [0.0, 0.0]),
+            z_u_gain=d.get("z_u_gain", [0.0, 0.0]),
         )
 
     @classmethod

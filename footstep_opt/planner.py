@@ -140,10 +140,10 @@ class MPCPlanner:
     options : PlannerOptions
     params : alip.ALIPParams
     step_model : object, optional
-        An identified robot model with ``offset(t, side) -> (2,)``: the affine term of the
-        first step's map ``z^1 = sigma^1 z^0 - u^1 + d`` for a call at step time ``t``
-        (:class:`footstep_opt.sim.calibration.LoopModel`; ``ProblemInstance.z_offset``).
-        None: the ALIP map (10).
+        An identified robot model with ``offset(t, side) -> (2,)`` and ``u_gain(t) -> (2,)``:
+        the affine first step's map ``z^1 = sigma^1 z^0 - (1 - g) u^1 + d`` for a call at
+        step time ``t`` (:class:`footstep_opt.sim.calibration.LoopModel`;
+        ``ProblemInstance.z_offset``, ``z_u_gain``). None: the ALIP map (10).
     """
 
     name = "mpc"
@@ -254,6 +254,7 @@ class MPCPlanner:
                 if self.step_model is None
                 else self.step_model.offset(inp.t, inp.swing_side)
             ),
+            z_u_gain=(np.zeros(2) if self.step_model is None else self.step_model.u_gain(inp.t)),
         )
 
     def _previous_touchdowns(self, inp: PlannerInput) -> np.ndarray:
@@ -310,7 +311,11 @@ class MPCPlanner:
         # of the stance foot): the initial DCM of the next step that this plan gives with a
         # zero CoP offset, and its nominal target (6), (7).
         td_rel = np.asarray(plan.touchdown_world, float) - np.asarray(inp.stance_world, float)
-        plan.extra["z_pred"] = math.exp(self.params.lam * plan.T) * inst.z0 - td_rel + inst.z_offset
+        plan.extra["z_pred"] = (
+            math.exp(self.params.lam * plan.T) * inst.z0
+            - (1.0 - inst.z_u_gain) * td_rel
+            + inst.z_offset
+        )
         plan.extra["z_des"] = inst.z_des[0].copy()
         return plan
 

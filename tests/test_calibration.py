@@ -34,7 +34,11 @@ def synthetic(model: LoopModel, n: int, seed: int = 0) -> list[StepSample]:
         L_next = rng.normal(0, 10, 2)
         c_next = z_next - k * L_next
         z_t = np.array(
-            [np.exp(-model.lam * (T - tt)) * (z_next + u - model.offset(tt, side)) for tt in t]
+            [
+                np.exp(-model.lam * (T - tt))
+                * (z_next + (1 - model.u_gain(tt)) * u - model.offset(tt, side))
+                for tt in t
+            ]
         )
         L = rng.normal(0, 10, (len(t), 2))
         out.append(StepSample(t, z_t - k * L, L, c_next, L_next, T, u, side))
@@ -47,6 +51,8 @@ TRUE = LoopModel(
     offset_t=OFFSET_GRID,
     offset_x=tuple(0.01 * math.sin(4 * t) for t in OFFSET_GRID),
     offset_y=tuple(-0.015 * t for t in OFFSET_GRID),
+    gain_x=tuple(-0.1 * t for t in OFFSET_GRID),
+    gain_y=tuple(0.05 * math.sin(5 * t) for t in OFFSET_GRID),
 )
 
 
@@ -59,6 +65,8 @@ def test_fit_recovers_a_known_model():
     used = [j for j, t in enumerate(OFFSET_GRID) if t <= 0.48]  # calls up to T - 80 ms
     assert np.allclose(np.array(m.offset_x)[used], np.array(TRUE.offset_x)[used], atol=1e-6)
     assert np.allclose(np.array(m.offset_y)[used], np.array(TRUE.offset_y)[used], atol=1e-6)
+    assert np.allclose(np.array(m.gain_x)[used], np.array(TRUE.gain_x)[used], atol=1e-5)
+    assert np.allclose(np.array(m.gain_y)[used], np.array(TRUE.gain_y)[used], atol=1e-5)
     assert max(stats["residual_rms_m"]) < 1e-6
     assert m.offset(0.0, 1)[0] == 0.0  # the step-to-step map is the ALIP's
 
@@ -73,7 +81,8 @@ def test_model_file_round_trip_and_errors(tmp_path):
     for text, field in [
         ("[model]\ndcm_height_m = [0.9, 0.9]\n", "alip_height_m"),
         ("[model]\nalip_height_m = 0.9\ndcm_height_m = [0.9]\n", "dcm_height_m"),
-        ("[model]\nalip_height_m = 0.9\ndcm_height_m = [0.9, 0.9]\noffset_t_s = [0, 1]\n",
+        ("[model]\nalip_height_m = 0.9\ndcm_height_m = [0.9, 0.9]\noffset_t_s = [0, 1]\n"
+         "offset_x_m = [0.0]\n",
          "offset_"),
         ("alip_height_m = 0.9\n", "[model]"),
         ("[model\n", "invalid TOML"),

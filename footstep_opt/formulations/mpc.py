@@ -77,11 +77,12 @@ class ParamLayout:
             ("rho", 1),
             ("scale", 1),
             ("z_offset", 2),
+            ("z_u_gain", 2),
         ]
 
     @property
     def size(self) -> int:
-        return 21 * self.N + 6
+        return 21 * self.N + 8
 
     def slices(self) -> dict[str, slice]:
         out, i = {}, 0
@@ -114,6 +115,7 @@ class ParamLayout:
                 inst.beta,
                 (rho, scale),
                 inst.z_offset,
+                inst.z_u_gain,
             )
         )
 
@@ -175,7 +177,7 @@ class MPCFormulation:
         u_min, u_max, z_min, z_max = pm("u_min", 2), pm("u_max", 2), pm("z_min", 2), pm("z_max", 2)
         alpha, beta = pm("alpha", 5), pm("beta")
         rho, self.scale = p[sl["rho"]], p[sl["scale"]]
-        z_off = pm("z_offset")
+        z_off, z_ug = pm("z_offset"), pm("z_u_gain")
 
         V = self.vars
         z = [ca.vertcat(x[V.z[k, 0]], x[V.z[k, 1]]) for k in range(N)]
@@ -226,8 +228,8 @@ class MPCFormulation:
         for k in range(N):
             for d in range(2):
                 if k == 0:
-                    # affine first-step map: z^1 = sigma^1 z^0 - u^1 + z_offset
-                    prod_w = prod = sig[0] * z0[d] + z_off[d]
+                    # affine first-step map: z^1 = sigma^1 z^0 - u^1 + z_offset + g u^1
+                    prod_w = prod = sig[0] * z0[d] + z_off[d] + z_ug[d] * u[0][d]
                 else:
                     j = pairs.index((int(V.sigma[k]), int(V.z[k - 1, d])))
                     prod_w, prod = self.w[j], sig[k] * z[k - 1][d]
@@ -300,12 +302,17 @@ class MPCFormulation:
         # Plain floats: for a handful of steps this is several times faster than numpy.
         zx, zy = inst.z0.tolist()
         ox, oy = inst.z_offset.tolist()
+        gx, gy = inst.z_u_gain.tolist()
         sl, ul = sigma.tolist(), u.tolist()
         lo, hi = inst.z_min.tolist(), inst.z_max.tolist()
         z, viol, vmax = [], [], 0.0
         for k in range(self.N):
-            zx = sl[k] * zx - ul[k][0] + (ox if k == 0 else 0.0)
-            zy = sl[k] * zy - ul[k][1] + (oy if k == 0 else 0.0)
+            if k == 0:
+                zx = sl[0] * zx - (1.0 - gx) * ul[0][0] + ox
+                zy = sl[0] * zy - (1.0 - gy) * ul[0][1] + oy
+            else:
+                zx = sl[k] * zx - ul[k][0]
+                zy = sl[k] * zy - ul[k][1]
             vx = max(lo[k][0] - zx, zx - hi[k][0], 0.0)
             vy = max(lo[k][1] - zy, zy - hi[k][1], 0.0)
             z += (zx, zy)

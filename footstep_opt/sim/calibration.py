@@ -63,8 +63,20 @@ class LoopModel:
     offset_t: tuple[float, ...] = (0.0,)
     offset_x: tuple[float, ...] = (0.0,)
     offset_y: tuple[float, ...] = (0.0,)
+    gain_x: tuple[float, ...] = (0.0,)
+    gain_y: tuple[float, ...] = (0.0,)
     fit: dict[str, Any] = field(default_factory=dict, compare=False, hash=False)
     source: str = field(default="", compare=False, hash=False)
+
+    def __post_init__(self) -> None:
+        # a one-value profile (the default 0) holds on the whole time grid
+        n = len(self.offset_t)
+        for name in ("offset_x", "offset_y", "gain_x", "gain_y"):
+            v = tuple(getattr(self, name))
+            if len(v) == 1 and n > 1:
+                object.__setattr__(self, name, v * n)
+            elif len(v) != n:
+                raise ValueError(f"LoopModel.{name}: {len(v)} values for {n} times")
 
     @property
     def lam(self) -> float:
@@ -81,6 +93,13 @@ class LoopModel:
         tt = self.offset_t
         return np.array([np.interp(t, tt, self.offset_x), side * np.interp(t, tt, self.offset_y)])
 
+    def u_gain(self, t: float) -> np.ndarray:
+        """Gain ``g(t)`` (x, y) of the first step's map on its own step ``u``: the map is
+        ``z^1 = exp(lambda (T - t)) xi(t) - (1 - g(t)) u + d(t)`` (dimensionless; the
+        profile on ``offset_t``, held beyond its ends)."""
+        tt = self.offset_t
+        return np.array([np.interp(t, tt, self.gain_x), np.interp(t, tt, self.gain_y)])
+
     def describe(self) -> dict[str, Any]:
         """Fields for ``summary.json`` (``planner_model``)."""
         return {
@@ -89,6 +108,8 @@ class LoopModel:
                 "t_s": list(self.offset_t),
                 "x_m": list(self.offset_x),
                 "y_side_m": list(self.offset_y),
+                "u_gain_x": list(self.gain_x),
+                "u_gain_y": list(self.gain_y),
             },
             "model_file": self.source,
         }
@@ -107,10 +128,13 @@ def write_model(path: str | Path, model: LoopModel, header: str = "") -> Path:
         "# estimator DCM: z_a = c_a + L_a / (m sqrt(g H_a)), H = dcm_height_m (x, y)",
         f"dcm_height_m = [{model.dcm_height[0]:.6f}, {model.dcm_height[1]:.6f}]",
         "# first-step map from a planner call at step time t (s):",
-        "#   z1 = exp(lambda (T - t)) xi(t) - u + (d_x(t), side d_y(t)), d(0) = 0",
+        "#   z1 = exp(lambda (T - t)) xi(t) - (1 - g(t)) u + (d_x(t), side d_y(t)),",
+        "#   d(0) = g(0) = 0 (the step-to-step map is the ALIP's)",
         f"offset_t_s = {_toml_value([round(v, 6) for v in model.offset_t])}",
         f"offset_x_m = {_toml_value([round(v, 6) for v in model.offset_x])}",
         f"offset_y_side_m = {_toml_value([round(v, 6) for v in model.offset_y])}",
+        f"u_gain_x = {_toml_value([round(v, 6) for v in model.gain_x])}",
+        f"u_gain_y = {_toml_value([round(v, 6) for v in model.gain_y])}",
         "",
         "[fit]",
     ]
@@ -163,13 +187,16 @@ def load_model(path: str | Path | None = None) -> LoopModel:
     ):
         raise ModelFileError(f"{p}: model.dcm_height_m must be two numbers in [0.3, 3] m")
     prof = []
-    for key in ("offset_t_s", "offset_x_m", "offset_y_side_m"):
-        v = m.get(key, [0.0])
+    n_t = len(m.get("offset_t_s", [0.0])) if isinstance(m.get("offset_t_s"), list) else 1
+    for key in ("offset_t_s", "offset_x_m", "offset_y_side_m", "u_gain_x", "u_gain_y"):
+        v = m.get(key, [0.0] * n_t)
         if not isinstance(v, list) or not v or not all(isinstance(x, int | float) for x in v):
             raise ModelFileError(f"{p}: model.{key} must be a non-empty list of numbers")
         prof.append(tuple(float(x) for x in v))
     if len({len(v) for v in prof}) != 1:
-        raise ModelFileError(f"{p}: model.offset_*: the three lists must have equal lengths")
+        raise ModelFileError(
+            f"{p}: model.offset_*, u_gain_*: the profile lists must have equal lengths"
+        )
     if any(b <= a for a, b in zip(prof[0], prof[0][1:], strict=False)):
         raise ModelFileError(f"{p}: model.offset_t_s must be increasing")
     fit = data.get("fit", {})
@@ -179,6 +206,8 @@ def load_model(path: str | Path | None = None) -> LoopModel:
         offset_t=prof[0],
         offset_x=prof[1],
         offset_y=prof[2],
+        gain_x=prof[3],
+        gain_y=prof[4],
         fit=dict(fit) if isinstance(fit, dict) else {},
         source=str(p),
     )
@@ -397,9 +426,10 @@ def _terms(samples: list[StepSample], lam: float, starts_only: bool):
     """Prediction terms of every (step, planner call): per axis the error of the next
     initial DCM is ``a + k b - sgn d(t)`` (``sgn`` = 1 for x, the swing side for y).
 
-    Returns ``a (n, 2), b (n, 2), j (n,) index into OFFSET_GRID, side (n,)``.
+    Returns ``a (n, 2), b (n, 2), j (n,) index into OFFSET_GRID, side (n,), u (n, 2)``
+    (the model's error is ``a + k b - sgn d(t) - g(t) u``).
     """
-    a_l, b_l, j_l, s_l = [], [], [], []
+    a_l, b_l, j_l, s_l, u_l = [], [], [], [], []
     for s in samples:
         n = 1 if starts_only else len(s.t)
         e = np.exp(lam * (s.T - s.t[:n]))[:, None]
@@ -407,17 +437,22 @@ def _terms(samples: list[StepSample], lam: float, starts_only: bool):
         b_l.append(s.L_next[None, :] - e * s.L[:n])
         j_l.append(np.rint(s.t[:n] / 0.04).astype(int))
         s_l.append(np.full(n, s.side, dtype=float))
-    return np.vstack(a_l), np.vstack(b_l), np.concatenate(j_l), np.concatenate(s_l)
+        u_l.append(np.repeat(s.u[None, :], n, axis=0))
+    return (
+        np.vstack(a_l), np.vstack(b_l), np.concatenate(j_l), np.concatenate(s_l),
+        np.vstack(u_l),
+    )  # fmt: skip
 
 
 def residuals(samples: list[StepSample], model: LoopModel, starts_only: bool = True) -> np.ndarray:
     """Prediction errors of the next initial DCM under ``model`` ((n, 2), m): from each
     step's start (the model residual of DESIGN.md) or from every planner-call tick."""
-    a, b, j, side = _terms(samples, model.lam, starts_only)
+    a, b, j, side, u = _terms(samples, model.lam, starts_only)
     k = 1.0 / (MASS * np.sqrt(GRAVITY * np.asarray(model.dcm_height)))
     t = np.asarray(OFFSET_GRID)[np.minimum(j, len(OFFSET_GRID) - 1)]
     d = np.array([model.offset(tt, int(sd)) for tt, sd in zip(t, side, strict=True)])
-    return a + k[None, :] * b - d.reshape(-1, 2)
+    g = np.array([model.u_gain(tt) for tt in t])
+    return a + k[None, :] * b - d.reshape(-1, 2) - g.reshape(-1, 2) * u
 
 
 MASS = 47.96
@@ -425,52 +460,56 @@ MASS = 47.96
 
 
 def _fit_fixed_lambda(samples: list[StepSample], lam: float):
-    """Least squares in ``k_a`` and the offset profile ``d_a(t_j)``, ``d(0) = 0``."""
-    a, b, j, side = _terms(samples, lam, starts_only=False)
+    """Least squares in ``k_a`` and the profiles ``d_a(t_j)``, ``g_a(t_j)``
+    (``d(0) = g(0) = 0``)."""
+    a, b, j, side, u = _terms(samples, lam, starts_only=False)
     J = len(OFFSET_GRID)
     j = np.minimum(j, J - 1)
     used = sorted(set(j.tolist()) - {0})
-    k, prof, res = np.zeros(2), np.zeros((J, 2)), np.zeros_like(a)
+    k, prof, gain, res = np.zeros(2), np.zeros((J, 2)), np.zeros((J, 2)), np.zeros_like(a)
+    nu = len(used)
     for ax in range(2):
         sgn = np.ones_like(side) if ax == 0 else side
         cols = [b[:, ax]] + [-(sgn * (j == jj)) for jj in used]
+        cols += [-(u[:, ax] * (j == jj)) for jj in used]
         A = np.column_stack(cols)
         sol, *_ = np.linalg.lstsq(A, -a[:, ax], rcond=None)
         k[ax] = sol[0]
-        prof[used, ax] = sol[1:]
+        prof[used, ax] = sol[1 : 1 + nu]
+        gain[used, ax] = sol[1 + nu :]
         res[:, ax] = a[:, ax] + A @ sol
     # unused grid points: hold the last fitted value (the planner holds it, too)
     last = 0
     for jj in range(J):
         if jj in used:
             last = jj
-        else:
-            prof[jj] = prof[last] if jj > 0 else 0.0
-    return k, prof, res
+        elif jj > 0:
+            prof[jj], gain[jj] = prof[last], gain[last]
+    return k, prof, gain, res
 
 
 def fit_step_model(
     samples: list[StepSample], H_range: tuple[float, float] = (0.6, 1.3)
 ) -> tuple[LoopModel, dict[str, Any]]:
-    """Least-squares fit of ``alip_height``, ``dcm_height`` and the in-step offset profile.
+    """Least-squares fit of ``alip_height``, ``dcm_height`` and the in-step profiles.
 
     The objective is the sum of squared prediction errors of the next initial DCM from
     every planner-call tick of every step (what the planner uses), both axes. For a fixed
-    ``lambda`` the problem is linear in ``k_a`` and the profile (``d(0) = 0``: the
+    ``lambda`` the problem is linear in ``k_a`` and the profiles (``d(0) = g(0) = 0``: the
     step-to-step map is the ALIP's); ``alip_height`` is found by a grid (2 cm) and a
     bounded scalar search.
     """
     from scipy.optimize import minimize_scalar
 
     def cost(H: float) -> float:
-        return float(np.sum(_fit_fixed_lambda(samples, math.sqrt(GRAVITY / H))[2] ** 2))
+        return float(np.sum(_fit_fixed_lambda(samples, math.sqrt(GRAVITY / H))[3] ** 2))
 
     grid = np.arange(H_range[0], H_range[1] + 1e-9, 0.02)
     j = int(np.argmin([cost(h) for h in grid]))
     lo, hi = grid[max(j - 1, 0)], grid[min(j + 1, len(grid) - 1)]
     opt = minimize_scalar(cost, bounds=(lo, hi), method="bounded", options={"xatol": 1e-5})
     H = float(opt.x)
-    k, prof, r_all = _fit_fixed_lambda(samples, math.sqrt(GRAVITY / H))
+    k, prof, gain, _ = _fit_fixed_lambda(samples, math.sqrt(GRAVITY / H))
     if np.any(k <= 0):
         raise ValueError(f"calibration fit: non-positive DCM gain {k} (data too poor)")
     dcm_h = tuple(float(1.0 / (GRAVITY * (ka * MASS) ** 2)) for ka in k)
@@ -480,6 +519,8 @@ def fit_step_model(
         offset_t=OFFSET_GRID,
         offset_x=tuple(float(v) for v in prof[:, 0]),
         offset_y=tuple(float(v) for v in prof[:, 1]),
+        gain_x=tuple(float(v) for v in gain[:, 0]),
+        gain_y=tuple(float(v) for v in gain[:, 1]),
     )
     r0 = residuals(samples, model, starts_only=True)
     r1 = residuals(samples, model, starts_only=False)
