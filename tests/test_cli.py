@@ -146,7 +146,7 @@ def test_run_rom_writes_summary_and_steps(tmp_path):
     header = (out / "steps.csv").read_text().splitlines()[0]
     assert header == (
         "step,stone_x,stone_y,touchdown_x,touchdown_y,planned_x,planned_y,"
-        "planned_T,actual_T,z0_x,z0_y,err_m,failed"
+        "planned_T,actual_T,z0_x,z0_y,err_m,failed,model_res_x,model_res_y"
     )
 
 
