@@ -140,9 +140,10 @@ class MPCPlanner:
     options : PlannerOptions
     params : alip.ALIPParams
     step_model : object, optional
-        An identified robot model with ``offset(t, side) -> (2,)`` and ``u_gain(t) -> (2,)``:
-        the affine first step's map ``z^1 = sigma^1 z^0 - (1 - g) u^1 + d`` for a call at
-        step time ``t`` (:class:`footstep_opt.sim.calibration.LoopModel`;
+        An identified robot model with ``offset(phase, side) -> (2,)`` and
+        ``u_gain(phase) -> (2,)``: the affine first step's map
+        ``z^1 = sigma^1 z^0 - (1 - g) u^1 + d`` for a call at phase ``t / T`` of the step
+        (``T``: the step's last planned duration) (:class:`footstep_opt.sim.calibration.LoopModel`;
         ``ProblemInstance.z_offset``, ``z_u_gain``). None: the ALIP map (10).
     """
 
@@ -229,6 +230,10 @@ class MPCPlanner:
         T1_min = min(max(P.T_min, inp.t + lead), P.T_max)
         sig_min[0] = math.exp(lam * T1_min)
         z0 = alip.initial_dcm_estimate(P, inp.xi, inp.t)
+        # phase of this call in the step (an identified step model is phase-based): the
+        # step's last plan's duration, T_des before the first plan of the step
+        T_ref = prev.T if (prev is not None and self._last_step == inp.step) else P.T_des
+        phase = inp.t / max(T_ref, 1e-3)
         alpha = self._alpha
         free = [k for k in range(N) if not tg[k].is_stone]
         if free and opt.approach_position_weight != 1.0:
@@ -252,9 +257,9 @@ class MPCPlanner:
             z_offset=(
                 np.zeros(2)
                 if self.step_model is None
-                else self.step_model.offset(inp.t, inp.swing_side)
+                else self.step_model.offset(phase, inp.swing_side)
             ),
-            z_u_gain=(np.zeros(2) if self.step_model is None else self.step_model.u_gain(inp.t)),
+            z_u_gain=(np.zeros(2) if self.step_model is None else self.step_model.u_gain(phase)),
         )
 
     def _previous_touchdowns(self, inp: PlannerInput) -> np.ndarray:

@@ -9,7 +9,7 @@ from footstep_opt.alip import GRAVITY
 from footstep_opt.cli import main
 from footstep_opt.sim.calibration import (
     MASS,
-    OFFSET_GRID,
+    PHASE_GRID,
     LoopModel,
     ModelFileError,
     StepSample,
@@ -36,7 +36,7 @@ def synthetic(model: LoopModel, n: int, seed: int = 0) -> list[StepSample]:
         z_t = np.array(
             [
                 np.exp(-model.lam * (T - tt))
-                * (z_next + (1 - model.u_gain(tt)) * u - model.offset(tt, side))
+                * (z_next + (1 - model.u_gain(tt / T)) * u - model.offset(tt / T, side))
                 for tt in t
             ]
         )
@@ -48,11 +48,11 @@ def synthetic(model: LoopModel, n: int, seed: int = 0) -> list[StepSample]:
 TRUE = LoopModel(
     alip_height=0.86,
     dcm_height=(0.88, 0.99),
-    offset_t=OFFSET_GRID,
-    offset_x=tuple(0.01 * math.sin(4 * t) for t in OFFSET_GRID),
-    offset_y=tuple(-0.015 * t for t in OFFSET_GRID),
-    gain_x=tuple(-0.1 * t for t in OFFSET_GRID),
-    gain_y=tuple(0.05 * math.sin(5 * t) for t in OFFSET_GRID),
+    offset_phase=PHASE_GRID,
+    offset_x=tuple(0.01 * math.sin(4 * t) for t in PHASE_GRID),
+    offset_y=tuple(-0.015 * t for t in PHASE_GRID),
+    gain_x=tuple(-0.1 * t for t in PHASE_GRID),
+    gain_y=tuple(0.05 * math.sin(5 * t) for t in PHASE_GRID),
 )
 
 
@@ -62,7 +62,7 @@ def test_fit_recovers_a_known_model():
     m, stats = fit_step_model(samples)
     assert m.alip_height == pytest.approx(TRUE.alip_height, abs=1e-4)
     assert m.dcm_height == pytest.approx(TRUE.dcm_height, abs=1e-4)
-    used = [j for j, t in enumerate(OFFSET_GRID) if t <= 0.48]  # calls up to T - 80 ms
+    used = [j for j, p in enumerate(PHASE_GRID) if p <= 0.8]  # calls up to T - 80 ms
     assert np.allclose(np.array(m.offset_x)[used], np.array(TRUE.offset_x)[used], atol=1e-6)
     assert np.allclose(np.array(m.offset_y)[used], np.array(TRUE.offset_y)[used], atol=1e-6)
     assert np.allclose(np.array(m.gain_x)[used], np.array(TRUE.gain_x)[used], atol=1e-5)
@@ -81,7 +81,7 @@ def test_model_file_round_trip_and_errors(tmp_path):
     for text, field in [
         ("[model]\ndcm_height_m = [0.9, 0.9]\n", "alip_height_m"),
         ("[model]\nalip_height_m = 0.9\ndcm_height_m = [0.9]\n", "dcm_height_m"),
-        ("[model]\nalip_height_m = 0.9\ndcm_height_m = [0.9, 0.9]\noffset_t_s = [0, 1]\n"
+        ("[model]\nalip_height_m = 0.9\ndcm_height_m = [0.9, 0.9]\noffset_phase = [0, 1]\n"
          "offset_x_m = [0.0]\n",
          "offset_"),
         ("alip_height_m = 0.9\n", "[model]"),

@@ -109,11 +109,14 @@ def run_calibrate(seed: int, out: str | Path, progress: bool = False, **kw: Any)
 
 def compare_models(a: LoopModel, b: LoopModel) -> dict[str, float]:
     """Largest differences between two models (m): ALIP height, DCM heights, offsets."""
-    t = np.union1d(a.offset_t, b.offset_t)
+    t = np.union1d(a.offset_phase, b.offset_phase)
     da = np.array([a.offset(x, 1) for x in t])
     db = np.array([b.offset(x, 1) for x in t])
+    ga = np.array([a.u_gain(x) for x in t])
+    gb = np.array([b.u_gain(x) for x in t])
     return {
         "alip_height_m": abs(a.alip_height - b.alip_height),
         "dcm_height_m": float(np.max(np.abs(np.subtract(a.dcm_height, b.dcm_height)))),
-        "offset_m": float(np.max(np.abs(da - db))),
+        # the first-step map's deviation from the ALIP for a 0.3 m, 0.28 m step
+        "offset_m": float(np.max(np.abs(da - db + (ga - gb) * [0.3, 0.28]))),
     }

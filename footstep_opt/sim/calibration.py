@@ -60,7 +60,7 @@ class LoopModel:
 
     alip_height: float
     dcm_height: tuple[float, float]
-    offset_t: tuple[float, ...] = (0.0,)
+    offset_phase: tuple[float, ...] = (0.0,)
     offset_x: tuple[float, ...] = (0.0,)
     offset_y: tuple[float, ...] = (0.0,)
     gain_x: tuple[float, ...] = (0.0,)
@@ -70,7 +70,7 @@ class LoopModel:
 
     def __post_init__(self) -> None:
         # a one-value profile (the default 0) holds on the whole time grid
-        n = len(self.offset_t)
+        n = len(self.offset_phase)
         for name in ("offset_x", "offset_y", "gain_x", "gain_y"):
             v = tuple(getattr(self, name))
             if len(v) == 1 and n > 1:
@@ -83,29 +83,32 @@ class LoopModel:
         """Planner lambda, 1/s."""
         return math.sqrt(GRAVITY / self.alip_height)
 
-    def offset(self, t: float, side: int) -> np.ndarray:
-        """In-step offset ``d(t)`` of the first step's map (x, y), m.
+    def offset(self, phase: float, side: int) -> np.ndarray:
+        """In-step offset ``d`` of the first step's map (x, y), m, at a planner call.
 
-        ``z^1 = exp(lambda (T - t)) xi(t) - u + d(t)`` for a planner call at step time
-        ``t`` (s): linear interpolation of the fitted profile (held beyond its ends); the
-        lateral part changes sign with the swing ``side`` (+1: left foot swings).
+        ``z^1 = exp(lambda (T - t)) xi(t) - (1 - g) u + d`` for a call at the step's phase
+        ``t / T`` (the step time over the planned duration): linear interpolation of the
+        fitted profile (held beyond its ends); the lateral part changes sign with the swing
+        ``side`` (+1: left foot swings).
         """
-        tt = self.offset_t
-        return np.array([np.interp(t, tt, self.offset_x), side * np.interp(t, tt, self.offset_y)])
+        tt = self.offset_phase
+        return np.array(
+            [np.interp(phase, tt, self.offset_x), side * np.interp(phase, tt, self.offset_y)]
+        )
 
-    def u_gain(self, t: float) -> np.ndarray:
-        """Gain ``g(t)`` (x, y) of the first step's map on its own step ``u``: the map is
-        ``z^1 = exp(lambda (T - t)) xi(t) - (1 - g(t)) u + d(t)`` (dimensionless; the
-        profile on ``offset_t``, held beyond its ends)."""
-        tt = self.offset_t
-        return np.array([np.interp(t, tt, self.gain_x), np.interp(t, tt, self.gain_y)])
+    def u_gain(self, phase: float) -> np.ndarray:
+        """Gain ``g`` (x, y) of the first step's map on its own step ``u`` at the call's
+        phase ``t / T`` (see :meth:`offset`; dimensionless, the profile on
+        ``offset_phase``, held beyond its ends)."""
+        tt = self.offset_phase
+        return np.array([np.interp(phase, tt, self.gain_x), np.interp(phase, tt, self.gain_y)])
 
     def describe(self) -> dict[str, Any]:
         """Fields for ``summary.json`` (``planner_model``)."""
         return {
             "dcm_height_m": list(self.dcm_height),
             "in_step_offset": {
-                "t_s": list(self.offset_t),
+                "phase": list(self.offset_phase),
                 "x_m": list(self.offset_x),
                 "y_side_m": list(self.offset_y),
                 "u_gain_x": list(self.gain_x),
@@ -127,10 +130,10 @@ def write_model(path: str | Path, model: LoopModel, header: str = "") -> Path:
         f"alip_height_m = {model.alip_height:.6f}",
         "# estimator DCM: z_a = c_a + L_a / (m sqrt(g H_a)), H = dcm_height_m (x, y)",
         f"dcm_height_m = [{model.dcm_height[0]:.6f}, {model.dcm_height[1]:.6f}]",
-        "# first-step map from a planner call at step time t (s):",
-        "#   z1 = exp(lambda (T - t)) xi(t) - (1 - g(t)) u + (d_x(t), side d_y(t)),",
+        "# first-step map from a planner call at step time t, phase p = t / T (T planned):",
+        "#   z1 = exp(lambda (T - t)) xi(t) - (1 - g(p)) u + (d_x(p), side d_y(p)),",
         "#   d(0) = g(0) = 0 (the step-to-step map is the ALIP's)",
-        f"offset_t_s = {_toml_value([round(v, 6) for v in model.offset_t])}",
+        f"offset_phase = {_toml_value([round(v, 6) for v in model.offset_phase])}",
         f"offset_x_m = {_toml_value([round(v, 6) for v in model.offset_x])}",
         f"offset_y_side_m = {_toml_value([round(v, 6) for v in model.offset_y])}",
         f"u_gain_x = {_toml_value([round(v, 6) for v in model.gain_x])}",
@@ -187,8 +190,8 @@ def load_model(path: str | Path | None = None) -> LoopModel:
     ):
         raise ModelFileError(f"{p}: model.dcm_height_m must be two numbers in [0.3, 3] m")
     prof = []
-    n_t = len(m.get("offset_t_s", [0.0])) if isinstance(m.get("offset_t_s"), list) else 1
-    for key in ("offset_t_s", "offset_x_m", "offset_y_side_m", "u_gain_x", "u_gain_y"):
+    n_t = len(m.get("offset_phase", [0.0])) if isinstance(m.get("offset_phase"), list) else 1
+    for key in ("offset_phase", "offset_x_m", "offset_y_side_m", "u_gain_x", "u_gain_y"):
         v = m.get(key, [0.0] * n_t)
         if not isinstance(v, list) or not v or not all(isinstance(x, int | float) for x in v):
             raise ModelFileError(f"{p}: model.{key} must be a non-empty list of numbers")
@@ -198,12 +201,12 @@ def load_model(path: str | Path | None = None) -> LoopModel:
             f"{p}: model.offset_*, u_gain_*: the profile lists must have equal lengths"
         )
     if any(b <= a for a, b in zip(prof[0], prof[0][1:], strict=False)):
-        raise ModelFileError(f"{p}: model.offset_t_s must be increasing")
+        raise ModelFileError(f"{p}: model.offset_phase must be increasing")
     fit = data.get("fit", {})
     return LoopModel(
         alip_height=float(H),
         dcm_height=(float(dh[0]), float(dh[1])),
-        offset_t=prof[0],
+        offset_phase=prof[0],
         offset_x=prof[1],
         offset_y=prof[2],
         gain_x=prof[3],
@@ -217,11 +220,11 @@ def load_model(path: str | Path | None = None) -> LoopModel:
 # Data: randomised flat-ground walking
 # ---------------------------------------------------------------------------------------
 
-CAL_L = (0.15, 0.4)
+CAL_L = (0.1, 0.5)
 """Range of the commanded forward steps of the calibration walk, m."""
-CAL_W = (-0.05, 0.05)
+CAL_W = (-0.12, 0.12)
 """Range of the commanded lateral deviations, m."""
-CAL_T = (0.42, 0.58)
+CAL_T = (0.38, 0.62)
 """Range of the commanded step durations, s."""
 CAL_BOX = (0.5, 0.2)
 """Half sizes of the boxes around the commanded steps, m (flat ground: wide enough never to
@@ -418,15 +421,27 @@ def samples_from_ticks(records, ticks, period: float, lock: float) -> list[StepS
 # ---------------------------------------------------------------------------------------
 
 
-OFFSET_GRID = tuple(round(0.04 * j, 2) for j in range(17))
-"""Planner-call times of the in-step offset profile, s (0 to 0.64 s, every 40 ms)."""
+PHASE_GRID = tuple(round(0.05 * j, 2) for j in range(21))
+"""Phases ``t / T`` of the in-step profiles (0 to 1, every 0.05; linear in between)."""
+
+
+def _hat(phase: np.ndarray) -> np.ndarray:
+    """Linear-interpolation weights of ``phase`` on :data:`PHASE_GRID`: (n, J)."""
+    grid = np.asarray(PHASE_GRID)
+    p = np.clip(np.asarray(phase, dtype=float), grid[0], grid[-1])
+    W = np.zeros((p.size, grid.size))
+    i = np.minimum(np.searchsorted(grid, p, side="right") - 1, grid.size - 2)
+    f = (p - grid[i]) / (grid[i + 1] - grid[i])
+    W[np.arange(p.size), i] = 1.0 - f
+    W[np.arange(p.size), i + 1] = f
+    return W
 
 
 def _terms(samples: list[StepSample], lam: float, starts_only: bool):
     """Prediction terms of every (step, planner call): per axis the error of the next
     initial DCM is ``a + k b - sgn d(t)`` (``sgn`` = 1 for x, the swing side for y).
 
-    Returns ``a (n, 2), b (n, 2), j (n,) index into OFFSET_GRID, side (n,), u (n, 2)``
+    Returns ``a (n, 2), b (n, 2), phase (n,) = t / T, side (n,), u (n, 2)``
     (the model's error is ``a + k b - sgn d(t) - g(t) u``).
     """
     a_l, b_l, j_l, s_l, u_l = [], [], [], [], []
@@ -435,7 +450,7 @@ def _terms(samples: list[StepSample], lam: float, starts_only: bool):
         e = np.exp(lam * (s.T - s.t[:n]))[:, None]
         a_l.append(s.c_next[None, :] - e * s.c[:n] + s.u[None, :])
         b_l.append(s.L_next[None, :] - e * s.L[:n])
-        j_l.append(np.rint(s.t[:n] / 0.04).astype(int))
+        j_l.append(s.t[:n] / s.T)
         s_l.append(np.full(n, s.side, dtype=float))
         u_l.append(np.repeat(s.u[None, :], n, axis=0))
     return (
@@ -447,11 +462,10 @@ def _terms(samples: list[StepSample], lam: float, starts_only: bool):
 def residuals(samples: list[StepSample], model: LoopModel, starts_only: bool = True) -> np.ndarray:
     """Prediction errors of the next initial DCM under ``model`` ((n, 2), m): from each
     step's start (the model residual of DESIGN.md) or from every planner-call tick."""
-    a, b, j, side, u = _terms(samples, model.lam, starts_only)
+    a, b, ph, side, u = _terms(samples, model.lam, starts_only)
     k = 1.0 / (MASS * np.sqrt(GRAVITY * np.asarray(model.dcm_height)))
-    t = np.asarray(OFFSET_GRID)[np.minimum(j, len(OFFSET_GRID) - 1)]
-    d = np.array([model.offset(tt, int(sd)) for tt, sd in zip(t, side, strict=True)])
-    g = np.array([model.u_gain(tt) for tt in t])
+    d = np.array([model.offset(pp, int(sd)) for pp, sd in zip(ph, side, strict=True)])
+    g = np.array([model.u_gain(pp) for pp in ph])
     return a + k[None, :] * b - d.reshape(-1, 2) - g.reshape(-1, 2) * u
 
 
@@ -460,31 +474,27 @@ MASS = 47.96
 
 
 def _fit_fixed_lambda(samples: list[StepSample], lam: float):
-    """Least squares in ``k_a`` and the profiles ``d_a(t_j)``, ``g_a(t_j)``
-    (``d(0) = g(0) = 0``)."""
-    a, b, j, side, u = _terms(samples, lam, starts_only=False)
-    J = len(OFFSET_GRID)
-    j = np.minimum(j, J - 1)
-    used = sorted(set(j.tolist()) - {0})
+    """Least squares in ``k_a`` and the profiles ``d_a``, ``g_a`` on :data:`PHASE_GRID`
+    (linear between the nodes, ``d(0) = g(0) = 0``; nodes beyond the last phase seen hold
+    the last fitted value)."""
+    a, b, ph, side, u = _terms(samples, lam, starts_only=False)
+    J = len(PHASE_GRID)
+    H = _hat(ph)
+    last = min(int(np.searchsorted(PHASE_GRID, ph.max(), side="left")), J - 1)
+    nodes = list(range(1, last + 1))
     k, prof, gain, res = np.zeros(2), np.zeros((J, 2)), np.zeros((J, 2)), np.zeros_like(a)
-    nu = len(used)
+    nu = len(nodes)
     for ax in range(2):
         sgn = np.ones_like(side) if ax == 0 else side
-        cols = [b[:, ax]] + [-(sgn * (j == jj)) for jj in used]
-        cols += [-(u[:, ax] * (j == jj)) for jj in used]
-        A = np.column_stack(cols)
+        Hn = H[:, nodes]
+        A = np.column_stack([b[:, ax], -(sgn[:, None] * Hn), -(u[:, ax][:, None] * Hn)])
         sol, *_ = np.linalg.lstsq(A, -a[:, ax], rcond=None)
         k[ax] = sol[0]
-        prof[used, ax] = sol[1 : 1 + nu]
-        gain[used, ax] = sol[1 + nu :]
+        prof[nodes, ax] = sol[1 : 1 + nu]
+        gain[nodes, ax] = sol[1 + nu :]
         res[:, ax] = a[:, ax] + A @ sol
-    # unused grid points: hold the last fitted value (the planner holds it, too)
-    last = 0
-    for jj in range(J):
-        if jj in used:
-            last = jj
-        elif jj > 0:
-            prof[jj], gain[jj] = prof[last], gain[last]
+    prof[last + 1 :] = prof[last]
+    gain[last + 1 :] = gain[last]
     return k, prof, gain, res
 
 
@@ -516,7 +526,7 @@ def fit_step_model(
     model = LoopModel(
         alip_height=H,
         dcm_height=dcm_h,  # type: ignore[arg-type]
-        offset_t=OFFSET_GRID,
+        offset_phase=PHASE_GRID,
         offset_x=tuple(float(v) for v in prof[:, 0]),
         offset_y=tuple(float(v) for v in prof[:, 1]),
         gain_x=tuple(float(v) for v in gain[:, 0]),
