@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from footstep_opt.planner import make_planner
+from footstep_opt.sim.calibration import load_model
 from footstep_opt.sim.loop import (
-    MUJOCO_ALIP_HEIGHT,
     MUJOCO_COM_HEIGHT,
     MujocoOptions,
     mujoco_alip_params,
@@ -20,9 +20,11 @@ from footstep_opt.terrain import make_course
 @pytest.fixture(scope="module")
 def mpc_episode():
     course = make_course("flat").truncated(4)
-    params = mujoco_alip_params()
-    planner = make_planner("mpc", backend="sqp-osqp", params=params)
-    return course, run_mujoco_episode(course, planner, options=MujocoOptions(alip=params))
+    model = load_model()
+    params = mujoco_alip_params(model)
+    planner = make_planner("mpc", backend="sqp-osqp", params=params, step_model=model)
+    opts = MujocoOptions(alip=params, dcm_height=model.dcm_height)
+    return course, run_mujoco_episode(course, planner, options=opts)
 
 
 def test_mpc_walks_flat_upright_and_tracks_its_plan(mpc_episode):
@@ -36,6 +38,8 @@ def test_mpc_walks_flat_upright_and_tracks_its_plan(mpc_episode):
     # the stones are reached: the planner's model matches the robot
     assert s["rmse_m"] < 0.03
     assert s["wbc_failures"] == 0
+    # the calibrated model predicts each step's initial DCM (model residual, per axis)
+    assert max(s["model_residual_rms_m"]) < 0.02
 
 
 def test_touchdowns_follow_the_last_plan_on_every_step(mpc_episode):
@@ -48,8 +52,7 @@ def test_touchdowns_follow_the_last_plan_on_every_step(mpc_episode):
 
 def test_effective_height_and_options():
     p = mujoco_alip_params()
-    assert p.height == MUJOCO_ALIP_HEIGHT
-    assert 1.0 <= MUJOCO_ALIP_HEIGHT <= 1.06
+    assert p.height == load_model().alip_height
     assert MujocoOptions().walker.com_height == MUJOCO_COM_HEIGHT
     assert WalkerConfig().plan_lock > 0
     o = MujocoOptions(alip=p, walker=replace(MujocoOptions().walker, plan_lock=0.0))
