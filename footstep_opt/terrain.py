@@ -688,3 +688,79 @@ def _profile_path(name: str) -> Path | None:
     if name in list_profile_files():
         return Path(str(resources.files("footstep_opt") / "profiles" / f"{name}.toml"))
     return None
+
+
+# ---------------------------------------------------------------------------------------
+# Random pushes (``--pushes random:K:FMIN:FMAX``)
+# ---------------------------------------------------------------------------------------
+
+RANDOM_PUSH_WINDOW = (0.1, 0.2)
+"""Window of a generated push relative to its step's start, s (0.1 s, as the push test)."""
+
+
+@dataclass(frozen=True)
+class PushSpec:
+    """``random:K:FMIN:FMAX``: K pushes per episode, magnitudes in [FMIN, FMAX] N."""
+
+    count: int
+    f_min: float
+    f_max: float
+
+    @property
+    def text(self) -> str:
+        return f"random:{self.count}:{self.f_min:g}:{self.f_max:g}"
+
+
+def parse_pushes(text: str) -> PushSpec:
+    """Parse ``random:K:FMIN:FMAX`` (raises ProfileError naming the problem)."""
+    parts = str(text).strip().split(":")
+    if len(parts) != 4 or parts[0] != "random":
+        raise ProfileError(f"--pushes: expected random:K:FMIN:FMAX, got {text!r}")
+    try:
+        k = int(parts[1])
+        lo, hi = float(parts[2]), float(parts[3])
+    except ValueError:
+        raise ProfileError(
+            f"--pushes: K must be an integer and FMIN, FMAX numbers, got {text!r}"
+        ) from None
+    if k < 1:
+        raise ProfileError(f"--pushes: K must be at least 1, got {k}")
+    if not (math.isfinite(lo) and math.isfinite(hi)) or lo < 0 or hi < lo:
+        raise ProfileError(f"--pushes: need 0 <= FMIN <= FMAX (N), got {lo:g}, {hi:g}")
+    return PushSpec(k, lo, hi)
+
+
+def random_pushes(spec: PushSpec | str, n_stones: int, seed: int) -> list[Push]:
+    """``spec.count`` pushes at distinct random stones, random directions and magnitudes.
+
+    The stones are drawn from ``2 .. n_stones - 1`` (the robot is on the course before the
+    first push and can still step after the last), each push acts on
+    :data:`RANDOM_PUSH_WINDOW`, its direction is uniform on the circle and its magnitude
+    uniform in ``[f_min, f_max]`` N. The draw depends only on ``(seed, spec, n_stones)``, so
+    the ROM and MuJoCo episodes of a seed meet the same pushes.
+    """
+    ps = parse_pushes(spec) if isinstance(spec, str) else spec
+    lo_step, hi_step = (2, n_stones - 1) if n_stones >= 3 else (1, n_stones)
+    avail = np.arange(lo_step, hi_step + 1)
+    if ps.count > len(avail):
+        raise ProfileError(
+            f"--pushes: {ps.count} pushes need {ps.count} distinct stones, the course has "
+            f"{len(avail)} eligible (stones {lo_step}..{hi_step})"
+        )
+    rng = np.random.default_rng([int(seed), 0x9E3779B1])
+    steps = np.sort(rng.choice(avail, size=ps.count, replace=False))
+    ang = rng.uniform(0.0, 2.0 * math.pi, ps.count)
+    mag = rng.uniform(ps.f_min, ps.f_max, ps.count)
+    t0, t1 = RANDOM_PUSH_WINDOW
+    return [
+        Push(int(s), (float(m * math.cos(a)), float(m * math.sin(a))), t0, t1)
+        for s, a, m in zip(steps, ang, mag, strict=True)
+    ]
+
+
+def with_random_pushes(course: Course, spec: PushSpec | str, seed: int) -> Course:
+    """A copy of ``course`` with generated pushes added (:func:`random_pushes`)."""
+    from dataclasses import replace as _replace
+
+    new = random_pushes(spec, course.n_stones, seed)
+    return _replace(course, pushes=[*course.pushes, *new])
