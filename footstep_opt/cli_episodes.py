@@ -36,6 +36,32 @@ def _planner_options(p: argparse.ArgumentParser, lists: bool) -> None:
         default="off",
         help="MuJoCo: stance-ankle strategy, off (zero ankle torque, the paper's) or on" + suffix,
     )
+    _qp_options(p, lists)
+
+
+def _qp_options(p: argparse.ArgumentParser, lists: bool) -> None:
+    suffix = " (comma-separated list)" if lists else ""
+    p.add_argument(
+        "--qp-weights",
+        default=None,
+        help="ALIP-QP weights: tuned (default; the tuning protocol's, docs/backends.md) or "
+        "khadiv (Khadiv et al.'s ratio)" + suffix,
+    )
+    p.add_argument(
+        "--qp-target",
+        default=None,
+        help="ALIP-QP DCM-offset target: stone (the next stone's nominal gait) or gait (the "
+        "course's desired average gait, Khadiv et al.'s); default: the tuned selection's" + suffix,
+    )
+
+
+def _check_qp(weights: list, targets: list) -> None:
+    for w in weights:
+        if w not in (None, "tuned", "khadiv"):
+            raise _err(f"--qp-weights: expected tuned or khadiv, got {w!r}")
+    for t in targets:
+        if t not in (None, "stone", "gait"):
+            raise _err(f"--qp-target: expected stone or gait, got {t!r}")
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -92,6 +118,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--steps", type=int, default=None)
     p.add_argument("--no-video", action="store_true", help="skip the MP4 (MuJoCo only)")
     p.add_argument("--ankle", default="off", help="stance-ankle strategy for both planners: off|on")
+    _qp_options(p, lists=False)
     p.add_argument("--out", default="runs/compare")
     p.set_defaults(func=cmd_compare)
 
@@ -135,6 +162,8 @@ def _spec_from(args: argparse.Namespace):
         approach=args.approach,
         beta_base=args.beta_base,
         ankle=_ankle(args.ankle),
+        qp_weights=args.qp_weights,
+        qp_target=args.qp_target,
     )
 
 
@@ -158,6 +187,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 
     if args.planner == "mpc":
         _validate_backend(args.backend)
+    _check_qp([args.qp_weights], [args.qp_target])
     spec = _spec_from(args)
     try:
         course = course_for(spec)
@@ -231,7 +261,10 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         "z_bounds": _split(args.z_bounds),
         "stones": _split(args.stones),
         "ankle": [_ankle(v) for v in _split(args.ankle)],
+        "qp_weights": _split(args.qp_weights),
+        "qp_target": _split(args.qp_target),
     }
+    _check_qp(lists["qp_weights"], lists["qp_target"])
     base = EpisodeSpec(
         sim=args.sim,
         L=args.L,
@@ -246,7 +279,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         for s in {(x.profile, x.L, x.W): x for x in specs}.values():
             course_for(s)
         for s in {
-            (x.planner, x.z_target, x.z_bounds, x.stones, x.horizon): x for x in specs
+            (x.planner, x.z_target, x.z_bounds, x.stones, x.horizon, x.qp_weights, x.qp_target): x
+            for x in specs
         }.values():
             planner_for(s)
     except (ProfileError, ValueError) as exc:
@@ -313,6 +347,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
     from footstep_opt.terrain import ProfileError
 
     _validate_backend(args.backend)
+    _check_qp([args.qp_weights], [args.qp_target])
     out = Path(args.out)
     common = dict(
         sim=args.sim,
@@ -325,7 +360,9 @@ def cmd_compare(args: argparse.Namespace) -> int:
     )
     specs = {
         "ALIP-MPC": EpisodeSpec(planner="mpc", backend=args.backend, **common),
-        "ALIP-QP": EpisodeSpec(planner="qp", **common),
+        "ALIP-QP": EpisodeSpec(
+            planner="qp", qp_weights=args.qp_weights, qp_target=args.qp_target, **common
+        ),
     }
     try:
         course = course_for(specs["ALIP-MPC"])
@@ -362,10 +399,17 @@ def cmd_compare(args: argparse.Namespace) -> int:
             f"{fo(s['realtime_factor'], '{:.2f}')} |"
         )
     table = "\n".join(rows)
+    qs = results["ALIP-QP"].summary
+    note = (
+        "ALIP-MPC: the paper's weights, untuned. ALIP-QP: "
+        f"--qp-weights {qs.get('qp_weights')} (alpha {qs.get('qp_alpha')}), "
+        f"--qp-target {qs.get('qp_target')} (docs/backends.md, 'ALIP-QP tuning protocol')."
+    )
     (out / "compare.md").write_text(
-        f"{args.sim}, {course.label}, seed {args.seed}\n\n" + table + "\n"
+        f"{args.sim}, {course.label}, seed {args.seed}\n\n" + table + "\n\n" + note + "\n"
     )
     print(table)
+    print(note)
     print(
         f"-> {out}/compare.md, footprints.png, timing.png"
         + (", mpc.mp4" if args.sim == "mujoco" and not args.no_video else "")

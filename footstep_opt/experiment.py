@@ -28,7 +28,7 @@ class EpisodeSpec:
     planner : str
         ``"mpc"`` or ``"qp"``.
     backend : str
-        MPC backend (ignored for ``qp``, which is the ALIP-QP on OSQP).
+        MPC backend (ignored for ``qp``, which is the ALIP-QP on Clarabel).
     horizon : int
         N (ignored for ``qp``: 1).
     seed : int
@@ -49,6 +49,10 @@ class EpisodeSpec:
         MuJoCo only: the walker's ankle strategy (``WalkerConfig.ankle_strategy``): the
         stance foot's centre of pressure helps when stepping cannot keep the DCM near the
         planner's target. False: zero stance-ankle torque (the paper's setting).
+    qp_weights, qp_target : str or None
+        ALIP-QP only (``--qp-weights tuned|khadiv``, ``--qp-target stone|gait``; None: the
+        tuned selection's). :meth:`normalized` fills them in for ``qp`` and clears them for
+        ``mpc``.
     """
 
     sim: str = "rom"
@@ -67,12 +71,25 @@ class EpisodeSpec:
     approach: str = "reference"
     beta_base: float | None = None
     ankle: bool = False
+    qp_weights: str | None = None
+    qp_target: str | None = None
     extra: dict[str, Any] = field(default_factory=dict, compare=False, hash=False)
 
     def normalized(self) -> EpisodeSpec:
-        """Canonical form: the QP has no backend choice and horizon 1."""
+        """Canonical form: the QP has no backend choice and horizon 1, and its weights and
+        target rule are explicit; the MPC has no QP options."""
         if self.planner == "qp":
-            return replace(self, backend="alip-qp", horizon=1)
+            from footstep_opt.planner import default_qp_target
+
+            return replace(
+                self,
+                backend="alip-qp",
+                horizon=1,
+                qp_weights=self.qp_weights or "tuned",
+                qp_target=self.qp_target or default_qp_target(),
+            )
+        if self.qp_weights is not None or self.qp_target is not None:
+            return replace(self, qp_weights=None, qp_target=None)
         return self
 
     def key(self) -> tuple:
@@ -85,7 +102,15 @@ class EpisodeSpec:
         """Short label of the non-default planner options."""
         parts = [
             f"{k}={getattr(self, k)}"
-            for k in ("preset", "z_target", "z_bounds", "stones", "beta_base")
+            for k in (
+                "preset",
+                "z_target",
+                "z_bounds",
+                "stones",
+                "beta_base",
+                "qp_weights",
+                "qp_target",
+            )
             if getattr(self, k) is not None
         ]
         if self.approach != "reference":
@@ -99,12 +124,16 @@ def spec_key(values: dict[str, Any]) -> tuple:
     """Episode identity from field values (an :class:`EpisodeSpec`'s, or the ``spec_*``
     strings of a sweep CSV row; None, "None" and a missing column are all empty).
 
-    ``ankle`` is left out when off, so that the keys of sweeps written before the option
-    existed stay valid.
+    ``ankle`` is left out when off, and ``qp_weights``, ``qp_target`` when empty (every
+    ``mpc`` episode), so that the keys of sweeps written before those options existed stay
+    valid. Old ``qp`` rows (no ``qp_weights``) do not match a new ``qp`` spec, whose QP
+    options are always explicit: they ran a different QP (OSQP, Khadiv-ratio weights).
     """
     key = []
     for k, v in values.items():
         if k == "ankle" and v in (None, "", False, "False"):
+            continue
+        if k in ("qp_weights", "qp_target") and v in (None, "", "None"):
             continue
         key.append((k, "" if v is None or v == "None" else str(v)))
     return tuple(key)
@@ -125,6 +154,8 @@ def planner_for(spec: EpisodeSpec):
         "z_bounds": s.z_bounds,
         "stones": s.stones,
         "beta_base": s.beta_base,
+        "qp_weights": s.qp_weights,
+        "qp_target": s.qp_target,
     }
     return make_planner(
         s.planner, s.backend, s.horizon, preset=s.preset, approach=s.approach, **opts
@@ -179,6 +210,8 @@ def run_spec(
             z_bounds=s.z_bounds,
             stones=s.stones,
             beta_base=s.beta_base,
+            qp_weights=s.qp_weights,
+            qp_target=s.qp_target,
         )
         result = run_mujoco_episode(
             course,
@@ -194,5 +227,12 @@ def run_spec(
         )
     else:
         raise ValueError(f"unknown simulator {spec.sim!r} (expected 'rom' or 'mujoco')")
-    result.summary["options"] = spec.normalized().options_label()
+    s = spec.normalized()
+    result.summary["options"] = s.options_label()
+    if s.planner == "qp":
+        from footstep_opt.planner import qp_alpha
+
+        result.summary["qp_weights"] = s.qp_weights
+        result.summary["qp_target"] = s.qp_target
+        result.summary["qp_alpha"] = list(qp_alpha(s.qp_weights))
     return result

@@ -68,6 +68,7 @@ def load_config(path: str | Path | None, sim: str) -> list[Experiment]:
     backend = data.get("backend", "ipopt")
     if not isinstance(planners, list) or not set(planners) <= set(LABELS):
         raise ConfigError(f"{path}: 'planners' must be a list of 'mpc', 'qp'")
+    qp_top = _qp_keys(data, str(path))
     out = []
     for i, e in enumerate(data.get("experiment", [])):
         if "name" not in e or "profile" not in e:
@@ -75,7 +76,12 @@ def load_config(path: str | Path | None, sim: str) -> list[Experiment]:
         ankle = e.get("ankle", False)
         if not isinstance(ankle, bool):
             raise ConfigError(f"{path}: experiment {e['name']!r}: 'ankle' must be true or false")
-        for pl in planners:
+        where = f"{path}: experiment {e['name']!r}"
+        qp = {**qp_top, **_qp_keys(e, where)}
+        e_planners = e.get("planners", planners)
+        if not isinstance(e_planners, list) or not set(e_planners) <= set(LABELS):
+            raise ConfigError(f"{where}: 'planners' must be a list of 'mpc', 'qp'")
+        for pl in e_planners:
             spec = EpisodeSpec(
                 sim=sim,
                 profile=e["profile"],
@@ -86,10 +92,29 @@ def load_config(path: str | Path | None, sim: str) -> list[Experiment]:
                 W=e.get("W"),
                 steps=e.get("steps"),
                 ankle=ankle,
+                **(qp if pl == "qp" else {}),
             )
             out.append(Experiment(e["name"], spec, e.get("figure", ""), dict(e.get("paper", {}))))
     if not out:
         raise ConfigError(f"{path}: no [[experiment]] tables")
+    return out
+
+
+def _label(spec: EpisodeSpec) -> str:
+    """``ALIP-MPC`` or ``ALIP-QP (<weights>)``."""
+    if spec.planner == "qp":
+        return f"{LABELS['qp']} ({spec.qp_weights or 'tuned'})"
+    return LABELS[spec.planner]
+
+
+def _qp_keys(table: dict, where: str) -> dict[str, str]:
+    """``qp_weights`` / ``qp_target`` of a config table (top level or one experiment)."""
+    out = {}
+    for key, valid in (("qp_weights", ("tuned", "khadiv")), ("qp_target", ("stone", "gait"))):
+        if key in table:
+            if table[key] not in valid:
+                raise ConfigError(f"{where}: '{key}' must be one of {', '.join(valid)}")
+            out[key] = table[key]
     return out
 
 
@@ -153,7 +178,7 @@ def _rows(exps: list[Experiment], summaries) -> list[dict[str, Any]]:
         rows.append(
             {
                 "experiment": e.name,
-                "planner": LABELS[e.spec.planner],
+                "planner": _label(e.spec),
                 "completed": s["completed"],
                 "stones": f"{s['steps_completed']}/{s['steps_total']}",
                 "failure": f"step {f['step']}: {f['reason']}" if f else "",
@@ -206,7 +231,7 @@ def _figures(exps: list[Experiment], out: Path, figures) -> None:
             rows.append(
                 {
                     "case": f"L={e.spec.L:.2f} W={e.spec.W:+.2f}",
-                    "planner": LABELS[e.spec.planner],
+                    "planner": _label(e.spec),
                     "rmse_m": s["rmse_m"],
                     "completed": s["completed"],
                     "failure_step": (s["failure"] or {}).get("step"),
@@ -220,7 +245,7 @@ def _figures(exps: list[Experiment], out: Path, figures) -> None:
         for name in names:
             es = [e for e in e_list if e.name == name]
             res = [load(name, e.spec.planner) for e in es]
-            labels = [LABELS[e.spec.planner] for e in es]
+            labels = [_label(e.spec) for e in es]
             course = course_for(es[0].spec)
             figures.plot_footprints(
                 res,

@@ -23,10 +23,24 @@ Options the paper leaves open (DESIGN.md, "Findings"), compared by the sweeps:
 ``preset="paper"`` selects the paper's reading (paper, hard, paper).
 
 The one-step ALIP-QP baseline (:class:`ALIPQPPlanner`) follows Khadiv et al.: a QP over
-(next step position, its timing, the DCM offset at its end) whose DCM-offset target is the
-nominal offset of the desired gait (the step to the next stone), with its own weights
-(:data:`QP_ALPHA`, from Khadiv et al.'s ratio 1 : 5 : 1000 for position, timing and offset,
-scaled to the paper's units).
+(next step position, its timing, the DCM offset at its end), with weights of its own
+(``qp_weights``) and a choice of DCM-offset target (``qp_target``):
+
+``qp_weights``
+    ``"tuned"`` (default): the weights the declared tuning protocol selected
+    (``footstep-opt tune``, shipped as ``footstep_opt/data/alip_qp_tuned.json``);
+    ``"khadiv"``: :data:`QP_ALPHA`, Khadiv et al.'s ratio 1 : 5 : 1000 for position, timing
+    and offset, scaled to the paper's units.
+``qp_target``
+    ``"stone"``: the nominal offset (6), (7) of the periodic gait whose every step equals
+    the step onto the next stone (its ``L``, ``W``; the paper's reading); ``"gait"``: the
+    nominal offset of the desired average gait, as Khadiv et al.'s code computes it from the
+    desired average velocity: the periodic gait of the course's mean ``L`` and ``W`` at
+    ``T_des`` (one constant target per course and side, not the stone's).
+
+On continuous ground (``course.flat``) the ALIP-QP bounds its step by the kinematic limits
+(22), (23) around the stance foot, as Khadiv et al. do, not by the stone boxes; the MPC
+keeps the boxes as constraints there (only the loops stop checking them).
 """
 
 from __future__ import annotations
@@ -45,6 +59,9 @@ from footstep_opt.terrain import APPROACH_HALF_SIZE, Course, Target
 from footstep_opt.types import PlannerInput, StepPlan
 
 ZTarget = Literal["next", "paper"]
+QPTarget = Literal["stone", "gait"]
+QP_TARGETS = ("stone", "gait")
+QP_WEIGHT_PRESETS = ("tuned", "khadiv")
 
 REFERENCE_BACKEND = "sqp-osqp"
 """Backend of the reference approach planner: converged SQP, which matches IPOPT to 1e-9
@@ -55,7 +72,53 @@ MIN_REMAINING = 0.002
 
 QP_ALPHA = (1e3, 1e3, 5.0, 1.0, 1.0)
 """ALIP-QP weights for (z_x, z_y, sigma, u_x, u_y): Khadiv et al.'s offset : timing :
-position ratio 1000 : 5 : 1."""
+position ratio 1000 : 5 : 1 (``--qp-weights khadiv``)."""
+
+TUNED_FILE = "alip_qp_tuned.json"
+"""Packaged output of ``footstep-opt tune`` (``footstep_opt/data/``): the default ALIP-QP
+weights and target rule."""
+
+
+def load_tuned(path: str | None = None) -> dict:
+    """The tuning protocol's selection: ``{"alpha": [5 weights], "qp_target", ...}``.
+
+    ``path``: a file written by ``footstep-opt tune`` (default: the packaged one).
+    """
+    import json
+    from importlib import resources
+
+    if path is None:
+        text = (resources.files("footstep_opt") / "data" / TUNED_FILE).read_text()
+    else:
+        with open(path) as fh:
+            text = fh.read()
+    doc = json.loads(text)
+    sel = doc.get("selected", doc)
+    alpha = tuple(float(a) for a in sel["alpha"])
+    if len(alpha) != 5 or not all(a >= 0 and math.isfinite(a) for a in alpha):
+        raise ValueError(f"{path or TUNED_FILE}: 'alpha' must be 5 finite weights >= 0")
+    if sel.get("qp_target") not in QP_TARGETS:
+        raise ValueError(f"{path or TUNED_FILE}: 'qp_target' must be one of {QP_TARGETS}")
+    return {**sel, "alpha": alpha}
+
+
+def qp_alpha(weights: str | tuple) -> tuple[float, float, float, float, float]:
+    """ALIP-QP weights of a preset name (``"tuned"``, ``"khadiv"``) or an explicit 5-tuple."""
+    if isinstance(weights, str):
+        if weights == "khadiv":
+            return QP_ALPHA
+        if weights == "tuned":
+            return load_tuned()["alpha"]
+        raise ValueError(f"qp_weights must be 'tuned' or 'khadiv', got {weights!r}")
+    alpha = tuple(float(a) for a in weights)
+    if len(alpha) != 5:
+        raise ValueError(f"qp_weights: expected 5 weights, got {len(alpha)}")
+    return alpha  # type: ignore[return-value]
+
+
+def default_qp_target() -> str:
+    """The target rule the tuning protocol selected (``"stone"`` or ``"gait"``)."""
+    return str(load_tuned()["qp_target"])
 
 
 @dataclass(frozen=True)
@@ -81,6 +144,8 @@ class PlannerOptions:
     approach_half_size : (float, float)
         Half sizes (m) of the box around each approach target: wide enough that the
         approach is unconstrained in practice ("6 unconstrained approach steps").
+    qp_target : str
+        ALIP-QP only: ``"stone"`` or ``"gait"`` (module docstring).
     """
 
     horizon: int = 4
@@ -92,6 +157,7 @@ class PlannerOptions:
     beta_base: float = 10.0
     approach_position_weight: float = 0.01
     approach_half_size: tuple[float, float] = (0.5, 0.2)
+    qp_target: QPTarget = "stone"
 
     def __post_init__(self) -> None:
         if self.horizon < 1:
@@ -102,6 +168,8 @@ class PlannerOptions:
             raise ValueError(f"z_bounds must be 'soft' or 'hard', got {self.z_bounds!r}")
         if self.stones not in ("exact", "paper"):
             raise ValueError(f"stones must be 'exact' or 'paper', got {self.stones!r}")
+        if self.qp_target not in QP_TARGETS:
+            raise ValueError(f"qp_target must be 'stone' or 'gait', got {self.qp_target!r}")
         if not self.period > 0:
             raise ValueError("period must be positive")
 
@@ -335,21 +403,51 @@ class MPCPlanner:
 
 
 class ALIPQPPlanner(MPCPlanner):
-    """One-step ALIP-QP baseline (Khadiv et al., the paper's [16]) on OSQP.
+    """One-step ALIP-QP baseline (Khadiv et al., the paper's [16]) on Clarabel.
 
-    Same instance building as the MPC with N = 1 (so the same stone and bound modes), but
-    the DCM-offset target is the nominal offset of the desired gait of the step being taken
-    (the only stone it previews) and the weights are :data:`QP_ALPHA`.
+    Same instance building as the MPC with N = 1 (so the same bound modes), with its own
+    weights and DCM-offset target (module docstring): the weights are ``options.alpha``
+    (:func:`qp_alpha` resolves the presets), the target rule ``options.qp_target``. On
+    continuous ground the step is bounded by the kinematic limits, not the stone box.
     """
 
     name = "qp"
 
     def __init__(
-        self, options: PlannerOptions | None = None, params: alip.ALIPParams | None = None
+        self,
+        options: PlannerOptions | None = None,
+        params: alip.ALIPParams | None = None,
+        weights: str | tuple = "tuned",
     ):
         base = options or PlannerOptions()
-        opts = replace(base, horizon=1, z_target="paper", alpha=QP_ALPHA)
+        opts = replace(base, horizon=1, z_target="paper", alpha=qp_alpha(weights))
         super().__init__("alip-qp", opts, params)
+
+    def reset(self, course: Course) -> None:
+        super().reset(course)
+        # The desired average gait of the course (Khadiv et al.'s v_des * T_des): its mean
+        # stone step.
+        self._gait = (float(np.mean(course.L)), float(np.mean(course.W)))
+
+    def build_instance(self, inp: PlannerInput) -> ProblemInstance:
+        inst = super().build_instance(inp)
+        P = self.params
+        tg = self._target(inp.step)
+        changes = {}
+        if self.options.qp_target == "gait" and tg.is_stone:
+            side_next = np.array([self._target(inp.step + 1).side], dtype=float)
+            L, W = self._gait
+            changes["z_des"] = alip.nominal_dcm(
+                np.array([L]), np.array([W]), side_next, P.sigma_des, P.step_width
+            )
+        if self.course is not None and self.course.flat and tg.is_stone:
+            # Kinematic bounds (22), (23) of the step from the stance foot (Khadiv et al.'s
+            # l_min..l_max, w_min..w_max), in place of the stone box.
+            wlo, whi = P.W_limits(tg.side)
+            y0 = tg.side * P.step_width
+            changes["u_min"] = np.array([[P.L_min, y0 + wlo]])
+            changes["u_max"] = np.array([[P.L_max, y0 + whi]])
+        return replace(inst, **changes) if changes else inst
 
 
 class ReferenceApproach:
@@ -394,22 +492,27 @@ def make_planner(
     preset: str | None = None,
     params: alip.ALIPParams | None = None,
     approach: str = "reference",
+    qp_weights: str | tuple | None = None,
     **options,
 ) -> MPCPlanner | ReferenceApproach:
     """Planner by name: ``"mpc"`` (any backend) or ``"qp"`` (the one-step ALIP-QP).
 
     ``options`` override :class:`PlannerOptions` fields (``z_target``, ``z_bounds``,
-    ``stones``, ...); ``preset="paper"`` starts from the paper's reading. ``approach``:
+    ``stones``, ``qp_target``, ...); ``preset="paper"`` starts from the paper's reading.
+    ``qp_weights`` (QP only): ``"tuned"`` (default), ``"khadiv"`` or 5 weights; the QP's
+    ``qp_target`` defaults to the tuned selection's (:func:`default_qp_target`). ``approach``:
     ``"reference"`` (default) plans the approach steps with the default ALIP-MPC for every
     planner, so that all meet the first stone from the same state; ``"self"`` lets the
     planner plan its own approach.
     """
     options = {k: v for k, v in options.items() if v is not None}
+    if kind == "qp":
+        options.setdefault("qp_target", default_qp_target())
     opts = PlannerOptions.preset(preset or "best", horizon=horizon, **options)
     if kind == "mpc":
         planner: MPCPlanner = MPCPlanner(backend, opts, params)
     elif kind == "qp":
-        planner = ALIPQPPlanner(opts, params)
+        planner = ALIPQPPlanner(opts, params, weights=qp_weights or "tuned")
     else:
         raise ValueError(f"unknown planner {kind!r} (expected 'mpc' or 'qp')")
     if approach == "self":

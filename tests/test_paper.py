@@ -39,7 +39,7 @@ def test_paper_command_on_a_small_config(tmp_path):
         == 0
     )
     rows = list(csv.DictReader((out / "results.csv").open()))
-    assert len(rows) == 4 and {r["planner"] for r in rows} == {"ALIP-MPC", "ALIP-QP"}
+    assert len(rows) == 4 and {r["planner"] for r in rows} == {"ALIP-MPC", "ALIP-QP (tuned)"}
     for name in ("fig4_rmse", "fig5_footprints_II", "fig6_timing_II"):
         assert (out / f"{name}.png").stat().st_size > 10_000
         assert (out / f"{name}.pdf").exists()

@@ -84,3 +84,62 @@ def test_options_are_validated():
     assert (paper.z_target, paper.z_bounds, paper.stones) == ("paper", "hard", "paper")
     with pytest.raises(ValueError, match="planner"):
         make_planner("lqr")
+
+
+def test_qp_weight_presets_and_target_rules():
+    from footstep_opt.planner import QP_ALPHA, load_tuned, qp_alpha
+
+    assert qp_alpha("khadiv") == QP_ALPHA
+    tuned = load_tuned()
+    assert qp_alpha("tuned") == tuned["alpha"] and tuned["qp_target"] in ("stone", "gait")
+    with pytest.raises(ValueError):
+        qp_alpha("nope")
+    with pytest.raises(ValueError):
+        PlannerOptions(qp_target="nope")
+    # Profile II seed 3, first stone: "stone" targets the nominal gait of that stone's step,
+    # "gait" the course's mean step (Khadiv et al.'s desired average gait).
+    course = make_course("II", 3)
+    P = alip.ALIPParams()
+    s = course.approach_steps
+    tg, nxt = course.targets[s], course.targets[s + 1]
+    inp = PlannerInput(s, 0.0, course.targets[s - 1].center, np.array([0.2, 0.1]), 1)
+    for rule, L, W in (
+        ("stone", tg.L, tg.W),
+        ("gait", np.mean(course.L), np.mean(course.W)),
+    ):
+        pl = make_planner("qp", qp_weights="khadiv", qp_target=rule, approach="self")
+        pl.reset(course)
+        inst = pl.build_instance(inp)
+        want = alip.nominal_dcm([L], [W], [nxt.side], P.sigma_des, P.step_width)
+        np.testing.assert_allclose(inst.z_des, want, atol=1e-12)
+        np.testing.assert_allclose(inst.alpha[0], QP_ALPHA)
+
+
+def test_qp_on_flat_ground_uses_kinematic_bounds_not_the_box():
+    course = make_course("flat", 0)
+    P = alip.ALIPParams()
+    s = course.approach_steps + 2
+    tg = course.targets[s]
+    pl = make_planner("qp", approach="self")
+    pl.reset(course)
+    inst = pl.build_instance(PlannerInput(s, 0.0, course.targets[s - 1].center, np.zeros(2), 1))
+    wlo, whi = P.W_limits(tg.side)
+    np.testing.assert_allclose(inst.u_min[0], [P.L_min, tg.side * P.step_width + wlo])
+    np.testing.assert_allclose(inst.u_max[0], [P.L_max, tg.side * P.step_width + whi])
+    # On stones the box stays.
+    stones = make_course("I", 0, 0.4, 0.0)
+    pl.reset(stones)
+    inst = pl.build_instance(PlannerInput(s, 0.0, stones.targets[s - 1].center, np.zeros(2), 1))
+    np.testing.assert_allclose(inst.u_max[0] - inst.u_min[0], 2 * stones.targets[s].half_size)
+
+
+def test_qp_solver_answers_every_call_on_random_stones():
+    """Clarabel: no solver failure on Profile II seed 0, where OSQP failed 9 of ~60 calls
+    (the only seed of 0-49 with OSQP failures, khadiv weights; docs/backends.md)."""
+    calls = fails = 0
+    for seed in (0, 1):
+        pl = make_planner("qp", qp_weights="khadiv", qp_target="stone")
+        res = run_episode(make_course("II", seed), pl, seed)
+        calls += pl.planner.calls
+        fails += res.summary["solver_failures"]
+    assert calls > 50 and fails == 0

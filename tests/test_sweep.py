@@ -93,3 +93,35 @@ def test_sweep_resumes_a_file_written_before_the_ankle_column(tmp_path):
     assert len(rows) == 2
     assert sorted(r["spec_ankle"] for r in rows) == ["", "True"]
     assert sorted(g["options"] for g in doc["groups"]) == ["ankle", "default"]
+
+
+def test_sweep_resumes_mpc_rows_written_before_the_qp_columns(tmp_path):
+    """A file without ``spec_qp_weights``/``spec_qp_target``: its MPC rows still count as
+    done; QP variants are distinct episodes with their weights in the group label."""
+    specs = _small_specs()[:1]
+    run_sweep(specs, tmp_path, progress=False)
+    path = tmp_path / "episodes.csv"
+    rows = list(csv.DictReader(path.open()))
+    old_fields = [f for f in rows[0] if f not in ("spec_qp_weights", "spec_qp_target")]
+    with path.open("w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=old_fields, extrasaction="ignore")
+        w.writeheader()
+        w.writerows(rows)
+    qp = expand(
+        EpisodeSpec(steps=4),
+        [0],
+        planner=["qp", "mpc"],
+        backend=["sqp-osqp"],
+        qp_weights=["tuned", "khadiv"],
+        qp_target=["stone"],
+    )
+    assert len(qp) == 3  # the MPC once, whatever the QP options
+    doc = run_sweep(specs + qp, tmp_path, progress=False)
+    rows = list(csv.DictReader(path.open()))
+    assert len(rows) == 3
+    labels = sorted(g["options"] for g in doc["groups"])
+    assert labels == [
+        "default",
+        "qp_weights=khadiv,qp_target=stone",
+        "qp_weights=tuned,qp_target=stone",
+    ]
