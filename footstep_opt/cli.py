@@ -102,6 +102,9 @@ def build_parser() -> argparse.ArgumentParser:
     from footstep_opt import cli_episodes
 
     cli_episodes.register(sub)
+    from footstep_opt import cli_tune
+
+    cli_tune.register(sub)
     return parser
 
 

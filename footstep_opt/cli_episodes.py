@@ -44,8 +44,8 @@ def _qp_options(p: argparse.ArgumentParser, lists: bool) -> None:
     p.add_argument(
         "--qp-weights",
         default=None,
-        help="ALIP-QP weights: tuned (default; the tuning protocol's, docs/backends.md) or "
-        "khadiv (Khadiv et al.'s ratio)" + suffix,
+        help="ALIP-QP weights: tuned (default; the tuning protocol's, docs/backends.md), "
+        "khadiv (Khadiv et al.'s ratio) or A:B:C:D:E for (z_x, z_y, sigma, u_x, u_y)" + suffix,
     )
     p.add_argument(
         "--qp-target",
@@ -56,9 +56,16 @@ def _qp_options(p: argparse.ArgumentParser, lists: bool) -> None:
 
 
 def _check_qp(weights: list, targets: list) -> None:
+    from footstep_opt.planner import qp_alpha
+
     for w in weights:
-        if w not in (None, "tuned", "khadiv"):
-            raise _err(f"--qp-weights: expected tuned or khadiv, got {w!r}")
+        if w is not None:
+            try:
+                qp_alpha(w)
+            except ValueError:
+                raise _err(
+                    f"--qp-weights: expected tuned, khadiv or five weights A:B:C:D:E, got {w!r}"
+                ) from None
     for t in targets:
         if t not in (None, "stone", "gait"):
             raise _err(f"--qp-target: expected stone or gait, got {t!r}")

@@ -103,13 +103,24 @@ def load_tuned(path: str | None = None) -> dict:
 
 
 def qp_alpha(weights: str | tuple) -> tuple[float, float, float, float, float]:
-    """ALIP-QP weights of a preset name (``"tuned"``, ``"khadiv"``) or an explicit 5-tuple."""
+    """ALIP-QP weights of a preset name (``"tuned"``, ``"khadiv"``), of explicit weights
+    ``"A:B:C:D:E"`` (for (z_x, z_y, sigma, u_x, u_y), as the tuning protocol names its
+    candidates) or of a 5-tuple."""
     if isinstance(weights, str):
         if weights == "khadiv":
             return QP_ALPHA
         if weights == "tuned":
             return load_tuned()["alpha"]
-        raise ValueError(f"qp_weights must be 'tuned' or 'khadiv', got {weights!r}")
+        if weights.count(":") == 4:
+            try:
+                alpha = tuple(float(a) for a in weights.split(":"))
+            except ValueError:
+                alpha = ()
+            if alpha and all(math.isfinite(a) and a >= 0 for a in alpha):
+                return alpha  # type: ignore[return-value]
+        raise ValueError(
+            f"qp_weights must be 'tuned', 'khadiv' or five weights A:B:C:D:E, got {weights!r}"
+        )
     alpha = tuple(float(a) for a in weights)
     if len(alpha) != 5:
         raise ValueError(f"qp_weights: expected 5 weights, got {len(alpha)}")
