@@ -42,7 +42,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from footstep_opt.experiment import EpisodeSpec
+from footstep_opt.experiments.spec import EpisodeSpec
 from footstep_opt.planner import QP_ALPHA
 
 OFFSET_WEIGHT = 1000.0
@@ -154,7 +154,7 @@ def _evaluate(
     progress: bool,
 ) -> list[dict[str, Any]]:
     """Run every (candidate, episode) through the resumable sweep; scores per candidate."""
-    from footstep_opt.sweep import _row_key, read_rows, run_sweep
+    from footstep_opt.experiments.sweep import _row_key, read_rows, run_sweep
 
     per = {c["label"]: [_with(e, c) for e in episodes] for c in cands}
     specs = [s for ss in per.values() for s in ss]

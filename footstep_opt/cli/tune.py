@@ -22,7 +22,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def cmd_tune(args: argparse.Namespace) -> int:
-    from footstep_opt.cli import UserError
+    from footstep_opt.cli.errors import UserError
     from footstep_opt.experiments.tune import format_scores, run_tune
 
     grid = {}
