@@ -20,8 +20,11 @@ Objective (:func:`score`), lexicographic
        the same random courses);
     3. mean step-position RMSE over the completed episodes (lower is better).
 Stages
-    1. every grid point on the reduced-order loop (ROM);
-    2. the best ``confirm`` ROM candidates and the Khadiv-ratio weights on MuJoCo, on
+    1. ROM screening: every grid point on the screening subset (flat, the 9 constant
+       courses and Profile II seeds 1000-1009);
+    2. ROM: the best ``keep`` (20) of the screening and the Khadiv-ratio weights on the
+       whole tuning set (ranked on it);
+    3. MuJoCo: the best ``confirm`` (3) ROM candidates and the Khadiv-ratio weights on
        ``flat`` and one constant course (L = 0.35, W = +0.05); the selection is the MuJoCo
        best of those (same objective), ties broken by the ROM rank.
 
@@ -59,6 +62,10 @@ GRID: dict[str, list] = {
 CONSTANT_L = (0.25, 0.35, 0.45)
 CONSTANT_W = (0.0, 0.05, -0.05)
 RANDOM_SEEDS = range(1000, 1050)
+SCREEN_SEEDS = 10
+"""Profile II seeds (the first of :data:`RANDOM_SEEDS`) of the ROM screening stage."""
+KEEP = 20
+"""Screening survivors evaluated on the whole tuning set."""
 CONFIRM_COURSES = (("flat", None, None), ("I", 0.35, 0.05))
 """MuJoCo confirmation courses (profile, L, W)."""
 
@@ -87,13 +94,16 @@ def khadiv_candidate(target: str = "stone") -> dict[str, Any]:
     }
 
 
-def tuning_set(sim: str = "rom", steps: int | None = None) -> list[EpisodeSpec]:
-    """The tuning episodes (without planner options): flat, 9 constant courses, II 1000-1049."""
+def tuning_set(
+    sim: str = "rom", steps: int | None = None, n_random: int | None = None
+) -> list[EpisodeSpec]:
+    """The tuning episodes (without planner options): flat, 9 constant courses, II 1000-1049
+    (only the first ``n_random`` of those seeds if given)."""
     base = EpisodeSpec(sim=sim, planner="qp", steps=steps)
     out = [EpisodeSpec(**{**base.__dict__, "profile": "flat", "steps": None})]
     for L, W in itertools.product(CONSTANT_L, CONSTANT_W):
         out.append(EpisodeSpec(**{**base.__dict__, "profile": "I", "L": L, "W": W}))
-    for seed in RANDOM_SEEDS:
+    for seed in list(RANDOM_SEEDS)[:n_random]:
         out.append(EpisodeSpec(**{**base.__dict__, "profile": "II", "seed": seed}))
     return out
 
@@ -183,8 +193,16 @@ def run_tune(
     cands = candidates(grid)
     khadiv = [khadiv_candidate("stone"), khadiv_candidate("gait")]
     if progress:
-        print(f"ROM: {len(cands)} candidates x {len(tuning_set())} episodes", file=sys.stderr)
-    rom = _evaluate(cands + khadiv, tuning_set("rom"), out / "rom", workers, progress)
+        n = len(tuning_set(n_random=SCREEN_SEEDS))
+        print(f"ROM screening: {len(cands)} candidates x {n} episodes", file=sys.stderr)
+    screen = _evaluate(
+        cands + khadiv, tuning_set("rom", n_random=SCREEN_SEEDS), out / "rom", workers, progress
+    )
+    keep = [c for c in screen if "qp_weights" not in c][:KEEP]
+    keep_c = [{k: c[k] for k in ("alpha", "qp_target", "label") if k in c} for c in keep]
+    if progress:
+        print(f"ROM: best {len(keep)} of the screening on the whole set", file=sys.stderr)
+    rom = _evaluate(keep_c + khadiv, tuning_set("rom"), out / "rom", workers, progress)
     rom_grid = [c for c in rom if "qp_weights" not in c]
     best = rom_grid[: max(confirm, 1)]
     mj: list[dict[str, Any]] = []
@@ -220,7 +238,11 @@ def run_tune(
                 "mean RMSE of completed episodes (min)",
             ],
             "stages": {
-                "rom": "every grid point and the khadiv weights on the tuning set",
+                "rom_screen": (
+                    f"every grid point and the khadiv weights on flat, the constant courses "
+                    f"and Profile II seeds {RANDOM_SEEDS[0]}-{RANDOM_SEEDS[0] + SCREEN_SEEDS - 1}"
+                ),
+                "rom": f"the best {KEEP} of the screening and khadiv on the whole tuning set",
                 "mujoco": (
                     f"the best {confirm} ROM candidates and khadiv/stone on "
                     + ", ".join(f"{p} L={L} W={W}" for p, L, W in CONFIRM_COURSES)
@@ -231,6 +253,7 @@ def run_tune(
             "weights_order": ["z_x", "z_y", "sigma", "u_x", "u_y"],
         },
         "rom_scores": rom,
+        "screen_scores": screen,
         "mujoco_scores": mj,
     }
     (out / "alip_qp_tuned.json").write_text(json.dumps(doc, indent=1) + "\n")

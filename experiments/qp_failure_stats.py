@@ -1,0 +1,58 @@
+"""Success and failing stone per planner variant from sweep CSVs (docs/results.md, ALIP-QP).
+
+Usage: python experiments/qp_failure_stats.py DIR/episodes.csv [...]
+
+Per (profile, planner, QP weights, QP target): episodes, completed, and the failing stone
+(``failure.step``, the 1-based stone of the failed step; a completed episode counts as
+n_stones + 1) as median and quartiles, and the fraction of episodes that reach stone 14
+(fail there or later, or complete: at least as far as the paper's ALIP-QP on Profile II).
+"""
+
+import csv
+import json
+import sys
+from collections import defaultdict
+
+import numpy as np
+
+
+def main(paths: list[str]) -> str:
+    groups: dict[tuple, list[float]] = defaultdict(list)
+    done: dict[tuple, int] = defaultdict(int)
+    for path in paths:
+        with open(path, newline="") as fh:
+            for r in csv.DictReader(fh):
+                if r.get("error"):
+                    continue
+                key = (
+                    r["spec_profile"],
+                    r["spec_planner"],
+                    r.get("spec_qp_weights") or "-",
+                    r.get("spec_qp_target") or "-",
+                )
+                f = r.get("failure")
+                if str(r["completed"]) == "True":
+                    stone = float(r["steps_total"]) + 1
+                    done[key] += 1
+                else:
+                    stone = float(json.loads(f)["step"]) if f not in (None, "", "null") else np.nan
+                groups[key].append(stone)
+    lines = [
+        "| profile | planner | QP weights | QP target | episodes | completed | failing stone "
+        "median [q1, q3] | reach stone 14 |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for key in sorted(groups):
+        s = np.asarray(groups[key])
+        q1, med, q3 = np.nanpercentile(s, [25, 50, 75])
+        lines.append(
+            f"| {key[0]} | {key[1]} | {key[2]} | {key[3]} | {len(s)} | {done[key]} | "
+            f"{med:g} [{q1:g}, {q3:g}] | {np.mean(s >= 14):.2f} |"
+        )
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    if len(sys.argv) < 2:
+        sys.exit(__doc__)
+    print(main(sys.argv[1:]))

@@ -1,0 +1,72 @@
+"""The ALIP-QP tuning protocol and its shipped output (the default ``--planner qp``)."""
+
+import json
+from importlib import resources
+
+import pytest
+
+from footstep_opt.experiments import tune
+from footstep_opt.planner import QP_ALPHA, load_tuned, qp_alpha
+
+
+def _shipped() -> dict:
+    return json.loads((resources.files("footstep_opt") / "data" / "alip_qp_tuned.json").read_text())
+
+
+def test_shipped_selection_is_well_formed_and_is_the_default():
+    doc = _shipped()
+    sel = load_tuned()
+    assert qp_alpha("tuned") == sel["alpha"] == tuple(doc["selected"]["alpha"])
+    assert sel["qp_target"] in ("stone", "gait")
+    proto = doc["protocol"]
+    assert proto["weights_order"] == ["z_x", "z_y", "sigma", "u_x", "u_y"]
+    for key in ("sigma", "position", "lateral", "target", "offset_weight"):
+        assert key in proto["grid"]
+    # The selection is a grid point, scored on the whole ROM tuning set ...
+    labels = {c["label"]: c for c in doc["rom_scores"]}
+    assert doc["selected"]["label"] in labels
+    assert all(c["episodes"] == len(tune.tuning_set()) for c in doc["rom_scores"])
+    # ... and the MuJoCo stage's best grid candidate.
+    mj = [c for c in doc["mujoco_scores"] if "qp_weights" not in c]
+    assert mj and mj[0]["label"] == doc["selected"]["label"]
+
+
+def test_tuned_weights_beat_khadiv_on_the_tuning_set():
+    doc = _shipped()
+    rom = {c["label"]: c for c in doc["rom_scores"]}
+    best = rom[doc["selected"]["label"]]
+    for target in ("stone", "gait"):
+        kh = rom[f"khadiv/{target}"]
+        assert tuple(kh["alpha"]) == QP_ALPHA
+        assert tune.rank_key(best) < tune.rank_key(kh)
+
+
+def test_candidates_span_the_declared_grid():
+    c = tune.candidates({"sigma": [0.1, 1.0], "position": [10.0], "lateral": [1.0, 2.0]})
+    assert len(c) == 2 * 1 * 2 * 2
+    a = next(x for x in c if x["alpha"][2] == 1.0 and x["alpha"][1] == 2000.0)
+    assert a["alpha"] == (1000.0, 2000.0, 1.0, 10.0, 20.0)
+    assert qp_alpha(tune.weights_label(a["alpha"])) == a["alpha"]
+    with pytest.raises(ValueError):
+        qp_alpha("1:2:3")
+
+
+@pytest.mark.slow
+def test_protocol_reproduces_the_shipped_rom_scores(tmp_path):
+    """Re-running the selection and the worst kept grid point on the ROM tuning set gives
+    the shipped scores exactly and the same order."""
+    doc = _shipped()
+    grid = [c for c in doc["rom_scores"] if "qp_weights" not in c]
+    pick = [c for c in grid if c["label"] == doc["selected"]["label"]] + [grid[-1]]
+    cands = [
+        {"alpha": tuple(c["alpha"]), "qp_target": c["qp_target"], "label": c["label"]} for c in pick
+    ]
+    got = tune._evaluate(cands, tune.tuning_set("rom"), tmp_path, 1, False)
+    by = {c["label"]: c for c in got}
+    for c in pick:
+        g = by[c["label"]]
+        assert g["completed"] == c["completed"]
+        assert g["progress_mean"] == pytest.approx(c["progress_mean"], abs=1e-12)
+        if c["rmse_completed_mean_m"] is not None:
+            assert g["rmse_completed_mean_m"] == pytest.approx(c["rmse_completed_mean_m"], rel=1e-9)
+    assert tune.rank_key(by[pick[0]["label"]]) <= tune.rank_key(by[pick[1]["label"]])
