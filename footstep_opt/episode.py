@@ -15,14 +15,19 @@ Definitions (DESIGN.md)
   against the last plan before it (position; duration).
 * ``failure``: ``null`` or ``{"step": k, "reason": text}`` with ``k`` the stone number
   (1-based) of the step in progress when the episode failed, ``0`` when it failed during
-  the approach steps.
+  the approach steps, ``n_stones + j`` on exit step ``j`` (and after the exit).
+* ``completed``: every stone reached without a failed step, and the exit after them
+  walked (``exit``: two steps onto the exit strip, then MuJoCo 1 s standing, ROM the DCM
+  inside its bounds).
 """
 
 from __future__ import annotations
 
 import csv
+import io
 import json
 import math
+import os
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -44,8 +49,11 @@ STEPS_COLUMNS: tuple[str, ...] = (
     "z0_y",
     "err_m",
     "failed",
+    "model_res_x",
+    "model_res_y",
 )
-"""Columns of ``steps.csv`` (world frame, m and s; one row per stone reached or failed)."""
+"""Columns of ``steps.csv`` (world frame, m and s; one row per stone reached or failed;
+``model_res_*``: :func:`model_residuals`, stance frame, m, empty when undefined)."""
 
 SUMMARY_FIELDS: tuple[str, ...] = (
     "sim",
@@ -68,6 +76,9 @@ SUMMARY_FIELDS: tuple[str, ...] = (
     "sim_s",
     "wall_s",
     "realtime_factor",
+    "model_residual_rms_m",
+    "planner_model",
+    "exit",
 )
 """Fields of ``summary.json``, in order."""
 
@@ -103,6 +114,9 @@ class StepRecord:
         Stance foot centre during the step, world, m.
     t_start : float
         Episode time at the start of the step, s.
+    model_res_x, model_res_y : float
+        Model residual of this step's initial DCM (:func:`model_residuals`), stance frame,
+        m; NaN for the first step of an episode.
     """
 
     course_step: int
@@ -123,6 +137,8 @@ class StepRecord:
     stance_x: float = math.nan
     stance_y: float = math.nan
     t_start: float = math.nan
+    model_res_x: float = math.nan
+    model_res_y: float = math.nan
 
     @property
     def is_stone(self) -> bool:
@@ -132,9 +148,11 @@ class StepRecord:
     def csv_row(self) -> list[Any]:
         """The ``steps.csv`` row (``step`` = stone number)."""
         vals: list[Any] = [self.stone]
-        for c in STEPS_COLUMNS[1:-1]:
-            vals.append(float(getattr(self, c)))
-        vals.append(int(bool(self.failed)))
+        for c in STEPS_COLUMNS[1:]:
+            if c == "failed":
+                vals.append(int(bool(self.failed)))
+            else:
+                vals.append(float(getattr(self, c)))
         return vals
 
 
@@ -183,14 +201,14 @@ class EpisodeResult:
         out.mkdir(parents=True, exist_ok=True)
         sp = out / "summary.json"
         cp = out / "steps.csv"
-        with sp.open("w", encoding="utf-8") as f:
-            json.dump(json_safe(self.summary), f, indent=2, allow_nan=False)
-            f.write("\n")
-        with cp.open("w", encoding="utf-8", newline="") as f:
-            wr = csv.writer(f)
-            wr.writerow(STEPS_COLUMNS)
-            for s in self.stone_steps:
-                wr.writerow([_fmt(v) for v in s.csv_row()])
+        buf = io.StringIO()
+        wr = csv.writer(buf)
+        wr.writerow(STEPS_COLUMNS)
+        for s in self.stone_steps:
+            wr.writerow([_fmt(v) for v in s.csv_row()])
+        write_atomic(cp, buf.getvalue())
+        # summary.json last: its presence means the run directory is complete
+        write_atomic(sp, json.dumps(json_safe(self.summary), indent=2, allow_nan=False) + "\n")
         if self.trace:
             arrays = {k: np.asarray(v) for k, v in self.trace.items()}
             # start times of the steps.csv rows (not a steps.csv column: that file's columns
@@ -198,6 +216,20 @@ class EpisodeResult:
             arrays["stone_t_start"] = np.array([s.t_start for s in self.stone_steps], float)
             np.savez_compressed(out / "trace.npz", **arrays)
         return sp, cp
+
+
+def write_atomic(path: str | Path, text: str) -> Path:
+    """Write ``text`` to ``path`` through a temporary file in the same directory and a
+    rename, so that a reader (or a resumed run after a crash) sees the old file or the new
+    one, never half of it."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    with tmp.open("w", encoding="utf-8", newline="") as f:
+        f.write(text)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+    return path
 
 
 def planner_identity(planner: Any) -> tuple[str, str | None, int | None]:
@@ -229,6 +261,8 @@ def build_summary(
     sim_s: float,
     wall_s: float,
     violations: int | None = None,
+    model: dict[str, Any] | None = None,
+    exit_info: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """Assemble the ``summary.json`` dict (field order of :data:`SUMMARY_FIELDS`).
 
@@ -256,7 +290,20 @@ def build_summary(
         Simulated and wall time of the episode, s.
     violations : int, optional
         Stone touchdowns outside their box; default: the failed stone records.
+    model : dict, optional
+        The planner's model (:func:`planner_model`; default: from ``planner``). Its
+        ``lambda`` gives the model residuals (:func:`model_residuals`, written into
+        ``records``).
+    exit_info : dict, optional
+        The exit after the last stone: ``steps`` (exit steps of the course), ``reached``
+        (exit touchdowns), ``ok`` (exit walked and stood, DESIGN.md), MuJoCo also
+        ``stand_s`` (time stood in double support after it, s). A failed exit is a
+        ``failure`` (step ``n_stones + j``), so ``completed`` needs it.
     """
+    if model is None:
+        model = planner_model(planner)
+    if model.get("lambda") is not None:
+        model_residuals(records, model["lambda"])
     stones = [r for r in records if r.is_stone]
     reached = [r for r in stones if not r.failed]
     errs = np.array([r.err_m for r in reached], dtype=float)
@@ -295,7 +342,88 @@ def build_summary(
         "sim_s": _f(sim_s),
         "wall_s": _f(wall_s),
         "realtime_factor": _f(sim_s / wall_s) if wall_s > 0 else None,
+        "model_residual_rms_m": residual_rms(records),
+        "planner_model": model,
+        "exit": exit_info,
     }
+
+
+MODEL_MAP = "z0[k] = exp(lambda * actual_T[k-1]) * z0[k-1] - (touchdown[k-1] - stance[k-1])"
+"""The step-to-step map (10) the residual tests, per axis (``stance[k-1]`` is the touchdown
+of step k-2: the stance foot of step k-1)."""
+
+
+def planner_model(planner: Any, default: Any = None) -> dict[str, Any]:
+    """``summary.json`` ``planner_model``: the ALIP the planner plans with.
+
+    The parameters come from ``planner.params`` (or ``planner.planner.params`` for a
+    wrapper such as :class:`~footstep_opt.planner.ReferenceApproach`), else ``default``
+    (an :class:`~footstep_opt.alip.ALIPParams`, the loop's). Fields: ``map`` (the map the
+    model residual tests), ``lambda`` ``[lx, ly]`` (1/s), ``height_m`` ``[Hx, Hy]`` (the
+    ALIP heights ``g / lambda^2``), ``mass_kg``, ``g``.
+    """
+    p = getattr(planner, "params", None)
+    if p is None:
+        p = getattr(getattr(planner, "planner", None), "params", None)
+    if p is None:
+        p = default
+    if p is None:
+        return {"map": MODEL_MAP, "lambda": None}
+    lam = model_lambda(p)
+    return {
+        "map": MODEL_MAP,
+        "lambda": [float(lam[0]), float(lam[1])],
+        "height_m": [float(p.g / lam[0] ** 2), float(p.g / lam[1] ** 2)],
+        "mass_kg": float(p.mass),
+        "g": float(p.g),
+    }
+
+
+def model_lambda(params: Any) -> np.ndarray:
+    """Per-axis lambda (x, y) of an :class:`~footstep_opt.alip.ALIPParams`, 1/s."""
+    lam = getattr(params, "lam_xy", None)
+    if lam is None:
+        lam = (params.lam, params.lam)
+    return np.asarray(lam, dtype=float)
+
+
+def model_residuals(records: Sequence[StepRecord], lam: Sequence[float]) -> np.ndarray:
+    """Model residual of every step (DESIGN.md), stance frame, m; fills the records.
+
+    For record k (consecutive course steps of one episode) the prediction of its initial
+    DCM from step k-1 is ``exp(lambda_a actual_T[k-1]) z0[k-1] - u[k-1]`` per axis ``a``
+    with ``u[k-1] = touchdown[k-1] - stance[k-1]`` (the actual step). The residual is
+    ``z0[k]`` minus that prediction; NaN for the first record (and after a gap).
+
+    Returns
+    -------
+    (n, 2) array
+        The residuals (also written to ``model_res_x`` / ``model_res_y``).
+    """
+    lam_a = np.asarray(lam, dtype=float)
+    out = np.full((len(records), 2), np.nan)
+    for i in range(1, len(records)):
+        a, b = records[i - 1], records[i]
+        if b.course_step != a.course_step + 1:
+            continue
+        u = np.array([a.touchdown_x - a.stance_x, a.touchdown_y - a.stance_y])
+        pred = np.exp(lam_a * a.actual_T) * np.array([a.z0_x, a.z0_y]) - u
+        out[i] = np.array([b.z0_x, b.z0_y]) - pred
+    for r, v in zip(records, out, strict=True):
+        r.model_res_x, r.model_res_y = float(v[0]), float(v[1])
+    return out
+
+
+def residual_rms(records: Sequence[StepRecord]) -> list[float | None]:
+    """Per-axis RMS of the stone steps' model residuals (``steps.csv`` rows), m."""
+    res = np.array(
+        [[r.model_res_x, r.model_res_y] for r in records if r.is_stone], dtype=float
+    ).reshape(-1, 2)
+    out: list[float | None] = []
+    for a in range(2):
+        v = res[:, a][np.isfinite(res[:, a])]
+        out.append(_f(np.sqrt(np.mean(v**2))) if v.size else None)
+    return out
 
 
 def json_safe(obj: Any) -> Any:
