@@ -70,3 +70,16 @@ def test_protocol_reproduces_the_shipped_rom_scores(tmp_path):
         if c["rmse_completed_mean_m"] is not None:
             assert g["rmse_completed_mean_m"] == pytest.approx(c["rmse_completed_mean_m"], rel=1e-9)
     assert tune.rank_key(by[pick[0]["label"]]) <= tune.rank_key(by[pick[1]["label"]])
+
+
+@pytest.mark.slow
+def test_tuned_weights_beat_khadiv_on_the_tuning_set_at_this_code(tmp_path):
+    """Live: the packaged weights against the Khadiv-ratio ones on the ROM tuning set."""
+    sel = load_tuned()
+    cands = [
+        {"alpha": sel["alpha"], "qp_target": sel["qp_target"], "label": "tuned"},
+        tune.khadiv_candidate("stone"),
+    ]
+    got = {c["label"]: c for c in tune._evaluate(cands, tune.tuning_set("rom"), tmp_path, 1, False)}
+    assert tune.rank_key(got["tuned"]) < tune.rank_key(got["khadiv/stone"])
+    assert got["tuned"]["completed"] >= got["khadiv/stone"]["completed"]
