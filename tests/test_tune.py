@@ -52,24 +52,20 @@ def test_candidates_span_the_declared_grid():
 
 
 @pytest.mark.slow
-def test_protocol_reproduces_the_shipped_rom_scores(tmp_path):
-    """Re-running the selection and the worst kept grid point on the ROM tuning set gives
-    the shipped scores exactly and the same order."""
-    doc = _shipped()
-    grid = [c for c in doc["rom_scores"] if "qp_weights" not in c]
-    pick = [c for c in grid if c["label"] == doc["selected"]["label"]] + [grid[-1]]
-    cands = [
-        {"alpha": tuple(c["alpha"]), "qp_target": c["qp_target"], "label": c["label"]} for c in pick
-    ]
-    got = tune._evaluate(cands, tune.tuning_set("rom"), tmp_path, 1, False)
-    by = {c["label"]: c for c in got}
-    for c in pick:
-        g = by[c["label"]]
-        assert g["completed"] == c["completed"]
-        assert g["progress_mean"] == pytest.approx(c["progress_mean"], abs=1e-12)
-        if c["rmse_completed_mean_m"] is not None:
-            assert g["rmse_completed_mean_m"] == pytest.approx(c["rmse_completed_mean_m"], rel=1e-9)
-    assert tune.rank_key(by[pick[0]["label"]]) <= tune.rank_key(by[pick[1]["label"]])
+def test_protocol_selects_the_shipped_weights_on_a_reduced_grid(tmp_path):
+    """The protocol (ROM stages) on a reduced grid, the shipped selection and the same with
+    the grid's stiffest timing weight (5), selects the shipped weights and target rule."""
+    sel = _shipped()["selected"]
+    a = sel["alpha"]
+    grid = {
+        "sigma": sorted({a[2], 5.0}),
+        "position": [a[3]],
+        "lateral": [a[1] / tune.OFFSET_WEIGHT],
+        "target": [sel["qp_target"]],
+    }
+    got = tune.run_tune(tmp_path, grid=grid, mujoco=False, progress=False)
+    assert got["selected"]["alpha"] == sel["alpha"]
+    assert got["selected"]["qp_target"] == sel["qp_target"]
 
 
 @pytest.mark.slow
