@@ -10,6 +10,7 @@ from pathlib import Path
 from footstep_opt.cli.options import (
     check_model,
     check_pushes,
+    check_qp,
     err,
     parse_ankle,
     planner_options,
@@ -75,6 +76,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 
     if args.planner == "mpc":
         validate_backend(args.backend)
+    check_qp([args.qp_weights], [args.qp_target])
     spec = spec_from(args)
     try:
         course = course_for(spec)
@@ -139,9 +141,12 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         "z_bounds": split_list(args.z_bounds, name="--z-bounds"),
         "stones": split_list(args.stones, name="--stones"),
         "ankle": [parse_ankle(v) for v in split_list(args.ankle, name="--ankle")],
+        "qp_weights": split_list(args.qp_weights, name="--qp-weights"),
+        "qp_target": split_list(args.qp_target, name="--qp-target"),
     }
     check_model(args.model)
     check_pushes(args.pushes)
+    check_qp(lists["qp_weights"], lists["qp_target"])
     base = EpisodeSpec(
         sim=args.sim,
         L=args.L,
@@ -158,7 +163,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         for s in {(x.profile, x.L, x.W, x.seed): x for x in specs}.values():
             course_for(s)
         for s in {
-            (x.planner, x.z_target, x.z_bounds, x.stones, x.horizon): x for x in specs
+            (x.planner, x.z_target, x.z_bounds, x.stones, x.horizon, x.qp_weights, x.qp_target): x
+            for x in specs
         }.values():
             planner_for(s)
     except (ProfileError, ValueError) as exc:

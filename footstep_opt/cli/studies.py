@@ -6,7 +6,15 @@ import argparse
 import sys
 from pathlib import Path
 
-from footstep_opt.cli.options import check_model, err, model_option, parse_ankle, validate_backend
+from footstep_opt.cli.options import (
+    check_model,
+    check_qp,
+    err,
+    model_option,
+    parse_ankle,
+    qp_options,
+    validate_backend,
+)
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -22,6 +30,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--no-video", action="store_true", help="skip the MP4 (MuJoCo only)")
     p.add_argument("--ankle", default="off", help="stance-ankle strategy for both planners: off|on")
     model_option(p)
+    qp_options(p, lists=False)
     p.add_argument("--out", default="runs/compare")
     p.set_defaults(func=cmd_compare)
 
@@ -44,6 +53,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
     validate_backend(args.backend)
     check_model(args.model)
+    check_qp([args.qp_weights], [args.qp_target])
     out = Path(args.out)
     common = dict(
         model=args.model,
@@ -57,7 +67,9 @@ def cmd_compare(args: argparse.Namespace) -> int:
     )
     specs = {
         "ALIP-MPC": EpisodeSpec(planner="mpc", backend=args.backend, **common),
-        "ALIP-QP": EpisodeSpec(planner="qp", **common),
+        "ALIP-QP": EpisodeSpec(
+            planner="qp", qp_weights=args.qp_weights, qp_target=args.qp_target, **common
+        ),
     }
     try:
         course = course_for(specs["ALIP-MPC"])
@@ -94,10 +106,17 @@ def cmd_compare(args: argparse.Namespace) -> int:
             f"{fo(s['realtime_factor'], '{:.2f}')} |"
         )
     table = "\n".join(rows)
+    qs = results["ALIP-QP"].summary
+    note = (
+        "ALIP-MPC: the paper's weights, untuned. ALIP-QP: "
+        f"--qp-weights {qs.get('qp_weights')} (alpha {qs.get('qp_alpha')}), "
+        f"--qp-target {qs.get('qp_target')} (docs/backends.md, 'ALIP-QP tuning protocol')."
+    )
     (out / "compare.md").write_text(
-        f"{args.sim}, {course.label}, seed {args.seed}\n\n" + table + "\n"
+        f"{args.sim}, {course.label}, seed {args.seed}\n\n" + table + "\n\n" + note + "\n"
     )
     print(table)
+    print(note)
     print(
         f"-> {out}/compare.md, footprints.png, timing.png"
         + (", mpc.mp4" if args.sim == "mujoco" and not args.no_video else "")
