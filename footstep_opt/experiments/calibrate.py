@@ -19,15 +19,22 @@ from typing import Any
 
 import numpy as np
 
+from footstep_opt.alip import ALIPParams
+from footstep_opt.planner import make_planner
 from footstep_opt.sim.calibration import (
     CAL_L,
     CAL_T,
     CAL_W,
+    MASS,
+    CommandedTimingPlanner,
     LoopModel,
-    collect,
+    StepSample,
+    calibration_course,
     fit_step_model,
+    samples_from_ticks,
     write_model,
 )
+from footstep_opt.sim.loop import MujocoOptions, run_mujoco_episode
 
 PRIOR = LoopModel(alip_height=0.88, dcm_height=(0.87, 0.97))
 """Starting model of the iteration (no in-step offset): a first fit of the two DCM gains
@@ -36,6 +43,45 @@ and the ALIP height on flat-ground walking (L = 0.2 and 0.4 m) of the earlier lo
 TOLERANCE = {"alip_height_m": 0.03, "dcm_height_m": 0.05, "offset_m": 0.008}
 """How far a re-run calibration (another seed, fewer steps) may land from the shipped
 model (measured: seed 0 against seed 1, docs/mujoco.md)."""
+
+
+def collect(
+    model: LoopModel, seed: int, n_steps: int, backend: str = "ipopt"
+) -> tuple[list[StepSample], dict[str, Any]]:
+    """Walk the calibration course of ``seed`` in MuJoCo with ``model``; the step samples.
+
+    (The walk lives here, in the driver, and the model and its fit in
+    :mod:`footstep_opt.sim.calibration`, which the MuJoCo loop reads: no import circle.)
+
+    The first two steps from standing and the last step before a fall are left out.
+
+    Returns
+    -------
+    samples : list of StepSample
+    info : dict
+        ``steps`` walked, ``failure`` (None or the reason).
+    """
+    course, T_cmd = calibration_course(seed, n_steps)
+    params = ALIPParams(mass=MASS, height=model.alip_height)
+    mpc = make_planner("mpc", backend, 4, params=params, approach="self", step_model=model)
+    planner = CommandedTimingPlanner(mpc, T_cmd)
+    ticks: list[tuple[int, float, np.ndarray, np.ndarray]] = []
+
+    def on_tick(w) -> None:
+        e = w.estimate
+        if e is None or not w.walking:
+            return
+        rel = e.com[:2] - e.stance_pos[:2]
+        Lp = e.L_contact
+        ticks.append((w.step_idx, w.t_step, rel.copy(), np.array([Lp[1], -Lp[0]])))
+
+    opts = MujocoOptions(alip=params, dcm_height=model.dcm_height)
+    res = run_mujoco_episode(course, planner, seed, options=opts, tick_hook=on_tick)
+    samples = samples_from_ticks(res.steps, ticks, period=0.04, lock=0.08)
+    fail = res.summary["failure"]
+    if fail is not None and samples:
+        samples = samples[:-1]
+    return samples[2:], {"steps": len(res.steps), "failure": fail and fail["reason"]}
 
 
 def calibrate(

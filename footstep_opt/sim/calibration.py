@@ -343,46 +343,6 @@ def replace_instance(inst, **kw):
     return type(inst)(**vals)
 
 
-def collect(
-    model: LoopModel, seed: int, n_steps: int, backend: str = "ipopt"
-) -> tuple[list[StepSample], dict[str, Any]]:
-    """Walk the calibration course of ``seed`` in MuJoCo with ``model``; the step samples.
-
-    The first two steps from standing and the last step before a fall are left out.
-
-    Returns
-    -------
-    samples : list of StepSample
-    info : dict
-        ``steps`` walked, ``failure`` (None or the reason).
-    """
-    from footstep_opt.alip import ALIPParams
-    from footstep_opt.planner import make_planner
-    from footstep_opt.sim.loop import MujocoOptions, run_mujoco_episode
-
-    course, T_cmd = calibration_course(seed, n_steps)
-    params = ALIPParams(mass=MASS, height=model.alip_height)
-    mpc = make_planner("mpc", backend, 4, params=params, approach="self", step_model=model)
-    planner = CommandedTimingPlanner(mpc, T_cmd)
-    ticks: list[tuple[int, float, np.ndarray, np.ndarray]] = []
-
-    def on_tick(w) -> None:
-        e = w.estimate
-        if e is None or not w.walking:
-            return
-        rel = e.com[:2] - e.stance_pos[:2]
-        Lp = e.L_contact
-        ticks.append((w.step_idx, w.t_step, rel.copy(), np.array([Lp[1], -Lp[0]])))
-
-    opts = MujocoOptions(alip=params, dcm_height=model.dcm_height)
-    res = run_mujoco_episode(course, planner, seed, options=opts, tick_hook=on_tick)
-    samples = samples_from_ticks(res.steps, ticks, period=0.04, lock=0.08)
-    fail = res.summary["failure"]
-    if fail is not None and samples:
-        samples = samples[:-1]
-    return samples[2:], {"steps": len(res.steps), "failure": fail and fail["reason"]}
-
-
 def samples_from_ticks(records, ticks, period: float, lock: float) -> list[StepSample]:
     """Step samples from episode records and per-tick ``(step, t, c, L)`` states."""
     by_step: dict[int, list] = {}
