@@ -8,6 +8,9 @@ import sys
 from pathlib import Path
 
 from footstep_opt.cli.options import (
+    check_model,
+    check_pushes,
+    check_qp,
     err,
     parse_ankle,
     planner_options,
@@ -73,6 +76,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 
     if args.planner == "mpc":
         validate_backend(args.backend)
+    check_qp([args.qp_weights], [args.qp_target])
     spec = spec_from(args)
     try:
         course = course_for(spec)
@@ -137,7 +141,12 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         "z_bounds": split_list(args.z_bounds, name="--z-bounds"),
         "stones": split_list(args.stones, name="--stones"),
         "ankle": [parse_ankle(v) for v in split_list(args.ankle, name="--ankle")],
+        "qp_weights": split_list(args.qp_weights, name="--qp-weights"),
+        "qp_target": split_list(args.qp_target, name="--qp-target"),
     }
+    check_model(args.model)
+    check_pushes(args.pushes)
+    check_qp(lists["qp_weights"], lists["qp_target"])
     base = EpisodeSpec(
         sim=args.sim,
         L=args.L,
@@ -146,13 +155,16 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         steps=args.steps,
         approach=args.approach,
         beta_base=args.beta_base,
+        model=args.model,
+        pushes=args.pushes,
     )
     specs = expand(base, seeds, **lists)
     try:  # validate every distinct course and option set once, before running anything
-        for s in {(x.profile, x.L, x.W): x for x in specs}.values():
+        for s in {(x.profile, x.L, x.W, x.seed): x for x in specs}.values():
             course_for(s)
         for s in {
-            (x.planner, x.z_target, x.z_bounds, x.stones, x.horizon): x for x in specs
+            (x.planner, x.z_target, x.z_bounds, x.stones, x.horizon, x.qp_weights, x.qp_target): x
+            for x in specs
         }.values():
             planner_for(s)
     except (ProfileError, ValueError) as exc:

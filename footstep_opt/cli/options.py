@@ -42,6 +42,81 @@ def planner_options(p: argparse.ArgumentParser, lists: bool) -> None:
         default="off",
         help="MuJoCo: stance-ankle strategy, off (zero ankle torque, the paper's) or on" + suffix,
     )
+    model_option(p)
+    p.add_argument(
+        "--pushes",
+        default=None,
+        help="random:K:FMIN:FMAX: K seeded random pushes per episode (stones, directions, "
+        "magnitudes in [FMIN, FMAX] N, 0.1 s each)",
+    )
+    qp_options(p, lists)
+
+
+def model_option(p: argparse.ArgumentParser) -> None:
+    """``--model FILE``: the MuJoCo loop's calibrated model (``footstep-opt calibrate``)."""
+    p.add_argument(
+        "--model",
+        default=None,
+        help="MuJoCo: model file from footstep-opt calibrate (default: the shipped one)",
+    )
+
+
+def check_model(path: str | None) -> None:
+    """Refuse a model file that cannot be read (one-line error)."""
+    if path is None:
+        return
+    from footstep_opt.sim.calibration import ModelFileError, load_model
+
+    try:
+        load_model(path)
+    except ModelFileError as exc:
+        raise err(f"--model: {exc}") from None
+
+
+def check_pushes(text: str | None) -> None:
+    """Refuse a malformed ``--pushes`` spec (one-line error)."""
+    if text is None:
+        return
+    from footstep_opt.terrain import ProfileError, parse_pushes
+
+    try:
+        parse_pushes(text)
+    except ProfileError as exc:
+        raise err(str(exc)) from None
+
+
+def qp_options(p: argparse.ArgumentParser, lists: bool) -> None:
+    """Add ``--qp-weights`` and ``--qp-target`` (the ALIP-QP's options)."""
+    suffix = " (comma-separated list)" if lists else ""
+    p.add_argument(
+        "--qp-weights",
+        default=None,
+        help="ALIP-QP weights: tuned (default; the tuning protocol's, docs/backends.md), "
+        "khadiv (Khadiv et al.'s ratio) or A:B:C:D:E for (z_x, z_y, sigma, u_x, u_y)" + suffix,
+    )
+    p.add_argument(
+        "--qp-target",
+        default=None,
+        help="ALIP-QP DCM-offset target: stone (the next stone's nominal gait) or gait (the "
+        "course's desired average gait, Khadiv et al.'s); default: the tuned selection's" + suffix,
+    )
+
+
+def check_qp(weights: list, targets: list) -> None:
+    """Refuse bad ``--qp-weights`` / ``--qp-target`` values (None: not given)."""
+    from footstep_opt.planner import qp_alpha
+
+    for w in weights:
+        if w is not None:
+            try:
+                qp_alpha(w)
+            except ValueError:
+                raise err(
+                    f"--qp-weights: expected tuned, khadiv or five weights A:B:C:D:E, got {w!r}"
+                ) from None
+    for t in targets:
+        if t not in (None, "stone", "gait"):
+            raise err(f"--qp-target: expected stone or gait, got {t!r}")
 
 
 def err(msg: str) -> UserError:
@@ -53,6 +128,8 @@ def spec_from(args: argparse.Namespace) -> EpisodeSpec:
     """The episode of ``run``'s parsed arguments."""
     from footstep_opt.experiments.spec import EpisodeSpec
 
+    check_model(args.model)
+    check_pushes(args.pushes)
     return EpisodeSpec(
         sim=args.sim,
         profile=args.profile,
@@ -70,6 +147,10 @@ def spec_from(args: argparse.Namespace) -> EpisodeSpec:
         approach=args.approach,
         beta_base=args.beta_base,
         ankle=parse_ankle(args.ankle),
+        model=args.model,
+        pushes=args.pushes,
+        qp_weights=args.qp_weights,
+        qp_target=args.qp_target,
     )
 
 
@@ -82,10 +163,12 @@ def parse_ankle(v: str) -> bool:
 
 def validate_backend(name: str) -> None:
     """Refuse an unknown MPC backend name, listing the valid ones."""
-    from footstep_opt.solvers import BACKENDS
+    from footstep_opt.solvers import BACKENDS, is_backend_name
 
-    if name not in BACKENDS and not (name.endswith("-rti") and name[:-4] in BACKENDS):
-        valid = ", ".join([*BACKENDS, "sqp-osqp-rti", "sqp-clarabel-rti"])
+    if not is_backend_name(name):
+        valid = ", ".join(
+            [*BACKENDS, "sqp-osqp-rti", "sqp-clarabel-rti", "<family>-<qp solver>", "scip"]
+        )
         raise err(f"--backend: unknown backend {name!r}; valid names: {valid}")
 
 

@@ -13,7 +13,7 @@ from footstep_opt.alip import ALIPParams
 from footstep_opt.episode import EpisodeResult
 from footstep_opt.planner import make_planner
 from footstep_opt.rom.simulator import PlannerLike
-from footstep_opt.terrain import Course, make_course
+from footstep_opt.terrain import Course, make_course, with_random_pushes
 
 
 @dataclass(frozen=True)
@@ -30,7 +30,7 @@ class EpisodeSpec:
     planner : str
         ``"mpc"`` or ``"qp"``.
     backend : str
-        MPC backend (ignored for ``qp``, which is the ALIP-QP on OSQP).
+        MPC backend (ignored for ``qp``, which is the ALIP-QP on Clarabel).
     horizon : int
         N (ignored for ``qp``: 1).
     seed : int
@@ -51,6 +51,16 @@ class EpisodeSpec:
         MuJoCo only: the walker's ankle strategy (``WalkerConfig.ankle_strategy``): the
         stance foot's centre of pressure helps when stepping cannot keep the DCM near the
         planner's target. False: zero stance-ankle torque (the paper's setting).
+    model : str or None
+        MuJoCo only: the model file (``footstep-opt calibrate``) of the loop and its
+        planner; None: the shipped ``footstep_opt/sim/model.toml``.
+    pushes : str or None
+        ``random:K:FMIN:FMAX``: K generated pushes added to the course
+        (:func:`footstep_opt.terrain.random_pushes`, drawn from ``seed``).
+    qp_weights, qp_target : str or None
+        ALIP-QP only (``--qp-weights tuned|khadiv``, ``--qp-target stone|gait``; None: the
+        tuned selection's). :meth:`normalized` fills them in for ``qp`` and clears them for
+        ``mpc``.
     """
 
     sim: str = "rom"
@@ -69,12 +79,27 @@ class EpisodeSpec:
     approach: str = "reference"
     beta_base: float | None = None
     ankle: bool = False
+    model: str | None = None
+    pushes: str | None = None
+    qp_weights: str | None = None
+    qp_target: str | None = None
     extra: dict[str, Any] = field(default_factory=dict, compare=False, hash=False)
 
     def normalized(self) -> EpisodeSpec:
-        """Canonical form: the QP has no backend choice and horizon 1."""
+        """Canonical form: the QP has no backend choice and horizon 1, and its weights and
+        target rule are explicit; the MPC has no QP options."""
         if self.planner == "qp":
-            return replace(self, backend="alip-qp", horizon=1)
+            from footstep_opt.planner import default_qp_target
+
+            return replace(
+                self,
+                backend="alip-qp",
+                horizon=1,
+                qp_weights=self.qp_weights or "tuned",
+                qp_target=self.qp_target or default_qp_target(),
+            )
+        if self.qp_weights is not None or self.qp_target is not None:
+            return replace(self, qp_weights=None, qp_target=None)
         return self
 
     def key(self) -> tuple:
@@ -87,13 +112,25 @@ class EpisodeSpec:
         """Short label of the non-default planner options."""
         parts = [
             f"{k}={getattr(self, k)}"
-            for k in ("preset", "z_target", "z_bounds", "stones", "beta_base")
+            for k in (
+                "preset",
+                "z_target",
+                "z_bounds",
+                "stones",
+                "beta_base",
+                "qp_weights",
+                "qp_target",
+            )
             if getattr(self, k) is not None
         ]
         if self.approach != "reference":
             parts.append(f"approach={self.approach}")
         if self.ankle:
             parts.append("ankle")
+        if self.pushes:
+            parts.append(f"pushes={self.pushes}")
+        if self.model:
+            parts.append(f"model={self.model}")
         return ",".join(parts) or "default"
 
 
@@ -101,12 +138,17 @@ def spec_key(values: dict[str, Any]) -> tuple:
     """Episode identity from field values (an :class:`EpisodeSpec`'s, or the ``spec_*``
     strings of a sweep CSV row; None, "None" and a missing column are all empty).
 
-    ``ankle`` is left out when off, so that the keys of sweeps written before the option
-    existed stay valid.
+    ``ankle`` is left out when off, ``model`` and ``pushes`` when unset, and ``qp_weights``,
+    ``qp_target`` when empty (every ``mpc`` episode), so that the keys of sweeps written
+    before those options existed stay valid. Old ``qp`` rows (no ``qp_weights``) do not
+    match a new ``qp`` spec, whose QP options are always explicit: they ran a different QP
+    (OSQP, Khadiv-ratio weights).
     """
     key = []
     for k, v in values.items():
         if k == "ankle" and v in (None, "", False, "False"):
+            continue
+        if k in ("model", "pushes", "qp_weights", "qp_target") and v in (None, "", "None"):
             continue
         key.append((k, "" if v is None or v == "None" else str(v)))
     return tuple(key)
@@ -117,23 +159,35 @@ def course_for(spec: EpisodeSpec) -> Course:
     course = make_course(spec.profile, spec.seed, spec.L, spec.W)
     if spec.steps is not None:
         course = course.truncated(min(spec.steps, course.n_stones))
+    if spec.pushes:
+        course = with_random_pushes(course, spec.pushes, spec.seed)
     return course
 
 
-def planner_model(sim: str) -> ALIPParams:
+def loop_model(spec: EpisodeSpec):
+    """The MuJoCo loop's calibrated model of a spec (``spec.model`` or the shipped file;
+    :class:`footstep_opt.sim.calibration.LoopModel`); raises ModelFileError."""
+    from footstep_opt.sim.calibration import load_model
+
+    return load_model(spec.model)
+
+
+def planner_model(sim: str, model_file: str | None = None) -> ALIPParams:
     """The ALIP model that the planner of an episode in simulator ``sim`` plans with.
 
     The one place where the simulator decides the planner's model parameters: the ROM is
-    the exact ALIP of the default parameters; the MuJoCo Digit is planned as an ALIP of its
-    measured effective height (:func:`footstep_opt.sim.loop.mujoco_alip_params`,
-    ``docs/mujoco.md``), and its loop estimates the DCM with the same parameters.
+    the exact ALIP of the default parameters; the MuJoCo Digit is planned as the ALIP of
+    its calibrated model (``model_file``, default the shipped
+    ``footstep_opt/sim/model.toml``; :func:`footstep_opt.sim.loop.mujoco_alip_params`,
+    ``docs/mujoco.md``).
     """
     if sim == "rom":
         return ALIPParams()
     if sim == "mujoco":
+        from footstep_opt.sim.calibration import load_model
         from footstep_opt.sim.loop import mujoco_alip_params
 
-        return mujoco_alip_params()
+        return mujoco_alip_params(load_model(model_file))
     raise ValueError(f"unknown simulator {sim!r} (expected 'rom' or 'mujoco')")
 
 
@@ -150,11 +204,14 @@ def planner_for(spec: EpisodeSpec) -> PlannerLike:
         s.horizon,
         preset=s.preset,
         approach=s.approach,
-        params=planner_model(s.sim),
+        params=planner_model(s.sim, s.model),
+        step_model=loop_model(s) if s.sim == "mujoco" else None,
         z_target=s.z_target,
         z_bounds=s.z_bounds,
         stones=s.stones,
         beta_base=s.beta_base,
+        qp_weights=s.qp_weights,
+        qp_target=s.qp_target,
     )
 
 
@@ -178,7 +235,7 @@ def run_spec(
     if unknown:
         raise ValueError(f"ankle_options: unknown keys {sorted(unknown)}")
     course = course or course_for(spec)
-    params = planner_model(spec.sim)
+    params = planner_model(spec.sim, spec.model)
     planner = planner or planner_for(spec)
     if spec.sim == "rom":
         from footstep_opt.rom import ROMOptions, run_episode
@@ -186,25 +243,30 @@ def run_spec(
         rom_opts = ROMOptions(ankle_strategy=True, **ankle_kw) if spec.ankle else None
         result = run_episode(course, planner, spec.seed, options=rom_opts)
     else:
-        from footstep_opt.sim.loop import (
-            MUJOCO_DCM_GROWTH_HEIGHT,
-            MujocoOptions,
-            run_mujoco_episode,
-        )
+        from footstep_opt.sim.loop import MujocoOptions, run_mujoco_episode
 
-        # The loop estimates the DCM with the planner's model; the DCM handed to the
-        # planner is corrected for its faster measured growth in x (MUJOCO_DCM_GROWTH_HEIGHT).
+        # The calibrated model (footstep-opt calibrate, docs/mujoco.md): the estimator's DCM
+        # coordinates in which the robot walks the planner's ALIP, and the planner's
+        # first-step offset (in planner_for). No correction of the measured DCM.
+        model = loop_model(spec)
         result = run_mujoco_episode(
             course,
             planner,
             spec.seed,
             options=MujocoOptions(
                 alip=params,
-                dcm_growth_height=MUJOCO_DCM_GROWTH_HEIGHT,
+                dcm_height=model.dcm_height,
                 walker=replace(MujocoOptions().walker, ankle_strategy=spec.ankle, **ankle_kw),
             ),
             render=render,
             progress=progress,
         )
-    result.summary["options"] = spec.normalized().options_label()
+    s = spec.normalized()
+    result.summary["options"] = s.options_label()
+    if s.planner == "qp":
+        from footstep_opt.planner import qp_alpha
+
+        result.summary["qp_weights"] = s.qp_weights
+        result.summary["qp_target"] = s.qp_target
+        result.summary["qp_alpha"] = list(qp_alpha(s.qp_weights))
     return result
