@@ -174,9 +174,9 @@ class PlannerOptions:
         if self.horizon < 1:
             raise ValueError(f"horizon: must be >= 1, got {self.horizon}")
         if self.z_target not in ("next", "paper"):
-            raise ValueError(f"z_target: must be 'next' or 'paper', got {self.z_target!r}")
+            raise ValueError(f"z-target: must be 'next' or 'paper', got {self.z_target!r}")
         if self.z_bounds not in ("soft", "hard"):
-            raise ValueError(f"z_bounds: must be 'soft' or 'hard', got {self.z_bounds!r}")
+            raise ValueError(f"z-bounds: must be 'soft' or 'hard', got {self.z_bounds!r}")
         if self.stones not in ("exact", "paper"):
             raise ValueError(f"stones: must be 'exact' or 'paper', got {self.stones!r}")
         if self.qp_target not in QP_TARGETS:
@@ -184,7 +184,7 @@ class PlannerOptions:
         if not self.period > 0:
             raise ValueError("period: must be positive")
         if not (math.isfinite(self.beta_base) and self.beta_base > 0):
-            raise ValueError(f"beta_base: must be a positive number, got {self.beta_base}")
+            raise ValueError(f"beta-base: must be a positive number, got {self.beta_base}")
 
     @classmethod
     def preset(cls, name: str, **overrides) -> PlannerOptions:

@@ -175,7 +175,7 @@ def test_run_bad_profile_file_is_one_clear_error(tmp_path, capsys):
 
 def test_run_bad_option_is_a_user_error(tmp_path, capsys):
     assert main(["run", "--z-target", "later", "--out", str(tmp_path / "o")]) == 2
-    assert capsys.readouterr().err.startswith("error: z_target: ")
+    assert capsys.readouterr().err.startswith("error: z-target: ")
 
 
 def test_compare_on_the_rom(tmp_path):
