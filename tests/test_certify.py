@@ -73,3 +73,14 @@ def test_scip_brackets_bnb():
         assert b.cost <= s.cost * (1 + 1e-6)  # bnb never above SCIP's best point
         assert s.lower_bound <= b.cost * (1 + 1e-6)  # SCIP's bound never above bnb's optimum
         assert s.lower_bound <= s.cost * (1 + 1e-9)
+
+
+def test_episode_instances_are_the_planner_calls_with_their_warm_starts():
+    from footstep_opt.experiments.certify import episode_instances
+
+    insts, starts, zb, st = episode_instances("I", 0, "sqp-daqp", steps=2)
+    assert insts and len(starts) == len(insts)
+    assert (zb, st) == ("soft", "exact")  # the planner's defaults
+    assert all(i.horizon == 4 for i in insts)
+    # Later calls are warm-started by the loop (its previous plan).
+    assert any(s is not None for s in starts[1:])

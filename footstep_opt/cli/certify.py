@@ -47,20 +47,21 @@ def cmd_certify(args: argparse.Namespace) -> int:
 
     if args.instances < 1 or args.horizon < 1 or args.time_limit <= 0:
         raise UserError("--instances/--horizon/--time-limit: must be positive")
-    insts, zb, st = None, args.z_bounds, args.stones
+    insts, zb, st, starts = None, args.z_bounds, args.stones, None
     if args.episodes:
         try:
             prof, a, b = args.episodes.split(":")
             seeds = range(int(a), int(b))
         except ValueError:
             raise UserError(f"--episodes: expected PROFILE:A:B, got {args.episodes!r}") from None
-        insts = []
+        insts, starts = [], []
         for s in seeds:
             try:
-                got, zb, st = episode_instances(prof, s, args.episode_backend)
+                got, ws, zb, st = episode_instances(prof, s, args.episode_backend)
             except ValueError as exc:
                 raise UserError(f"--episodes: {exc}") from None
             insts += got
+            starts += ws
         if not insts:
             raise UserError("--episodes: the episodes made no planner calls")
     try:
@@ -76,12 +77,16 @@ def cmd_certify(args: argparse.Namespace) -> int:
             scip_instances=args.scip_instances,
             scip_time_limit=args.scip_time_limit,
             insts=insts,
+            starts=starts,
             progress=sys.stderr.isatty(),
         )
     except ValueError as exc:
         raise UserError(f"certify: {exc}") from None
     if args.episodes:
-        doc["source"] = f"ROM planner calls {args.episodes} ({args.episode_backend})"
+        doc["source"] = (
+            f"ROM planner calls {args.episodes} ({args.episode_backend}), each solve "
+            "warm-started with the loop's own warm start"
+        )
     path = write_certify(doc, rows, args.out)
     print(format_report(doc))
     print(f"-> {path}")

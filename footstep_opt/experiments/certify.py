@@ -52,28 +52,34 @@ def _progress(it, total, desc, enabled):
 
 def episode_instances(
     profile: str = "II", seed: int = 0, backend: str = "ipopt", steps: int | None = None
-) -> tuple[list[ProblemInstance], str, str]:
+) -> tuple[list[ProblemInstance], list[np.ndarray | None], str, str]:
     """The problem instances of every planner call of one ROM episode (its own planner's
-    calls, not the reference approach's), and the episode's ``(z_bounds, stones)``."""
+    calls, not the reference approach's), the warm start each call had, and the episode's
+    ``(z_bounds, stones)``."""
     from footstep_opt.experiments.spec import EpisodeSpec, planner_for, run_spec
 
     spec = EpisodeSpec(sim="rom", profile=profile, backend=backend, seed=seed, steps=steps)
     planner = planner_for(spec)
     inner = getattr(planner, "planner", planner)  # not the reference approach's calls
     log: list[ProblemInstance] = []
-    build = inner.build_instance
+    starts: list[np.ndarray | None] = []
+    backend = inner.backend
+    solve = backend.solve
 
-    def recording_build(inp):
-        inst = build(inp)
+    def recording_solve(inst, warm_start=None, **kw):
+        # The planner's own warm start (its previous plan, shifted) or the backend's last
+        # solution, as the loop would use it.
+        ws = warm_start if warm_start is not None else backend._last_x
         log.append(copy.deepcopy(inst))
-        return inst
+        starts.append(None if ws is None else np.array(ws, dtype=float))
+        return solve(inst, warm_start=warm_start, **kw)
 
-    inner.build_instance = recording_build
+    backend.solve = recording_solve
     try:
         run_spec(spec, planner=planner)
     finally:
-        del inner.build_instance
-    return log, inner.options.z_bounds, inner.options.stones
+        del backend.solve
+    return log, starts, inner.options.z_bounds, inner.options.stones
 
 
 def _rel_gap(cost: float, ref: float) -> float:
@@ -93,8 +99,13 @@ def run_certify(
     scip_time_limit: float = 10.0,
     insts: list[ProblemInstance] | None = None,
     progress: bool = True,
+    starts: list[np.ndarray | None] | None = None,
 ) -> tuple[dict[str, Any], list[dict[str, Any]]]:
-    """The whole study; returns ``(certify.json document, per-instance rows)``."""
+    """The whole study; returns ``(certify.json document, per-instance rows)``.
+
+    ``starts``: one warm start per instance (the planner's, for logged planner calls),
+    given to ``bnb`` and every local backend as the loop gives it; default: cold starts.
+    """
     local = list(LOCAL_BACKENDS if local is None else local)
     relaxations = list(RELAXATIONS if relaxations is None else relaxations)
     if insts is None:
@@ -106,8 +117,9 @@ def run_certify(
     backs = {name: make_backend(name, horizon, z_bounds, stones) for name in local + relaxations}
     rows: list[dict[str, Any]] = []
     for i, inst in enumerate(_progress(insts, n, "certify", progress)):
+        ws = starts[i] if starts is not None else None
         bnb.reset()
-        g = bnb.solve(inst)
+        g = bnb.solve(inst, warm_start=ws)
         row: dict[str, Any] = {
             "instance": i,
             "bnb_status": g.status,
@@ -120,7 +132,7 @@ def run_certify(
         }
         for name, b in backs.items():
             b.reset()
-            s = b.solve(inst)
+            s = b.solve(inst, warm_start=ws)
             row[f"{name}_status"] = s.status
             row[f"{name}_cost"] = s.cost
             row[f"{name}_ms"] = s.solve_ms
