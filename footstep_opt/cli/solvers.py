@@ -45,7 +45,8 @@ def cmd_solve(args: argparse.Namespace) -> int:
             args.backend, inst.horizon, args.z_bounds, args.stones, qp_solver=args.qp_solver
         )
     except ValueError as exc:
-        raise UserError(str(exc)) from None
+        where = "--qp-solver" if "QP solver" in str(exc) else "--backend"
+        raise UserError(f"{where}: {exc}") from None
     sol = backend.solve(inst)
     text = json.dumps(sol.to_dict(), indent=2)
     if args.json == "-":
