@@ -49,6 +49,7 @@ def planner_options(p: argparse.ArgumentParser, lists: bool) -> None:
         help="random:K:FMIN:FMAX: K seeded random pushes per episode (stones, directions, "
         "magnitudes in [FMIN, FMAX] N, 0.1 s each)",
     )
+    qp_options(p, lists)
 
 
 def model_option(p: argparse.ArgumentParser) -> None:
@@ -84,6 +85,40 @@ def check_pushes(text: str | None) -> None:
         raise err(str(exc)) from None
 
 
+def qp_options(p: argparse.ArgumentParser, lists: bool) -> None:
+    """Add ``--qp-weights`` and ``--qp-target`` (the ALIP-QP's options)."""
+    suffix = " (comma-separated list)" if lists else ""
+    p.add_argument(
+        "--qp-weights",
+        default=None,
+        help="ALIP-QP weights: tuned (default; the tuning protocol's, docs/backends.md), "
+        "khadiv (Khadiv et al.'s ratio) or A:B:C:D:E for (z_x, z_y, sigma, u_x, u_y)" + suffix,
+    )
+    p.add_argument(
+        "--qp-target",
+        default=None,
+        help="ALIP-QP DCM-offset target: stone (the next stone's nominal gait) or gait (the "
+        "course's desired average gait, Khadiv et al.'s); default: the tuned selection's" + suffix,
+    )
+
+
+def check_qp(weights: list, targets: list) -> None:
+    """Refuse bad ``--qp-weights`` / ``--qp-target`` values (None: not given)."""
+    from footstep_opt.planner import qp_alpha
+
+    for w in weights:
+        if w is not None:
+            try:
+                qp_alpha(w)
+            except ValueError:
+                raise err(
+                    f"--qp-weights: expected tuned, khadiv or five weights A:B:C:D:E, got {w!r}"
+                ) from None
+    for t in targets:
+        if t not in (None, "stone", "gait"):
+            raise err(f"--qp-target: expected stone or gait, got {t!r}")
+
+
 def err(msg: str) -> UserError:
     """A :class:`UserError` to raise (``raise err(...)``)."""
     return UserError(msg)
@@ -114,6 +149,8 @@ def spec_from(args: argparse.Namespace) -> EpisodeSpec:
         ankle=parse_ankle(args.ankle),
         model=args.model,
         pushes=args.pushes,
+        qp_weights=args.qp_weights,
+        qp_target=args.qp_target,
     )
 
 
