@@ -12,7 +12,17 @@ def test_packaged_config_lists_the_paper_experiments():
     exps = load_config(default_config(), "rom")
     names = {e.name for e in exps}
     assert {"II", "III", "IV", "push"} <= names
-    assert sum(e.name.startswith("I_") for e in exps) == 12  # six cases x two planners
+    cases = [e for e in exps if e.spec.profile == "I" and not e.name.endswith("_khadiv")]
+    assert len(cases) == 12  # six cases x two planners
+    assert {(e.spec.L, e.spec.W) for e in cases} == {
+        (L, W) for L in (0.2, 0.4, 0.55) for W in (-0.15, 0.15)
+    }
+    # the Khadiv-ratio sensitivity rows run the old QP weights, beside the tuned default
+    khadiv = [e for e in exps if e.name.endswith("_khadiv")]
+    assert khadiv and all(e.spec.planner == "qp" and e.spec.qp_weights == "khadiv" for e in khadiv)
+    assert all(
+        e.spec.qp_weights == "tuned" for e in exps if e.spec.planner == "qp" and e not in khadiv
+    )
     ankle = {e.name for e in exps if e.spec.ankle}
     assert ankle == {"III_ankle", "push_ankle"}  # the rest is the paper's zero-ankle setting
     assert [e.figure for e in exps if e.spec.profile == "push"] == ["", "", "fig8", "fig8"]
