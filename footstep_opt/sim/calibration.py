@@ -421,8 +421,9 @@ def samples_from_ticks(records, ticks, period: float, lock: float) -> list[StepS
 # ---------------------------------------------------------------------------------------
 
 
-PHASE_GRID = tuple(round(0.05 * j, 2) for j in range(21))
-"""Phases ``t / T`` of the in-step profiles (0 to 1, every 0.05; linear in between)."""
+PHASE_GRID = tuple(round(0.1 * j, 1) for j in range(11))
+"""Phases ``t / T`` of the in-step profiles (0 to 1, every 0.1; linear in between: about
+two to three planner calls per interval at T = 0.4-0.6 s, so every node is well determined)."""
 
 
 def _hat(phase: np.ndarray) -> np.ndarray:
