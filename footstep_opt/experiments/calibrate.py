@@ -34,8 +34,10 @@ PRIOR = LoopModel(alip_height=0.88, dcm_height=(0.87, 0.97))
 and the ALIP height on flat-ground walking (L = 0.2 and 0.4 m) of the earlier loop."""
 
 TOLERANCE = {"alip_height_m": 0.03, "dcm_height_m": 0.05, "offset_m": 0.008}
-"""How far a re-run calibration (another seed, fewer steps) may land from the shipped
-model (measured: seed 0 against seed 1, docs/mujoco.md)."""
+"""How far a re-run calibration (another seed, one walk of 24 steps from the shipped model)
+may land from the shipped model: ALIP height and DCM heights (m), and the first-step map's
+deviation from the ALIP for a 0.3 x 0.28 m step at any phase (m). Written into the model
+file; ``tests/test_calibration.py`` re-runs such a calibration and checks them."""
 
 
 def calibrate(
