@@ -92,12 +92,22 @@ def test_model_file_round_trip_and_errors(tmp_path):
             load_model(bad)
 
 
-def test_model_option_errors_are_one_line(tmp_path, capsys):
+@pytest.mark.parametrize(
+    "cmd",
+    [
+        ["run", "--sim", "mujoco"],
+        ["sweep", "--sim", "mujoco", "--seeds", "0:1"],
+        ["compare", "--sim", "mujoco", "--no-video"],
+        ["paper", "--sim", "mujoco"],
+    ],
+)
+def test_model_option_errors_are_one_line(cmd, tmp_path, capsys):
     bad = tmp_path / "bad.toml"
     bad.write_text("[model]\nalip_height_m = 'x'\n")
-    assert main(["run", "--sim", "mujoco", "--model", str(bad), "--out", str(tmp_path)]) == 2
+    assert main([*cmd, "--model", str(bad), "--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err.strip()
     assert err.startswith("error: --model:") and "alip_height_m" in err and "\n" not in err
+    assert not (tmp_path / "o").exists() or not any((tmp_path / "o").iterdir())
 
 
 def test_shipped_model_is_calibrate_output():
