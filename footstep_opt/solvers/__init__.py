@@ -7,11 +7,11 @@ from __future__ import annotations
 
 from footstep_opt.solvers.alip_qp import ALIPQP
 from footstep_opt.solvers.base import Backend, Solution
-from footstep_opt.solvers.bnb import BranchAndBound
+from footstep_opt.solvers.bnb import BranchAndBound, PolishedMcCormick
 from footstep_opt.solvers.fixed_timing import FixedTimingOSQP
 from footstep_opt.solvers.ipopt import IpoptBackend
-from footstep_opt.solvers.mccormick import McCormickClarabel, McCormickOSQP
-from footstep_opt.solvers.sqp import SQPOSQP, SQPClarabel
+from footstep_opt.solvers.mccormick import McCormickBackend, McCormickClarabel, McCormickOSQP
+from footstep_opt.solvers.sqp import SQPOSQP, SQPBackend, SQPClarabel
 
 BACKENDS: dict[str, type[Backend]] = {
     "ipopt": IpoptBackend,
@@ -32,20 +32,111 @@ def backend_names() -> list[str]:
     return list(BACKENDS)
 
 
+QP_FAMILIES: dict[str, type[Backend]] = {
+    "mccormick-polished": PolishedMcCormick,
+    "sqp": SQPBackend,
+    "mccormick": McCormickBackend,
+    "fixed-timing": FixedTimingOSQP,
+}
+"""QP-based families named ``<family>-<qp solver>`` (``sqp`` also ``-rti``)."""
+
+
+def is_backend_name(name: str) -> bool:
+    """Whether :func:`make_backend` knows ``name`` (without compiling anything)."""
+    import re
+
+    from footstep_opt.solvers.qp import qp_solver_names
+
+    if name in BACKENDS or name in EXTRA_BACKENDS or name in ("scip", "shor", "shor-scs"):
+        return True
+    base = name[:-4] if name.endswith("-rti") else name
+    fams = ["sqp"] if base != name else [*QP_FAMILIES, "mccormick-obbt", "lagrangian"]
+    if base != name and base in BACKENDS:
+        return base.startswith("sqp-")
+    qs = "|".join(re.escape(q) for q in qp_solver_names())
+    pat = "|".join(re.escape(f) for f in fams)
+    if re.fullmatch(rf"(?:{pat})-(?:{qs})", base):
+        return True
+    return base == name and re.fullmatch(rf"mccormick-pw\d+-(?:{qs})", name) is not None
+
+
+def _with_engine(cls: type[Backend], qp_solver: str) -> type[Backend]:
+    """``cls`` with its QP engine replaced (a subclass; the class name says which)."""
+    from footstep_opt.solvers.qp import qp_solver_names
+
+    if qp_solver not in qp_solver_names():
+        raise ValueError(
+            f"unknown QP solver {qp_solver!r}; installed: {', '.join(qp_solver_names())}"
+        )
+    return type(f"{cls.__name__}_{qp_solver}", (cls,), {"engine_name": qp_solver})
+
+
 def make_backend(
-    name: str, horizon: int, z_bounds: str = "hard", stones: str = "paper", **options
+    name: str,
+    horizon: int,
+    z_bounds: str = "hard",
+    stones: str = "paper",
+    qp_solver: str | None = None,
+    **options,
 ) -> Backend:
     """Compile backend ``name`` for this horizon and modes.
 
-    ``sqp-osqp-rti`` / ``sqp-clarabel-rti`` select the real-time-iteration mode of SQP.
-    Raises ``ValueError`` for an unknown name.
+    Names: :data:`BACKENDS`, ``alip-qp``, and ``<family>-<qp solver>`` for the QP families
+    (``sqp``, ``sqp-...-rti``, ``mccormick``, ``fixed-timing``) on any QP solver of
+    :func:`~footstep_opt.solvers.qp.qp_solver_names`. ``qp_solver`` (``--qp-solver``)
+    replaces the QP solver of any QP-based backend (for ``bnb``, of every node QP).
+    Raises ``ValueError`` for an unknown name or solver.
     """
-    if name.endswith("-rti") and name[:-4] in ("sqp-osqp", "sqp-clarabel"):
-        return BACKENDS[name[:-4]](horizon, z_bounds, stones, mode="rti", **options)
-    cls = BACKENDS.get(name) or EXTRA_BACKENDS.get(name)
+    from footstep_opt.solvers.qp import qp_solver_names
+
+    if name in ("shor", "shor-scs"):  # cvxpy (test extra)
+        from footstep_opt.solvers.shor import ShorSDP
+
+        solver = "SCS" if name == "shor-scs" else "CLARABEL"
+        return ShorSDP(horizon, z_bounds, stones, solver=solver, **options)
+    if name == "scip":  # optional extra: imported only when asked for
+        try:
+            from footstep_opt.solvers.scip import SCIPBackend
+        except ImportError as exc:
+            raise ValueError(str(exc)) from None
+        return SCIPBackend(horizon, z_bounds, stones, **options)
+    import re
+
+    m = re.fullmatch(r"mccormick-pw(\d+)-(\w+)", name)
+    if m and m.group(2) in qp_solver_names():
+        from footstep_opt.solvers.relaxations import PiecewiseMcCormick
+
+        return PiecewiseMcCormick(
+            horizon, z_bounds, stones, partitions=int(m.group(1)),
+            qp_solver=qp_solver or m.group(2), **options,
+        )  # fmt: skip
+    for fam in ("mccormick-obbt", "lagrangian"):
+        q = name[len(fam) + 1 :]
+        if name.startswith(fam + "-") and q in qp_solver_names():
+            from footstep_opt.solvers import relaxations
+
+            cls = {"mccormick-obbt": relaxations.McCormickOBBT,
+                   "lagrangian": relaxations.LagrangianBound}[fam]  # fmt: skip
+            return cls(horizon, z_bounds, stones, qp_solver=qp_solver or q, **options)
+    rti = name.endswith("-rti")
+    base = name[:-4] if rti else name
+    cls = BACKENDS.get(base) or EXTRA_BACKENDS.get(base)
+    engine = qp_solver
     if cls is None:
-        valid = ", ".join([*BACKENDS, *EXTRA_BACKENDS])
+        for fam, fcls in QP_FAMILIES.items():
+            if base.startswith(fam + "-") and base[len(fam) + 1 :] in qp_solver_names():
+                cls, engine = fcls, qp_solver or base[len(fam) + 1 :]
+                break
+    if cls is None or (rti and not issubclass(cls, SQPBackend)):
+        valid = ", ".join([*BACKENDS, *EXTRA_BACKENDS, "scip", "sqp-<qp>[-rti]", "mccormick-<qp>"])
         raise ValueError(f"unknown backend {name!r}; valid names: {valid}")
+    if rti:
+        options["mode"] = "rti"
+    if cls is BranchAndBound:
+        if engine is not None:
+            options["qp_solver"] = engine
+    elif engine is not None and engine != getattr(cls, "engine_name", None):
+        cls = _with_engine(cls, engine)
     return cls(horizon, z_bounds, stones, **options)
 
 

@@ -45,6 +45,15 @@ RTOL = 1e-4
 ATOL = 1e-6
 """Absolute gap at which a solve counts as certified (cost units of (13))."""
 
+POLISH_SQP_ITERS = 3
+"""SQP iterations after the fixed-sigma polish of ``mccormick-polished``."""
+
+POLISH_RESERVE_S = 0.03
+
+SQP_POLISH_S = 0.002
+IPOPT_POLISH_S = 0.02
+"""Time left (s) below which the final SQP / IPOPT polish is skipped."""
+
 MAX_POLISH = 8
 """SQP descents from improved incumbents per solve (each about 0.5 ms)."""
 
@@ -107,7 +116,7 @@ class BranchAndBound(Backend):
         rtol: float = RTOL,
         atol: float = ATOL,
         max_nodes: int = 20000,
-        time_limit: float = 2.0,
+        time_limit: float = 1.0,
         polish: bool = True,
         **engine_settings,
     ):
@@ -126,6 +135,8 @@ class BranchAndBound(Backend):
         self.relax = relax(horizon, z_bounds, stones, **mc_settings)
         self.fixed = fixed(horizon, z_bounds, stones, **engine_settings)
         self.local = local(horizon, z_bounds, stones, **engine_settings)
+        self._nlp = None
+        self._sqp_converged = False
         self.lag_tpl = lagrangian_qp(self.form)
         self.lag_tpl.evaluate(
             *[
@@ -299,12 +310,31 @@ class BranchAndBound(Backend):
         const = float(tpl.meta["const"](lam, alpha, lo, hi, p)[0][0])
         return (res.obj + const) * self._scale, alpha
 
+    def _ipopt(self, inst, x0):
+        """IPOPT from ``x0`` (compiled on first use): ``(cost, x)`` or None."""
+        if self._nlp is None:
+            from footstep_opt.solvers.ipopt import IpoptBackend
+
+            self._nlp = IpoptBackend(self.horizon, self.z_bounds, self.stones)
+        sol = self._nlp.solve(inst, warm_start=x0)
+        if not sol.ok or (not self.form.vars.soft and sol.z_violation > HARD_FEAS_TOL):
+            return None
+        return sol.cost, sol.x
+
+    def _lam_at(self, p, x):
+        """Multipliers of (14) of the fixed-sigma QP at the timing of ``x``."""
+        out = self.fixed.solve_at(p, x[self._sig])
+        return None if out is None else out[1]
+
     def _sqp(self, inst, p, x0):
         """Converged SQP from ``x0``: ``(cost, x)`` if it ends feasible, else None."""
+        self._sqp_converged = False
         try:
             raw = self.local._solve(inst, p, x0)
         except Exception:  # a local polish must never spoil the search
             return None
+        # "stalled": the merit cannot decrease beyond the QP accuracy (a KKT point too).
+        self._sqp_converged = bool(raw.info.get("converged") or raw.info.get("stalled"))
         if raw.status != "optimal" or raw.x is None or not np.all(np.isfinite(raw.x)):
             return None
         V = self.form.vars
@@ -347,6 +377,13 @@ class BranchAndBound(Backend):
         lag_lb, alpha = (None, None)
         if up is not None:
             lag_lb, alpha = self._lagrangian(p, up[2], box[0], box[1])
+        lam_inc = best()[2] if len(best()) > 2 else None
+        if lam_inc is not None:
+            # The incumbent's multipliers: the right ones near the optimum, where the
+            # boxes that are hard to prune sit.
+            l2, a2 = self._lagrangian(p, lam_inc, box[0], box[1])
+            if l2 is not None and (lag_lb is None or l2 > lag_lb):
+                lag_lb, alpha = l2, a2
         width = hi - lo
         if lag_lb is not None and lag_lb >= mc_lb:
             lb = max(lb, lag_lb)
@@ -361,9 +398,12 @@ class BranchAndBound(Backend):
     def _solve(self, inst: ProblemInstance, p: np.ndarray, x0: np.ndarray) -> RawResult:
         t0 = time.perf_counter()
         deadline = t0 + self.time_limit
+        # The search stops early enough to leave the final polish its time (a quarter of
+        # the budget, at most POLISH_RESERVE_S).
+        search_end = deadline - min(0.25 * self.time_limit, POLISH_RESERVE_S)
         lo0 = np.asarray(inst.sigma_min_k, float).copy()
         hi0 = np.asarray(inst.sigma_max_k, float).copy()
-        inc = [math.inf, None]
+        inc = [math.inf, None, None]
         polishes = [0]
 
         def offer(cand, polish=True):
@@ -371,9 +411,16 @@ class BranchAndBound(Backend):
                 return
             gain = inc[0] - cand[0]
             inc[0], inc[1] = cand[0], cand[1]
+            inc[2] = cand[2] if len(cand) > 2 else self._lam_at(p, inc[1])
             # A clearly better timing: descend from it to its local optimum (a few times per
             # solve), so the incumbent is a KKT point and prunes as much as it can.
-            if polish and self.polish and polishes[0] < MAX_POLISH and gain > self._tol(inc[0]):
+            if (
+                polish
+                and self.polish
+                and polishes[0] < MAX_POLISH
+                and gain > self._tol(inc[0])
+                and time.perf_counter() < deadline
+            ):
                 polishes[0] += 1
                 offer(self._sqp(inst, p, inc[1]), polish=False)
 
@@ -395,7 +442,7 @@ class BranchAndBound(Backend):
         while heap:
             if inc[1] is not None and inc[0] - heap[0][0] <= self._tol(inc[0]):
                 break
-            if self._count >= self.max_nodes or time.perf_counter() > deadline:
+            if self._count >= self.max_nodes or time.perf_counter() > search_end:
                 break
             _, _, (node_lb, lo, hi, k, s) = heapq.heappop(heap)
             for side in (0, 1):
@@ -417,8 +464,14 @@ class BranchAndBound(Backend):
             if not heap and self._failed == 0:
                 return RawResult("infeasible", iterations=nodes, info={"nodes": nodes})
             return RawResult("failed", iterations=nodes, info={"nodes": nodes})
-        if self.polish:
+        # Anytime: polish only with the time for it left (about 2 ms for the SQP, 20 ms
+        # for IPOPT on this machine), so a budgeted call ends near its limit.
+        if self.polish and deadline - time.perf_counter() > SQP_POLISH_S:
             offer(self._sqp(inst, p, inc[1]), polish=False)
+            if not self._sqp_converged and deadline - time.perf_counter() > IPOPT_POLISH_S:
+                # The SQP crawls along flat valleys (linear steps on a convexified
+                # Hessian); IPOPT from the incumbent ends on the KKT point instead.
+                offer(self._ipopt(inst, inc[1]), polish=False)
         lower = min(pruned_lb, heap[0][0] if heap else math.inf, inc[0])
         return self._result(inc[0], inc[1], lower, nodes, t0, failed=self._failed)
 
@@ -438,3 +491,57 @@ class BranchAndBound(Backend):
             "search_ms": (time.perf_counter() - t0) * 1e3,
         }
         return RawResult("optimal", best_x, lower_bound=lower, iterations=nodes, info=info)
+
+
+class PolishedMcCormick(Backend):
+    """``mccormick-polished-<qp>``: the McCormick relaxation's timing, polished to a
+    feasible plan by the fixed-sigma QP at that timing (a convex method end to end: two QPs).
+
+    ``lower_bound`` is the relaxation's certified bound; the plan is feasible for the NLP
+    (z from the true dynamics; in hard mode, if the QP at the relaxed timing is infeasible,
+    the QP at the desired timing is tried before giving up).
+    """
+
+    engine_name = "daqp"
+    needs_start = False
+
+    def __init__(self, horizon: int, z_bounds="hard", stones="paper", **engine_settings):
+        super().__init__(horizon, z_bounds, stones)
+        relax = type("_R", (_NodeRelaxation,), {"engine_name": self.engine_name})
+        fixed = type("_F", (_FixedSigma,), {"engine_name": self.engine_name})
+        self.relax = relax(horizon, z_bounds, stones, **engine_settings)
+        self.fixed = fixed(horizon, z_bounds, stones, **engine_settings)
+        step = type("_S", (SQPBackend,), {"engine_name": self.engine_name})
+        self.step = step(horizon, z_bounds, stones, max_iter=POLISH_SQP_ITERS, **engine_settings)
+
+    @property
+    def name(self) -> str:  # type: ignore[override]
+        return f"mccormick-polished-{self.engine_name}"
+
+    def reset(self, full: bool = False) -> None:
+        super().reset(full)
+        self.relax.reset(full)
+        self.fixed.reset(full)
+
+    def _solve(self, inst: ProblemInstance, p: np.ndarray, x0: np.ndarray) -> RawResult:
+        raw = self.relax._solve(inst, p, x0)
+        if raw.status != "optimal":
+            return raw
+        lo, hi = inst.sigma_min_k, inst.sigma_max_k
+        for sigma in (raw.x[self.form.vars.sigma], inst.sigma_des):
+            out = self.fixed.solve_at(p, np.clip(sigma, lo, hi))
+            if out is None:
+                continue
+            x = out[0]
+            # A few line-searched SQP steps from the polished point (each one QP): the merit
+            # decreases, and the fixed-sigma point stays the answer if they fail.
+            st = self.step._solve(inst, p, x)
+            if st.status == "optimal" and st.x is not None and np.all(np.isfinite(st.x)):
+                V = self.form.vars
+                xa, _ = self.form.true_point(inst, np.clip(st.x[V.sigma], lo, hi), st.x[V.u])
+                xb, _ = self.form.true_point(inst, np.clip(x[V.sigma], lo, hi), x[V.u])
+                soft = V.soft
+                if self.form.cost(xa, p, soft) <= self.form.cost(xb, p, soft):
+                    x = st.x
+            return RawResult("optimal", x, certify=raw.certify, iterations=2 + st.iterations)
+        return RawResult("infeasible", iterations=2)
