@@ -2,7 +2,7 @@
 
 Usage: python experiments/qp_failure_stats.py DIR/episodes.csv [...]
 
-Per (profile, planner, QP weights, QP target): episodes, completed, and the failing stone
+Per (profile, planner and horizon, QP weights, QP target): episodes, completed, and the failing stone
 (``failure.step``, the 1-based stone of the failed step; a completed episode counts as
 n_stones + 1) as median and quartiles, and the fraction of episodes that reach stone 14
 (fail there or later, or complete: at least as far as the paper's ALIP-QP on Profile II).
@@ -26,7 +26,7 @@ def main(paths: list[str]) -> str:
                     continue
                 key = (
                     r["spec_profile"],
-                    r["spec_planner"],
+                    f"{r['spec_planner']} N={r['spec_horizon']}",
                     r.get("spec_qp_weights") or "-",
                     r.get("spec_qp_target") or "-",
                 )
