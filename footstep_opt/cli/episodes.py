@@ -8,6 +8,8 @@ import sys
 from pathlib import Path
 
 from footstep_opt.cli.options import (
+    check_model,
+    check_pushes,
     check_qp,
     err,
     parse_ankle,
@@ -142,6 +144,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         "qp_weights": split_list(args.qp_weights, name="--qp-weights"),
         "qp_target": split_list(args.qp_target, name="--qp-target"),
     }
+    check_model(args.model)
+    check_pushes(args.pushes)
     check_qp(lists["qp_weights"], lists["qp_target"])
     base = EpisodeSpec(
         sim=args.sim,
@@ -151,10 +155,12 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         steps=args.steps,
         approach=args.approach,
         beta_base=args.beta_base,
+        model=args.model,
+        pushes=args.pushes,
     )
     specs = expand(base, seeds, **lists)
     try:  # validate every distinct course and option set once, before running anything
-        for s in {(x.profile, x.L, x.W): x for x in specs}.values():
+        for s in {(x.profile, x.L, x.W, x.seed): x for x in specs}.values():
             course_for(s)
         for s in {
             (x.planner, x.z_target, x.z_bounds, x.stones, x.horizon, x.qp_weights, x.qp_target): x

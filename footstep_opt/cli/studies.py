@@ -6,7 +6,15 @@ import argparse
 import sys
 from pathlib import Path
 
-from footstep_opt.cli.options import check_qp, err, parse_ankle, qp_options, validate_backend
+from footstep_opt.cli.options import (
+    check_model,
+    check_qp,
+    err,
+    model_option,
+    parse_ankle,
+    qp_options,
+    validate_backend,
+)
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -21,6 +29,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--steps", type=int, default=None)
     p.add_argument("--no-video", action="store_true", help="skip the MP4 (MuJoCo only)")
     p.add_argument("--ankle", default="off", help="stance-ankle strategy for both planners: off|on")
+    model_option(p)
     qp_options(p, lists=False)
     p.add_argument("--out", default="runs/compare")
     p.set_defaults(func=cmd_compare)
@@ -30,6 +39,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--config", default=None, help="experiment TOML (default: packaged)")
     p.add_argument("--workers", type=int, default=None, help="default: all cores")
     p.add_argument("--videos", action="store_true", help="MP4 of every MuJoCo episode")
+    model_option(p)
     p.add_argument("--out", default="runs/paper", help="output directory (default: runs/paper)")
     p.set_defaults(func=cmd_paper)
 
@@ -42,9 +52,11 @@ def cmd_compare(args: argparse.Namespace) -> int:
     from footstep_opt.terrain import ProfileError
 
     validate_backend(args.backend)
+    check_model(args.model)
     check_qp([args.qp_weights], [args.qp_target])
     out = Path(args.out)
     common = dict(
+        model=args.model,
         sim=args.sim,
         profile=args.profile,
         seed=args.seed,
@@ -116,9 +128,11 @@ def cmd_paper(args: argparse.Namespace) -> int:
     from footstep_opt.experiments.paper import ConfigError, run_paper
     from footstep_opt.terrain import ProfileError
 
+    check_model(args.model)
     try:
         rows = run_paper(
             args.out,
+            model=args.model,
             sim=args.sim,
             config=args.config,
             workers=args.workers,
