@@ -45,8 +45,25 @@ def disable_autoreset(model: mujoco.MjModel) -> None:
 
 def warning_counts(data: mujoco.MjData) -> np.ndarray:
     """How often each MuJoCo warning has fired since the last reset (order of
-    :data:`WARNING_NAMES`)."""
+    :data:`WARNING_NAMES`). For every tick use :class:`WarningReader`."""
     return np.array([w.number for w in data.warning], dtype=np.int64)
+
+
+class WarningReader:
+    """:func:`warning_counts` for the 1 kHz loop: the per-warning views are taken once.
+
+    ``data.warning`` builds a new list of wrappers on every access (~90 us a tick here);
+    the element views stay live on ``data`` (through resets), so reading their ``number``
+    costs ~2 us.
+    """
+
+    def __init__(self, data: mujoco.MjData) -> None:
+        warnings = data.warning
+        self._items = [warnings[i] for i in range(len(warnings))]
+
+    def counts(self) -> np.ndarray:
+        """The warning counts now (order of :data:`WARNING_NAMES`)."""
+        return np.array([w.number for w in self._items], dtype=np.int64)
 
 
 def side_name(side: int) -> str:

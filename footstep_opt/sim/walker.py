@@ -35,7 +35,7 @@ from footstep_opt.alip import (
     plan_cop_offset,
 )
 from footstep_opt.sim.estimation import StateEstimator, TouchdownDetector
-from footstep_opt.sim.model import WARNING_NAMES, DigitModel, side_name, warning_counts
+from footstep_opt.sim.model import WARNING_NAMES, DigitModel, WarningReader, side_name
 from footstep_opt.sim.phase import PhaseVariable
 from footstep_opt.sim.swing import SwingTrajectory
 from footstep_opt.sim.wbc import WBCCommand, WBCGains, WholeBodyController
@@ -405,7 +405,8 @@ class Walker:
         """The current CoP offset of the ankle strategy (world x, y from the sole centre), m."""
         fell, failure = False, None
         unstable_tick: int | None = None
-        warn0 = warning_counts(d)  # MuJoCo's warnings, read every tick (autoreset is off)
+        warnings = WarningReader(d)  # MuJoCo's warnings, read every tick (autoreset off)
+        warn0 = warnings.counts()
 
         # first stance foot and the CoM target of the weight shift
         side = cfg.first_swing  # swing side
@@ -590,7 +591,7 @@ class Walker:
             R = d.xmat[dm.pelvis_body].reshape(3, 3)
             tilt = float(np.arccos(np.clip(R[2, 2], -1.0, 1.0)))
             hz = d.qpos[2] - dm.ground_z
-            warn = warning_counts(d)
+            warn = warnings.counts()
             if np.any(warn > warn0) or not (
                 np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))
             ):
