@@ -166,46 +166,52 @@ def course_for(spec: EpisodeSpec) -> Course:
 
 def loop_model(spec: EpisodeSpec):
     """The MuJoCo loop's calibrated model of a spec (``spec.model`` or the shipped file;
-    :class:`footstep_opt.sim.calibration.LoopModel`); raises ModelFileError."""
+    :class:`footstep_opt.sim.calibration.LoopModel`), None for the ROM; raises
+    ModelFileError. Read once per episode and handed to :func:`planner_params` and
+    :func:`planner_for`."""
+    if spec.sim != "mujoco":
+        return None
     from footstep_opt.sim.calibration import load_model
 
     return load_model(spec.model)
 
 
-def planner_model(sim: str, model_file: str | None = None) -> ALIPParams:
-    """The ALIP model that the planner of an episode in simulator ``sim`` plans with.
+def planner_params(sim: str, model: Any = None) -> ALIPParams:
+    """The ALIP that the planner of an episode in simulator ``sim`` plans with.
 
     The one place where the simulator decides the planner's model parameters: the ROM is
     the exact ALIP of the default parameters; the MuJoCo Digit is planned as the ALIP of
-    its calibrated model (``model_file``, default the shipped
+    its calibrated model (``model``, a loaded :func:`loop_model`; None: the shipped
     ``footstep_opt/sim/model.toml``; :func:`footstep_opt.sim.loop.mujoco_alip_params`,
     ``docs/mujoco.md``).
     """
     if sim == "rom":
         return ALIPParams()
     if sim == "mujoco":
-        from footstep_opt.sim.calibration import load_model
         from footstep_opt.sim.loop import mujoco_alip_params
 
-        return mujoco_alip_params(load_model(model_file))
+        return mujoco_alip_params(model)
     raise ValueError(f"unknown simulator {sim!r} (expected 'rom' or 'mujoco')")
 
 
-def planner_for(spec: EpisodeSpec) -> PlannerLike:
-    """The planner of an episode, built with its simulator's model (:func:`planner_model`).
+def planner_for(spec: EpisodeSpec, model: Any = None) -> PlannerLike:
+    """The planner of an episode, built with its simulator's model (:func:`planner_params`;
+    ``model``: the spec's :func:`loop_model` when the caller has it already, else read here).
 
     Raises ValueError for an unknown planner, backend, simulator or option value, so that
     the command line can check a spec before it runs anything.
     """
     s = spec.normalized()
+    if model is None:
+        model = loop_model(s)
     return make_planner(
         s.planner,
         s.backend,
         s.horizon,
         preset=s.preset,
         approach=s.approach,
-        params=planner_model(s.sim, s.model),
-        step_model=loop_model(s) if s.sim == "mujoco" else None,
+        params=planner_params(s.sim, model),
+        step_model=model,
         z_target=s.z_target,
         z_bounds=s.z_bounds,
         stones=s.stones,
@@ -235,8 +241,9 @@ def run_spec(
     if unknown:
         raise ValueError(f"ankle_options: unknown keys {sorted(unknown)}")
     course = course or course_for(spec)
-    params = planner_model(spec.sim, spec.model)
-    planner = planner or planner_for(spec)
+    model = loop_model(spec)
+    params = planner_params(spec.sim, model)
+    planner = planner or planner_for(spec, model)
     if spec.sim == "rom":
         from footstep_opt.rom import ROMOptions, run_episode
 
@@ -248,7 +255,6 @@ def run_spec(
         # The calibrated model (footstep-opt calibrate, docs/mujoco.md): the estimator's DCM
         # coordinates in which the robot walks the planner's ALIP, and the planner's
         # first-step offset (in planner_for). No correction of the measured DCM.
-        model = loop_model(spec)
         result = run_mujoco_episode(
             course,
             planner,
