@@ -180,7 +180,9 @@ class DigitModel:
         rows = np.flatnonzero(typ == mujoco.mjtConstraint.mjCNSTR_LIMIT_JOINT)
         if rows.size == 0:
             return False
-        mine = np.isin(d.efc_id[rows], self.ankle_joints[side])
+        pitch, roll = self.ankle_joints[side]
+        ids = d.efc_id[rows]
+        mine = (ids == pitch) | (ids == roll)  # np.isin costs ~10x on this per-tick path
         return bool(np.any(np.abs(d.efc_force[rows[mine]]) > 1e-9))
 
     def foot_pos(self, side: str) -> np.ndarray:
