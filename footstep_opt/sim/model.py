@@ -38,19 +38,13 @@ def disable_autoreset(model: mujoco.MjModel) -> None:
 
     With the reset on, a blow-up silently puts the robot back at ``qpos0`` and the loop sees
     a robot standing again; with it off the bad state stays and the warning is read by
-    :func:`warning_counts`.
+    :class:`WarningReader`.
     """
     model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_AUTORESET)
 
 
-def warning_counts(data: mujoco.MjData) -> np.ndarray:
-    """How often each MuJoCo warning has fired since the last reset (order of
-    :data:`WARNING_NAMES`). For every tick use :class:`WarningReader`."""
-    return np.array([w.number for w in data.warning], dtype=np.int64)
-
-
 class WarningReader:
-    """:func:`warning_counts` for the 1 kHz loop: the per-warning views are taken once.
+    """How often each MuJoCo warning has fired since the last reset, read every tick.
 
     ``data.warning`` builds a new list of wrappers on every access (~90 us a tick here);
     the element views stay live on ``data`` (through resets), so reading their ``number``
