@@ -52,6 +52,26 @@ SOFT_QUADRATIC = 10.0
 """Quadratic slack weight (1/m) relative to the L1 penalty."""
 
 
+_SCALE_CACHE: dict[bytes, tuple[float, float]] = {}
+
+
+def _penalty_and_scale(alpha: np.ndarray, beta: np.ndarray) -> tuple[float, float]:
+    """``(rho, scale)`` of ``p``: the soft-bound penalty and the cost scale (the largest
+    z weight and the largest weight), cached by value: a planner sends the same weights at
+    every call, and this is a fifth of :meth:`ParamLayout.pack`'s time."""
+    key = alpha.tobytes() + beta.tobytes()
+    hit = _SCALE_CACHE.get(key)
+    if hit is None:
+        wz = beta[:, None] * alpha
+        scale = max(float(wz.max()), 1e-12)
+        wzz = float(wz[:, :2].max())
+        hit = (SOFT_PENALTY_FACTOR * wzz if wzz > 0 else scale, scale)
+        if len(_SCALE_CACHE) > 256:
+            _SCALE_CACHE.clear()
+        _SCALE_CACHE[key] = hit
+    return hit
+
+
 @dataclass(frozen=True)
 class ParamLayout:
     """Offsets of each field inside the parameter vector ``p`` for horizon N."""
@@ -95,10 +115,7 @@ class ParamLayout:
         """Parameter vector of an instance (z bounds of +/-inf become +/-1e10 in ``p``)."""
         if inst.horizon != self.N:
             raise ValueError(f"instance horizon {inst.horizon} != formulation horizon {self.N}")
-        wz = inst.beta[:, None] * inst.alpha
-        scale = max(float(wz.max()), 1e-12)
-        wzz = float(wz[:, :2].max())
-        rho = SOFT_PENALTY_FACTOR * wzz if wzz > 0 else scale
+        rho, scale = _penalty_and_scale(inst.alpha, inst.beta)
         return np.concatenate(
             (
                 inst.z0,
@@ -281,6 +298,38 @@ class MPCFormulation:
 
         self._cost_fn = FastFunction(ca.Function("cost", [x, p], [self.f_track, self.f]))
 
+        # Rollouts by the true dynamics (10), compiled once (every backend calls them).
+        def rollout(sg: ca.SX, uv: ca.SX) -> tuple[ca.SX, ca.SX]:
+            zs, vs = [], []
+            zx, zy = z0[0], z0[1]
+            for k in range(N):
+                ux, uy = uv[2 * k], uv[2 * k + 1]
+                if k == 0:
+                    zx = sg[0] * zx - (1.0 - z_ug[0]) * ux + z_off[0]
+                    zy = sg[0] * zy - (1.0 - z_ug[1]) * uy + z_off[1]
+                else:
+                    zx, zy = sg[k] * zx - ux, sg[k] * zy - uy
+                zs += [zx, zy]
+                vs += [
+                    ca.fmax(ca.fmax(z_min[k, 0] - zx, zx - z_max[k, 0]), 0.0),
+                    ca.fmax(ca.fmax(z_min[k, 1] - zy, zy - z_max[k, 1]), 0.0),
+                ]
+            vmax = vs[0]
+            for v in vs[1:]:
+                vmax = ca.fmax(vmax, v)
+            # The decision vector is laid out as (z, sigma, u[, s]).
+            return ca.vertcat(*zs, sg, uv, *(vs if V.soft else [])), vmax
+
+        sig_in, u_in = ca.SX.sym("sigma", N), ca.SX.sym("u", 2 * N)
+        self._rollout_fn = FastFunction(
+            ca.Function("rollout", [sig_in, u_in, p], list(rollout(sig_in, u_in)))
+        )
+        sig0 = ca.fmin(ca.fmax(sigma_des, p[sl["sigma_min"]]), p[sl["sigma_max"]])
+        u0 = p[sl["u_des"]]  # row-major (N, 2), as u in x
+        if stones == "paper":
+            u0 = ca.fmin(ca.fmax(u0, p[sl["u_min"]]), p[sl["u_max"]])
+        self._guess_fn = FastFunction(ca.Function("initial_guess", [p], [rollout(sig0, u0)[0]]))
+
     # -- numeric helpers shared by every backend ----------------------------------------
     @property
     def n_x(self) -> int:
@@ -292,43 +341,28 @@ class MPCFormulation:
         return float(full[0] if with_penalty else track[0])
 
     def true_point(
-        self, inst: ProblemInstance, sigma: np.ndarray, u: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray]:
+        self,
+        inst: ProblemInstance,
+        sigma: np.ndarray,
+        u: np.ndarray,
+        p: np.ndarray | None = None,
+    ) -> tuple[np.ndarray, float]:
         """Decision vector with ``z`` rolled out by the true dynamics (10) from (sigma, u).
 
         Returns ``(x, violation)`` where ``violation`` is the largest z-bound violation (m).
-        Soft slacks are set to the violations, so the penalty cost is exact too.
+        Soft slacks are set to the violations, so the penalty cost is exact too. ``p``:
+        the instance's parameter vector, if the caller has it (saves packing it again).
         """
-        # Plain floats: for a handful of steps this is several times faster than numpy.
-        zx, zy = inst.z0.tolist()
-        ox, oy = inst.z_offset.tolist()
-        gx, gy = inst.z_u_gain.tolist()
-        sl, ul = sigma.tolist(), u.tolist()
-        lo, hi = inst.z_min.tolist(), inst.z_max.tolist()
-        z, viol, vmax = [], [], 0.0
-        for k in range(self.N):
-            if k == 0:
-                zx = sl[0] * zx - (1.0 - gx) * ul[0][0] + ox
-                zy = sl[0] * zy - (1.0 - gy) * ul[0][1] + oy
-            else:
-                zx = sl[k] * zx - ul[k][0]
-                zy = sl[k] * zy - ul[k][1]
-            vx = max(lo[k][0] - zx, zx - hi[k][0], 0.0)
-            vy = max(lo[k][1] - zy, zy - hi[k][1], 0.0)
-            z += (zx, zy)
-            viol += (vx, vy)
-            vmax = max(vmax, vx, vy)
-        # The decision vector is laid out as (z, sigma, u[, s]).
-        x = np.array(z + sl + [c for row in ul for c in row] + (viol if self.vars.soft else []))
-        return x, vmax
+        if p is None:
+            p = self.params.pack(inst)
+        x, vmax = self._rollout_fn(sigma, np.ravel(u), p)
+        return x.copy(), float(vmax[0])
 
-    def initial_guess(self, inst: ProblemInstance) -> np.ndarray:
+    def initial_guess(self, inst: ProblemInstance, p: np.ndarray | None = None) -> np.ndarray:
         """Rollout of the desired timing and step positions, clipped to their bounds."""
-        sigma = np.minimum(np.maximum(inst.sigma_des, inst.sigma_min_k), inst.sigma_max_k)
-        u = inst.u_des
-        if self.stones == "paper":
-            u = np.minimum(np.maximum(u, inst.u_min), inst.u_max)
-        return self.true_point(inst, sigma, u)[0]
+        if p is None:
+            p = self.params.pack(inst)
+        return self._guess_fn(p)[0].copy()
 
 
 @lru_cache(maxsize=64)

@@ -149,8 +149,8 @@ class Backend:
         x0 = warm_start if warm_start is not None else self._last_x
         if not self.needs_start:
             x0 = self._zero_start
-        elif x0 is None or len(x0) != self.form.n_x or not np.all(np.isfinite(x0)):
-            x0 = self.form.initial_guess(inst)
+        elif x0 is None or len(x0) != self.form.n_x or not np.isfinite(x0).all():
+            x0 = self.form.initial_guess(inst, p)
         try:
             raw = self._solve(inst, p, np.asarray(x0, dtype=float))
         except Exception as exc:  # a backend must never raise inside a loop
@@ -162,7 +162,7 @@ class Backend:
         return sol
 
     def _finish(self, inst: ProblemInstance, p: np.ndarray, raw: RawResult) -> Solution:
-        if raw.x is None or not np.all(np.isfinite(raw.x)) or raw.status != "optimal":
+        if raw.x is None or not np.isfinite(raw.x).all() or raw.status != "optimal":
             status = raw.status if raw.status != "optimal" else "failed"
             sol = Solution(
                 self.name,
@@ -182,7 +182,7 @@ class Backend:
         x = np.asarray(raw.x, dtype=float)
         sigma = np.minimum(np.maximum(x[V.sigma], inst.sigma_min_k), inst.sigma_max_k)
         u = x[V.u]
-        xt, viol = self.form.true_point(inst, sigma, u)
+        xt, viol = self.form.true_point(inst, sigma, u, p)
         cost = self.form.cost(xt, p, with_penalty=V.soft)
         self._last_x = xt if not self.relaxation else self._last_x
         sol = Solution(

@@ -278,7 +278,7 @@ class BranchAndBound(Backend):
         if out is None:
             return None
         x, lam = out
-        xt, viol = self.form.true_point(inst, sigma, x[self.form.vars.u])
+        xt, viol = self.form.true_point(inst, sigma, x[self.form.vars.u], p)
         if not self.form.vars.soft and viol > HARD_FEAS_TOL:
             return None
         return self.form.cost(xt, p, with_penalty=self.form.vars.soft), xt, lam
@@ -339,7 +339,7 @@ class BranchAndBound(Backend):
             return None
         V = self.form.vars
         sigma = np.clip(raw.x[V.sigma], inst.sigma_min_k, inst.sigma_max_k)
-        xt, viol = self.form.true_point(inst, sigma, raw.x[V.u])
+        xt, viol = self.form.true_point(inst, sigma, raw.x[V.u], p)
         if not V.soft and viol > HARD_FEAS_TOL:
             return None
         return self.form.cost(xt, p, with_penalty=V.soft), xt
@@ -538,8 +538,8 @@ class PolishedMcCormick(Backend):
             st = self.step._solve(inst, p, x)
             if st.status == "optimal" and st.x is not None and np.all(np.isfinite(st.x)):
                 V = self.form.vars
-                xa, _ = self.form.true_point(inst, np.clip(st.x[V.sigma], lo, hi), st.x[V.u])
-                xb, _ = self.form.true_point(inst, np.clip(x[V.sigma], lo, hi), x[V.u])
+                xa, _ = self.form.true_point(inst, np.clip(st.x[V.sigma], lo, hi), st.x[V.u], p)
+                xb, _ = self.form.true_point(inst, np.clip(x[V.sigma], lo, hi), x[V.u], p)
                 soft = V.soft
                 if self.form.cost(xa, p, soft) <= self.form.cost(xb, p, soft):
                     x = st.x

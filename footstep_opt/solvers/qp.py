@@ -50,6 +50,9 @@ class QPTemplate:
         Rows that are equalities for every input (``l == u`` structurally).
     free_lo, free_hi : bool arrays (m,)
         Rows whose lower / upper bound is structurally infinite.
+    bound_var : int array (m,)
+        For a row that is structurally ``1 * y_j`` (a variable bound), ``j``; else -1.
+        Dense active-set engines pass these rows as simple bounds.
     """
 
     n: int
@@ -60,6 +63,7 @@ class QPTemplate:
     eq_rows: np.ndarray
     free_lo: np.ndarray
     free_hi: np.ndarray
+    bound_var: np.ndarray | None = None
     meta: dict = field(default_factory=dict)
     _fast: FastFunction | None = field(default=None, repr=False)
 
@@ -95,6 +99,19 @@ def _is_inf(e: ca.SX, sign: float) -> np.ndarray:
         v = e[i]
         if v.is_constant():
             out[i] = float(ca.DM(v)) == sign * np.inf
+    return out
+
+
+def _unit_rows(A: ca.SX, c: ca.SX) -> np.ndarray:
+    """Per row of the affine map ``A y + c``: ``j`` where the row is exactly ``y_j``, else -1."""
+    spt = A.sparsity()
+    row, colind = np.array(spt.row(), dtype=np.int64), np.array(spt.colind(), dtype=np.int64)
+    cols = np.repeat(np.arange(A.shape[1]), np.diff(colind))
+    count = np.bincount(row, minlength=A.shape[0])
+    out = -np.ones(A.shape[0], dtype=np.int64)
+    for k, (r, j) in enumerate(zip(row.tolist(), cols.tolist(), strict=True)):
+        if count[r] == 1 and A.nz[k].is_one() and c[r].is_zero():
+            out[r] = j
     return out
 
 
@@ -144,6 +161,7 @@ def _build(
         eq_rows=np.asarray(eq, dtype=bool),
         free_lo=_is_inf(lo, -1.0),
         free_hi=_is_inf(hi, 1.0),
+        bound_var=_unit_rows(A, c),
     )
 
 
@@ -509,24 +527,44 @@ class ClarabelEngine:
         return QPResult("failed", None, None, None, int(sol.iterations))
 
 
-class _DenseMaps:
-    """Scatter maps from a template's CSC nonzeros to dense ``P`` (symmetric) and ``A``."""
+class DenseMaps:
+    """Scatter maps from a template's CSC nonzeros to dense ``P`` (symmetric) and ``A``.
 
-    def __init__(self, tpl: QPTemplate):
+    Flat indices into preallocated buffers: one ``np.put`` per matrix (the fancy 2-D
+    assignment costs several microseconds at these sizes). ``rows`` keeps only those rows
+    of ``A`` (in that order), e.g. the rows that are not simple variable bounds.
+    """
+
+    def __init__(self, tpl: QPTemplate, rows: np.ndarray | None = None):
+        n = tpl.n
         P = tpl.P_pattern
         cols = np.repeat(np.arange(P.shape[1]), np.diff(P.indptr))
-        self.P_r, self.P_c = P.indices.copy(), cols
+        self.P_up = P.indices * n + cols
+        self.P_lo = cols * n + P.indices
         A = tpl.A_pattern
-        self.A_r, self.A_c = A.indices.copy(), np.repeat(np.arange(A.shape[1]), np.diff(A.indptr))
-        self.H = np.zeros((tpl.n, tpl.n))
-        self.A = np.zeros((tpl.m, tpl.n))
+        A_cols = np.repeat(np.arange(A.shape[1]), np.diff(A.indptr))
+        rows = np.arange(tpl.m) if rows is None else np.asarray(rows, dtype=np.int64)
+        new_row = -np.ones(tpl.m, dtype=np.int64)
+        new_row[rows] = np.arange(len(rows))
+        keep = new_row[A.indices] >= 0
+        self.A_keep = np.flatnonzero(keep)
+        self.A_flat = new_row[A.indices[keep]] * n + A_cols[keep]
+        self.all_A = bool(keep.all())
+        self.H = np.zeros((n, n))
+        self.A = np.zeros((len(rows), n))
+
+    def dense_H(self, P_nz: np.ndarray) -> np.ndarray:
+        H = self.H
+        H.put(self.P_up, P_nz)  # methods, not np.put: no dispatch wrapper per call
+        H.put(self.P_lo, P_nz)
+        return H
+
+    def dense_A(self, A_nz: np.ndarray) -> np.ndarray:
+        self.A.put(self.A_flat, A_nz if self.all_A else A_nz[self.A_keep])
+        return self.A
 
     def dense(self, P_nz: np.ndarray, A_nz: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        H, A = self.H, self.A
-        H[self.P_r, self.P_c] = P_nz
-        H[self.P_c, self.P_r] = P_nz
-        A[self.A_r, self.A_c] = A_nz
-        return H, A
+        return self.dense_H(P_nz), self.dense_A(A_nz)
 
 
 class DAQPEngine:
@@ -535,6 +573,10 @@ class DAQPEngine:
     DAQP keeps its working set between calls, so a sequence of similar QPs (SQP iterations,
     branch-and-bound nodes, planner periods) is warm-started by construction. Singular
     Hessians (the McCormick products carry no cost) use DAQP's proximal iterations.
+
+    Rows that are variable bounds (``tpl.bound_var``) go to DAQP as simple bounds, which it
+    handles without a row of ``A`` (a smaller LDP to form and factor); the others stay
+    general rows. Multipliers are mapped back to the template's row order.
     """
 
     def __init__(self, tpl: QPTemplate, **settings):
@@ -543,8 +585,30 @@ class DAQPEngine:
         self._daqp = daqp
         self.tpl = tpl
         self.settings = {"primal_tol": 1e-8, "iter_limit": 2000, **settings}
-        self._maps = _DenseMaps(tpl)
-        self._sense = np.where(tpl.eq_rows, 5, 0).astype(np.int32)
+        n, m = tpl.n, tpl.m
+        bv = tpl.bound_var if tpl.bound_var is not None else -np.ones(m, dtype=np.int64)
+        # Each variable's first bound row becomes its simple bound; a second bound row of
+        # the same variable stays a general row.
+        _, first = np.unique(bv, return_index=True)
+        bound_rows = np.sort(first[bv[first] >= 0])
+        general = np.setdiff1d(np.arange(m), bound_rows)
+        ns = n if len(bound_rows) else 0
+        self._maps = DenseMaps(tpl, general)
+        # DAQP's constraint order: n simple bounds first (+-INF where a variable has no
+        # bound row), then the general rows. ``_gather[i]`` is the template row of entry i
+        # (-1: none); ``_order[r]`` is the entry of template row r (for the multipliers).
+        gather = -np.ones(ns + len(general), dtype=np.int64)
+        gather[bv[bound_rows]] = bound_rows
+        gather[ns:] = general
+        self._free = np.flatnonzero(gather < 0)
+        self._gather = np.maximum(gather, 0)
+        order = np.empty(m, dtype=np.int64)
+        order[gather[gather >= 0]] = np.flatnonzero(gather >= 0)
+        self._order = order
+        self._bu = np.full(ns + len(general), INF)
+        self._bl = np.full(ns + len(general), -INF)
+        self._sense = np.where(tpl.eq_rows[self._gather], 5, 0).astype(np.int32)
+        self._sense[self._free] = 0
         self._model = None
 
     def reset(self) -> None:
@@ -558,22 +622,34 @@ class DAQPEngine:
             raise RuntimeError(f"DAQP setup failed ({flag})")
         self._model = model
 
+    def _bounds(self, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        bl, bu = self._bl, self._bu
+        lo.take(self._gather, out=bl)
+        hi.take(self._gather, out=bu)
+        if self._free.size:
+            bl[self._free], bu[self._free] = -INF, INF
+        np.maximum(bl, -INF, out=bl)
+        np.minimum(bu, INF, out=bu)
+        return bl, bu
+
     def solve(self, P_nz, q, A_nz, lo, hi, x0=None, y0=None) -> QPResult:
         H, A = self._maps.dense(P_nz, A_nz)
-        lo = np.maximum(lo, -INF)
-        hi = np.minimum(hi, INF)
+        bl, bu = self._bounds(lo, hi)
         try:
             if self._model is not None:
-                self._model.update(H=H, f=q, A=A, bupper=hi, blower=lo)
+                # No general rows (a box QP): DAQP's update cannot index an empty A.
+                A_up = A if A.shape[0] else None
+                self._model.update(H=H, f=q, A=A_up, bupper=bu, blower=bl)
             else:
-                self._setup(H, q, A, lo, hi)
+                self._setup(H, q, A, bl, bu)
             x, fval, flag, info = self._model.solve()
         except RuntimeError:  # a workspace whose setup failed (e.g. crossed bounds)
             self._model = None
             return QPResult("failed", None, None, None, 0)
         it = int(info.get("iterations", 0))
         if flag > 0:
-            return QPResult("optimal", np.array(x), np.array(info["lam"]), float(fval), it)
+            y = np.asarray(info["lam"]).take(self._order)
+            return QPResult("optimal", np.array(x), y, float(fval), it)
         self._model = None  # a failed workspace is not reused (its working set is stale)
         if flag == -1:
             return QPResult("infeasible", None, None, None, it)
@@ -599,7 +675,7 @@ class QpsolversEngine:
             )
         self._qps = qpsolvers
         self.solver, self.tpl, self.settings = solver, tpl, settings
-        self._maps = _DenseMaps(tpl)
+        self._maps = DenseMaps(tpl)
         self._eq = np.flatnonzero(tpl.eq_rows)
         ineq = ~tpl.eq_rows
         self._up = np.flatnonzero(ineq & ~tpl.free_hi)

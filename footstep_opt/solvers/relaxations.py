@@ -47,7 +47,7 @@ class _TightenedRelaxation(BranchAndBound):
     def _incumbent(self, inst, p):
         lo, hi = inst.sigma_min_k, inst.sigma_max_k
         best = self._upper(inst, p, np.clip(inst.sigma_des, lo, hi))
-        start = best[1] if best is not None else self.form.initial_guess(inst)
+        start = best[1] if best is not None else self.form.initial_guess(inst, p)
         loc = self._sqp(inst, p, start)
         if loc is not None and (best is None or loc[0] < best[0]):
             lam = self._lam_at(p, loc[1])

@@ -17,12 +17,11 @@ import math
 
 import casadi as ca
 import numpy as np
-import scipy.sparse as sp
 
 from footstep_opt.formulations.fastcall import FastFunction
 from footstep_opt.instance import ProblemInstance
 from footstep_opt.solvers.base import Backend, RawResult
-from footstep_opt.solvers.qp import convexify_blocks, linearized_qp, make_engine
+from footstep_opt.solvers.qp import INF, DenseMaps, convexify_blocks, linearized_qp, make_engine
 
 MAX_BACKTRACKS = 8
 """Halvings of the step before the line search gives up and takes the smallest one."""
@@ -60,24 +59,42 @@ class SQPBackend(Backend):
             engine_settings.setdefault("accept_residual", math.inf)
         self.engine = make_engine(self.engine_name, self.tpl, **engine_settings)
         self._bil = self.tpl.meta["bil_rows"]
-        self._other = np.setdiff1d(np.arange(self.tpl.m), self._bil)
-        f_s = F.f / F.scale
-        self._merit_fn = FastFunction(
-            ca.Function("sqp_merit", [F.x, F.p], [f_s, ca.gradient(f_s, F.x), F.g_bil])
-        )
-        # Dense index maps: n is small (7N at most), dense products beat scipy.sparse here.
-        P = self.tpl.P_pattern.tocoo()
-        self._P_rc = (P.row, P.col, self._csc_order(self.tpl.P_pattern))
-        # Nonzeros of the non-dynamics rows, renumbered: the merit's linear violation.
-        A = self.tpl.A_pattern.tocoo()
-        order = self._csc_order(self.tpl.A_pattern)
-        new_row = -np.ones(self.tpl.m, dtype=np.int64)
-        new_row[self._other] = np.arange(len(self._other))
-        keep = new_row[A.row] >= 0
-        self._A_o_rc = (new_row[A.row[keep]], A.col[keep], order[keep])
-        self._n = self.tpl.n
+        self._compile_iteration()
+        self._dense = DenseMaps(self.tpl)  # n is small (7N at most): dense products
         self._y: np.ndarray | None = None
         self._y_bil: np.ndarray | None = None
+
+    def _compile_iteration(self) -> None:
+        """One CasADi call per iteration and one per line-search trial.
+
+        ``_iter_fn(x, y_bil, p)``: the QP template's ``(P_nz, A_nz, lo, hi)`` at ``x``, the
+        gradient of the scaled cost, the cost and the constraint violation ``c`` (the L1
+        norm of the dynamics residual plus the violation of the linear rows and bounds).
+        ``_merit_fn(x, p)``: ``(cost, c)`` for the L1 merit ``cost + mu c``.
+        """
+        F, tpl = self.form, self.tpl
+        xbar = ca.SX.sym("xbar", F.n_x)
+        ybar = ca.SX.sym("ybar", F.g_bil.shape[0])
+        f_s = F.f / F.scale
+
+        def below(v: ca.SX, lo: ca.SX) -> ca.SX:
+            return ca.sum1(ca.fmax(lo - v, 0.0)) if v.shape[0] else ca.SX(0)
+
+        lin = F.g_lin
+        c = (
+            ca.sum1(ca.fabs(F.g_bil))
+            + below(lin, F.lbg_lin)
+            + below(-lin, -F.ubg_lin)
+            + below(F.x, F.lbx)
+            + below(-F.x, -F.ubx)
+        )
+        at = [ca.substitute(e, F.x, xbar) for e in (ca.gradient(f_s, F.x), f_s, c)]
+        P_nz, _, A_nz, lo, hi = tpl.fn(xbar, ybar, F.p)
+        lo, hi = ca.fmax(lo, -INF), ca.fmin(hi, INF)
+        self._iter_fn = FastFunction(
+            ca.Function("sqp_iter", [xbar, ybar, F.p], [P_nz, A_nz, lo, hi, *at])
+        )
+        self._merit_fn = FastFunction(ca.Function("sqp_merit", [F.x, F.p], [f_s, c]))
 
     def reset(self, full: bool = False) -> None:
         super().reset(full)
@@ -88,71 +105,45 @@ class SQPBackend(Backend):
         base = f"sqp-{self.engine_name}"
         return base if self.mode == "converged" else f"{base}-rti"
 
-    # -- helpers -----------------------------------------------------------------------
-    @staticmethod
-    def _csc_order(M: sp.csc_matrix) -> np.ndarray:
-        """Permutation from COO order (as ``tocoo`` gives it) to the CSC nonzero order."""
-        ids = sp.csc_matrix((np.arange(M.nnz, dtype=float) + 1, M.indices, M.indptr), M.shape)
-        return ids.tocoo().data.astype(np.int64) - 1
-
-    def _sym_matvec(self, P_nz: np.ndarray, v: np.ndarray) -> np.ndarray:
-        r, c, order = self._P_rc
-        H = np.zeros((self._n, self._n))
-        H[r, c] = P_nz[order]
-        H[c, r] = P_nz[order]
-        return H @ v
-
-    def _dense_A_other(self, A_nz: np.ndarray) -> np.ndarray:
-        """Dense rows of ``A`` other than the dynamics (bounds, linear constraints)."""
-        r, c, order = self._A_o_rc
-        A = np.zeros((len(self._other), self._n))
-        A[r, c] = A_nz[order]
-        return A
-
-    @staticmethod
-    def _violation(x, A_o, lo_o, hi_o, g) -> float:
-        """L1 violation: dynamics residual ``g`` plus the linear rows ``A_o`` (not dynamics)."""
-        r = A_o @ x
-        return float(
-            np.abs(g).sum() + np.maximum(lo_o - r, 0.0).sum() + np.maximum(r - hi_o, 0.0).sum()
-        )
+    def _qp(self, x: np.ndarray, y_bil: np.ndarray, p: np.ndarray, y_full):
+        """The SQP subproblem at ``x``: ``(QP result, gradient, cost, violation)``."""
+        P_nz, A_nz, lo, hi, grad, f0, c0 = self._iter_fn(x, y_bil, p)
+        P_nz = convexify_blocks(P_nz, self.tpl.meta["blocks"], self.floor)
+        # The QP is in x itself: its linear term is the gradient minus P x.
+        q = grad - self._dense.dense_H(P_nz) @ x
+        res = self.engine.solve(P_nz, q, A_nz, lo, hi, x0=x, y0=y_full)
+        return res, grad, float(f0[0]), float(c0[0])
 
     def _solve(self, inst: ProblemInstance, p: np.ndarray, x0: np.ndarray) -> RawResult:
-        x = x0.copy()
-        n_bil = len(self._bil)
-        y_bil = self._y_bil if self._y_bil is not None else np.zeros(n_bil)
+        x = x0
+        y_bil = self._y_bil if self._y_bil is not None else np.zeros(len(self._bil))
         y_full = self._y
+        if self.mode == "rti":
+            res = self._qp(x, y_bil, p, y_full)[0]
+            if res.status != "optimal":
+                return RawResult(res.status, iterations=1)
+            self._y, self._y_bil = res.y, res.y[self._bil]
+            info = {"converged": True, "stalled": False, "merit_mu": 0.0}
+            return RawResult("optimal", res.x, iterations=1, info=info)
         mu = 0.0
         qp_count = 0
         converged = stalled = False
         for it in range(self.max_iter):
-            P_nz, _, A_nz, lo, hi = self.tpl.evaluate(x, y_bil, p)
-            P_nz = convexify_blocks(P_nz, self.tpl.meta["blocks"], self.floor)
-            f0, grad, g0 = (v.copy() for v in self._merit_fn(x, p))
-            f0 = float(f0[0])
-            q = grad - self._sym_matvec(P_nz, x)
-            res = self.engine.solve(P_nz, q, A_nz, lo, hi, x0=x, y0=y_full)
+            res, grad, f0, c0 = self._qp(x, y_bil, p, y_full)
             qp_count += 1
             if res.status != "optimal":
                 if it == 0:
                     return RawResult(res.status, iterations=qp_count)
                 break
             d = res.x - x
-            if self.mode == "rti":
-                x, y_full = res.x, res.y
-                y_bil = res.y[self._bil]
-                converged = True
-                break
-            step = float(np.max(np.abs(d)))
-            if step <= self.tol * (1.0 + float(np.max(np.abs(x)))):
+            step = float(np.abs(d).max())
+            scale = self.tol * (1.0 + float(np.abs(x).max()))
+            if step <= scale:
                 # Converged: the QP step is at the level of the QP solver's accuracy.
                 x, y_full, y_bil = res.x, res.y, res.y[self._bil]
                 converged = True
                 break
-            mu = max(mu, 1.1 * float(np.max(np.abs(res.y))) + 1e-9)
-            o = self._other
-            A, lo_o, hi_o = self._dense_A_other(A_nz), lo[o], hi[o]
-            c0 = self._violation(x, A, lo_o, hi_o, g0)
+            mu = max(mu, 1.1 * float(np.abs(res.y).max()) + 1e-9)
             phi0 = f0 + mu * c0
             D = float(grad @ d) - mu * c0
             if D > -1e-12 * (1.0 + abs(phi0)):
@@ -162,16 +153,14 @@ class SQPBackend(Backend):
                 break
             a = 1.0
             for _ in range(MAX_BACKTRACKS):
-                xt = x + a * d
-                ft, _, gt = self._merit_fn(xt, p)
-                phi = float(ft[0]) + mu * self._violation(xt, A, lo_o, hi_o, gt)
-                if phi <= phi0 + 1e-4 * a * D + 1e-12:
+                ft, ct = self._merit_fn(x + a * d, p)
+                if float(ft[0]) + mu * float(ct[0]) <= phi0 + 1e-4 * a * D + 1e-12:
                     break
                 a *= 0.5
             x = x + a * d
             y_bil = y_bil + a * (res.y[self._bil] - y_bil)
             y_full = res.y
-            if a * step <= self.tol * (1.0 + float(np.max(np.abs(x)))):
+            if a * step <= scale:
                 # The merit cannot be decreased beyond the QP solver's accuracy: stop
                 # (the QP's step is inexact, OSQP stops at eps 1e-7 and may not polish).
                 stalled = True
