@@ -209,7 +209,7 @@ def cached_backend(name: str, horizon: int, z_bounds: str, stones: str) -> Backe
     key = (name, horizon, z_bounds, stones)
     if key not in _BACKEND_CACHE:
         # bnb is anytime: in the loop it returns its best plan within one planner period.
-        extra = {"time_limit": BNB_BUDGET_S} if name == "bnb" else {}
+        extra = {"time_limit": BNB_BUDGET_S} if name.split("-")[0] == "bnb" else {}
         _BACKEND_CACHE[key] = make_backend(name, horizon, z_bounds, stones, **extra)
     b = _BACKEND_CACHE[key]
     b.reset(full=True)

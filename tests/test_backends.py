@@ -183,3 +183,31 @@ def test_first_step_offset_enters_every_backend(name, modes):
     assert (sol.lower_bound if sol.lower_bound is not None else sol.cost) == pytest.approx(
         0.0, abs=20.0
     )
+
+
+@pytest.mark.parametrize(
+    "name, expect",
+    [
+        ("sqp-osqp", "sqp-piqp"),
+        ("sqp-clarabel-rti", "sqp-piqp-rti"),
+        ("mccormick-polished-daqp", "mccormick-polished-piqp"),
+        ("mccormick-pw2-daqp", "mccormick-pw2-piqp"),
+        ("fixed-timing-osqp", "fixed-timing-piqp"),
+        ("bnb", "bnb-piqp"),
+    ],
+)
+def test_on_qp_solver_names_a_backend_that_exists(name, expect):
+    from footstep_opt.solvers import is_backend_name, on_qp_solver
+
+    assert on_qp_solver(name, "piqp") == expect and is_backend_name(expect)
+
+
+def test_bnb_on_another_qp_solver_says_so():
+    b = make_backend("bnb-osqp", 2)
+    assert b.qp_solver == "osqp" and b.name == "bnb-osqp"
+    assert make_backend("bnb", 2).name == "bnb"
+    for bad in ("ipopt", "scip", "bnb-rti"):
+        with pytest.raises(ValueError):
+            from footstep_opt.solvers import on_qp_solver
+
+            on_qp_solver(bad, "daqp")

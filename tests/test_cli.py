@@ -210,3 +210,26 @@ def test_run_bad_ankle_value_is_a_user_error(tmp_path, capsys):
     assert main(["run", "--ankle", "maybe", "--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--ankle" in err[0]
+
+
+def test_run_qp_solver_puts_the_backend_on_that_solver(tmp_path):
+    """``--backend sqp-osqp --qp-solver daqp`` runs (and records) ``sqp-daqp``."""
+    out = tmp_path / "run"
+    argv = ["run", "--sim", "rom", "--profile", "II", "--steps", "3", "--backend", "sqp-osqp"]
+    assert main([*argv, "--qp-solver", "daqp", "--out", str(out)]) == 0
+    s = json.loads((out / "summary.json").read_text())
+    assert s["completed"] and s["backend"] == "sqp-daqp"
+
+
+@pytest.mark.parametrize(
+    "argv, needle",
+    [
+        (["run", "--backend", "ipopt", "--qp-solver", "daqp"], "'ipopt' solves no QP"),
+        (["run", "--planner", "qp", "--qp-solver", "daqp"], "applies to --planner mpc"),
+        (["sweep", "--backend", "sqp-osqp", "--qp-solver", "cplex"], "unknown QP solver"),
+    ],
+)
+def test_qp_solver_errors_are_one_line(tmp_path, capsys, argv, needle):
+    assert main([*argv, "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error: --qp-solver: ") and needle in err[0]

@@ -14,9 +14,11 @@ from footstep_opt.cli.options import (
     err,
     parse_ankle,
     planner_options,
+    qp_solver_option,
     spec_from,
     split_list,
     validate_backend,
+    with_qp_solver,
 )
 
 
@@ -29,6 +31,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--W", type=float, default=None, help="constant lateral offset (I, flat), m")
     p.add_argument("--planner", choices=("mpc", "qp"), default="mpc")
     p.add_argument("--backend", default="ipopt")
+    qp_solver_option(p)
     p.add_argument("--horizon", type=int, default=4)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--steps", type=int, default=None, help="only the first K stones")
@@ -45,6 +48,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--W", type=float, default=None)
     p.add_argument("--planner", default="mpc", help="comma list of mpc, qp")
     p.add_argument("--backend", default="ipopt", help="comma list of backends")
+    qp_solver_option(p)
     p.add_argument("--horizon", default="4", help="comma list of N")
     p.add_argument("--seeds", default="0:20", help="A:B (B exclusive) or a comma list")
     p.add_argument("--steps", type=int, default=None)
@@ -75,7 +79,10 @@ def cmd_run(args: argparse.Namespace) -> int:
     from footstep_opt.terrain import ProfileError
 
     if args.planner == "mpc":
+        args.backend = with_qp_solver(args.backend, args.qp_solver)
         validate_backend(args.backend)
+    elif args.qp_solver is not None:
+        raise err("--qp-solver: applies to --planner mpc (the ALIP-QP planner runs on Clarabel)")
     check_qp([args.qp_weights], [args.qp_target])
     spec = spec_from(args)
     try:
@@ -129,7 +136,10 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         if pl not in ("mpc", "qp"):
             raise err(f"--planner: unknown planner {pl!r} (expected mpc or qp)")
     backends = split_list(args.backend, name="--backend")
+    if args.qp_solver is not None and "mpc" not in planners:
+        raise err("--qp-solver: applies to --planner mpc (the ALIP-QP planner runs on Clarabel)")
     if "mpc" in planners:
+        backends = [with_qp_solver(b, args.qp_solver) for b in backends]
         for b in backends:
             validate_backend(b)
     lists = {

@@ -172,6 +172,28 @@ def validate_backend(name: str) -> None:
         raise err(f"--backend: unknown backend {name!r}; valid names: {valid}")
 
 
+def qp_solver_option(p: argparse.ArgumentParser) -> None:
+    """``--qp-solver NAME`` of ``run`` and ``sweep``: the MPC backends' QP solver."""
+    p.add_argument(
+        "--qp-solver",
+        default=None,
+        help="QP solver of the QP-based MPC backends (osqp, clarabel, daqp, or any "
+        "installed qpsolvers one): --backend sqp-osqp --qp-solver daqp runs sqp-daqp",
+    )
+
+
+def with_qp_solver(backend: str, qp_solver: str | None) -> str:
+    """``backend`` on ``qp_solver`` (unchanged when None); a one-line error otherwise."""
+    if qp_solver is None:
+        return backend
+    from footstep_opt.solvers import on_qp_solver
+
+    try:
+        return on_qp_solver(backend, qp_solver)
+    except ValueError as exc:
+        raise err(f"--qp-solver: {exc}") from None
+
+
 def split_list(v: str | None, cast: Callable[[str], Any] = str, name: str = "list") -> list:
     """A comma-separated option as a list (``[None]`` when the option was not given);
     ``name`` (the option) is where an error says it is."""

@@ -37,8 +37,38 @@ QP_FAMILIES: dict[str, type[Backend]] = {
     "sqp": SQPBackend,
     "mccormick": McCormickBackend,
     "fixed-timing": FixedTimingOSQP,
+    "bnb": BranchAndBound,
 }
-"""QP-based families named ``<family>-<qp solver>`` (``sqp`` also ``-rti``)."""
+"""QP-based families named ``<family>-<qp solver>`` (``sqp`` also ``-rti``; ``bnb-Q``:
+every node QP on ``Q``; plain ``bnb`` is ``bnb-daqp``)."""
+
+
+def on_qp_solver(name: str, qp_solver: str) -> str:
+    """The backend ``name`` with its QP solver replaced by ``qp_solver`` (``--qp-solver``
+    of ``run`` and ``sweep``): ``sqp-osqp`` -> ``sqp-daqp``, ``sqp-osqp-rti`` ->
+    ``sqp-daqp-rti``, ``bnb`` -> ``bnb-daqp``. Raises ``ValueError`` for a backend that
+    solves no QP (ipopt, scip, shor) or an unknown solver."""
+    from footstep_opt.solvers.qp import qp_solver_names
+
+    if qp_solver not in qp_solver_names():
+        raise ValueError(
+            f"unknown QP solver {qp_solver!r}; installed: {', '.join(qp_solver_names())}"
+        )
+    rti = name.endswith("-rti")
+    base = name[:-4] if rti else name
+    if base == "bnb" and not rti:
+        return f"bnb-{qp_solver}"
+    fams = ["sqp"] if rti else [*QP_FAMILIES, "mccormick-obbt", "lagrangian"]
+    import re
+
+    fams.append(r"mccormick-pw\d+")
+    for fam in fams:
+        m = re.fullmatch(rf"({fam})(?:-(.+))?", base)
+        if m and (m.group(2) is None or m.group(2) in qp_solver_names()):
+            if m.group(2) is None:
+                continue  # a family name alone is not a backend name
+            return f"{m.group(1)}-{qp_solver}" + ("-rti" if rti else "")
+    raise ValueError(f"backend {name!r} solves no QP: --qp-solver does not apply to it")
 
 
 def is_backend_name(name: str) -> bool:
@@ -140,4 +170,4 @@ def make_backend(
     return cls(horizon, z_bounds, stones, **options)
 
 
-__all__ = ["BACKENDS", "Backend", "Solution", "backend_names", "make_backend"]
+__all__ = ["BACKENDS", "Backend", "Solution", "backend_names", "make_backend", "on_qp_solver"]

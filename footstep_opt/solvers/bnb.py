@@ -104,8 +104,11 @@ class BranchAndBound(Backend):
         Polish the root and final incumbents with a converged SQP.
     """
 
-    name = "bnb"
     needs_start = True
+
+    @property
+    def name(self) -> str:  # type: ignore[override]
+        return "bnb" if self.qp_solver == "daqp" else f"bnb-{self.qp_solver}"
 
     def __init__(
         self,
