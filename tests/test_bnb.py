@@ -136,3 +136,23 @@ def test_tighter_relaxations_bound_the_global_optimum(name, small_instances):
         assert s.cost >= ref.lower_bound - tol  # its plan is feasible
         if name.startswith("mccormick-"):  # a tightened box only tightens McCormick
             assert s.lower_bound >= plain.lower_bound - tol
+
+
+@pytest.fixture(scope="module")
+def certify_seed11():
+    """The instances of ``footstep-opt certify --instances 1000 --seed 11``."""
+    rng = np.random.default_rng(11)
+    return [random_instance(rng, 4) for _ in range(893)]
+
+
+@pytest.mark.parametrize("index", [210, 892])
+def test_bnb_bound_keeps_moving_on_instances_that_stalled(certify_seed11, index):
+    """Two instances where the search once stalled at a fixed lower bound (gap 2.7e-3 and
+    4.9e-3 after 20000 nodes): branching on the alpha-BB error while the Lagrangian bound
+    with fixed multipliers no longer improved split one sigma ever finer (892), or a sigma
+    already 1e-12 wide (210). With the McCormick rule in those nodes both certify in a
+    few hundred nodes. A node limit, not a time limit: the test does not depend on speed."""
+    b = make_backend("bnb", 4, "hard", "paper", time_limit=120.0, max_nodes=3000)
+    sol = b.solve(certify_seed11[index])
+    assert sol.ok and sol.info["certified"], (sol.gap, sol.nodes)
+    assert sol.nodes < 3000

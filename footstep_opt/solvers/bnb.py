@@ -54,6 +54,10 @@ SQP_POLISH_S = 0.002
 IPOPT_POLISH_S = 0.02
 """Time left (s) below which the final SQP / IPOPT polish is skipped."""
 
+MIN_SPLIT_WIDTH = 1e-9
+"""Sigma boxes narrower than this are not split again (sigma is 3-9 for Digit: a box this
+narrow holds no more timing information, and splitting it only repeats the node)."""
+
 MAX_POLISH = 8
 """SQP descents from improved incumbents per solve (each about 0.5 ms)."""
 
@@ -355,6 +359,7 @@ class BranchAndBound(Backend):
         score = np.bincount(self._pair_sigma, weights=viol, minlength=self.form.N)
         width = hi - lo
         score = score * width
+        score[width < MIN_SPLIT_WIDTH] = 0.0
         if not np.any(score > 0):
             score = width.copy()  # no measurable violation: split the widest box
         k = int(np.argmax(score))
@@ -391,7 +396,13 @@ class BranchAndBound(Backend):
         if lag_lb is not None and lag_lb >= mc_lb:
             lb = max(lb, lag_lb)
             err = alpha * width * width
-            if np.any(err > 0):
+            # Branch where the alpha-BB term is largest, but only while the Lagrangian
+            # bound is what this node gained over its parent: with fixed multipliers it
+            # need not converge, and splitting one sigma ever finer then never moves the
+            # bound (seen: 20000 nodes on one sigma at a 4.9e-3 gap). Otherwise split by the
+            # McCormick rule, whose bound does converge as the boxes shrink.
+            err[width < MIN_SPLIT_WIDTH] = 0.0
+            if np.any(err > 0) and lag_lb - parent_lb > 0.1 * self._tol(lag_lb):
                 k = int(np.argmax(err))
                 return lb, lo, hi, k, 0.5 * (lo[k] + hi[k])
         k, s = self._mc_branch(lo, hi, xr, w)
