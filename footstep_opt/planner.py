@@ -230,7 +230,9 @@ class MPCPlanner:
         ``u_gain(phase) -> (2,)``: the affine first step's map
         ``z^1 = sigma^1 z^0 - (1 - g) u^1 + d`` for a call at phase ``t / T`` of the step
         (``T``: the step's last planned duration) (:class:`footstep_opt.sim.calibration.LoopModel`;
-        ``ProblemInstance.z_offset``, ``z_u_gain``). None: the ALIP map (10).
+        ``ProblemInstance.z_offset``, ``z_u_gain``). None: the ALIP map (10). Its
+        ``placement_margin`` (x, y, m; optional) shrinks the stone boxes (15) of the
+        instance: the touchdown tracking error the robot's controller leaves.
     """
 
     name = "mpc"
@@ -288,7 +290,13 @@ class MPCPlanner:
         tg = [self._target(s0 + k) for k in range(N + 1)]
         centers = np.array([t.center for t in tg[:N]])
         free_half = np.asarray(opt.approach_half_size, float)
-        half = np.array([t.half_size if t.is_stone else free_half for t in tg[:N]])
+        # An identified robot model may state the touchdown tracking error of its
+        # controller (``placement_margin``, m per axis): the stone boxes are shrunk by it,
+        # so that a plan on a box edge still lands inside the box.
+        margin = np.asarray(getattr(self.step_model, "placement_margin", (0.0, 0.0)), float)
+        half = np.array(
+            [np.maximum(t.half_size - margin, 0.0) if t.is_stone else free_half for t in tg[:N]]
+        )
         # Desired steps (11).
         u_des = np.empty((N, 2))
         u_des[0] = centers[0] - inp.stance_world

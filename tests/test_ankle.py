@@ -109,19 +109,14 @@ def test_unknown_ankle_option_is_an_error() -> None:
         run_spec(EpisodeSpec(sim="rom", profile="flat", steps=1), ankle_options={"gain": 2.0})
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="known regression of the calibrated MuJoCo model (issue 9, open): the +150 N push "
-    "at stone 5 puts the plan on the lateral box edge with T = 0.37 s and the foot lands "
-    "2.5 mm outside the stone, before the -150 N push (docs/mujoco.md, round 6). Strict: "
-    "the test fails as soon as the robot survives again, so the marker cannot outlive the fix.",
-)
 @pytest.mark.parametrize("backend", ["ipopt", "sqp-osqp", "sqp-osqp-rti"])
 def test_mujoco_digit_survives_the_backward_push_with_the_ankle(backend: str) -> None:
     """MuJoCo Digit, push test up to stone 13: the +150 N push at stone 5 and the -150 N push
     at stone 10 (which the point-foot ALIP cannot recover) are both survived, upright. On
     OSQP the SQP's post-push QPs stop at OSQP's iteration limit; their iterates must still
-    be used (no solver failure)."""
+    be used (no solver failure). (With the calibrated model of issue 9 and no placement
+    margin the +150 N push put the plan on the lateral box edge and the foot landed 2.5 mm
+    outside the stone; the model's ``placement_margin`` fixed it, docs/mujoco.md.)"""
     spec = EpisodeSpec(
         sim="mujoco", profile="push", planner="mpc", backend=backend, steps=13, ankle=True
     )

@@ -72,10 +72,12 @@ def test_fit_recovers_a_known_model():
 
 
 def test_model_file_round_trip_and_errors(tmp_path):
-    p = write_model(tmp_path / "m.toml", LoopModel(**{**TRUE.__dict__, "fit": {"steps": 3}}))
+    kw = {**TRUE.__dict__, "fit": {"steps": 3}, "placement_margin": (0.0021, 0.0043)}
+    p = write_model(tmp_path / "m.toml", LoopModel(**kw))
     m = load_model(p)
     assert m.alip_height == pytest.approx(TRUE.alip_height, abs=1e-6)
     assert m.offset(0.13, -1) == pytest.approx(TRUE.offset(0.13, -1), abs=1e-6)
+    assert m.placement_margin == pytest.approx((0.0021, 0.0043), abs=1e-9)
     assert m.fit == {"steps": 3}
     bad = tmp_path / "bad.toml"
     for text, field in [
@@ -84,12 +86,52 @@ def test_model_file_round_trip_and_errors(tmp_path):
         ("[model]\nalip_height_m = 0.9\ndcm_height_m = [0.9, 0.9]\noffset_phase = [0, 1]\n"
          "offset_x_m = [0.0]\n",
          "offset_"),
+        ("[model]\nalip_height_m = 0.9\ndcm_height_m = [0.9, 0.9]\n"
+         "placement_margin_m = [0.01, -0.001]\n",
+         "placement_margin_m"),
         ("alip_height_m = 0.9\n", "[model]"),
         ("[model\n", "invalid TOML"),
     ]:  # fmt: skip
         bad.write_text(text)
         with pytest.raises(ModelFileError, match=field.replace("[", r"\[")):
             load_model(bad)
+
+
+def test_a_model_without_margin_reads_as_zero(tmp_path):
+    bad = tmp_path / "old.toml"
+    bad.write_text("[model]\nalip_height_m = 0.9\ndcm_height_m = [0.9, 0.9]\n")
+    assert load_model(bad).placement_margin == (0.0, 0.0)
+
+
+def test_placement_margin_shrinks_the_stone_boxes_only():
+    from footstep_opt.planner import MPCPlanner
+    from footstep_opt.terrain import make_course
+    from footstep_opt.types import PlannerInput
+
+    course = make_course("II", 0)
+    xi = np.array([0.08, 0.04])
+    boxes = {}
+    for margin in ((0.0, 0.0), (0.003, 0.005)):
+        pl = MPCPlanner("ipopt", step_model=LoopModel(0.82, (0.9, 0.95), placement_margin=margin))
+        pl.reset(course)
+        s = course.approach_steps - 2  # two approach steps, then stones
+        inst = pl.build_instance(PlannerInput(s, 0.0, course.targets[s - 1].center, xi, 1))
+        boxes[margin] = 0.5 * (inst.u_max - inst.u_min)
+    a, b = boxes[(0.0, 0.0)], boxes[(0.003, 0.005)]
+    np.testing.assert_allclose(a[:2], b[:2])  # approach boxes: unchanged
+    np.testing.assert_allclose(a[2:] - b[2:], np.tile([0.003, 0.005], (2, 1)), atol=1e-12)
+    np.testing.assert_allclose(a[2:], np.tile([0.1, 0.05], (2, 1)), atol=1e-12)
+
+
+def test_placement_margin_fit_is_the_stated_quantile():
+    from footstep_opt.experiments.calibrate import TRACK_QUANTILE, placement_margin_fit
+
+    rng = np.random.default_rng(3)
+    e = rng.normal(0.0, [0.001, 0.002], (400, 2))
+    m, stats = placement_margin_fit(e)
+    assert m == pytest.approx(tuple(np.quantile(np.abs(e), TRACK_QUANTILE, axis=0)))
+    assert stats["placement_steps"] == 400
+    assert placement_margin_fit(np.zeros((0, 2)))[0] == (0.0, 0.0)
 
 
 @pytest.mark.parametrize(
@@ -117,6 +159,8 @@ def test_shipped_model_is_calibrate_output():
     # the planner's predictions the model makes are good to about a centimetre
     assert max(f["residual_rms_m"]) < 0.015 and max(f["planner_call_rms_m"]) < 0.015
     assert 0.6 < m.alip_height < 1.3
+    # the placement margin: fitted from the pushed tracking walks, a few millimetres
+    assert f["placement_steps"] >= 60 and 0.0 < max(m.placement_margin) < 0.02
 
 
 @pytest.mark.slow
@@ -126,9 +170,10 @@ def test_a_short_recalibration_lands_on_the_shipped_model():
     from footstep_opt.experiments.calibrate import calibrate, compare_models
 
     shipped = load_model()
-    m, stats = calibrate(seed=7, steps=24, episodes=1, iterations=1, prior=shipped)
+    m, stats = calibrate(seed=7, steps=24, episodes=1, iterations=1, prior=shipped, track_walks=2)
     d = compare_models(m, shipped)
     f = shipped.fit
     assert d["alip_height_m"] <= f["tolerance_alip_height_m"], d
     assert d["dcm_height_m"] <= f["tolerance_dcm_height_m"], d
     assert d["offset_m"] <= f["tolerance_offset_m"], d
+    assert d["placement_margin_m"] <= f["tolerance_placement_margin_m"], d

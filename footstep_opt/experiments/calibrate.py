@@ -40,11 +40,29 @@ PRIOR = LoopModel(alip_height=0.88, dcm_height=(0.87, 0.97))
 """Starting model of the iteration (no in-step offset): a first fit of the two DCM gains
 and the ALIP height on flat-ground walking (L = 0.2 and 0.4 m) of the earlier loop."""
 
-TOLERANCE = {"alip_height_m": 0.03, "dcm_height_m": 0.05, "offset_m": 0.008}
+TOLERANCE = {
+    "alip_height_m": 0.03,
+    "dcm_height_m": 0.05,
+    "offset_m": 0.008,
+    "placement_margin_m": 0.005,
+}
 """How far a re-run calibration (another seed, one walk of 24 steps from the shipped model)
-may land from the shipped model: ALIP height and DCM heights (m), and the first-step map's
-deviation from the ALIP for a 0.3 x 0.28 m step at any phase (m). Written into the model
-file; ``tests/test_calibration.py`` re-runs such a calibration and checks them."""
+may land from the shipped model: ALIP height and DCM heights (m), the first-step map's
+deviation from the ALIP for a 0.3 x 0.28 m step at any phase (m), and the placement margin
+per axis (m). Written into the model file; ``tests/test_calibration.py`` re-runs such a
+calibration and checks them."""
+
+TRACK_PUSHES = "random:4:25:150"
+"""Pushes of the tracking walks (:func:`track`): four per walk, 25-150 N (the range of the
+paper's pushes), 0.1 s each, at random steps and directions."""
+
+TRACK_QUANTILE = 0.99
+"""The placement margin per axis is this quantile of the touchdown tracking error
+``|touchdown - last plan|`` over the tracking walks' steps."""
+
+TRACK_DROP = 2
+"""Steps before the end of a tracking walk that ended early (a fall or the viability
+check) that are left out: they belong to the failure, not to the controller's tracking."""
 
 
 def collect(
@@ -86,6 +104,63 @@ def collect(
     return samples[2:], {"steps": len(res.steps), "failure": fail and fail["reason"]}
 
 
+def track(
+    model: LoopModel,
+    seed: int,
+    n_steps: int,
+    pushes: str = TRACK_PUSHES,
+    backend: str = "ipopt",
+) -> tuple[np.ndarray, dict[str, Any]]:
+    """A tracking walk: how far the controller lands from the planner's last plan.
+
+    The calibration course of ``seed`` (flat ground, random commanded L and W) walked by
+    the plain MPC (the paper's weights, the course's 0.2 x 0.1 m boxes, which bind after
+    a push) with ``model`` and the random ``pushes`` of ``seed``: the perturbed, short and
+    fast steps where a plan sits on its box edge. No scored course is used.
+
+    Returns
+    -------
+    errors : (n, 2) array
+        ``touchdown - last plan`` (x, y) per step, m, without the last :data:`TRACK_DROP`
+        steps of a walk that ended early.
+    info : dict
+        ``steps`` walked, ``failure`` (None or the reason).
+    """
+    from footstep_opt.terrain import with_random_pushes
+
+    course, _ = calibration_course(seed, n_steps)
+    course = with_random_pushes(course, pushes, seed)
+    params = ALIPParams(mass=MASS, height=model.alip_height)
+    mpc = make_planner("mpc", backend, 4, params=params, step_model=model)
+    opts = MujocoOptions(alip=params, dcm_height=model.dcm_height)
+    res = run_mujoco_episode(course, mpc, seed, options=opts)
+    e = np.array(
+        [[r.touchdown_x - r.planned_x, r.touchdown_y - r.planned_y] for r in res.steps]
+    ).reshape(-1, 2)
+    fail = res.summary["failure"]
+    if fail is not None:
+        e = e[: max(len(e) - TRACK_DROP, 0)]
+    return e, {"steps": len(res.steps), "failure": fail and fail["reason"]}
+
+
+def placement_margin_fit(errors: np.ndarray) -> tuple[tuple[float, float], dict[str, Any]]:
+    """The placement margin (x, y), m: the :data:`TRACK_QUANTILE` quantile of the absolute
+    touchdown tracking errors per axis, and its statistics for ``[fit]``."""
+    a = np.abs(np.asarray(errors, dtype=float).reshape(-1, 2))
+    if len(a) == 0:
+        return (0.0, 0.0), {"placement_steps": 0}
+    q = np.quantile(a, TRACK_QUANTILE, axis=0)
+    stats = {
+        "placement_steps": int(len(a)),
+        "placement_quantile": TRACK_QUANTILE,
+        "placement_pushes": TRACK_PUSHES,
+        "placement_tracking_rms_m": [float(v) for v in np.sqrt((a**2).mean(axis=0))],
+        "placement_tracking_p95_m": [float(v) for v in np.quantile(a, 0.95, axis=0)],
+        "placement_tracking_max_m": [float(v) for v in a.max(axis=0)],
+    }
+    return (float(q[0]), float(q[1])), stats
+
+
 def calibrate(
     seed: int,
     steps: int = 36,
@@ -93,8 +168,13 @@ def calibrate(
     iterations: int = 2,
     prior: LoopModel | None = None,
     progress: bool = False,
+    track_walks: int = 4,
 ) -> tuple[LoopModel, dict[str, Any]]:
     """Fit the model; returns ``(model, stats)`` (``stats`` as written in ``[fit]``).
+
+    After the rounds, ``track_walks`` pushed tracking walks (:func:`track`, course seeds
+    ``1000 seed + 500 + w``) with the fitted model give the placement margin
+    (:func:`placement_margin_fit`; 0 walks: the margin of ``prior``).
 
     Parameters
     ----------
@@ -126,9 +206,26 @@ def calibrate(
                 )
         if len(samples) < 10:
             raise RuntimeError(f"calibration: only {len(samples)} usable steps in round {it + 1}")
+        margin = model.placement_margin
         model, stats = fit_step_model(samples)
+        model = replace(model, placement_margin=margin)
         history.append({"alip_height_m": model.alip_height, "walk_failures": sum(
             1 for w in walks if w["failure"])})  # fmt: skip
+    if track_walks > 0:
+        errs, fails = [], 0
+        for w in range(track_walks):
+            e, info = track(model, 1000 * seed + 500 + w, steps)
+            errs.append(e)
+            fails += info["failure"] is not None
+            if progress:
+                print(
+                    f"calibrate: tracking walk {w + 1}/{track_walks}: {info['steps']} steps, "
+                    f"{len(e)} used" + (f" (ended: {info['failure']})" if info["failure"] else ""),
+                    file=sys.stderr,
+                )
+        margin, mstats = placement_margin_fit(np.vstack(errs))
+        model = replace(model, placement_margin=margin)
+        stats.update(mstats, placement_walks=int(track_walks), placement_walks_ended=fails)
     stats.update(
         seed=int(seed),
         walks_per_round=int(episodes),
@@ -142,6 +239,7 @@ def calibrate(
         tolerance_alip_height_m=TOLERANCE["alip_height_m"],
         tolerance_dcm_height_m=TOLERANCE["dcm_height_m"],
         tolerance_offset_m=TOLERANCE["offset_m"],
+        tolerance_placement_margin_m=TOLERANCE["placement_margin_m"],
     )
     return replace(model, fit=stats), stats
 
@@ -167,4 +265,7 @@ def compare_models(a: LoopModel, b: LoopModel) -> dict[str, float]:
         "dcm_height_m": float(np.max(np.abs(np.subtract(a.dcm_height, b.dcm_height)))),
         # the first-step map's deviation from the ALIP for a 0.3 m, 0.28 m step
         "offset_m": float(np.max(np.abs(da - db + (ga - gb) * [0.3, 0.28]))),
+        "placement_margin_m": float(
+            np.max(np.abs(np.subtract(a.placement_margin, b.placement_margin)))
+        ),
     }

@@ -51,6 +51,11 @@ class LoopModel:
         Height ``H`` of the planner's ALIP, ``lambda = sqrt(g / H)``, m.
     dcm_height : (float, float)
         Per-axis heights of the estimator's DCM (see the module docstring), m.
+    placement_margin : (float, float)
+        Touchdown tracking error the planner leaves room for (x, y), m: the stone boxes
+        of the planner are shrunk by it (:class:`~footstep_opt.planner.MPCPlanner`).
+        Fitted by ``footstep-opt calibrate`` from pushed flat-ground walks
+        (:func:`placement_margin_fit`); 0: the boxes as they are.
     fit : dict
         How the constants were fitted (seed, steps, residual RMS and max per axis, m,
         tolerance of a re-run, m); informational.
@@ -65,6 +70,7 @@ class LoopModel:
     offset_y: tuple[float, ...] = (0.0,)
     gain_x: tuple[float, ...] = (0.0,)
     gain_y: tuple[float, ...] = (0.0,)
+    placement_margin: tuple[float, float] = (0.0, 0.0)
     fit: dict[str, Any] = field(default_factory=dict, compare=False, hash=False)
     source: str = field(default="", compare=False, hash=False)
 
@@ -114,6 +120,7 @@ class LoopModel:
                 "u_gain_x": list(self.gain_x),
                 "u_gain_y": list(self.gain_y),
             },
+            "placement_margin_m": list(self.placement_margin),
             "model_file": self.source,
         }
 
@@ -138,6 +145,8 @@ def write_model(path: str | Path, model: LoopModel, header: str = "") -> Path:
         f"offset_y_side_m = {_toml_value([round(v, 6) for v in model.offset_y])}",
         f"u_gain_x = {_toml_value([round(v, 6) for v in model.gain_x])}",
         f"u_gain_y = {_toml_value([round(v, 6) for v in model.gain_y])}",
+        "# touchdown tracking error the planner's stone boxes are shrunk by (x, y)",
+        f"placement_margin_m = [{model.placement_margin[0]:.6f}, {model.placement_margin[1]:.6f}]",
         "",
         "[fit]",
     ]
@@ -202,6 +211,13 @@ def load_model(path: str | Path | None = None) -> LoopModel:
         )
     if any(b <= a for a, b in zip(prof[0], prof[0][1:], strict=False)):
         raise ModelFileError(f"{p}: model.offset_phase must be increasing")
+    pm = m.get("placement_margin_m", [0.0, 0.0])
+    if (
+        not isinstance(pm, list)
+        or len(pm) != 2
+        or not all(isinstance(v, int | float) and 0.0 <= v <= 0.05 for v in pm)
+    ):
+        raise ModelFileError(f"{p}: model.placement_margin_m must be two numbers in [0, 0.05] m")
     fit = data.get("fit", {})
     return LoopModel(
         alip_height=float(H),
@@ -211,6 +227,7 @@ def load_model(path: str | Path | None = None) -> LoopModel:
         offset_y=prof[2],
         gain_x=prof[3],
         gain_y=prof[4],
+        placement_margin=(float(pm[0]), float(pm[1])),
         fit=dict(fit) if isinstance(fit, dict) else {},
         source=str(p),
     )
