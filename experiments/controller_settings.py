@@ -13,8 +13,8 @@ courses that are not scored (docs/mujoco.md, round 7):
 * rule (fixed before running): the most completed episodes of those 14; ties go to the
   smaller median model residual (the larger axis of ``model_residual_rms_m``).
 
-Usage: ``PYTHONPATH=. python experiments/controller_settings.py OUT.json`` (about 8 min per
-candidate alone on the 2-core machine).
+Usage: ``PYTHONPATH=. python experiments/controller_settings.py OUT.json [I,J,...]`` (the
+candidates' indices; default all; about 7 min per candidate on the shared 2-core machine).
 """
 
 from __future__ import annotations
@@ -65,10 +65,12 @@ def evaluate(model) -> list[dict]:
     return out
 
 
-def main(path: str) -> None:
+def main(path: str, only: list[int] | None = None) -> None:
     shipped = load_model()
     results = []
-    for H, follow in CANDIDATES:
+    for i, (H, follow) in enumerate(CANDIDATES):
+        if only is not None and i not in only:
+            continue
         loop.MUJOCO_COM_HEIGHT, loop.MUJOCO_SWING_FOLLOW = H, follow
         try:
             model, stats = calibrate(seed=0, episodes=1, iterations=2, track_walks=0)
@@ -77,7 +79,7 @@ def main(path: str) -> None:
             continue
         model = replace(model, placement_margin=shipped.placement_margin)
         eps = evaluate(model)
-        res = [max(e["model_residual_rms_m"]) for e in eps]
+        res = [max(e["model_residual_rms_m"]) if e["model_residual_rms_m"] else np.nan for e in eps]
         row = {
             "com_height": H,
             "swing_follow": follow,
@@ -86,7 +88,7 @@ def main(path: str) -> None:
             "fit_residual_rms_m": stats["residual_rms_m"],
             "completed": sum(e["completed"] for e in eps),
             "episodes": len(eps),
-            "residual_median_m": float(np.median(res)),
+            "residual_median_m": float(np.nanmedian(res)),
             "episodes_detail": eps,
         }
         results.append(row)
@@ -99,4 +101,4 @@ def main(path: str) -> None:
 
 
 if __name__ == "__main__":
-    main(sys.argv[1])
+    main(sys.argv[1], [int(i) for i in sys.argv[2].split(",")] if len(sys.argv) > 2 else None)
