@@ -65,6 +65,12 @@ def evaluate(model) -> list[dict]:
     return out
 
 
+def _worst(residual) -> float:
+    """The larger axis of ``model_residual_rms_m`` (nan for an episode without steps)."""
+    v = [x for x in (residual or []) if x is not None]
+    return max(v) if v else float("nan")
+
+
 def main(path: str, only: list[int] | None = None) -> None:
     shipped = load_model()
     results = []
@@ -79,7 +85,7 @@ def main(path: str, only: list[int] | None = None) -> None:
             continue
         model = replace(model, placement_margin=shipped.placement_margin)
         eps = evaluate(model)
-        res = [max(e["model_residual_rms_m"]) if e["model_residual_rms_m"] else np.nan for e in eps]
+        res = [_worst(e["model_residual_rms_m"]) for e in eps]
         row = {
             "com_height": H,
             "swing_follow": follow,
