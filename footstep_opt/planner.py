@@ -38,9 +38,11 @@ The one-step ALIP-QP baseline (:class:`ALIPQPPlanner`) follows Khadiv et al.: a 
     desired average velocity: the periodic gait of the course's mean ``L`` and ``W`` at
     ``T_des`` (one constant target per course and side, not the stone's).
 
-On continuous ground (``course.flat``) the ALIP-QP bounds its step by the kinematic limits
-(22), (23) around the stance foot, as Khadiv et al. do, not by the stone boxes; the MPC
-keeps the boxes as constraints there (only the loops stop checking them).
+On continuous ground the ALIP-QP bounds its step by the kinematic limits (21)-(23) around
+the stance foot, as Khadiv et al. do: on a flat course (``course.flat``) in place of the
+stone boxes, on the exit steps (and approach steps it plans itself) together with their
+wide boxes. The MPC keeps the boxes alone as constraints (on flat ground too; only the
+loops stop checking them).
 """
 
 from __future__ import annotations
@@ -448,7 +450,7 @@ class ALIPQPPlanner(MPCPlanner):
     Same instance building as the MPC with N = 1 (so the same bound modes), with its own
     weights and DCM-offset target (module docstring): the weights are ``options.alpha``
     (:func:`qp_alpha` resolves the presets), the target rule ``options.qp_target``. On
-    continuous ground the step is bounded by the kinematic limits, not the stone box.
+    continuous ground the step is bounded by the kinematic limits (module docstring).
     """
 
     name = "qp"
@@ -481,13 +483,27 @@ class ALIPQPPlanner(MPCPlanner):
             changes["z_des"] = alip.nominal_dcm(
                 np.array([L]), np.array([W]), side_next, P.sigma_des, P.step_width
             )
-        if self.course is not None and self.course.flat and tg.is_stone:
-            # Kinematic bounds (22), (23) of the step from the stance foot (Khadiv et al.'s
-            # l_min..l_max, w_min..w_max), in place of the stone box.
+        # Kinematic bounds (21)-(23) of the step from the stance foot (Khadiv et al.'s
+        # l_min..l_max, w_min..w_max) on continuous ground: on a flat course in place of
+        # the stone box; on the exit (and approach) targets intersected with their wide
+        # box, which alone allows a 0.7 m step or a foot 0.08 m beside the stance foot
+        # (the legs' limit is w + W_l_min = 0.10 m): the one-step QP uses that freedom to
+        # stop a fast or sideways gait on the first exit step. An axis on which the box
+        # lies wholly outside the limits keeps the box (never infeasible).
+        flat_stone = self.course is not None and self.course.flat and tg.is_stone
+        if flat_stone or not tg.is_stone:
             wlo, whi = P.W_limits(tg.side)
             y0 = tg.side * P.step_width
-            changes["u_min"] = np.array([[P.L_min, y0 + wlo]])
-            changes["u_max"] = np.array([[P.L_max, y0 + whi]])
+            k_min = np.array([[P.L_min, y0 + wlo]])
+            k_max = np.array([[P.L_max, y0 + whi]])
+            if flat_stone:
+                lo, hi = k_min, k_max
+            else:
+                lo = np.maximum(inst.u_min, k_min)
+                hi = np.minimum(inst.u_max, k_max)
+                empty = lo > hi
+                lo[empty], hi[empty] = inst.u_min[empty], inst.u_max[empty]
+            changes["u_min"], changes["u_max"] = lo, hi
         return replace(inst, **changes) if changes else inst
 
 

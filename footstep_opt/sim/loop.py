@@ -74,6 +74,7 @@ import numpy as np
 
 from footstep_opt.alip import ALIPParams, z_bounds_x, z_bounds_y
 from footstep_opt.episode import EpisodeResult, StepRecord, build_summary, planner_model
+from footstep_opt.planner import PlannerOptions
 from footstep_opt.sim.model import FOOT_HALF, SCENE_XML, DigitModel
 from footstep_opt.sim.walker import StepRecord as WalkStep
 from footstep_opt.sim.walker import Walker, WalkerConfig
@@ -148,6 +149,11 @@ class MujocoOptions:
     exit_stand : float
         After the course's exit steps the robot must stand upright in double support this
         long, s (DESIGN.md: 1 s); courses without exit steps end at the last touchdown.
+    exit_half_size : (float, float)
+        Half sizes (m) of the box about each exit target that the ``exit_strip`` carries
+        (grown by the foot): the planners' box of a non-stone target
+        (``PlannerOptions.approach_half_size``), so that every exit foothold a planner may
+        choose is fully supported.
     """
 
     stone_height: float = 0.2
@@ -169,6 +175,7 @@ class MujocoOptions:
     height: int = 360
     trace_every: int = 10
     exit_stand: float = EXIT_STAND_S
+    exit_half_size: tuple[float, float] = PlannerOptions.approach_half_size
 
 
 # ---------------------------------------------------------------------------------------
@@ -231,11 +238,18 @@ def build_scene(
         rgba=[0.5, 0.5, 0.45, 1.0],
         **common,
     )
-    # exit strip: every exit box (grown by the foot), as wide as the approach strip's margin
+    # exit strip: every foothold the planners may choose for an exit step (the box of
+    # half sizes ``exit_half_size`` about each exit target, grown by the foot), with the
+    # approach strip's side margin. Built from the course's own exit boxes (0.2 x 0.1 m
+    # half sizes) it ended 0.32 m beyond the last exit target, while the planners' boxes
+    # reach 0.5 m beyond it: a foot planned inside its box could land on the strip's edge.
     ex = course.exit_targets
     if ex:
-        lo = np.min([t.center - t.half_size - fh for t in ex], axis=0) - [0.0, o.strip_side]
-        hi = np.max([t.center + t.half_size + fh for t in ex], axis=0) + [0.0, o.strip_side]
+        eh = np.maximum(np.asarray(o.exit_half_size, dtype=float), [t.half_size for t in ex])
+        lo = np.min([t.center - eh[j] - fh for j, t in enumerate(ex)], axis=0)
+        hi = np.max([t.center + eh[j] + fh for j, t in enumerate(ex)], axis=0)
+        lo = lo - [0.0, o.strip_side]
+        hi = hi + [0.0, o.strip_side]
         wb.add_geom(
             name="exit_strip",
             size=[0.5 * (hi[0] - lo[0]), 0.5 * (hi[1] - lo[1]), 0.5 * h],
