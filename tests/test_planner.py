@@ -133,6 +133,40 @@ def test_qp_on_flat_ground_uses_kinematic_bounds_not_the_box():
     np.testing.assert_allclose(inst.u_max[0] - inst.u_min[0], 2 * stones.targets[s].half_size)
 
 
+def test_qp_exit_steps_keep_the_kinematic_limits_inside_their_wide_box():
+    """The exit steps (continuous ground, the planners' 1.0 x 0.4 m boxes): the QP's step
+    stays within the kinematic limits (21)-(23) and the box; the stones keep their boxes.
+    Without the limits the tuned QP stopped a W = -0.12 m gait on its first exit step
+    with a 0.73 m step or a foot 0.08 m beside the stance foot (docs/results.md sec. 6)."""
+    course = make_course("I", 0, 0.3, -0.12)
+    P = alip.ALIPParams()
+    pl = make_planner("qp", approach="self")
+    pl.reset(course)
+    n0 = course.approach_steps + course.n_stones
+    for j in range(course.exit_steps):
+        s = n0 + j
+        tg = course.targets[s]
+        stance = course.targets[s - 1].center
+        inst = pl.build_instance(PlannerInput(s, 0.0, stance, np.zeros(2), tg.side))
+        wlo, whi = P.W_limits(tg.side)
+        y0 = tg.side * P.step_width
+        box_lo = tg.center - stance - np.asarray(pl.options.approach_half_size)
+        box_hi = tg.center - stance + np.asarray(pl.options.approach_half_size)
+        np.testing.assert_allclose(
+            inst.u_min[0], np.maximum(box_lo, [P.L_min, y0 + wlo]), atol=1e-12
+        )
+        np.testing.assert_allclose(
+            inst.u_max[0], np.minimum(box_hi, [P.L_max, y0 + whi]), atol=1e-12
+        )
+        inner = inst.u_min[0, 1] if tg.side > 0 else -inst.u_max[0, 1]
+        assert inner >= P.step_width + P.W_l_min - 1e-12  # the feet >= 0.10 m apart
+        assert inst.u_max[0, 0] <= P.L_max + 1e-12
+    # the last stone keeps its box
+    s = n0 - 1
+    inst = pl.build_instance(PlannerInput(s, 0.0, course.targets[s - 1].center, np.zeros(2), 1))
+    np.testing.assert_allclose(inst.u_max[0] - inst.u_min[0], 2 * course.targets[s].half_size)
+
+
 def test_qp_solver_answers_every_call_on_random_stones():
     """Clarabel: no solver failure on Profile II seed 0, where OSQP failed 9 of ~60 calls
     (the only seed of 0-49 with OSQP failures, khadiv weights; docs/backends.md)."""

@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 import footstep_opt.sim.loop as loop
+from footstep_opt.planner import PlannerOptions
 from footstep_opt.sim.standin import CourseCapturePlanner
 from footstep_opt.terrain import build_course
 
@@ -230,9 +231,13 @@ def test_exit_strip_is_in_the_scene_and_the_robot_stands_after_it():
     model, h = loop.build_scene(course)
     g = model.geom("exit_strip")
     lo, hi = g.pos[:2] - g.size[:2], g.pos[:2] + g.size[:2]
-    for t in course.exit_targets:  # every exit box, grown by the foot, is on the strip
-        assert np.all(t.center - t.half_size - loop.FOOT_HALF >= lo - 1e-9)
-        assert np.all(t.center + t.half_size + loop.FOOT_HALF <= hi + 1e-9)
+    # every exit foothold a planner may choose (its box about the exit target: the
+    # planners' non-stone box, wider than the course's), grown by the foot, is on the strip
+    eh = np.asarray(PlannerOptions().approach_half_size)
+    for t in course.exit_targets:
+        assert np.all(eh >= t.half_size)
+        assert np.all(t.center - eh - loop.FOOT_HALF >= lo - 1e-9)
+        assert np.all(t.center + eh + loop.FOOT_HALF <= hi + 1e-9)
     assert g.pos[2] + g.size[2] == pytest.approx(h)
     res = loop.run_mujoco_episode(course, CourseCapturePlanner())
     s = res.summary

@@ -25,7 +25,8 @@ legs can reach, so a missed stone is a fall. The controller walks at ``ground_z 
 stone_height``.
 
 Exit: after the last stone the course's exit steps (two) land on the ``exit_strip`` (a
-raised box under the exit targets grown by the foot, like the approach strip); the robot
+raised box under the planners' boxes about the exit targets, ``MujocoOptions.exit_half_size``
+= 0.5 x 0.2 m half sizes, grown by the foot, with the approach strip's side margin); the robot
 then stands in double support (CoM to the middle of the feet) for
 ``MujocoOptions.exit_stand`` (1 s). Completion needs it; ``summary["exit"]`` records
 ``steps``, ``reached``, ``stand_s`` and ``ok``.
