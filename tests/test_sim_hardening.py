@@ -233,11 +233,16 @@ def test_exit_strip_is_in_the_scene_and_the_robot_stands_after_it():
     lo, hi = g.pos[:2] - g.size[:2], g.pos[:2] + g.size[:2]
     # every exit foothold a planner may choose (its box about the exit target: the
     # planners' non-stone box, wider than the course's), grown by the foot, is on the strip
+    # (backwards only the course's exit box: the strip does not reach under the stones)
     eh = np.asarray(PlannerOptions().approach_half_size)
     for t in course.exit_targets:
         assert np.all(eh >= t.half_size)
-        assert np.all(t.center - eh - loop.FOOT_HALF >= lo - 1e-9)
+        back = t.center - np.array([t.half_size[0], eh[1]]) - loop.FOOT_HALF
+        assert np.all(back >= lo - 1e-9)
         assert np.all(t.center + eh + loop.FOOT_HALF <= hi + 1e-9)
+    assert lo[0] == pytest.approx(
+        min(t.center[0] - t.half_size[0] for t in course.exit_targets) - loop.FOOT_HALF[0]
+    )
     assert g.pos[2] + g.size[2] == pytest.approx(h)
     res = loop.run_mujoco_episode(course, CourseCapturePlanner())
     s = res.summary

@@ -25,8 +25,9 @@ legs can reach, so a missed stone is a fall. The controller walks at ``ground_z 
 stone_height``.
 
 Exit: after the last stone the course's exit steps (two) land on the ``exit_strip`` (a
-raised box under the planners' boxes about the exit targets, ``MujocoOptions.exit_half_size``
-= 0.5 x 0.2 m half sizes, grown by the foot, with the approach strip's side margin); the robot
+raised box from the back of the exit targets' boxes forward and sideways over the planners'
+boxes about them, ``MujocoOptions.exit_half_size`` = 0.5 x 0.2 m half sizes, grown by the
+foot, with the approach strip's side margin); the robot
 then stands in double support (CoM to the middle of the feet) for
 ``MujocoOptions.exit_stand`` (1 s). Completion needs it; ``summary["exit"]`` records
 ``steps``, ``reached``, ``stand_s`` and ``ok``.
@@ -239,15 +240,18 @@ def build_scene(
         rgba=[0.5, 0.5, 0.45, 1.0],
         **common,
     )
-    # exit strip: every foothold the planners may choose for an exit step (the box of
-    # half sizes ``exit_half_size`` about each exit target, grown by the foot), with the
-    # approach strip's side margin. Built from the course's own exit boxes (0.2 x 0.1 m
-    # half sizes) it ended 0.32 m beyond the last exit target, while the planners' boxes
-    # reach 0.5 m beyond it: a foot planned inside its box could land on the strip's edge.
+    # exit strip: from the back of the course's exit boxes (0.2 x 0.1 m half sizes, grown
+    # by the foot; it must not reach back under the stones) forward and sideways over every
+    # foothold the planners may choose for an exit step (the boxes of half sizes
+    # ``exit_half_size`` about the exit targets, grown by the foot), with the approach
+    # strip's side margin. Built from the course's boxes alone it ended 0.32 m beyond the
+    # last exit target, while the planners' boxes reach 0.5 m beyond it: a foot planned
+    # inside its box could land on the strip's edge.
     ex = course.exit_targets
     if ex:
         eh = np.maximum(np.asarray(o.exit_half_size, dtype=float), [t.half_size for t in ex])
         lo = np.min([t.center - eh[j] - fh for j, t in enumerate(ex)], axis=0)
+        lo[0] = np.min([t.center[0] - t.half_size[0] - fh[0] for t in ex])
         hi = np.max([t.center + eh[j] + fh for j, t in enumerate(ex)], axis=0)
         lo = lo - [0.0, o.strip_side]
         hi = hi + [0.0, o.strip_side]
