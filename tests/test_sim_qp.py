@@ -20,10 +20,15 @@ def test_alip_qp_walks_mujoco_upright_onto_its_targets(qp_episode):
     s = res.summary
     assert s["completed"], s["failure"]
     assert s["steps_completed"] == course.n_stones == 4
-    # Planner QPs all answered. (The whole-body controller's own QP is not asserted here:
-    # on the constant course it reports some failures with its fallback, 15 in a run at
-    # commit 224e4fa, a walker matter, not the planner's.)
+    # Planner QPs and the whole-body controller's QPs all answered. (The WBC reported 15
+    # failures on this course at commit 224e4fa, none at baad150. Those seen under the QP
+    # planner on long W < 0 courses at baad150, 15-26 per episode, were all in the 1 s
+    # stand after the exit, with a foot on or over the exit strip's far edge, where the
+    # double-support contact model cannot hold (primal infeasible). Since the strip
+    # carries the planners' exit boxes and the QP keeps its exit steps within the
+    # kinematic limits, none; docs/results.md section 6.)
     assert s["solver_failures"] == 0
+    assert s["wbc_failures"] == 0 and s["wbc_safe_ticks"] == 0
     assert s["qp_weights"] == "tuned"
     assert s["rmse_m"] < 0.05
     for r in res.stone_steps:
