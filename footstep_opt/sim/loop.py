@@ -84,7 +84,9 @@ from footstep_opt.types import PlannerInput, StepPlan
 MUJOCO_COM_HEIGHT = 0.85
 """CoM height held by the MuJoCo loop's walker (``WalkerConfig.com_height``), m. Lower than
 the 0.9 m standing default: at L = 0.5 m (1 m/s) the 0.9 m posture straightens the stance
-leg, the stance foot rolls and the swing foot lags (falls); 0.85 m walks L = 0.2-0.5."""
+leg, the stance foot rolls and the swing foot lags (falls); 0.85 m walks L = 0.2-0.5.
+Re-derived on flat ground and tuning courses by ``experiments/controller_settings.py``
+(docs/mujoco.md, round 7: 0.80, 0.85, 0.90 m; 0.85 m completes the most)."""
 
 MUJOCO_SWING_FOLLOW = 1.0
 """``WalkerConfig.swing_follow`` of the MuJoCo loop: the swing foot leaves with the CoM
@@ -92,7 +94,8 @@ velocity. Starting the swing quintic at rest in the world left the trailing leg 
 or fast step behind a body moving at ~1 m/s: its knee reached the straight limit, the WBC
 (which does not model joint limits) saturated the knee in extension and lifted the pelvis
 7-10 cm, then the stance knee straightened and the swing foot could not reach the ground
-(I (0.55, +0.15) stone 2, the +150 N push). See docs/mujoco.md."""
+(I (0.55, +0.15) stone 2, the +150 N push). See docs/mujoco.md; re-derived on flat ground and
+tuning courses by ``experiments/controller_settings.py`` (round 7: 1.0 beats 0.5)."""
 
 
 def mujoco_alip_params(model: Any = None, mass: float = 47.96) -> ALIPParams:
