@@ -33,3 +33,17 @@ def test_alip_qp_walks_mujoco_upright_onto_its_targets(qp_episode):
     assert s["rmse_m"] < 0.05
     for r in res.stone_steps:
         assert np.hypot(r.touchdown_x - r.stone_x, r.touchdown_y - r.stone_y) < 0.08, r
+
+
+@pytest.mark.slow
+def test_alip_qp_stops_on_the_exit_strip_after_a_long_sideways_course():
+    """A 32-stone constant course that walks sideways to the right (L = 0.3, W = -0.18; a
+    tuning-type course, not Profile I): the one-step QP must stop the sideways gait on the
+    exit steps. Before the exit strip carried the planners' exit boxes and the QP kept its
+    exit steps within the kinematic limits (baad150, these weights), the first exit step was
+    planned 0.56 m long and the robot fell on the exit (self-collision, step 34)."""
+    spec = EpisodeSpec(sim="mujoco", profile="I", L=0.3, W=-0.18, planner="qp")
+    s = run_spec(spec).summary
+    assert s["completed"], s["failure"]
+    assert s["exit"] == {"steps": 2, "reached": 2, "stand_s": 1.0, "ok": True}
+    assert s["wbc_failures"] == 0
