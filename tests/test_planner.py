@@ -136,7 +136,7 @@ def test_qp_on_flat_ground_uses_kinematic_bounds_not_the_box():
 def test_qp_exit_steps_keep_the_kinematic_limits_inside_their_wide_box():
     """The exit steps (continuous ground, the planners' 1.0 x 0.4 m boxes): the QP's step
     stays within the kinematic limits (21)-(23) and the box; the stones keep their boxes.
-    Without the limits the tuned QP stopped a W = -0.12 m gait on its first exit step
+    Without the limits the tuned QP stopped a W = -0.12 to -0.18 m gait on its first exit step
     with a 0.73 m step or a foot 0.08 m beside the stance foot (docs/results.md sec. 6)."""
     course = make_course("I", 0, 0.3, -0.12)
     P = alip.ALIPParams()
