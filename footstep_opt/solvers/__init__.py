@@ -42,6 +42,9 @@ QP_FAMILIES: dict[str, type[Backend]] = {
 """QP-based families named ``<family>-<qp solver>`` (``sqp`` also ``-rti``; ``bnb-Q``:
 every node QP on ``Q``; plain ``bnb`` is ``bnb-daqp``)."""
 
+_NAMED_QP_FAMILIES = [*QP_FAMILIES, "mccormick-obbt", "lagrangian"]
+"""Every family prefix of a ``<family>-<qp solver>`` name (``mccormick-pwK`` aside)."""
+
 
 def on_qp_solver(name: str, qp_solver: str) -> str:
     """The backend ``name`` with its QP solver replaced by ``qp_solver`` (``--qp-solver``
@@ -58,15 +61,12 @@ def on_qp_solver(name: str, qp_solver: str) -> str:
     base = name[:-4] if rti else name
     if base == "bnb" and not rti:
         return f"bnb-{qp_solver}"
-    fams = ["sqp"] if rti else [*QP_FAMILIES, "mccormick-obbt", "lagrangian"]
     import re
 
-    fams.append(r"mccormick-pw\d+")
+    fams = ["sqp"] if rti else [*_NAMED_QP_FAMILIES, r"mccormick-pw\d+"]
     for fam in fams:
-        m = re.fullmatch(rf"({fam})(?:-(.+))?", base)
-        if m and (m.group(2) is None or m.group(2) in qp_solver_names()):
-            if m.group(2) is None:
-                continue  # a family name alone is not a backend name
+        m = re.fullmatch(rf"({fam})-(.+)", base)
+        if m and m.group(2) in qp_solver_names():
             return f"{m.group(1)}-{qp_solver}" + ("-rti" if rti else "")
     raise ValueError(f"backend {name!r} solves no QP: --qp-solver does not apply to it")
 
@@ -80,7 +80,7 @@ def is_backend_name(name: str) -> bool:
     if name in BACKENDS or name in EXTRA_BACKENDS or name in ("scip", "shor", "shor-scs"):
         return True
     base = name[:-4] if name.endswith("-rti") else name
-    fams = ["sqp"] if base != name else [*QP_FAMILIES, "mccormick-obbt", "lagrangian"]
+    fams = ["sqp"] if base != name else _NAMED_QP_FAMILIES
     if base != name and base in BACKENDS:
         return base.startswith("sqp-")
     qs = "|".join(re.escape(q) for q in qp_solver_names())

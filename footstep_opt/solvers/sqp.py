@@ -60,7 +60,8 @@ class SQPBackend(Backend):
         self.engine = make_engine(self.engine_name, self.tpl, **engine_settings)
         self._bil = self.tpl.meta["bil_rows"]
         self._compile_iteration()
-        self._dense = DenseMaps(self.tpl)  # n is small (7N at most): dense products
+        # Dense P for the gradient correction (n is small, 7N at most); no rows of A.
+        self._dense = DenseMaps(self.tpl, rows=np.zeros(0, dtype=np.int64))
         self._y: np.ndarray | None = None
         self._y_bil: np.ndarray | None = None
 
