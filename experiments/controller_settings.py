@@ -1,4 +1,4 @@
-"""The MuJoCo walker's CoM height and swing follow, chosen on flat ground and tuning courses.
+"""The MuJoCo loop's controller settings, chosen on flat ground and tuning courses.
 
 ``MUJOCO_COM_HEIGHT`` (the CoM height the walker holds) and ``MUJOCO_SWING_FOLLOW`` (the
 swing foot's lift-off velocity as a fraction of the CoM velocity) are controller settings
@@ -13,14 +13,23 @@ courses that are not scored (docs/mujoco.md, round 7):
 * rule (fixed before running): the most completed episodes of those 14; ties go to the
   smaller median model residual (the larger axis of ``model_residual_rms_m``).
 
-Usage: ``PYTHONPATH=. python experiments/controller_settings.py OUT.json [I,J,...]`` (the
-candidates' indices; default all; about 7 min per candidate on the shared 2-core machine).
+``--study height`` chooses ``MUJOCO_HEIGHT_WEIGHT`` (the whole-body QP's pelvis-height
+weight, :data:`HEIGHT_CANDIDATES`) the same way, at the shipped CoM height and follow, on
+the 14 episodes above plus the pushed tuning set, Profile II seeds 1000-1019 with
+``random:2:25:100`` (the pushes of issue 9's push sweep, drawn from the tuning seeds):
+the weight acts where a stance foot unloads, which unpushed courses rarely show
+(docs/mujoco.md, round 7). Rule (fixed before running): the most completed of the 34;
+ties go to the smaller median model residual.
+
+Usage: ``PYTHONPATH=. python experiments/controller_settings.py OUT.json [I,J,...]
+[--study height]`` (the candidates' indices; default all; about 7 min per candidate on
+the shared 2-core machine, 15 min with ``--study height``).
 """
 
 from __future__ import annotations
 
+import argparse
 import json
-import sys
 from dataclasses import replace
 
 import numpy as np
@@ -30,23 +39,35 @@ from footstep_opt.alip import ALIPParams
 from footstep_opt.experiments.calibrate import calibrate
 from footstep_opt.planner import make_planner
 from footstep_opt.sim.calibration import MASS, load_model
-from footstep_opt.terrain import make_course
+from footstep_opt.terrain import make_course, with_random_pushes
 
 CANDIDATES = [(0.85, 1.0), (0.80, 1.0), (0.90, 1.0), (0.85, 0.5)]
 """(CoM height m, swing follow) pairs; the first is the shipped setting."""
 
+HEIGHT_CANDIDATES = [100.0, 300.0, 1000.0, 3000.0]
+"""Pelvis-height weights of the whole-body QP (``--study height``); the first was shipped."""
+
 FLAT_L = (0.2, 0.3, 0.4, 0.5)
 TUNING_SEEDS = range(1000, 1010)
+PUSHED_SEEDS = range(1000, 1020)
+PUSHES = "random:2:25:100"
 
 
-def evaluate(model) -> list[dict]:
-    """The 14 tuning episodes with ``model`` (the loop's current settings)."""
+def evaluate(model, pushed: bool = False) -> list[dict]:
+    """The 14 tuning episodes with ``model`` (the loop's current settings).
+
+    ``pushed``: also Profile II seeds :data:`PUSHED_SEEDS` with :data:`PUSHES`.
+    """
     params = ALIPParams(mass=MASS, height=model.alip_height)
     opts = loop.MujocoOptions(alip=params, dcm_height=model.dcm_height)
     out = []
-    cases = [("flat", 0, L) for L in FLAT_L] + [("II", s, None) for s in TUNING_SEEDS]
-    for prof, seed, L in cases:
+    cases = [("flat", 0, L, None) for L in FLAT_L] + [("II", s, None, None) for s in TUNING_SEEDS]
+    if pushed:
+        cases += [("II", s, None, PUSHES) for s in PUSHED_SEEDS]
+    for prof, seed, L, pushes in cases:
         course = make_course(prof, seed, L, None)
+        if pushes:
+            course = with_random_pushes(course, pushes, seed)
         planner = make_planner("mpc", "ipopt", 4, params=params, step_model=model)
         s = loop.run_mujoco_episode(course, planner, seed, options=opts).summary
         out.append(
@@ -54,6 +75,7 @@ def evaluate(model) -> list[dict]:
                 "profile": prof,
                 "seed": seed,
                 "L": L,
+                "pushes": pushes,
                 "completed": bool(s["completed"]),
                 "steps_completed": s["steps_completed"],
                 "failure": s["failure"],
@@ -61,7 +83,7 @@ def evaluate(model) -> list[dict]:
                 "model_residual_rms_m": s["model_residual_rms_m"],
             }
         )
-        print(prof, seed, L, s["completed"], s["steps_completed"], s["failure"], flush=True)
+        print(prof, seed, L, pushes, s["completed"], s["steps_completed"], s["failure"], flush=True)
     return out
 
 
@@ -71,24 +93,32 @@ def _worst(residual) -> float:
     return max(v) if v else float("nan")
 
 
-def main(path: str, only: list[int] | None = None) -> None:
+def main(path: str, only: list[int] | None = None, study: str = "gait") -> None:
     shipped = load_model()
     results = []
-    for i, (H, follow) in enumerate(CANDIDATES):
+    height = study == "height"
+    cands = [(loop.MUJOCO_COM_HEIGHT, loop.MUJOCO_SWING_FOLLOW, w) for w in HEIGHT_CANDIDATES]
+    if not height:
+        cands = [(H, f, loop.MUJOCO_HEIGHT_WEIGHT) for H, f in CANDIDATES]
+    for i, (H, follow, weight) in enumerate(cands):
         if only is not None and i not in only:
             continue
         loop.MUJOCO_COM_HEIGHT, loop.MUJOCO_SWING_FOLLOW = H, follow
+        loop.MUJOCO_HEIGHT_WEIGHT = weight
         try:
             model, stats = calibrate(seed=0, episodes=1, iterations=2, track_walks=0)
         except (RuntimeError, ValueError) as e:  # a candidate that cannot be calibrated
-            results.append({"com_height": H, "swing_follow": follow, "error": str(e)})
+            results.append(
+                {"com_height": H, "swing_follow": follow, "height_w": weight, "error": str(e)}
+            )
             continue
         model = replace(model, placement_margin=shipped.placement_margin)
-        eps = evaluate(model)
+        eps = evaluate(model, pushed=height)
         res = [_worst(e["model_residual_rms_m"]) for e in eps]
         row = {
             "com_height": H,
             "swing_follow": follow,
+            "height_w": weight,
             "alip_height": model.alip_height,
             "dcm_height": list(model.dcm_height),
             "fit_residual_rms_m": stats["residual_rms_m"],
@@ -98,13 +128,22 @@ def main(path: str, only: list[int] | None = None) -> None:
             "episodes_detail": eps,
         }
         results.append(row)
-        print(f"H={H} follow={follow}: {row['completed']}/{row['episodes']}", flush=True)
+        print(f"H={H} follow={follow} height_w={weight}: {row['completed']}/{row['episodes']}",
+              flush=True)  # fmt: skip
         with open(path, "w") as f:
             json.dump(results, f, indent=1, default=str)
     ok = [r for r in results if "error" not in r]
     best = max(ok, key=lambda r: (r["completed"], -r["residual_median_m"]))
-    print(f"chosen: com_height {best['com_height']}, swing_follow {best['swing_follow']}")
+    print(
+        f"chosen: com_height {best['com_height']}, swing_follow {best['swing_follow']}, "
+        f"height_w {best['height_w']}"
+    )
 
 
 if __name__ == "__main__":
-    main(sys.argv[1], [int(i) for i in sys.argv[2].split(",")] if len(sys.argv) > 2 else None)
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("out", help="results file (JSON), rewritten after every candidate")
+    ap.add_argument("only", nargs="?", help="candidate indices, e.g. 0,2 (default: all)")
+    ap.add_argument("--study", choices=("gait", "height"), default="gait")
+    a = ap.parse_args()
+    main(a.out, [int(i) for i in a.only.split(",")] if a.only else None, a.study)

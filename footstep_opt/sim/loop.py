@@ -100,6 +100,12 @@ or fast step behind a body moving at ~1 m/s: its knee reached the straight limit
 (I (0.55, +0.15) stone 2, the +150 N push). See docs/mujoco.md; re-derived on flat ground and
 tuning courses by ``experiments/controller_settings.py`` (round 7: 1.0 beats 0.5)."""
 
+MUJOCO_HEIGHT_WEIGHT = 100.0
+"""``WBCGains.height_w`` of the MuJoCo loop's whole-body QP: the weight of the pelvis-height
+task against the swing (100) and torso (100) tasks. Chosen on flat ground and tuning
+courses with pushes by ``experiments/controller_settings.py --study height``
+(docs/mujoco.md, round 8)."""
+
 
 def mujoco_alip_params(model: Any = None, mass: float = 47.96) -> ALIPParams:
     """The planner's ALIP for the MuJoCo loop: the calibrated model's ``alip_height``.
@@ -144,7 +150,8 @@ class MujocoOptions:
     walker : WalkerConfig
         Controller timing and fall thresholds.
     gains : WBCGains or None
-        Whole-body controller gains (None: defaults).
+        Whole-body controller gains (default: :class:`WBCGains` with the loop's
+        :data:`MUJOCO_HEIGHT_WEIGHT`; None: the controller's own defaults).
     fps : float
         Video frame rate, 1/s.
     width, height : int
@@ -174,7 +181,7 @@ class MujocoOptions:
             com_height=MUJOCO_COM_HEIGHT, swing_follow=MUJOCO_SWING_FOLLOW
         )
     )
-    gains: WBCGains | None = None
+    gains: WBCGains | None = field(default_factory=lambda: WBCGains(height_w=MUJOCO_HEIGHT_WEIGHT))
     fps: float = 30.0
     width: int = 640
     height: int = 360
