@@ -19,11 +19,16 @@ the 14 episodes above plus the pushed tuning set, Profile II seeds 1000-1019 wit
 ``random:2:25:100`` (the pushes of issue 9's push sweep, drawn from the tuning seeds):
 the weight acts where a stance foot unloads, which unpushed courses rarely show
 (docs/mujoco.md, round 7). Rule (fixed before running): the most completed of the 34;
-ties go to the smaller median model residual.
+ties go to the smaller median model residual of the unpushed episodes (a pushed step's
+residual holds the push).
+
+``--study load`` chooses ``MUJOCO_STANCE_LOAD`` (the stance foot's least normal force in
+single support, :data:`LOAD_CANDIDATES`) on the same 34 episodes and by the same rule, at
+the chosen height weight.
 
 Usage: ``PYTHONPATH=. python experiments/controller_settings.py OUT.json [I,J,...]
-[--study height]`` (the candidates' indices; default all; about 7 min per candidate on
-the shared 2-core machine, 15 min with ``--study height``).
+[--study gait|height|load]`` (the candidates' indices; default all; about 7 min per candidate on
+the shared 2-core machine, 15 min with ``--study height`` or ``load``).
 """
 
 from __future__ import annotations
@@ -46,6 +51,9 @@ CANDIDATES = [(0.85, 1.0), (0.80, 1.0), (0.90, 1.0), (0.85, 0.5)]
 
 HEIGHT_CANDIDATES = [100.0, 300.0, 1000.0, 3000.0]
 """Pelvis-height weights of the whole-body QP (``--study height``); the first was shipped."""
+
+LOAD_CANDIDATES = [0.0, 0.2, 0.4]
+"""Stance loads (fractions of the weight, ``--study load``); the first was shipped."""
 
 FLAT_L = (0.2, 0.3, 0.4, 0.5)
 TUNING_SEEDS = range(1000, 1010)
@@ -93,32 +101,41 @@ def _worst(residual) -> float:
     return max(v) if v else float("nan")
 
 
+KEYS = ("com_height", "swing_follow", "height_w", "stance_load")
+"""The loop settings of a candidate (``loop.MUJOCO_COM_HEIGHT``, ``MUJOCO_SWING_FOLLOW``,
+``MUJOCO_HEIGHT_WEIGHT``, ``MUJOCO_STANCE_LOAD``)."""
+
+
+def candidates(study: str) -> list[tuple[float, float, float, float]]:
+    """The candidate settings of ``study`` (the others at the loop's current values)."""
+    H, f = loop.MUJOCO_COM_HEIGHT, loop.MUJOCO_SWING_FOLLOW
+    w, load = loop.MUJOCO_HEIGHT_WEIGHT, loop.MUJOCO_STANCE_LOAD
+    if study == "height":
+        return [(H, f, c, load) for c in HEIGHT_CANDIDATES]
+    if study == "load":
+        return [(H, f, w, c) for c in LOAD_CANDIDATES]
+    return [(cH, cf, w, load) for cH, cf in CANDIDATES]
+
+
 def main(path: str, only: list[int] | None = None, study: str = "gait") -> None:
     shipped = load_model()
     results = []
-    height = study == "height"
-    cands = [(loop.MUJOCO_COM_HEIGHT, loop.MUJOCO_SWING_FOLLOW, w) for w in HEIGHT_CANDIDATES]
-    if not height:
-        cands = [(H, f, loop.MUJOCO_HEIGHT_WEIGHT) for H, f in CANDIDATES]
-    for i, (H, follow, weight) in enumerate(cands):
+    for i, cand in enumerate(candidates(study)):
         if only is not None and i not in only:
             continue
-        loop.MUJOCO_COM_HEIGHT, loop.MUJOCO_SWING_FOLLOW = H, follow
-        loop.MUJOCO_HEIGHT_WEIGHT = weight
+        setting = dict(zip(KEYS, cand, strict=True))
+        (loop.MUJOCO_COM_HEIGHT, loop.MUJOCO_SWING_FOLLOW, loop.MUJOCO_HEIGHT_WEIGHT,
+         loop.MUJOCO_STANCE_LOAD) = cand  # fmt: skip
         try:
             model, stats = calibrate(seed=0, episodes=1, iterations=2, track_walks=0)
         except (RuntimeError, ValueError) as e:  # a candidate that cannot be calibrated
-            results.append(
-                {"com_height": H, "swing_follow": follow, "height_w": weight, "error": str(e)}
-            )
+            results.append({**setting, "error": str(e)})
             continue
         model = replace(model, placement_margin=shipped.placement_margin)
-        eps = evaluate(model, pushed=height)
-        res = [_worst(e["model_residual_rms_m"]) for e in eps]
+        eps = evaluate(model, pushed=study != "gait")
+        res = [_worst(e["model_residual_rms_m"]) for e in eps if not e["pushes"]]
         row = {
-            "com_height": H,
-            "swing_follow": follow,
-            "height_w": weight,
+            **setting,
             "alip_height": model.alip_height,
             "dcm_height": list(model.dcm_height),
             "fit_residual_rms_m": stats["residual_rms_m"],
@@ -128,22 +145,18 @@ def main(path: str, only: list[int] | None = None, study: str = "gait") -> None:
             "episodes_detail": eps,
         }
         results.append(row)
-        print(f"H={H} follow={follow} height_w={weight}: {row['completed']}/{row['episodes']}",
-              flush=True)  # fmt: skip
+        print(f"{setting}: {row['completed']}/{row['episodes']}", flush=True)
         with open(path, "w") as f:
             json.dump(results, f, indent=1, default=str)
     ok = [r for r in results if "error" not in r]
     best = max(ok, key=lambda r: (r["completed"], -r["residual_median_m"]))
-    print(
-        f"chosen: com_height {best['com_height']}, swing_follow {best['swing_follow']}, "
-        f"height_w {best['height_w']}"
-    )
+    print("chosen:", {k: best[k] for k in KEYS})
 
 
 if __name__ == "__main__":
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("out", help="results file (JSON), rewritten after every candidate")
     ap.add_argument("only", nargs="?", help="candidate indices, e.g. 0,2 (default: all)")
-    ap.add_argument("--study", choices=("gait", "height"), default="gait")
+    ap.add_argument("--study", choices=("gait", "height", "load"), default="gait")
     a = ap.parse_args()
     main(a.out, [int(i) for i in a.only.split(",")] if a.only else None, a.study)

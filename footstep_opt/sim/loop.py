@@ -100,11 +100,17 @@ or fast step behind a body moving at ~1 m/s: its knee reached the straight limit
 (I (0.55, +0.15) stone 2, the +150 N push). See docs/mujoco.md; re-derived on flat ground and
 tuning courses by ``experiments/controller_settings.py`` (round 7: 1.0 beats 0.5)."""
 
-MUJOCO_HEIGHT_WEIGHT = 100.0
+MUJOCO_HEIGHT_WEIGHT = 300.0
 """``WBCGains.height_w`` of the MuJoCo loop's whole-body QP: the weight of the pelvis-height
 task against the swing (100) and torso (100) tasks. Chosen on flat ground and tuning
 courses with pushes by ``experiments/controller_settings.py --study height``
-(docs/mujoco.md, round 8)."""
+(docs/mujoco.md, round 8: 100, 300, 1000, 3000; 300 completes the most, 100 was shipped
+before)."""
+
+MUJOCO_STANCE_LOAD = 0.0
+"""``WalkerConfig.stance_load`` of the MuJoCo loop: the stance foot's least normal force in
+single support, a fraction of the weight. Chosen by ``experiments/controller_settings.py
+--study load`` (docs/mujoco.md, round 8)."""
 
 
 def mujoco_alip_params(model: Any = None, mass: float = 47.96) -> ALIPParams:
@@ -178,7 +184,9 @@ class MujocoOptions:
     dcm_height: tuple[float, float] | None = None
     walker: WalkerConfig = field(
         default_factory=lambda: WalkerConfig(
-            com_height=MUJOCO_COM_HEIGHT, swing_follow=MUJOCO_SWING_FOLLOW
+            com_height=MUJOCO_COM_HEIGHT,
+            swing_follow=MUJOCO_SWING_FOLLOW,
+            stance_load=MUJOCO_STANCE_LOAD,
         )
     )
     gains: WBCGains | None = field(default_factory=lambda: WBCGains(height_w=MUJOCO_HEIGHT_WEIGHT))

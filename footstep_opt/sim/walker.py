@@ -190,6 +190,10 @@ class WalkerConfig:
         (:func:`footstep_opt.alip.ankle_cop_offset`): the stance foot's centre of pressure
         is moved by up to ``cop_limit`` from the sole centre. False: zero stance-ankle
         torque (the ALIP assumption, the paper's underactuated ankle).
+    stance_load : float
+        Lower bound on the stance foot's normal force in single support, as a fraction of
+        the robot's weight (0: only ``f_z >= 0``). Keeps the whole-body QP from trading the
+        stance contact for the swing task on fast long steps.
     ankle_band : (float, float)
         Dead band (x, y) of the ankle strategy on the predicted touchdown DCM error, m.
     cop_limit : (float, float)
@@ -221,6 +225,7 @@ class WalkerConfig:
     long_step_drop_max: float = 0.05
     long_step_tc: float = 0.1
     ankle_strategy: bool = False
+    stance_load: float = 0.0
     ankle_band: tuple[float, float] = ANKLE_BAND
     cop_limit: tuple[float, float] = COP_LIMIT
 
@@ -435,6 +440,7 @@ class Walker:
         xi = np.zeros(2)
         ticks = 0
         wall0 = time.perf_counter()
+        f_load = cfg.stance_load * dm.mass * dm.g  # N, stance foot in single support
         cmd = WBCCommand(
             contact=np.array([True, True]),
             zero_ankle=np.array([False, False]),
@@ -455,6 +461,7 @@ class Walker:
                 cmd.com_xy = 0.5 * (dm.foot_pos("left")[:2] + dm.foot_pos("right")[:2])
                 cmd.com_xy_vel = np.zeros(2)
                 cmd.f_max = np.array([2000.0, 2000.0])
+                cmd.f_min[:] = 0.0
                 cmd.contact[:] = True
                 cmd.zero_ankle[:] = False
                 cmd.cop_active[:] = False
@@ -470,6 +477,7 @@ class Walker:
                     r = min((t - t_unl0) / cfg.t_unload, 1.0)
                     fmax[0 if swing == "left" else 1] = (1.0 - r) * dm.mass * dm.g + 1.0
                 cmd.f_max = fmax
+                cmd.f_min[:] = 0.0
                 cmd.contact[:] = True
                 cmd.zero_ankle[:] = False
                 cmd.cop_active[:] = False
@@ -554,6 +562,8 @@ class Walker:
                     cmd.cop[ist] = cop
                     self.ankle_ticks += 1
                 cmd.f_max = np.array([2000.0, 2000.0])
+                cmd.f_min[:] = 0.0
+                cmd.f_min[ist] = f_load
                 if cfg.long_step_drop > 0.0:
                     ux = abs(float(plan.touchdown_world[0]) - float(stance_world[0]))
                     want = min(

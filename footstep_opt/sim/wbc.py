@@ -10,7 +10,7 @@ Constraints (rows of ``A``)::
     M_a qdd - J_ca' f  in [-tau_max, tau_max] - h_a   joint torques (12 rows; = -h_a for a
                                                       zero-torque joint, e.g. stance ankle)
     J_foot qdd         = -Jdot_foot qd                per foot in contact (6 rows per foot)
-    |f_x|, |f_y| <= mu f_z,  0 <= f_z <= f_max       linearized friction pyramid per corner
+    |f_x|, |f_y| <= mu f_z,  f_min <= f_z <= f_max   linearized friction pyramid per corner
     sum_k f_z,k (r_k - d)     = 0                     CoP at offset d (x, y) from the sole
                                                       centre, for a foot with a CoP command
                                                       (2 rows per foot; free otherwise)
@@ -106,6 +106,9 @@ class WBCCommand:
         m/s^2) and ``swing_R`` (orientation).
     f_max : (2,) array
         Upper bound on the total normal force of each foot (N); used to unload a foot.
+    f_min : (2,) array
+        Lower bound on the total normal force of each foot in contact (N), shared equally
+        by its sole corners; used to keep a stance foot loaded.
     cop_active : (2,) bool
         Feet in contact whose centre of pressure is constrained to ``cop`` (world x, y
         offset from the sole centre, m). Such a foot's ankle torques are free (within
@@ -128,6 +131,7 @@ class WBCCommand:
     swing_acc: np.ndarray | None = None
     swing_R: np.ndarray | None = None
     f_max: np.ndarray = field(default_factory=lambda: np.array([2000.0, 2000.0]))
+    f_min: np.ndarray = field(default_factory=lambda: np.zeros(2))
     cop_active: np.ndarray = field(default_factory=lambda: np.array([False, False]))
     cop: np.ndarray = field(default_factory=lambda: np.zeros((2, 2)))
 
@@ -366,8 +370,8 @@ class WholeBodyController:
             if cmd.contact[i]:
                 lo[rows_c] = -self.Jdqd[s]
                 up[rows_c] = -self.Jdqd[s]
-                lo[fz] = 0.0
                 up[fz] = cmd.f_max[i] / self.N_CORNER
+                lo[fz] = min(cmd.f_min[i], cmd.f_max[i]) / self.N_CORNER
                 if cmd.cop_active[i]:
                     # sum_k f_z,k (r_k - d) = 0 with r_k the corner offsets (world x, y)
                     R = d.site_xmat[dm.legs[s].foot_site].reshape(3, 3)
