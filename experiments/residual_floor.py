@@ -12,8 +12,9 @@ For each ``steps.csv`` given (``footstep-opt run --sim mujoco ...``), per axis:
 
 Descriptive only: nothing here is fitted into the shipped model.
 
-Usage: ``python experiments/residual_floor.py STEPS.csv [STEPS.csv ...]``; with
-``--pool`` the steps of all files are also pooled into one fit.
+Usage: ``python experiments/residual_floor.py STEPS.csv [STEPS.csv ...] [--pool]
+[--cross]``; ``--pool`` also fits all steps together, ``--cross`` fits each file's
+regression on the other files' steps (out of sample).
 """
 
 from __future__ import annotations
@@ -54,18 +55,28 @@ def load(path: str | Path) -> dict[str, np.ndarray]:
     return {k: np.asarray(v) for k, v in cols.items()}
 
 
-def describe(d: dict[str, np.ndarray]) -> dict[str, list[float]]:
-    """RMS, mean, RMS about the mean, RMS left by the gait regression, per axis (m)."""
-    X = np.column_stack([np.ones_like(d["T"]), d["T"], d["ux"], d["uy"], d["dT"], d["dux"],
-                         d["duy"]])  # fmt: skip
+def features(d: dict[str, np.ndarray]) -> np.ndarray:
+    """The gait regressors of every step (columns: 1, T, u_x, |u_y| and their changes)."""
+    return np.column_stack([np.ones_like(d["T"]), d["T"], d["ux"], d["uy"], d["dT"], d["dux"],
+                            d["duy"]])  # fmt: skip
+
+
+def describe(
+    d: dict[str, np.ndarray], fit: dict[str, np.ndarray] | None = None
+) -> dict[str, list[float]]:
+    """RMS, mean, RMS about the mean, RMS left by the gait regression, per axis (m).
+
+    ``fit``: the steps the regression is fitted on (default ``d`` itself, in sample).
+    """
+    X, Xf = features(d), features(fit if fit is not None else d)
     res = {"rms": [], "mean": [], "about_mean": [], "left_by_gait_fit": []}
     for key in ("rx", "ry"):
-        y = d[key]
+        y, yf = d[key], (fit if fit is not None else d)[key]
         res["rms"].append(float(np.sqrt(np.mean(y**2))))
         res["mean"].append(float(np.mean(y)))
         res["about_mean"].append(float(np.std(y)))
-        if len(y) > X.shape[1] + 2:
-            c, *_ = np.linalg.lstsq(X, y, rcond=None)
+        if len(yf) > Xf.shape[1] + 2:
+            c, *_ = np.linalg.lstsq(Xf, yf, rcond=None)
             res["left_by_gait_fit"].append(float(np.sqrt(np.mean((y - X @ c) ** 2))))
         else:
             res["left_by_gait_fit"].append(float("nan"))
@@ -80,13 +91,18 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("steps", nargs="+", help="steps.csv files of MuJoCo runs")
     ap.add_argument("--pool", action="store_true", help="also fit all steps together")
+    ap.add_argument(
+        "--cross",
+        action="store_true",
+        help="fit the gait regression of each file on the other files' steps (out of sample)",
+    )
     a = ap.parse_args()
     print("x / y, mm: rms | mean | about the mean | left by a gait fit | steps")
-    data = []
-    for p in a.steps:
-        d = load(p)
-        data.append(d)
-        r = describe(d)
+    data = [load(p) for p in a.steps]
+    for i, (p, d) in enumerate(zip(a.steps, data, strict=True)):
+        others = [o for j, o in enumerate(data) if j != i]
+        fit = {k: np.concatenate([o[k] for o in others]) for k in d} if a.cross else None
+        r = describe(d, fit)
         print(f"{p}: {_fmt(r['rms'])} | {_fmt(r['mean'])} | {_fmt(r['about_mean'])} | "
               f"{_fmt(r['left_by_gait_fit'])} | {len(d['rx'])}")  # fmt: skip
     if a.pool and len(data) > 1:

@@ -34,7 +34,7 @@ from footstep_opt.sim.calibration import (
     samples_from_ticks,
     write_model,
 )
-from footstep_opt.sim.loop import MujocoOptions, run_mujoco_episode
+from footstep_opt.sim.loop import MujocoOptions, loop_settings, run_mujoco_episode
 
 PRIOR = LoopModel(alip_height=0.88, dcm_height=(0.87, 0.97))
 """Starting model of the iteration (no in-step offset): a first fit of the two DCM gains
@@ -227,6 +227,7 @@ def calibrate(
         model = replace(model, placement_margin=margin)
         stats.update(mstats, placement_walks=int(track_walks), placement_walks_ended=fails)
     stats.update(
+        **loop_settings(),
         seed=int(seed),
         walks_per_round=int(episodes),
         steps_per_walk=int(steps),

@@ -6,6 +6,7 @@ episode means the same thing everywhere (same course, same planner options, same
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import asdict, dataclass, field, replace
 from typing import Any
 
@@ -172,8 +173,18 @@ def loop_model(spec: EpisodeSpec):
     if spec.sim != "mujoco":
         return None
     from footstep_opt.sim.calibration import load_model
+    from footstep_opt.sim.loop import settings_mismatch
 
-    return load_model(spec.model)
+    model = load_model(spec.model)
+    diff = settings_mismatch(model)
+    if diff:  # the model depends on the gait: a file calibrated at other settings misleads
+        warnings.warn(
+            f"model file {spec.model or 'shipped'} was calibrated at other loop settings ("
+            + "; ".join(diff)
+            + "): re-run footstep-opt calibrate",
+            stacklevel=2,
+        )
+    return model
 
 
 def planner_params(sim: str, model: Any = None) -> ALIPParams:

@@ -113,6 +113,34 @@ single support, a fraction of the weight. Chosen by ``experiments/controller_set
 --study load`` (docs/mujoco.md, round 8)."""
 
 
+def loop_settings() -> dict[str, float]:
+    """The controller settings of the MuJoCo loop that its calibrated model depends on.
+
+    ``footstep-opt calibrate`` writes them into the model file's ``[fit]`` (``loop_*``
+    keys); :func:`settings_mismatch` compares a model file with the running loop.
+    """
+    return {
+        "loop_com_height_m": float(MUJOCO_COM_HEIGHT),
+        "loop_swing_follow": float(MUJOCO_SWING_FOLLOW),
+        "loop_height_weight": float(MUJOCO_HEIGHT_WEIGHT),
+        "loop_stance_load": float(MUJOCO_STANCE_LOAD),
+    }
+
+
+def settings_mismatch(model: Any) -> list[str]:
+    """The loop settings that differ from those ``model`` was calibrated at.
+
+    ``model``: a :class:`~footstep_opt.sim.calibration.LoopModel`. A file without the
+    ``loop_*`` records (written before they existed) gives an empty list.
+    """
+    fit = getattr(model, "fit", {}) or {}
+    out = []
+    for k, v in loop_settings().items():
+        if k in fit and not math.isclose(float(fit[k]), v, rel_tol=1e-9, abs_tol=1e-12):
+            out.append(f"{k} = {fit[k]} in the model file, {v} in the loop")
+    return out
+
+
 def mujoco_alip_params(model: Any = None, mass: float = 47.96) -> ALIPParams:
     """The planner's ALIP for the MuJoCo loop: the calibrated model's ``alip_height``.
 
