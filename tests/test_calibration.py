@@ -1,6 +1,7 @@
 """The MuJoCo loop's calibrated model: file, fit, and the shipped file against a re-run."""
 
 import math
+import warnings
 
 import numpy as np
 import pytest
@@ -161,6 +162,28 @@ def test_shipped_model_is_calibrate_output():
     assert 0.6 < m.alip_height < 1.3
     # the placement margin: fitted from the pushed tracking walks, a few millimetres
     assert f["placement_steps"] >= 60 and 0.0 < max(m.placement_margin) < 0.02
+    # ... at the loop's own controller settings (the model depends on the gait)
+    from footstep_opt.sim.loop import loop_settings, settings_mismatch
+
+    assert set(loop_settings()) <= set(f) and settings_mismatch(m) == []
+
+
+def test_a_model_calibrated_at_other_loop_settings_warns(tmp_path, monkeypatch):
+    import footstep_opt.sim.loop as loop
+    from footstep_opt.experiments.spec import EpisodeSpec, loop_model
+
+    path = write_model(tmp_path / "m.toml", load_model())
+    spec = EpisodeSpec(sim="mujoco", profile="flat", model=str(path))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        loop_model(spec)  # the loop as calibrated: silent
+    monkeypatch.setattr(loop, "MUJOCO_HEIGHT_WEIGHT", loop.MUJOCO_HEIGHT_WEIGHT * 2)
+    with pytest.warns(UserWarning, match="loop_height_weight"):
+        loop_model(spec)
+    # a file written before the records existed is not second-guessed
+    old = tmp_path / "old.toml"
+    old.write_text("[model]\nalip_height_m = 0.9\ndcm_height_m = [0.9, 0.9]\n")
+    assert loop.settings_mismatch(load_model(old)) == []
 
 
 @pytest.mark.slow
