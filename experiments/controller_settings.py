@@ -42,9 +42,9 @@ import numpy as np
 import footstep_opt.sim.loop as loop
 from footstep_opt.alip import ALIPParams
 from footstep_opt.experiments.calibrate import calibrate
+from footstep_opt.experiments.spec import EpisodeSpec, course_for
 from footstep_opt.planner import make_planner
 from footstep_opt.sim.calibration import MASS, load_model
-from footstep_opt.terrain import make_course, with_random_pushes
 
 CANDIDATES = [(0.85, 1.0), (0.80, 1.0), (0.90, 1.0), (0.85, 0.5)]
 """(CoM height m, swing follow) pairs; the first is the shipped setting."""
@@ -73,9 +73,7 @@ def evaluate(model, pushed: bool = False) -> list[dict]:
     if pushed:
         cases += [("II", s, None, PUSHES) for s in PUSHED_SEEDS]
     for prof, seed, L, pushes in cases:
-        course = make_course(prof, seed, L, None)
-        if pushes:
-            course = with_random_pushes(course, pushes, seed)
+        course = course_for(EpisodeSpec(sim="mujoco", profile=prof, seed=seed, L=L, pushes=pushes))
         planner = make_planner("mpc", "ipopt", 4, params=params, step_model=model)
         s = loop.run_mujoco_episode(course, planner, seed, options=opts).summary
         out.append(

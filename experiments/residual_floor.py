@@ -33,7 +33,8 @@ def load(path: str | Path) -> dict[str, np.ndarray]:
     step ``u[k-1] = touchdown[k-1] - touchdown[k-2]`` (step k-1's stance is step k-2's
     touchdown).
     """
-    rows = list(csv.DictReader(open(path)))
+    with open(path, newline="") as f:
+        rows = list(csv.DictReader(f))
     val = {k: np.array([float(r[k]) if r[k] != "" else np.nan for r in rows]) for k in rows[0]}
     td = np.column_stack([val["touchdown_x"], val["touchdown_y"]])
     T, failed = val["actual_T"], val["failed"]
@@ -68,10 +69,11 @@ def describe(
 
     ``fit``: the steps the regression is fitted on (default ``d`` itself, in sample).
     """
-    X, Xf = features(d), features(fit if fit is not None else d)
+    fit = d if fit is None else fit
+    X, Xf = features(d), features(fit)
     res = {"rms": [], "mean": [], "about_mean": [], "left_by_gait_fit": []}
     for key in ("rx", "ry"):
-        y, yf = d[key], (fit if fit is not None else d)[key]
+        y, yf = d[key], fit[key]
         res["rms"].append(float(np.sqrt(np.mean(y**2))))
         res["mean"].append(float(np.mean(y)))
         res["about_mean"].append(float(np.std(y)))
