@@ -26,9 +26,13 @@ residual holds the push).
 single support, :data:`LOAD_CANDIDATES`) on the same 34 episodes and by the same rule, at
 the chosen height weight.
 
+``--study swing`` measures ``MUJOCO_SWING_WEIGHT`` (the swing-foot task's position weight,
+:data:`SWING_CANDIDATES`) on the same 34 episodes and by the same rule, at the chosen height
+weight and load.
+
 Usage: ``PYTHONPATH=. python experiments/controller_settings.py OUT.json [I,J,...]
-[--study gait|height|load]`` (the candidates' indices; default all; about 7 min per candidate on
-the shared 2-core machine, 15 min with ``--study height`` or ``load``).
+[--study gait|height|load|swing]`` (the candidates' indices; default all; about 7 min per
+candidate on the shared 2-core machine, 15 min with ``--study height``, ``load`` or ``swing``).
 """
 
 from __future__ import annotations
@@ -54,6 +58,10 @@ HEIGHT_CANDIDATES = [100.0, 300.0, 1000.0, 3000.0]
 
 LOAD_CANDIDATES = [0.0, 0.2, 0.4]
 """Stance loads (fractions of the weight, ``--study load``); the first was shipped."""
+
+SWING_CANDIDATES = [100.0, 300.0, 1000.0]
+"""Swing-task position weights (``--study swing``); the first is shipped."""
+
 
 FLAT_L = (0.2, 0.3, 0.4, 0.5)
 TUNING_SEEDS = range(1000, 1010)
@@ -112,6 +120,8 @@ def candidates(study: str) -> list[tuple[float, float, float, float]]:
         return [(H, f, c, load) for c in HEIGHT_CANDIDATES]
     if study == "load":
         return [(H, f, w, c) for c in LOAD_CANDIDATES]
+    if study == "swing":
+        return [(H, f, w, load, c) for c in SWING_CANDIDATES]
     return [(cH, cf, w, load) for cH, cf in CANDIDATES]
 
 
@@ -121,9 +131,12 @@ def main(path: str, only: list[int] | None = None, study: str = "gait") -> None:
     for i, cand in enumerate(candidates(study)):
         if only is not None and i not in only:
             continue
-        setting = dict(zip(KEYS, cand, strict=True))
+        keys = KEYS + ("swing_w",) if len(cand) == 5 else KEYS
+        setting = dict(zip(keys, cand, strict=True))
         (loop.MUJOCO_COM_HEIGHT, loop.MUJOCO_SWING_FOLLOW, loop.MUJOCO_HEIGHT_WEIGHT,
-         loop.MUJOCO_STANCE_LOAD) = cand  # fmt: skip
+         loop.MUJOCO_STANCE_LOAD) = cand[:4]  # fmt: skip
+        if len(cand) == 5:
+            loop.MUJOCO_SWING_WEIGHT = cand[4]
         try:
             model, stats = calibrate(seed=0, episodes=1, iterations=2, track_walks=0)
         except (RuntimeError, ValueError) as e:  # a candidate that cannot be calibrated
@@ -148,13 +161,13 @@ def main(path: str, only: list[int] | None = None, study: str = "gait") -> None:
             json.dump(results, f, indent=1, default=str)
     ok = [r for r in results if "error" not in r]
     best = max(ok, key=lambda r: (r["completed"], -r["residual_median_m"]))
-    print("chosen:", {k: best[k] for k in KEYS})
+    print("chosen:", {k: best[k] for k in KEYS + ("swing_w",) if k in best})
 
 
 if __name__ == "__main__":
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("out", help="results file (JSON), rewritten after every candidate")
     ap.add_argument("only", nargs="?", help="candidate indices, e.g. 0,2 (default: all)")
-    ap.add_argument("--study", choices=("gait", "height", "load"), default="gait")
+    ap.add_argument("--study", choices=("gait", "height", "load", "swing"), default="gait")
     a = ap.parse_args()
     main(a.out, [int(i) for i in a.only.split(",")] if a.only else None, a.study)

@@ -107,6 +107,14 @@ courses with pushes by ``experiments/controller_settings.py --study height``
 (docs/mujoco.md, round 8: 100, 300, 1000, 3000; 300 completes the most, 100 was shipped
 before)."""
 
+MUJOCO_SWING_WEIGHT = 100.0
+"""``WBCGains.swing_w`` of the MuJoCo loop's whole-body QP, position rows (the rotation rows
+stay 30): the swing-foot task's weight against the pelvis height (``MUJOCO_HEIGHT_WEIGHT``)
+and the torso; the controller default. ``experiments/controller_settings.py --study swing``
+measured 300 and 1000 on the tuning set (docs/mujoco.md, round 9: 19 and 18 of 34, against
+20 at 100) and kept 100. Not recorded in model files (the shipped one was calibrated at
+100)."""
+
 MUJOCO_STANCE_LOAD = 0.0
 """``WalkerConfig.stance_load`` of the MuJoCo loop: the stance foot's least normal force in
 single support, a fraction of the weight. Chosen by ``experiments/controller_settings.py
@@ -217,7 +225,12 @@ class MujocoOptions:
             stance_load=MUJOCO_STANCE_LOAD,
         )
     )
-    gains: WBCGains | None = field(default_factory=lambda: WBCGains(height_w=MUJOCO_HEIGHT_WEIGHT))
+    gains: WBCGains | None = field(
+        default_factory=lambda: WBCGains(
+            height_w=MUJOCO_HEIGHT_WEIGHT,
+            swing_w=np.array([MUJOCO_SWING_WEIGHT] * 3 + [30.0] * 3),
+        )
+    )
     fps: float = 30.0
     width: int = 640
     height: int = 360
