@@ -1,5 +1,6 @@
 """The footstep-opt command line: contracts of DESIGN.md and one-line errors."""
 
+import csv
 import json
 import subprocess
 import sys
@@ -233,3 +234,22 @@ def test_qp_solver_errors_are_one_line(tmp_path, capsys, argv, needle):
     assert main([*argv, "--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("error: --qp-solver: ") and needle in err[0]
+
+
+def test_sweep_takes_a_list_of_step_weight_bases(tmp_path):
+    """``--beta-base 0.5,10`` on ``sweep``: one group per base, each recorded in the rows."""
+    out = tmp_path / "sw"
+    argv = ["sweep", "--sim", "rom", "--profile", "II", "--seeds", "0:1", "--steps", "3"]
+    assert main([*argv, "--beta-base", "0.5,10", "--out", str(out)]) == 0
+    rows = list(csv.DictReader((out / "episodes.csv").open()))
+    assert sorted(float(r["spec_beta_base"]) for r in rows) == [0.5, 10.0]
+    groups = json.loads((out / "aggregate.json").read_text())["groups"]
+    assert sorted(g["options"] for g in groups) == ["beta_base=0.5", "beta_base=10.0"]
+
+
+@pytest.mark.parametrize("bad", ["0.5,abc", "0,1", "nan", ","])
+def test_a_bad_step_weight_base_list_is_one_error(tmp_path, capsys, bad):
+    argv = ["sweep", "--sim", "rom", "--profile", "II", "--seeds", "0:1", "--steps", "2"]
+    assert main([*argv, "--beta-base", bad, "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error:") and "beta-base" in err[0]

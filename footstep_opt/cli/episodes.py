@@ -153,6 +153,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         "ankle": [parse_ankle(v) for v in split_list(args.ankle, name="--ankle")],
         "qp_weights": split_list(args.qp_weights, name="--qp-weights"),
         "qp_target": split_list(args.qp_target, name="--qp-target"),
+        "beta_base": split_list(args.beta_base, float, name="--beta-base"),
     }
     check_model(args.model)
     check_pushes(args.pushes)
@@ -164,7 +165,6 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         preset=args.preset,
         steps=args.steps,
         approach=args.approach,
-        beta_base=args.beta_base,
         model=args.model,
         pushes=args.pushes,
     )
@@ -173,7 +173,16 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         for s in {(x.profile, x.L, x.W, x.seed): x for x in specs}.values():
             course_for(s)
         for s in {
-            (x.planner, x.z_target, x.z_bounds, x.stones, x.horizon, x.qp_weights, x.qp_target): x
+            (
+                x.planner,
+                x.z_target,
+                x.z_bounds,
+                x.stones,
+                x.horizon,
+                x.qp_weights,
+                x.qp_target,
+                x.beta_base,
+            ): x
             for x in specs
         }.values():
             planner_for(s)

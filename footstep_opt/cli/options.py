@@ -35,7 +35,10 @@ def planner_options(p: argparse.ArgumentParser, lists: bool) -> None:
         "so that every planner meets the stones from the same state)",
     )
     p.add_argument(
-        "--beta-base", type=float, default=None, help="step weight beta^k = base^(4-k) (paper: 10)"
+        "--beta-base",
+        type=str if lists else float,
+        default=None,
+        help="step weight beta^k = base^(4-k) (paper: 10, the default)" + suffix,
     )
     p.add_argument(
         "--ankle",
