@@ -107,22 +107,22 @@ def _worst(residual) -> float:
     return max(v) if v else float("nan")
 
 
-KEYS = ("com_height", "swing_follow", "height_w", "stance_load")
+KEYS = ("com_height", "swing_follow", "height_w", "stance_load", "swing_w")
 """The loop settings of a candidate (``loop.MUJOCO_COM_HEIGHT``, ``MUJOCO_SWING_FOLLOW``,
-``MUJOCO_HEIGHT_WEIGHT``, ``MUJOCO_STANCE_LOAD``)."""
+``MUJOCO_HEIGHT_WEIGHT``, ``MUJOCO_STANCE_LOAD``, ``MUJOCO_SWING_WEIGHT``)."""
 
 
-def candidates(study: str) -> list[tuple[float, float, float, float]]:
+def candidates(study: str) -> list[tuple[float, float, float, float, float]]:
     """The candidate settings of ``study`` (the others at the loop's current values)."""
     H, f = loop.MUJOCO_COM_HEIGHT, loop.MUJOCO_SWING_FOLLOW
-    w, load = loop.MUJOCO_HEIGHT_WEIGHT, loop.MUJOCO_STANCE_LOAD
+    w, load, sw = loop.MUJOCO_HEIGHT_WEIGHT, loop.MUJOCO_STANCE_LOAD, loop.MUJOCO_SWING_WEIGHT
     if study == "height":
-        return [(H, f, c, load) for c in HEIGHT_CANDIDATES]
+        return [(H, f, c, load, sw) for c in HEIGHT_CANDIDATES]
     if study == "load":
-        return [(H, f, w, c) for c in LOAD_CANDIDATES]
+        return [(H, f, w, c, sw) for c in LOAD_CANDIDATES]
     if study == "swing":
         return [(H, f, w, load, c) for c in SWING_CANDIDATES]
-    return [(cH, cf, w, load) for cH, cf in CANDIDATES]
+    return [(cH, cf, w, load, sw) for cH, cf in CANDIDATES]
 
 
 def main(path: str, only: list[int] | None = None, study: str = "gait") -> None:
@@ -131,12 +131,9 @@ def main(path: str, only: list[int] | None = None, study: str = "gait") -> None:
     for i, cand in enumerate(candidates(study)):
         if only is not None and i not in only:
             continue
-        keys = KEYS + ("swing_w",) if len(cand) == 5 else KEYS
-        setting = dict(zip(keys, cand, strict=True))
+        setting = dict(zip(KEYS, cand, strict=True))
         (loop.MUJOCO_COM_HEIGHT, loop.MUJOCO_SWING_FOLLOW, loop.MUJOCO_HEIGHT_WEIGHT,
-         loop.MUJOCO_STANCE_LOAD) = cand[:4]  # fmt: skip
-        if len(cand) == 5:
-            loop.MUJOCO_SWING_WEIGHT = cand[4]
+         loop.MUJOCO_STANCE_LOAD, loop.MUJOCO_SWING_WEIGHT) = cand  # fmt: skip
         try:
             model, stats = calibrate(seed=0, episodes=1, iterations=2, track_walks=0)
         except (RuntimeError, ValueError) as e:  # a candidate that cannot be calibrated
@@ -161,7 +158,7 @@ def main(path: str, only: list[int] | None = None, study: str = "gait") -> None:
             json.dump(results, f, indent=1, default=str)
     ok = [r for r in results if "error" not in r]
     best = max(ok, key=lambda r: (r["completed"], -r["residual_median_m"]))
-    print("chosen:", {k: best[k] for k in KEYS + ("swing_w",) if k in best})
+    print("chosen:", {k: best[k] for k in KEYS})
 
 
 if __name__ == "__main__":

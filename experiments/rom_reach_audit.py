@@ -28,7 +28,8 @@ from footstep_opt.rom import run_episode
 HIP_Y = 0.091
 """Lateral offset of Digit's hip-pitch joints from the pelvis centre, m (digit.xml)."""
 HIP_Z = 0.81
-"""Height of the hips above the ground while walking (MuJoCo loop, round 9), m."""
+"""Height of the hips above the ground while walking, m (the MuJoCo loop on tuning seeds
+1000 and 1038 with pushes: 0.80-0.83 m; round 9)."""
 LEG = 0.90
 """Hip-pitch joint to sole with the knee at its straight limit (0.91 m) less 1 cm, m."""
 MASS = 47.96

@@ -149,6 +149,14 @@ def settings_mismatch(model: Any) -> list[str]:
     return out
 
 
+def _loop_gains() -> WBCGains:
+    """The whole-body QP's gains at the loop's settings: the controller defaults with the
+    pelvis-height weight and the swing task's position weights of this module."""
+    g = WBCGains(height_w=MUJOCO_HEIGHT_WEIGHT)
+    g.swing_w[:3] = MUJOCO_SWING_WEIGHT
+    return g
+
+
 def mujoco_alip_params(model: Any = None, mass: float = 47.96) -> ALIPParams:
     """The planner's ALIP for the MuJoCo loop: the calibrated model's ``alip_height``.
 
@@ -225,12 +233,7 @@ class MujocoOptions:
             stance_load=MUJOCO_STANCE_LOAD,
         )
     )
-    gains: WBCGains | None = field(
-        default_factory=lambda: WBCGains(
-            height_w=MUJOCO_HEIGHT_WEIGHT,
-            swing_w=np.array([MUJOCO_SWING_WEIGHT] * 3 + [30.0] * 3),
-        )
-    )
+    gains: WBCGains | None = field(default_factory=_loop_gains)
     fps: float = 30.0
     width: int = 640
     height: int = 360
