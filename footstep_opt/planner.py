@@ -20,7 +20,12 @@ Options the paper leaves open (DESIGN.md, "Findings"), compared by the sweeps:
     increments between stones are the desired steps); ``"paper"``: (11) with the previous
     plan's touchdowns standing in for the future ones, boxes around each ``u_des^k``.
 
-``preset="paper"`` selects the paper's reading (paper, hard, paper).
+``beta_base``
+    The step weights ``beta^k = base^(4-k)``: the paper's base 10 weighs the first step a
+    thousand times the last; the default 0.5 (:data:`BEST_BETA_BASE`) was chosen on ROM
+    tuning courses.
+
+``preset="paper"`` selects the paper's reading (paper, hard, paper, base 10).
 
 The one-step ALIP-QP baseline (:class:`ALIPQPPlanner`) follows Khadiv et al.: a QP over
 (next step position, its timing, the DCM offset at its end), with weights of its own
@@ -68,6 +73,15 @@ QP_WEIGHT_PRESETS = ("tuned", "khadiv")
 REFERENCE_BACKEND = "sqp-osqp"
 """Backend of the reference approach planner: converged SQP, which matches IPOPT to 1e-9
 (the bench) at a fraction of its time."""
+
+PAPER_BETA_BASE = 10.0
+"""The paper's step weight base: ``beta^k = 10^(4-k)`` (``preset="paper"``)."""
+
+BEST_BETA_BASE = 0.5
+"""The default step weight base, ``beta^k = 0.5^(4-k)``: chosen on ROM tuning courses
+(Profile II seeds 1000-1039 pushed and unpushed, a straight pushed course) by
+``experiments/planner_beta.py`` with a rule fixed before running (docs/results.md, "The
+step weight base"). The paper's 10 loses pushed courses in the ROM."""
 
 MIN_REMAINING = 0.002
 """Shortest time left before a touchdown the planner may keep, s (two control ticks)."""
@@ -149,7 +163,8 @@ class PlannerOptions:
     alpha : tuple
         Weights for (z_x, z_y, sigma, u_x, u_y).
     beta_base : float
-        beta^k = beta_base^(4-k) (paper: 10).
+        beta^k = beta_base^(4-k); default :data:`BEST_BETA_BASE` (0.5), the paper's
+        :data:`PAPER_BETA_BASE` (10) in ``preset("paper")``.
     approach_position_weight : float
         Factor on the position weights of approach (non-stone) targets: the approach is
         unconstrained, its job is to enter the stones with the right DCM, not to hit
@@ -167,7 +182,7 @@ class PlannerOptions:
     stones: str = "exact"
     period: float = 0.04
     alpha: tuple[float, float, float, float, float] = PAPER_ALPHA
-    beta_base: float = 10.0
+    beta_base: float = BEST_BETA_BASE
     approach_position_weight: float = 0.01
     approach_half_size: tuple[float, float] = (0.5, 0.2)
     qp_target: QPTarget = "stone"
@@ -190,9 +205,10 @@ class PlannerOptions:
 
     @classmethod
     def preset(cls, name: str, **overrides) -> PlannerOptions:
-        """``"paper"``: the paper's own reading; ``"best"``: the defaults."""
+        """``"paper"``: the paper's own reading (its z target, hard bounds, its stones and
+        its step weights); ``"best"``: the defaults."""
         if name == "paper":
-            base = cls(z_target="paper", z_bounds="hard", stones="paper")
+            base = cls(z_target="paper", z_bounds="hard", stones="paper", beta_base=PAPER_BETA_BASE)
         elif name == "best":
             base = cls()
         else:
@@ -471,7 +487,14 @@ class ALIPQPPlanner(MPCPlanner):
         weights: str | tuple = "tuned",
     ):
         base = options or PlannerOptions()
-        opts = replace(base, horizon=1, z_target="paper", alpha=qp_alpha(weights))
+        # N = 1: beta^1 only scales the cost; the paper's keeps the tuned weights' scale
+        opts = replace(
+            base,
+            horizon=1,
+            z_target="paper",
+            alpha=qp_alpha(weights),
+            beta_base=PAPER_BETA_BASE,
+        )
         super().__init__("alip-qp", opts, params, step_model)
 
     def reset(self, course: Course) -> None:
@@ -518,13 +541,14 @@ class ALIPQPPlanner(MPCPlanner):
 class ReferenceApproach:
     """Approach steps by a reference planner, the stones by the planner under test.
 
-    The paper drives the approach separately ("we only control the robot to reach an
-    appropriate x-velocity") and makes sure every planner meets the stones from the same
-    state. Here the reference is the default ALIP-MPC (N = 4, :data:`REFERENCE_BACKEND`),
-    which has the first stones in its preview; the planner under test takes over at the
-    first stone. Approach
-    plans carry ``extra["approach"] = True`` and the loops leave them out of the planner's
-    solve times and failure counts.
+        The paper drives the approach separately ("we only control the robot to reach an
+        appropriate x-velocity") and makes sure every planner meets the stones from the same
+        state. Here the reference is the ALIP-MPC of :data:`REFERENCE_OPTIONS` (N = 4,
+    :data:`REFERENCE_BACKEND`),
+        which has the first stones in its preview; the planner under test takes over at the
+        first stone. Approach
+        plans carry ``extra["approach"] = True`` and the loops leave them out of the planner's
+        solve times and failure counts.
     """
 
     def __init__(self, planner: MPCPlanner, reference: MPCPlanner):
@@ -548,6 +572,13 @@ class ReferenceApproach:
     @property
     def failures(self) -> int:
         return self.planner.failures
+
+
+REFERENCE_OPTIONS = PlannerOptions(beta_base=PAPER_BETA_BASE)
+"""Options of the reference approach planner: the defaults with the paper's step weights,
+fixed, so that a change of the planner's defaults does not move the state in which every
+planner meets the first stone (the approach belongs to the course, not to the planner
+under test)."""
 
 
 def make_planner(
@@ -586,5 +617,5 @@ def make_planner(
     if approach != "reference":
         raise ValueError(f"approach must be 'reference' or 'self', got {approach!r}")
     return ReferenceApproach(
-        planner, MPCPlanner(REFERENCE_BACKEND, PlannerOptions(), params, step_model)
+        planner, MPCPlanner(REFERENCE_BACKEND, REFERENCE_OPTIONS, params, step_model)
     )

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 
 from footstep_opt.cli.errors import UserError
@@ -19,6 +20,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--walks", type=int, default=2, help="walks per round")
     p.add_argument("--rounds", type=int, default=2, help="walk-and-fit rounds")
     p.add_argument("--prior", default=None, help="model file of the first walk")
+    p.add_argument(
+        "--beta-base",
+        type=float,
+        default=None,
+        help="step weight base of the calibration's planners (default: the paper's 10, "
+        "which the shipped model was calibrated with)",
+    )
     p.add_argument("--out", required=True, help="model file to write (TOML)")
     p.set_defaults(func=cmd_calibrate)
 
@@ -34,10 +42,15 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
         prior = load_model(args.prior) if args.prior else None
     except ModelFileError as exc:
         raise UserError(f"--prior: {exc}") from None
+    kw = {}
+    if args.beta_base is not None:
+        if not (math.isfinite(args.beta_base) and args.beta_base > 0):
+            raise UserError(f"--beta-base: must be a positive number, got {args.beta_base}")
+        kw["beta_base"] = args.beta_base
     try:
         path = run_calibrate(
             args.seed, args.out, progress=True, steps=args.steps, episodes=args.walks,
-            iterations=args.rounds, prior=prior,
+            iterations=args.rounds, prior=prior, **kw,
         )  # fmt: skip
     except RuntimeError as exc:
         raise UserError(str(exc)) from None

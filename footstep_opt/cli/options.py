@@ -38,7 +38,8 @@ def planner_options(p: argparse.ArgumentParser, lists: bool) -> None:
         "--beta-base",
         type=str if lists else float,
         default=None,
-        help="step weight beta^k = base^(4-k) (paper: 10, the default)" + suffix,
+        help="step weight beta^k = base^(4-k) (default 0.5, chosen on ROM tuning courses; "
+        "the paper's 10 with --preset paper)" + suffix,
     )
     p.add_argument(
         "--ankle",

@@ -49,6 +49,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
     from footstep_opt.analysis import figures
     from footstep_opt.episode import fmt_optional as fo
     from footstep_opt.experiments.spec import EpisodeSpec, course_for, run_spec
+    from footstep_opt.planner import BEST_BETA_BASE
     from footstep_opt.terrain import ProfileError
 
     validate_backend(args.backend)
@@ -108,7 +109,8 @@ def cmd_compare(args: argparse.Namespace) -> int:
     table = "\n".join(rows)
     qs = results["ALIP-QP"].summary
     note = (
-        "ALIP-MPC: the paper's weights, untuned. ALIP-QP: "
+        f"ALIP-MPC: the paper's alpha, step weight base {BEST_BETA_BASE:g} (chosen on ROM "
+        "tuning courses, docs/results.md 'The step weight base'). ALIP-QP: "
         f"--qp-weights {qs.get('qp_weights')} (alpha {qs.get('qp_alpha')}), "
         f"--qp-target {qs.get('qp_target')} (docs/backends.md, 'ALIP-QP tuning protocol')."
     )

@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from footstep_opt.alip import ALIPParams
-from footstep_opt.planner import make_planner
+from footstep_opt.planner import PAPER_BETA_BASE, make_planner
 from footstep_opt.sim.calibration import (
     CAL_L,
     CAL_T,
@@ -60,13 +60,22 @@ TRACK_QUANTILE = 0.99
 """The placement margin per axis is this quantile of the touchdown tracking error
 ``|touchdown - last plan|`` over the tracking walks' steps."""
 
+CAL_BETA_BASE = PAPER_BETA_BASE
+"""Step weight base of the calibration's planners (the commanded walk and the tracking
+walks): the paper's 10, which the shipped model was calibrated with, fixed so that a
+change of the planner's default does not move the model (``calibrate --beta-base``)."""
+
 TRACK_DROP = 2
 """Steps before the end of a tracking walk that ended early (a fall or the viability
 check) that are left out: they belong to the failure, not to the controller's tracking."""
 
 
 def collect(
-    model: LoopModel, seed: int, n_steps: int, backend: str = "ipopt"
+    model: LoopModel,
+    seed: int,
+    n_steps: int,
+    backend: str = "ipopt",
+    beta_base: float = CAL_BETA_BASE,
 ) -> tuple[list[StepSample], dict[str, Any]]:
     """Walk the calibration course of ``seed`` in MuJoCo with ``model``; the step samples.
 
@@ -83,7 +92,9 @@ def collect(
     """
     course, T_cmd = calibration_course(seed, n_steps)
     params = ALIPParams(mass=MASS, height=model.alip_height)
-    mpc = make_planner("mpc", backend, 4, params=params, approach="self", step_model=model)
+    mpc = make_planner(
+        "mpc", backend, 4, params=params, approach="self", step_model=model, beta_base=beta_base
+    )
     planner = CommandedTimingPlanner(mpc, T_cmd)
     ticks: list[tuple[int, float, np.ndarray, np.ndarray]] = []
 
@@ -110,11 +121,13 @@ def track(
     n_steps: int,
     pushes: str = TRACK_PUSHES,
     backend: str = "ipopt",
+    beta_base: float = CAL_BETA_BASE,
 ) -> tuple[np.ndarray, dict[str, Any]]:
     """A tracking walk: how far the controller lands from the planner's last plan.
 
     The calibration course of ``seed`` (flat ground, random commanded L and W) walked by
-    the plain MPC (the paper's weights, the course's 0.2 x 0.1 m boxes, which bind after
+    the plain MPC (the paper's weights, :data:`CAL_BETA_BASE`, the course's 0.2 x 0.1 m
+    boxes, which bind after
     a push) with ``model`` and the random ``pushes`` of ``seed``: the perturbed, short and
     fast steps where a plan sits on its box edge. No scored course is used.
 
@@ -131,7 +144,7 @@ def track(
     course, _ = calibration_course(seed, n_steps)
     course = with_random_pushes(course, pushes, seed)
     params = ALIPParams(mass=MASS, height=model.alip_height)
-    mpc = make_planner("mpc", backend, 4, params=params, step_model=model)
+    mpc = make_planner("mpc", backend, 4, params=params, step_model=model, beta_base=beta_base)
     opts = MujocoOptions(alip=params, dcm_height=model.dcm_height)
     res = run_mujoco_episode(course, mpc, seed, options=opts)
     e = np.array(
@@ -169,6 +182,7 @@ def calibrate(
     prior: LoopModel | None = None,
     progress: bool = False,
     track_walks: int = 4,
+    beta_base: float = CAL_BETA_BASE,
 ) -> tuple[LoopModel, dict[str, Any]]:
     """Fit the model; returns ``(model, stats)`` (``stats`` as written in ``[fit]``).
 
@@ -188,13 +202,15 @@ def calibrate(
         Walk-and-fit rounds, each walking with the previous round's model.
     prior : LoopModel, optional
         The model of the first walk (default :data:`PRIOR`).
+    beta_base : float
+        Step weight base of the calibration's planners (default :data:`CAL_BETA_BASE`).
     """
     model = prior or PRIOR
     history = []
     for it in range(iterations):
         samples, walks = [], []
         for e in range(episodes):
-            s, info = collect(model, 1000 * seed + e, steps)
+            s, info = collect(model, 1000 * seed + e, steps, beta_base=beta_base)
             samples += s
             walks.append(info)
             if progress:
@@ -214,7 +230,7 @@ def calibrate(
     if track_walks > 0:
         errs, fails = [], 0
         for w in range(track_walks):
-            e, info = track(model, 1000 * seed + 500 + w, steps)
+            e, info = track(model, 1000 * seed + 500 + w, steps, beta_base=beta_base)
             errs.append(e)
             fails += info["failure"] is not None
             if progress:
@@ -229,6 +245,7 @@ def calibrate(
     stats.update(
         **loop_settings(),
         seed=int(seed),
+        planner_beta_base=float(beta_base),
         walks_per_round=int(episodes),
         steps_per_walk=int(steps),
         rounds=int(iterations),
