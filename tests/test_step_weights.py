@@ -44,3 +44,48 @@ def test_a_lower_base_survives_a_push_that_the_papers_base_loses():
     tuned = run_spec(EpisodeSpec(beta_base=0.5, **spec)).summary
     assert not paper["completed"] and "viability" in paper["failure"]["reason"]
     assert tuned["completed"] and tuned["rmse_m"] < 0.05
+
+
+def test_the_default_is_the_tuned_base_and_the_paper_preset_keeps_ten():
+    from footstep_opt.planner import BEST_BETA_BASE, PAPER_BETA_BASE
+
+    assert PlannerOptions().beta_base == BEST_BETA_BASE == 0.5
+    assert PlannerOptions.preset("paper").beta_base == PAPER_BETA_BASE == 10.0
+    # an explicit base still wins over the preset's
+    assert PlannerOptions.preset("paper", beta_base=0.5).beta_base == 0.5
+
+
+def test_the_approach_and_the_one_step_qp_keep_the_papers_base():
+    """The reference approach is part of the course (every planner meets the first stone
+    from the same state, whatever the planner defaults), and at N = 1 the base only scales
+    the QP's cost: both keep the paper's 10, so neither moves with the MPC's default."""
+    from footstep_opt.planner import PAPER_BETA_BASE, make_planner
+
+    mpc = make_planner("mpc", "ipopt", 4)
+    assert mpc.planner.options.beta_base == 0.5
+    assert mpc.reference.options.beta_base == PAPER_BETA_BASE
+    qp = make_planner("qp", horizon=1, beta_base=0.5)
+    assert qp.planner.options.beta_base == PAPER_BETA_BASE
+    np.testing.assert_allclose(qp.planner._beta, [1000.0])
+
+
+def test_the_calibration_planners_keep_the_shipped_models_base():
+    """The shipped model was calibrated with the paper's base; calibrate's planners keep it
+    unless asked (calibrate --beta-base), so a planner default does not move the model."""
+    import inspect
+
+    from footstep_opt.experiments import calibrate as cal
+
+    assert cal.CAL_BETA_BASE == 10.0
+    for fn in (cal.calibrate, cal.collect, cal.track):
+        assert inspect.signature(fn).parameters["beta_base"].default == cal.CAL_BETA_BASE
+
+
+@pytest.mark.parametrize("bad", ["0", "-2", "nan"])
+def test_calibrate_refuses_a_bad_base(bad, tmp_path, capsys):
+    from footstep_opt.cli import main
+
+    assert main(["calibrate", "--beta-base", bad, "--out", str(tmp_path / "m.toml")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error: --beta-base")
+    assert not (tmp_path / "m.toml").exists()
