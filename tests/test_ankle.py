@@ -118,8 +118,10 @@ def test_unknown_ankle_option_is_an_error() -> None:
             "sqp-osqp-rti",
             marks=pytest.mark.xfail(
                 strict=True,
-                reason="since the loop's height weight 300 (docs/mujoco.md, round 8) the RTI "
-                "plan after the +150 N push lands 13 mm beyond its box edge at stone 5",
+                reason="with the default step weight base 0.5 the RTI reaches the 13 stones "
+                "and loses the exit (step 15, DCM outside its bounds); with the paper's 10 "
+                "(since the loop's height weight 300, docs/mujoco.md, round 8) its plan "
+                "after the +150 N push landed 13 mm beyond its box edge at stone 5",
             ),
         ),
     ],
