@@ -29,9 +29,13 @@ class InstanceError(ValueError):
     """A malformed problem instance; the message names the offending field."""
 
 
+PAPER_BETA_BASE = 10.0
+"""The paper's step weight base: ``beta^k = 10^(4-k)``."""
+
+
 def paper_beta(N: int) -> np.ndarray:
     """Paper step weights beta^k = 10^(4-k), k = 1..N."""
-    return 10.0 ** (4 - np.arange(1, N + 1, dtype=float))
+    return PAPER_BETA_BASE ** (4 - np.arange(1, N + 1, dtype=float))
 
 
 @dataclass

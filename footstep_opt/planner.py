@@ -59,7 +59,7 @@ from typing import Literal
 import numpy as np
 
 from footstep_opt import alip
-from footstep_opt.instance import PAPER_ALPHA, ProblemInstance
+from footstep_opt.instance import PAPER_ALPHA, PAPER_BETA_BASE, ProblemInstance
 from footstep_opt.solvers import make_backend
 from footstep_opt.solvers.base import Backend, Solution
 from footstep_opt.terrain import APPROACH_HALF_SIZE, Course, Target
@@ -73,9 +73,6 @@ QP_WEIGHT_PRESETS = ("tuned", "khadiv")
 REFERENCE_BACKEND = "sqp-osqp"
 """Backend of the reference approach planner: converged SQP, which matches IPOPT to 1e-9
 (the bench) at a fraction of its time."""
-
-PAPER_BETA_BASE = 10.0
-"""The paper's step weight base: ``beta^k = 10^(4-k)`` (``preset="paper"``)."""
 
 BEST_BETA_BASE = 0.5
 """The default step weight base, ``beta^k = 0.5^(4-k)``: chosen on ROM tuning courses
