@@ -59,8 +59,10 @@ HEIGHT_CANDIDATES = [100.0, 300.0, 1000.0, 3000.0]
 LOAD_CANDIDATES = [0.0, 0.2, 0.4]
 """Stance loads (fractions of the weight, ``--study load``); the first was shipped."""
 
-SWING_CANDIDATES = [100.0, 300.0, 1000.0]
-"""Swing-task position weights (``--study swing``); the first is shipped."""
+SWING_CANDIDATES = [100.0, 300.0, 1000.0, 30.0, 50.0]
+"""Swing-task position weights (``--study swing``); the first is shipped. 30 and 50 were
+added in session 12, after 300 and 1000 had lost to 100 (and the planner's default step
+weight base had become 0.5: the shipped 100 is re-run with it)."""
 
 
 FLAT_L = (0.2, 0.3, 0.4, 0.5)
