@@ -31,7 +31,8 @@ the chosen height weight.
 weight and load.
 
 Usage: ``PYTHONPATH=. python experiments/controller_settings.py OUT.json [I,J,...]
-[--study gait|height|load|swing]`` (the candidates' indices; default all; about 7 min per
+[--study gait|height|load|swing] [--pushed-seeds 1000:1020]`` (the candidates' indices;
+default all; ``--pushed-seeds``: a larger pushed tuning set; about 7 min per
 candidate on the shared 2-core machine, 15 min with ``--study height``, ``load`` or ``swing``).
 """
 
@@ -71,17 +72,18 @@ PUSHED_SEEDS = range(1000, 1020)
 PUSHES = "random:2:25:100"
 
 
-def evaluate(model, pushed: bool = False) -> list[dict]:
+def evaluate(model, pushed: bool = False, pushed_seeds: range = PUSHED_SEEDS) -> list[dict]:
     """The 14 tuning episodes with ``model`` (the loop's current settings).
 
-    ``pushed``: also Profile II seeds :data:`PUSHED_SEEDS` with :data:`PUSHES`.
+    ``pushed``: also Profile II seeds ``pushed_seeds`` (default :data:`PUSHED_SEEDS`) with
+    :data:`PUSHES`.
     """
     params = ALIPParams(mass=MASS, height=model.alip_height)
     opts = loop.MujocoOptions(alip=params, dcm_height=model.dcm_height)
     out = []
     cases = [("flat", 0, L, None) for L in FLAT_L] + [("II", s, None, None) for s in TUNING_SEEDS]
     if pushed:
-        cases += [("II", s, None, PUSHES) for s in PUSHED_SEEDS]
+        cases += [("II", s, None, PUSHES) for s in pushed_seeds]
     for prof, seed, L, pushes in cases:
         course = course_for(EpisodeSpec(sim="mujoco", profile=prof, seed=seed, L=L, pushes=pushes))
         planner = make_planner("mpc", "ipopt", 4, params=params, step_model=model)
@@ -127,7 +129,12 @@ def candidates(study: str) -> list[tuple[float, float, float, float, float]]:
     return [(cH, cf, w, load, sw) for cH, cf in CANDIDATES]
 
 
-def main(path: str, only: list[int] | None = None, study: str = "gait") -> None:
+def main(
+    path: str,
+    only: list[int] | None = None,
+    study: str = "gait",
+    pushed_seeds: range = PUSHED_SEEDS,
+) -> None:
     shipped = load_model()
     results = []
     for i, cand in enumerate(candidates(study)):
@@ -142,7 +149,7 @@ def main(path: str, only: list[int] | None = None, study: str = "gait") -> None:
             results.append({**setting, "error": str(e)})
             continue
         model = replace(model, placement_margin=shipped.placement_margin)
-        eps = evaluate(model, pushed=study != "gait")
+        eps = evaluate(model, pushed=study != "gait", pushed_seeds=pushed_seeds)
         res = [_worst(e["model_residual_rms_m"]) for e in eps if not e["pushes"]]
         row = {
             **setting,
@@ -168,5 +175,13 @@ if __name__ == "__main__":
     ap.add_argument("out", help="results file (JSON), rewritten after every candidate")
     ap.add_argument("only", nargs="?", help="candidate indices, e.g. 0,2 (default: all)")
     ap.add_argument("--study", choices=("gait", "height", "load", "swing"), default="gait")
+    ap.add_argument(
+        "--pushed-seeds",
+        default=f"{PUSHED_SEEDS.start}:{PUSHED_SEEDS.stop}",
+        help="A:B, the pushed Profile II tuning seeds (B exclusive; at or above 1000)",
+    )
     a = ap.parse_args()
-    main(a.out, [int(i) for i in a.only.split(",")] if a.only else None, a.study)
+    lo, hi = (int(x) for x in a.pushed_seeds.split(":"))
+    if not 1000 <= lo < hi:
+        ap.error("--pushed-seeds: A:B with 1000 <= A < B (tuning seeds only)")
+    main(a.out, [int(i) for i in a.only.split(",")] if a.only else None, a.study, range(lo, hi))
