@@ -40,6 +40,7 @@ from __future__ import annotations
 
 import argparse
 import json
+from collections.abc import Iterable
 from dataclasses import replace
 
 import numpy as np
@@ -48,6 +49,7 @@ import footstep_opt.sim.loop as loop
 from footstep_opt.alip import ALIPParams
 from footstep_opt.experiments.calibrate import calibrate
 from footstep_opt.experiments.spec import EpisodeSpec, course_for
+from footstep_opt.experiments.sweep import parse_seeds
 from footstep_opt.planner import make_planner
 from footstep_opt.sim.calibration import MASS, load_model
 
@@ -72,7 +74,7 @@ PUSHED_SEEDS = range(1000, 1020)
 PUSHES = "random:2:25:100"
 
 
-def evaluate(model, pushed: bool = False, pushed_seeds: range = PUSHED_SEEDS) -> list[dict]:
+def evaluate(model, pushed: bool = False, pushed_seeds: Iterable[int] = PUSHED_SEEDS) -> list[dict]:
     """The 14 tuning episodes with ``model`` (the loop's current settings).
 
     ``pushed``: also Profile II seeds ``pushed_seeds`` (default :data:`PUSHED_SEEDS`) with
@@ -133,7 +135,7 @@ def main(
     path: str,
     only: list[int] | None = None,
     study: str = "gait",
-    pushed_seeds: range = PUSHED_SEEDS,
+    pushed_seeds: Iterable[int] = PUSHED_SEEDS,
 ) -> None:
     shipped = load_model()
     results = []
@@ -181,7 +183,10 @@ if __name__ == "__main__":
         help="A:B, the pushed Profile II tuning seeds (B exclusive; at or above 1000)",
     )
     a = ap.parse_args()
-    lo, hi = (int(x) for x in a.pushed_seeds.split(":"))
-    if not 1000 <= lo < hi:
+    try:
+        pushed_seeds = parse_seeds(a.pushed_seeds)
+    except ValueError:
+        pushed_seeds = []
+    if not pushed_seeds or min(pushed_seeds) < 1000:
         ap.error("--pushed-seeds: A:B with 1000 <= A < B (tuning seeds only)")
-    main(a.out, [int(i) for i in a.only.split(",")] if a.only else None, a.study, range(lo, hi))
+    main(a.out, [int(i) for i in a.only.split(",")] if a.only else None, a.study, pushed_seeds)

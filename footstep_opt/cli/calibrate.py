@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 
 from footstep_opt.cli.errors import UserError
@@ -44,8 +43,12 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
         raise UserError(f"--prior: {exc}") from None
     kw = {}
     if args.beta_base is not None:
-        if not (math.isfinite(args.beta_base) and args.beta_base > 0):
-            raise UserError(f"--beta-base: must be a positive number, got {args.beta_base}")
+        from footstep_opt.planner import PlannerOptions
+
+        try:  # the planner's own check of the base, before any walk
+            PlannerOptions(beta_base=args.beta_base)
+        except ValueError as exc:
+            raise UserError(f"--{exc}") from None
         kw["beta_base"] = args.beta_base
     try:
         path = run_calibrate(

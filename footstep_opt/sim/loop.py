@@ -111,8 +111,10 @@ MUJOCO_SWING_WEIGHT = 100.0
 """``WBCGains.swing_w`` of the MuJoCo loop's whole-body QP, position rows (the rotation rows
 stay 30): the swing-foot task's weight against the pelvis height (``MUJOCO_HEIGHT_WEIGHT``)
 and the torso; the controller default. ``experiments/controller_settings.py --study swing``
-measured 300 and 1000 on the tuning set (docs/mujoco.md, round 9: 19 and 18 of 34, against
-20 at 100) and kept 100. Not recorded in model files (the shipped one was calibrated at
+measured 30, 50, 300 and 1000 on the tuning set (docs/mujoco.md, round 9): with the step
+weight base 0.5, 1000 led 100 by one pushed episode of twenty, and on the pushed tuning
+seeds 1000-1059 (``--pushed-seeds 1000:1060``) the two tie at 34 of 74, the rule keeping 100
+on its smaller residual. Not recorded in model files (the shipped one was calibrated at
 100)."""
 
 MUJOCO_STANCE_LOAD = 0.0
