@@ -30,10 +30,15 @@ the chosen height weight.
 :data:`SWING_CANDIDATES`) on the same 34 episodes and by the same rule, at the chosen height
 weight and load.
 
+``--study frame`` measures ``MUJOCO_SWING_FRAME`` (the swing-foot position task in the world
+or relative to the pelvis, :data:`FRAME_CANDIDATES`) on the same 34 episodes and by the same
+rule, at the shipped weights and load.
+
 Usage: ``PYTHONPATH=. python experiments/controller_settings.py OUT.json [I,J,...]
-[--study gait|height|load|swing] [--pushed-seeds 1000:1020]`` (the candidates' indices;
+[--study gait|height|load|swing|frame] [--pushed-seeds 1000:1020]`` (the candidates' indices;
 default all; ``--pushed-seeds``: a larger pushed tuning set; about 7 min per
-candidate on the shared 2-core machine, 15 min with ``--study height``, ``load`` or ``swing``).
+candidate on the shared 2-core machine, 15 min with ``--study height``, ``load``,
+``swing`` or ``frame``).
 """
 
 from __future__ import annotations
@@ -61,6 +66,9 @@ HEIGHT_CANDIDATES = [100.0, 300.0, 1000.0, 3000.0]
 
 LOAD_CANDIDATES = [0.0, 0.2, 0.4]
 """Stance loads (fractions of the weight, ``--study load``); the first was shipped."""
+
+FRAME_CANDIDATES = ["world", "pelvis"]
+"""Frames of the swing-foot position task (``--study frame``); the first is shipped."""
 
 SWING_CANDIDATES = [100.0, 300.0, 1000.0, 30.0, 50.0]
 """Swing-task position weights (``--study swing``); the first is shipped. 30 and 50 were
@@ -113,22 +121,28 @@ def _worst(residual) -> float:
     return max(v) if v else float("nan")
 
 
-KEYS = ("com_height", "swing_follow", "height_w", "stance_load", "swing_w")
+KEYS = ("com_height", "swing_follow", "height_w", "stance_load", "swing_w", "swing_frame")
 """The loop settings of a candidate (``loop.MUJOCO_COM_HEIGHT``, ``MUJOCO_SWING_FOLLOW``,
-``MUJOCO_HEIGHT_WEIGHT``, ``MUJOCO_STANCE_LOAD``, ``MUJOCO_SWING_WEIGHT``)."""
+``MUJOCO_HEIGHT_WEIGHT``, ``MUJOCO_STANCE_LOAD``, ``MUJOCO_SWING_WEIGHT``,
+``MUJOCO_SWING_FRAME``)."""
+
+STUDIES = ("gait", "height", "load", "swing", "frame")
 
 
-def candidates(study: str) -> list[tuple[float, float, float, float, float]]:
+def candidates(study: str) -> list[tuple]:
     """The candidate settings of ``study`` (the others at the loop's current values)."""
     H, f = loop.MUJOCO_COM_HEIGHT, loop.MUJOCO_SWING_FOLLOW
     w, load, sw = loop.MUJOCO_HEIGHT_WEIGHT, loop.MUJOCO_STANCE_LOAD, loop.MUJOCO_SWING_WEIGHT
+    fr = loop.MUJOCO_SWING_FRAME
     if study == "height":
-        return [(H, f, c, load, sw) for c in HEIGHT_CANDIDATES]
+        return [(H, f, c, load, sw, fr) for c in HEIGHT_CANDIDATES]
     if study == "load":
-        return [(H, f, w, c, sw) for c in LOAD_CANDIDATES]
+        return [(H, f, w, c, sw, fr) for c in LOAD_CANDIDATES]
     if study == "swing":
-        return [(H, f, w, load, c) for c in SWING_CANDIDATES]
-    return [(cH, cf, w, load, sw) for cH, cf in CANDIDATES]
+        return [(H, f, w, load, c, fr) for c in SWING_CANDIDATES]
+    if study == "frame":
+        return [(H, f, w, load, sw, c) for c in FRAME_CANDIDATES]
+    return [(cH, cf, w, load, sw, fr) for cH, cf in CANDIDATES]
 
 
 def main(
@@ -144,7 +158,8 @@ def main(
             continue
         setting = dict(zip(KEYS, cand, strict=True))
         (loop.MUJOCO_COM_HEIGHT, loop.MUJOCO_SWING_FOLLOW, loop.MUJOCO_HEIGHT_WEIGHT,
-         loop.MUJOCO_STANCE_LOAD, loop.MUJOCO_SWING_WEIGHT) = cand  # fmt: skip
+         loop.MUJOCO_STANCE_LOAD, loop.MUJOCO_SWING_WEIGHT,
+         loop.MUJOCO_SWING_FRAME) = cand  # fmt: skip
         try:
             model, stats = calibrate(seed=0, episodes=1, iterations=2, track_walks=0)
         except (RuntimeError, ValueError) as e:  # a candidate that cannot be calibrated
@@ -176,7 +191,7 @@ if __name__ == "__main__":
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("out", help="results file (JSON), rewritten after every candidate")
     ap.add_argument("only", nargs="?", help="candidate indices, e.g. 0,2 (default: all)")
-    ap.add_argument("--study", choices=("gait", "height", "load", "swing"), default="gait")
+    ap.add_argument("--study", choices=STUDIES, default="gait")
     ap.add_argument(
         "--pushed-seeds",
         default=f"{PUSHED_SEEDS.start}:{PUSHED_SEEDS.stop}",

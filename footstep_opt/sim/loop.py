@@ -117,6 +117,11 @@ seeds 1000-1059 (``--pushed-seeds 1000:1060``) the two tie at 34 of 74, the rule
 on its smaller residual. Not recorded in model files (the shipped one was calibrated at
 100)."""
 
+MUJOCO_SWING_FRAME = "world"
+"""``WBCGains.swing_frame`` of the MuJoCo loop's whole-body QP: the frame of the swing-foot
+position task (``"world"`` or ``"pelvis"``). Measured on the tuning set by
+``experiments/controller_settings.py --study frame`` (docs/mujoco.md, round 10)."""
+
 MUJOCO_STANCE_LOAD = 0.0
 """``WalkerConfig.stance_load`` of the MuJoCo loop: the stance foot's least normal force in
 single support, a fraction of the weight. Chosen by ``experiments/controller_settings.py
@@ -153,8 +158,8 @@ def settings_mismatch(model: Any) -> list[str]:
 
 def _loop_gains() -> WBCGains:
     """The whole-body QP's gains at the loop's settings: the controller defaults with the
-    pelvis-height weight and the swing task's position weights of this module."""
-    g = WBCGains(height_w=MUJOCO_HEIGHT_WEIGHT)
+    pelvis-height weight, the swing task's position weights and frame of this module."""
+    g = WBCGains(height_w=MUJOCO_HEIGHT_WEIGHT, swing_frame=MUJOCO_SWING_FRAME)
     g.swing_w[:3] = MUJOCO_SWING_WEIGHT
     return g
 

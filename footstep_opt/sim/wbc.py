@@ -35,6 +35,9 @@ from footstep_opt.sim.model import FOOT_HALF, SIDES, DigitModel
 
 _OK = ("solved", "solved inaccurate", "maximum iterations reached")
 
+SWING_FRAMES = ("world", "pelvis")
+"""Frames of the swing-foot position task (:attr:`WBCGains.swing_frame`)."""
+
 
 def orientation_error(R: np.ndarray, R_des: np.ndarray) -> np.ndarray:
     """Rotation vector (rad, world axes) that takes ``R`` to ``R_des``.
@@ -77,6 +80,12 @@ class WBCGains:
     )
     swing_rot_kp: float = 400.0
     swing_rot_kd: float = 40.0
+    swing_frame: str = "world"
+    """Frame of the swing-foot position task: ``"world"`` (the foot's world acceleration)
+    or ``"pelvis"`` (the foot's acceleration relative to the pelvis origin, world axes:
+    the pelvis's own translational acceleration does not count towards the task, so the QP
+    cannot move the body to move the foot; the feedforward subtracts the previous tick's
+    planned pelvis acceleration). The feedback error is the same in both (world error)."""
     posture_kp: float = 50.0
     posture_kd: float = 10.0
     posture_w: float = 0.05
@@ -183,6 +192,12 @@ class WholeBodyController:
         hx, hy = FOOT_HALF * sole_scale
         self.corners = np.array([[hx, hy, 0.0], [hx, -hy, 0.0], [-hx, hy, 0.0], [-hx, -hy, 0.0]])
         self.q_nominal = None if q_nominal is None else np.asarray(q_nominal, float).copy()
+        if self.gains.swing_frame not in SWING_FRAMES:
+            raise ValueError(
+                f"swing_frame must be one of {', '.join(SWING_FRAMES)}, "
+                f"got {self.gains.swing_frame!r}"
+            )
+        self._swing_rel = self.gains.swing_frame == "pelvis"
 
         # ---- index bookkeeping (done once) ----
         if not np.array_equal(np.sort(dm.act_dof), np.arange(6, nv)):
@@ -209,6 +224,7 @@ class WholeBodyController:
         self.jcom = np.zeros((3, nv))
         self.Jfoot = {s: np.zeros((6, nv)) for s in SIDES}
         self.Jdqd = {s: np.zeros(6) for s in SIDES}
+        self.Jrel = np.zeros((6, nv))
         self.A = np.zeros((self.m_rows, self.n))
         self.l = np.zeros(self.m_rows)
         self.u = np.zeros(self.m_rows)
@@ -437,7 +453,17 @@ class WholeBodyController:
             )
             Rf = d.site_xmat[site].reshape(3, 3)
             a6[3:] = g.swing_rot_kp * orientation_error(Rf, cmd.swing_R) - g.swing_rot_kd * v6[3:]
-            self._add_task(J, a6 - self.Jdqd[s], g.swing_w)
+            a6 -= self.Jdqd[s]
+            if self._swing_rel:
+                # r = p_foot - p_pelvis: J_r = J_foot - [I 0] (the free joint's linear
+                # velocity is the pelvis origin's, world axes; its Jdot qd is 0)
+                Jr = self.Jrel
+                Jr[:3] = J[:3]
+                Jr[:3, :3] -= np.eye(3)
+                Jr[3:] = J[3:]
+                a6[:3] -= self.x[:3]
+                J = Jr
+            self._add_task(J, a6, g.swing_w)
         # weak posture task on the leg joints
         if self.q_nominal is not None and g.posture_w > 0:
             idx = self.leg_dofs
