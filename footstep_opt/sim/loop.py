@@ -122,6 +122,12 @@ MUJOCO_SWING_FRAME = "world"
 position task (``"world"`` or ``"pelvis"``). Measured on the tuning set by
 ``experiments/controller_settings.py --study frame`` (docs/mujoco.md, round 10)."""
 
+MUJOCO_SWING_XY_END = 1.0
+"""``WalkerConfig.swing_xy_end`` of the MuJoCo loop: the phase at which the swing foot's
+horizontal reference reaches its target (1: at the planned touchdown). Measured on the
+tuning set by ``experiments/controller_settings.py --study arrival`` (docs/mujoco.md,
+round 10)."""
+
 MUJOCO_STANCE_LOAD = 0.0
 """``WalkerConfig.stance_load`` of the MuJoCo loop: the stance foot's least normal force in
 single support, a fraction of the weight. Chosen by ``experiments/controller_settings.py
@@ -238,6 +244,7 @@ class MujocoOptions:
             com_height=MUJOCO_COM_HEIGHT,
             swing_follow=MUJOCO_SWING_FOLLOW,
             stance_load=MUJOCO_STANCE_LOAD,
+            swing_xy_end=MUJOCO_SWING_XY_END,
         )
     )
     gains: WBCGains | None = field(default_factory=_loop_gains)

@@ -1,10 +1,14 @@
 """Swing-foot trajectory in the phase variable, re-targeted continuously.
 
 Horizontal motion (x, y, world frame, m): a quintic in the phase ``tau`` from the lift-off
-position to the touchdown target with zero velocity and acceleration at both ends. When the
-target changes at phase ``tau_i`` the remaining motion is replaced by a new quintic on
-``[tau_i, 1]`` that starts from the current desired position, ``d/dtau`` and ``d2/dtau2``, so
-the desired trajectory stays C2 in ``tau``.
+position to the touchdown target with zero velocity and acceleration at both ends, over
+``[0, xy_end]`` (``xy_end <= 1``: the foot arrives above its target before the planned
+touchdown and descends vertically for the rest, so that a lag of the foot behind its
+reference has time to decay and a late touchdown adds no horizontal motion). When the target
+changes at phase ``tau_i`` the remaining motion is replaced by a new quintic on
+``[tau_i, xy_end]`` (on ``[tau_i, 1]`` once ``tau_i > xy_end - MIN_XY_SPAN``) that starts
+from the current desired position, ``d/dtau`` and ``d2/dtau2``, so the desired trajectory
+stays C2 in ``tau``.
 
 Vertical motion: ``z(tau) = z0 + (zT - z0) s(tau) + h 64 tau^3 (1 - tau)^3
 + v_td tau^2 (tau - 1)`` with the quintic blend ``s`` (zero velocity and acceleration at both
@@ -20,6 +24,10 @@ linear, (19), (20)).
 from __future__ import annotations
 
 import numpy as np
+
+MIN_XY_SPAN = 0.05
+"""Shortest phase span (dimensionless) of a re-targeted horizontal quintic that still ends at
+``xy_end``; a later re-target ends at ``tau = 1``."""
 
 
 def _quintic_coeffs(p0: np.ndarray, v0: np.ndarray, a0: np.ndarray, p1: np.ndarray) -> np.ndarray:
@@ -95,6 +103,9 @@ class SwingTrajectory:
     v0_tau : (2,) array, optional
         Horizontal ``d/dtau`` at lift-off (m per unit phase; velocity times the planned
         duration). Default zero.
+    xy_end : float
+        Phase at which the horizontal motion reaches the target, in ``(0, 1]`` (default 1:
+        at the planned touchdown).
     """
 
     def __init__(
@@ -106,7 +117,12 @@ class SwingTrajectory:
         min_retarget_margin: float = 0.05,
         td_slope: float = 0.0,
         v0_tau: np.ndarray | None = None,
+        xy_end: float = 1.0,
     ) -> None:
+        if not 0.0 < xy_end <= 1.0:
+            raise ValueError(f"xy_end must be in (0, 1], got {xy_end}")
+        self.xy_end = float(xy_end)
+        self._xy_stop = self.xy_end
         p0 = np.asarray(p0, dtype=float)
         self.p0 = p0.copy()
         self.apex = float(apex)
@@ -122,7 +138,8 @@ class SwingTrajectory:
         self.target = tgt[:2].copy()
         self.tau_i = 0.0
         dp0 = np.zeros(2) if v0_tau is None else np.asarray(v0_tau, dtype=float)[:2]
-        self.coef = _quintic_coeffs(p0[:2], dp0, np.zeros(2), self.target)
+        # d/dtau at lift-off in the quintic's own variable s = tau / xy_end
+        self.coef = _quintic_coeffs(p0[:2], dp0 * self.xy_end, np.zeros(2), self.target)
         # vertical re-plan (late re-targets only): quintic + bump on [tau_z, 1]
         self.tau_z: float | None = None
         self.zcoef = np.zeros(6)
@@ -133,10 +150,10 @@ class SwingTrajectory:
     # ---------------------------------------------------------------------------------
     def _xy(self, tau: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """x, y and their first/second derivatives in ``tau`` (m, m, m)."""
-        span = 1.0 - self.tau_i
+        span = self._xy_stop - self.tau_i
         s = min(max((tau - self.tau_i) / span, 0.0), 1.0)
         p, dp, ddp = _poly_eval(self.coef, s)
-        if tau >= 1.0:
+        if tau >= self._xy_stop:
             dp = dp * 0.0
             ddp = ddp * 0.0
         return p, dp / span, ddp / (span * span)
@@ -182,10 +199,13 @@ class SwingTrajectory:
         if tau >= 1.0 - 1e-9:
             # the phase is over (late touchdown): hold the new point
             self.tau_i = 1.0 - 1e-9
+            self._xy_stop = 1.0
             self.coef = _quintic_coeffs(new, np.zeros(2), np.zeros(2), new)
             self.target = new.copy()
             return
         p, dp, ddp = self._xy(tau)
+        stop = self.xy_end if tau <= self.xy_end - MIN_XY_SPAN else 1.0
+        span_xy = stop - tau
         span = 1.0 - tau
         d_rem = float(np.linalg.norm(new - p))
         z, dz, ddz = self._z(tau)
@@ -200,7 +220,8 @@ class SwingTrajectory:
             self.zbump = need - max(z - self.z_td, 0.0)
             self.n_lifts += 1
         self.tau_i = float(tau)
-        self.coef = _quintic_coeffs(p, dp * span, ddp * span * span, new)
+        self._xy_stop = stop
+        self.coef = _quintic_coeffs(p, dp * span_xy, ddp * span_xy * span_xy, new)
         self.target = new.copy()
 
     def evaluate(self, tau: float, tau_dot: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -175,6 +175,10 @@ class WalkerConfig:
         latest planned touchdown time (``t > T - plan_lock``); the swing foot keeps the
         last target and duration. Late re-plans (target moving ~0.1 m, T shortened in
         the last 100 ms) cannot be followed by the swing foot. 0 disables the lock.
+    swing_xy_end : float
+        Phase at which the swing foot's horizontal reference reaches the touchdown target
+        (:class:`~footstep_opt.sim.swing.SwingTrajectory`'s ``xy_end``; 1: at the planned
+        touchdown, the paper's swing).
     max_step_time : float
         A step longer than this is a failure, s.
     fall_height : float
@@ -215,6 +219,7 @@ class WalkerConfig:
     late_descent_speed: float = 0.3
     late_replan: float = 0.02
     plan_lock: float = 0.08
+    swing_xy_end: float = 1.0
     max_step_time: float = 1.5
     fall_height: float = 0.55
     fall_tilt: float = 0.6
@@ -526,6 +531,7 @@ class Walker:
                             z_td_offset=-cfg.td_depth,
                             td_slope=cfg.td_slope,
                             v0_tau=v_lift * plan.T,
+                            xy_end=cfg.swing_xy_end,
                         )
                     else:
                         # past tau = 1 (late foot) the phase keeps its last rate: an update

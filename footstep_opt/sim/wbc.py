@@ -17,8 +17,10 @@ Constraints (rows of ``A``)::
 
 with ``h = qfrc_bias - qfrc_passive``. The cost is
 ``sum_i w_i |J_i qdd + Jdot_i qd - a_i|^2 + reg |qdd|^2 + reg_f |f|^2`` with task
-accelerations ``a_i = a_ff + Kp e + Kd e_dot``. The sparsity pattern is fixed (dense blocks);
-one persistent OSQP instance is updated and warm-started every tick.
+accelerations ``a_i = a_ff + Kp e + Kd e_dot``. The swing-foot position task is the foot's
+world acceleration, or (``WBCGains.swing_frame = "pelvis"``) its acceleration relative to
+the pelvis origin, whose Jacobian has no pelvis-translation columns. The sparsity pattern
+is fixed (dense blocks); one persistent OSQP instance is updated and warm-started every tick.
 """
 
 from __future__ import annotations
