@@ -68,3 +68,49 @@ def test_liftoff_velocity_v0_tau():
     pos, vel, _ = traj.evaluate(1.0 - 1e-9, 2.0)
     assert np.allclose(pos[:2], [0.5, 0.1], atol=1e-6)
     assert np.allclose(vel[:2], 0.0, atol=1e-5)
+
+
+@pytest.mark.parametrize("xy_end", [0.8, 0.9])
+def test_early_arrival_holds_the_target_until_touchdown(xy_end: float) -> None:
+    """``xy_end < 1``: the horizontal reference is at the target, at rest, from
+    ``xy_end`` on; the lift-off velocity ``v0_tau`` is still d/dtau at tau = 0."""
+    v0 = np.array([0.4, 0.0])
+    tr = SwingTrajectory(np.zeros(3), np.array([0.3, 0.1]), apex=0.1, v0_tau=v0, xy_end=xy_end)
+    _, vel, _ = tr.evaluate(1e-7, 2.0)
+    np.testing.assert_allclose(vel[:2], 2.0 * v0, atol=1e-4)
+    for tau in (xy_end, 0.5 * (xy_end + 1.0), 1.0):
+        pos, vel, acc = tr.evaluate(tau, 2.0)
+        np.testing.assert_allclose(pos[:2], [0.3, 0.1], atol=1e-12)
+        np.testing.assert_allclose(vel[:2], 0.0, atol=1e-12)
+        np.testing.assert_allclose(acc[:2], 0.0, atol=1e-12)
+    # before xy_end the foot is still on its way
+    assert tr.evaluate(0.6 * xy_end, 2.0)[0][0] < 0.3 - 1e-3
+    # the vertical motion is the paper's (apex at tau = 0.5, ground at tau = 1)
+    assert tr.evaluate(0.5, 2.0)[0][2] == pytest.approx(0.1)
+    assert tr.evaluate(1.0, 2.0)[0][2] == pytest.approx(0.0)
+
+
+@pytest.mark.parametrize(("tau", "stop"), [(0.5, 0.8), (0.78, 1.0), (0.85, 1.0)])
+def test_early_arrival_retarget_is_c2_and_ends_at_its_stop(tau: float, stop: float) -> None:
+    """A re-target before ``xy_end - MIN_XY_SPAN`` still arrives at ``xy_end``; a later
+    one (the foot already at or near its old target) arrives at the touchdown."""
+    tr = SwingTrajectory(np.zeros(3), np.array([0.2, 0.3]), apex=0.1, xy_end=0.8)
+    before = tr.evaluate(tau, 2.0)
+    tr.retarget(tau, np.array([0.25, 0.27]))
+    after = tr.evaluate(tau, 2.0)
+    for b, a in zip(before, after, strict=True):
+        np.testing.assert_allclose(a, b, atol=1e-10)
+    pos, vel, _ = tr.evaluate(stop, 2.0)
+    np.testing.assert_allclose(pos[:2], [0.25, 0.27], atol=1e-12)
+    np.testing.assert_allclose(vel[:2], 0.0, atol=1e-12)
+    if stop < 1.0:
+        assert not np.allclose(tr.evaluate(0.5 * (tau + stop), 2.0)[0][:2], [0.25, 0.27])
+    else:
+        mid = tr.evaluate(0.5 * (tau + 1.0), 2.0)[0][:2]
+        assert not np.allclose(mid, [0.25, 0.27], atol=1e-4)
+
+
+@pytest.mark.parametrize("bad", [0.0, -0.2, 1.5])
+def test_xy_end_outside_unit_interval_is_refused(bad: float) -> None:
+    with pytest.raises(ValueError, match=r"xy_end must be in \(0, 1\]"):
+        SwingTrajectory(np.zeros(3), np.array([0.2, 0.3]), xy_end=bad)
