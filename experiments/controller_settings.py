@@ -35,13 +35,15 @@ or relative to the pelvis, :data:`FRAME_CANDIDATES`) on the same 34 episodes and
 rule, at the shipped weights and load.
 
 ``--study arrival`` measures ``MUJOCO_SWING_XY_END`` (the phase at which the swing foot's
-horizontal reference reaches its target, :data:`ARRIVAL_CANDIDATES`) the same way.
+horizontal reference reaches its target, :data:`ARRIVAL_CANDIDATES`) the same way, and
+``--study angmom`` ``MUJOCO_ANGMOM_WEIGHT`` (a centroidal angular-momentum task in the
+whole-body QP, :data:`ANGMOM_CANDIDATES`).
 
 Usage: ``PYTHONPATH=. python experiments/controller_settings.py OUT.json [I,J,...]
-[--study gait|height|load|swing|frame|arrival] [--pushed-seeds 1000:1020]`` (the
+[--study gait|height|load|swing|frame|arrival|angmom] [--pushed-seeds 1000:1020]`` (the
 candidates' indices; default all; ``--pushed-seeds``: a larger pushed tuning set; about 7 min per
 candidate on the shared 2-core machine, 15 min with ``--study height``, ``load``,
-``swing``, ``frame`` or ``arrival``).
+``swing``, ``frame``, ``arrival`` or ``angmom``).
 """
 
 from __future__ import annotations
@@ -69,6 +71,10 @@ HEIGHT_CANDIDATES = [100.0, 300.0, 1000.0, 3000.0]
 
 LOAD_CANDIDATES = [0.0, 0.2, 0.4]
 """Stance loads (fractions of the weight, ``--study load``); the first was shipped."""
+
+ANGMOM_CANDIDATES = [0.0, 0.3, 1.0]
+"""Weights of the whole-body QP's centroidal angular-momentum task (``--study angmom``); the
+first (off) is shipped."""
 
 ARRIVAL_CANDIDATES = [1.0, 0.9, 0.8]
 """Phases at which the swing foot's horizontal reference reaches its target (``--study
@@ -136,30 +142,33 @@ KEYS = (
     "swing_w",
     "swing_frame",
     "swing_xy_end",
+    "angmom_w",
 )
 """The loop settings of a candidate (``loop.MUJOCO_COM_HEIGHT``, ``MUJOCO_SWING_FOLLOW``,
 ``MUJOCO_HEIGHT_WEIGHT``, ``MUJOCO_STANCE_LOAD``, ``MUJOCO_SWING_WEIGHT``,
-``MUJOCO_SWING_FRAME``, ``MUJOCO_SWING_XY_END``)."""
+``MUJOCO_SWING_FRAME``, ``MUJOCO_SWING_XY_END``, ``MUJOCO_ANGMOM_WEIGHT``)."""
 
-STUDIES = ("gait", "height", "load", "swing", "frame", "arrival")
+STUDIES = ("gait", "height", "load", "swing", "frame", "arrival", "angmom")
 
 
 def candidates(study: str) -> list[tuple]:
     """The candidate settings of ``study`` (the others at the loop's current values)."""
     H, f = loop.MUJOCO_COM_HEIGHT, loop.MUJOCO_SWING_FOLLOW
     w, load, sw = loop.MUJOCO_HEIGHT_WEIGHT, loop.MUJOCO_STANCE_LOAD, loop.MUJOCO_SWING_WEIGHT
-    fr, xe = loop.MUJOCO_SWING_FRAME, loop.MUJOCO_SWING_XY_END
+    fr, xe, am = loop.MUJOCO_SWING_FRAME, loop.MUJOCO_SWING_XY_END, loop.MUJOCO_ANGMOM_WEIGHT
     if study == "height":
-        return [(H, f, c, load, sw, fr, xe) for c in HEIGHT_CANDIDATES]
+        return [(H, f, c, load, sw, fr, xe, am) for c in HEIGHT_CANDIDATES]
     if study == "load":
-        return [(H, f, w, c, sw, fr, xe) for c in LOAD_CANDIDATES]
+        return [(H, f, w, c, sw, fr, xe, am) for c in LOAD_CANDIDATES]
     if study == "swing":
-        return [(H, f, w, load, c, fr, xe) for c in SWING_CANDIDATES]
+        return [(H, f, w, load, c, fr, xe, am) for c in SWING_CANDIDATES]
     if study == "frame":
-        return [(H, f, w, load, sw, c, xe) for c in FRAME_CANDIDATES]
+        return [(H, f, w, load, sw, c, xe, am) for c in FRAME_CANDIDATES]
     if study == "arrival":
-        return [(H, f, w, load, sw, fr, c) for c in ARRIVAL_CANDIDATES]
-    return [(cH, cf, w, load, sw, fr, xe) for cH, cf in CANDIDATES]
+        return [(H, f, w, load, sw, fr, c, am) for c in ARRIVAL_CANDIDATES]
+    if study == "angmom":
+        return [(H, f, w, load, sw, fr, xe, c) for c in ANGMOM_CANDIDATES]
+    return [(cH, cf, w, load, sw, fr, xe, am) for cH, cf in CANDIDATES]
 
 
 def main(
@@ -176,7 +185,8 @@ def main(
         setting = dict(zip(KEYS, cand, strict=True))
         (loop.MUJOCO_COM_HEIGHT, loop.MUJOCO_SWING_FOLLOW, loop.MUJOCO_HEIGHT_WEIGHT,
          loop.MUJOCO_STANCE_LOAD, loop.MUJOCO_SWING_WEIGHT,
-         loop.MUJOCO_SWING_FRAME, loop.MUJOCO_SWING_XY_END) = cand  # fmt: skip
+         loop.MUJOCO_SWING_FRAME, loop.MUJOCO_SWING_XY_END,
+         loop.MUJOCO_ANGMOM_WEIGHT) = cand  # fmt: skip
         try:
             model, stats = calibrate(seed=0, episodes=1, iterations=2, track_walks=0)
         except (RuntimeError, ValueError) as e:  # a candidate that cannot be calibrated

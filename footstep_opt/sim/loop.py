@@ -122,6 +122,11 @@ MUJOCO_SWING_FRAME = "world"
 position task (``"world"`` or ``"pelvis"``). Measured on the tuning set by
 ``experiments/controller_settings.py --study frame`` (docs/mujoco.md, round 10)."""
 
+MUJOCO_ANGMOM_WEIGHT = 0.0
+"""``WBCGains.angmom_w`` of the MuJoCo loop's whole-body QP: the weight of the centroidal
+angular-momentum task (x, y; 0: off). Measured on the tuning set by
+``experiments/controller_settings.py --study angmom`` (docs/mujoco.md, round 10)."""
+
 MUJOCO_SWING_XY_END = 1.0
 """``WalkerConfig.swing_xy_end`` of the MuJoCo loop: the phase at which the swing foot's
 horizontal reference reaches its target (1: at the planned touchdown). Measured on the
@@ -165,7 +170,11 @@ def settings_mismatch(model: Any) -> list[str]:
 def _loop_gains() -> WBCGains:
     """The whole-body QP's gains at the loop's settings: the controller defaults with the
     pelvis-height weight, the swing task's position weights and frame of this module."""
-    g = WBCGains(height_w=MUJOCO_HEIGHT_WEIGHT, swing_frame=MUJOCO_SWING_FRAME)
+    g = WBCGains(
+        height_w=MUJOCO_HEIGHT_WEIGHT,
+        swing_frame=MUJOCO_SWING_FRAME,
+        angmom_w=MUJOCO_ANGMOM_WEIGHT,
+    )
     g.swing_w[:3] = MUJOCO_SWING_WEIGHT
     return g
 

@@ -88,6 +88,12 @@ class WBCGains:
     the pelvis's own translational acceleration does not count towards the task, so the QP
     cannot move the body to move the foot; the feedforward subtracts the previous tick's
     planned pelvis acceleration). The feedback error is the same in both (world error)."""
+    angmom_w: float = 0.0
+    """Weight of the centroidal angular-momentum task on the x and y axes (0: off). The task
+    asks for ``k_dot = -angmom_kd k`` (``k``: the robot's angular momentum about its CoM,
+    ``mj_angmomMat``, kg m^2/s; ``k_dot`` from the matrix's change over the last tick), so
+    the QP damps the momentum that the ALIP leaves out, against the other tasks."""
+    angmom_kd: float = 10.0
     posture_kp: float = 50.0
     posture_kd: float = 10.0
     posture_w: float = 0.05
@@ -227,6 +233,9 @@ class WholeBodyController:
         self.Jfoot = {s: np.zeros((6, nv)) for s in SIDES}
         self.Jdqd = {s: np.zeros(6) for s in SIDES}
         self.Jrel = np.zeros((6, nv))
+        self.Hk = np.zeros((3, nv))
+        self.Hk_prev: np.ndarray | None = None
+        self.dt = float(m.opt.timestep)
         self.A = np.zeros((self.m_rows, self.n))
         self.l = np.zeros(self.m_rows)
         self.u = np.zeros(self.m_rows)
@@ -466,6 +475,18 @@ class WholeBodyController:
                 a6[:3] -= self.x[:3]
                 J = Jr
             self._add_task(J, a6, g.swing_w)
+        # centroidal angular momentum (x, y): k_dot = H qdd + H_dot qd, H_dot by difference
+        if g.angmom_w > 0.0:
+            mujoco.mj_angmomMat(m, d, self.Hk, pelvis)
+            k = self.Hk @ qd
+            hdq = np.zeros(3)
+            if self.Hk_prev is not None:
+                hdq = (self.Hk - self.Hk_prev) @ qd / self.dt
+            else:
+                self.Hk_prev = np.empty_like(self.Hk)
+            self.Hk_prev[:] = self.Hk
+            a_k = -g.angmom_kd * k[:2] - hdq[:2]
+            self._add_task(self.Hk[:2], a_k, np.full(2, g.angmom_w))
         # weak posture task on the leg joints
         if self.q_nominal is not None and g.posture_w > 0:
             idx = self.leg_dofs
