@@ -35,6 +35,8 @@ from typing import Any
 
 import numpy as np
 
+from footstep_opt.provenance import provenance
+
 STEPS_COLUMNS: tuple[str, ...] = (
     "step",
     "stone_x",
@@ -208,7 +210,8 @@ class EpisodeResult:
             wr.writerow([_fmt(v) for v in s.csv_row()])
         write_atomic(cp, buf.getvalue())
         # summary.json last: its presence means the run directory is complete
-        write_atomic(sp, json.dumps(json_safe(self.summary), indent=2, allow_nan=False) + "\n")
+        doc = {**json_safe(self.summary), "provenance": provenance()}
+        write_atomic(sp, json.dumps(doc, indent=2, allow_nan=False) + "\n")
         if self.trace:
             arrays = {k: np.asarray(v) for k, v in self.trace.items()}
             # start times of the steps.csv rows (not a steps.csv column: that file's columns

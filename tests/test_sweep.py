@@ -13,6 +13,7 @@ from footstep_opt.experiments.sweep import (
     run_sweep,
     wilson_interval,
 )
+from footstep_opt.provenance import provenance
 
 
 def test_wilson_interval():
@@ -70,7 +71,8 @@ def test_sweep_resumes_without_redoing(tmp_path):
         assert key in g
     assert g["episodes"] == 2 and g["success_rate"] == 1.0
     assert json.loads((tmp_path / "aggregate.json").read_text()) == doc
-    assert aggregate(rows) == doc
+    # the file is the aggregate of the rows plus the stack that aggregated them
+    assert {**aggregate(rows), "provenance": provenance()} == doc
 
 
 def test_sweep_on_a_local_dask_cluster(tmp_path):

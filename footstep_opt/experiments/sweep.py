@@ -39,6 +39,7 @@ from footstep_opt.analysis.figures import wilson_interval
 from footstep_opt.episode import SUMMARY_FIELDS, write_atomic
 from footstep_opt.episode import fmt_optional as fo
 from footstep_opt.experiments.spec import EpisodeSpec, run_spec, spec_key
+from footstep_opt.provenance import provenance
 from footstep_opt.terrain import profile_I_cases
 
 SPEC_FIELDS = [f.name for f in fields(EpisodeSpec) if f.name != "extra"]
@@ -345,6 +346,8 @@ def _run_locked(
     keys = {s.key() for s in specs}
     rows = final_rows(read_rows(csv_path), keys)
     doc = aggregate(rows)
+    # the stack of the process that aggregated the rows (episodes.csv has no such column)
+    doc["provenance"] = provenance()
     write_atomic(out / "aggregate.json", json.dumps(doc, indent=2))
     return doc
 

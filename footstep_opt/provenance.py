@@ -1,0 +1,66 @@
+"""Which code and software stack produced a result: ``summary.json`` and ``aggregate.json``
+carry it under ``"provenance"``.
+
+Outcomes of the MuJoCo loop are deterministic on one machine but can differ in the last
+pushed episode between library versions (OSQP, MuJoCo, CasADi's IPOPT), so a number in the
+docs is only reproducible together with the stack it was measured on.
+"""
+
+from __future__ import annotations
+
+import platform
+import subprocess
+from functools import lru_cache
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+import footstep_opt
+
+PACKAGES = ("numpy", "scipy", "casadi", "osqp", "clarabel", "mujoco", "cvxpy", "qpsolvers")
+"""The libraries whose versions are recorded (None when not installed)."""
+
+
+def _version(name: str) -> str | None:
+    try:
+        return metadata.version(name)
+    except metadata.PackageNotFoundError:
+        return None
+
+
+def _git(root: Path, *args: str) -> str | None:
+    try:
+        out = subprocess.run(
+            ["git", "-C", str(root), *args],
+            capture_output=True,
+            text=True,
+            timeout=5.0,
+            check=True,
+        )
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return out.stdout.strip()
+
+
+@lru_cache(maxsize=1)
+def provenance() -> dict[str, Any]:
+    """The package version, the git commit of its source tree (when it runs from a git
+    checkout, as an editable install does; else None), whether tracked files differ from
+    that commit, the Python version, the platform and the versions of :data:`PACKAGES`.
+
+    Computed once per process (the git calls cost a few ms).
+    """
+    root = Path(footstep_opt.__file__).resolve().parent.parent
+    commit = dirty = None
+    if (root / ".git").exists():
+        commit = _git(root, "rev-parse", "HEAD") or None
+        status = _git(root, "status", "--porcelain", "--untracked-files=no")
+        dirty = None if status is None else bool(status)
+    return {
+        "footstep_opt": footstep_opt.__version__,
+        "git_commit": commit,
+        "git_dirty": dirty,
+        "python": platform.python_version(),
+        "platform": platform.platform(),
+        "packages": {name: _version(name) for name in PACKAGES},
+    }
