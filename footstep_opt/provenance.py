@@ -1,9 +1,10 @@
 """Which code and software stack produced a result: ``summary.json`` and ``aggregate.json``
 carry it under ``"provenance"``.
 
-Outcomes of the MuJoCo loop are deterministic on one machine but can differ in the last
-pushed episode between library versions (OSQP, MuJoCo, CasADi's IPOPT), so a number in the
-docs is only reproducible together with the stack it was measured on.
+Outcomes of the MuJoCo loop are deterministic on one machine, but a pushed episode's can
+differ between machines (the same tuning-set command counted one pushed episode more in
+session 13 than in session 12, docs/mujoco.md round 10), so a number is reproducible only
+together with the stack it was measured on.
 """
 
 from __future__ import annotations
