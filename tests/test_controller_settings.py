@@ -1,0 +1,77 @@
+"""``experiments/controller_settings.py``: every study holds the shipped loop as a row, and
+bad input is one argparse error."""
+
+import importlib.util
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+import footstep_opt.sim.loop as loop
+
+ROOT = Path(__file__).resolve().parent.parent
+SCRIPT = ROOT / "experiments" / "controller_settings.py"
+
+
+@pytest.fixture(scope="module")
+def cs():
+    spec = importlib.util.spec_from_file_location("controller_settings", SCRIPT)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def _shipped(cs) -> tuple:
+    return (
+        loop.MUJOCO_COM_HEIGHT,
+        loop.MUJOCO_SWING_FOLLOW,
+        loop.MUJOCO_HEIGHT_WEIGHT,
+        loop.MUJOCO_STANCE_LOAD,
+        loop.MUJOCO_SWING_WEIGHT,
+        loop.MUJOCO_SWING_FRAME,
+        loop.MUJOCO_SWING_XY_END,
+        loop.MUJOCO_ANGMOM_WEIGHT,
+    )
+
+
+@pytest.mark.parametrize("study", ["gait", "height", "load", "swing", "frame", "arrival", "angmom"])
+def test_every_study_has_the_shipped_loop_as_a_row(cs, study: str) -> None:
+    """A study holds the loop as shipped (its first row, except ``height``, whose first row
+    is the weight shipped before round 8 and whose indices the docs cite); every other row
+    differs from it in the one setting the study is about."""
+    cands = cs.candidates(study)
+    shipped = _shipped(cs)
+    assert len(cs.KEYS) == len(shipped)
+    assert all(len(c) == len(cs.KEYS) for c in cands)
+    assert cands.count(shipped) == 1
+    if study != "height":
+        assert cands[0] == shipped
+    allowed = {"com_height", "swing_follow"} if study == "gait" else None
+    for c in cands:
+        if c == shipped:
+            continue
+        changed = {k for k, a, b in zip(cs.KEYS, c, shipped, strict=True) if a != b}
+        if allowed is None:
+            assert len(changed) == 1, changed
+        else:
+            assert changed and changed <= allowed, changed
+
+
+@pytest.mark.parametrize(
+    "args",
+    [["--pushed-seeds", "5:10"], ["--pushed-seeds", "x"], ["--study", "nope"]],
+)
+def test_bad_arguments_are_one_error(tmp_path: Path, args: list[str]) -> None:
+    r = subprocess.run(
+        [sys.executable, str(SCRIPT), str(tmp_path / "out.json"), *args],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        env={"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin"},
+        timeout=120,
+    )
+    assert r.returncode == 2
+    assert "Traceback" not in r.stderr
+    assert "error:" in r.stderr
+    assert not (tmp_path / "out.json").exists()
