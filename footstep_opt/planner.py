@@ -171,6 +171,13 @@ class PlannerOptions:
         approach is unconstrained in practice ("6 unconstrained approach steps").
     qp_target : str
         ALIP-QP only: ``"stone"`` or ``"gait"`` (module docstring).
+    swing_reach_acc : float
+        Horizontal acceleration (m/s^2, per axis) the swing foot is credited with when the
+        loop reports its state (``PlannerInput.swing_world``, ``swing_vel``: the MuJoCo
+        loop; the ROM's swing is ideal): step 1's target is bounded to the points the foot
+        can reach and stop at by the step's last planned touchdown time (:func:`swing_reach`;
+        a reach set beside the box gives the box edge nearest to it). ``inf``: no bound
+        (the paper).
     """
 
     horizon: int = 4
@@ -183,6 +190,7 @@ class PlannerOptions:
     approach_position_weight: float = 0.01
     approach_half_size: tuple[float, float] = (0.5, 0.2)
     qp_target: QPTarget = "stone"
+    swing_reach_acc: float = math.inf
 
     def __post_init__(self) -> None:
         if self.horizon < 1:
@@ -199,6 +207,10 @@ class PlannerOptions:
             raise ValueError("period: must be positive")
         if not (math.isfinite(self.beta_base) and self.beta_base > 0):
             raise ValueError(f"beta-base: must be a positive number, got {self.beta_base}")
+        if not self.swing_reach_acc > 0:  # inf allowed (off); nan and <= 0 refused
+            raise ValueError(
+                f"swing-reach-acc: must be a positive number or inf, got {self.swing_reach_acc}"
+            )
 
     @classmethod
     def preset(cls, name: str, **overrides) -> PlannerOptions:
@@ -229,6 +241,35 @@ def cached_backend(name: str, horizon: int, z_bounds: str, stones: str) -> Backe
     b = _BACKEND_CACHE[key]
     b.reset(full=True)
     return b
+
+
+def swing_reach(p: np.ndarray, v: np.ndarray, r: float, a: float) -> tuple[np.ndarray, np.ndarray]:
+    """Where a foot at ``p`` (m) moving at ``v`` (m/s) can come to rest in ``r`` s with at
+    most ``a`` m/s^2 per axis: the interval ``c +/- h`` per axis with ``c = p + v r / 2``
+    and ``h = a r^2 / 4 - v^2 / (4 a)`` (bang-bang extremes; ``h = 0`` when the foot
+    cannot stop in time, ``|v| > a r``).
+
+    Returns
+    -------
+    (c, h) : (2,) arrays, m (the frame of ``p``).
+    """
+    c = p + 0.5 * r * v
+    h = np.maximum(0.25 * a * r * r - v * v / (4.0 * a), 0.0)
+    return c, h
+
+
+def clip_box_to_reach(
+    lo: np.ndarray, hi: np.ndarray, c: np.ndarray, h: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """The box ``[lo, hi]`` intersected with the reach ``c +/- h``, per axis; where they do
+    not meet, the box edge nearest to the reach (a degenerate interval: the step goes as far
+    as the foot can, never outside the box)."""
+    lo2 = np.maximum(lo, c - h)
+    hi2 = np.minimum(hi, c + h)
+    below, above = c + h < lo, c - h > hi
+    lo2[below] = hi2[below] = lo[below]
+    lo2[above] = hi2[above] = hi[above]
+    return lo2, hi2
 
 
 class MPCPlanner:
@@ -343,6 +384,16 @@ class MPCPlanner:
         # step's last plan's duration, T_des before the first plan of the step
         T_ref = prev.T if (prev is not None and self._last_step == inp.step) else P.T_des
         phase = inp.t / max(T_ref, 1e-3)
+        u_min, u_max = u_des - half, u_des + half
+        if math.isfinite(opt.swing_reach_acc) and inp.swing_world is not None:
+            vel = np.zeros(2) if inp.swing_vel is None else np.asarray(inp.swing_vel, float)
+            c, h = swing_reach(
+                np.asarray(inp.swing_world, float) - inp.stance_world,
+                vel,
+                max(T_ref - inp.t, 0.0),
+                opt.swing_reach_acc,
+            )
+            u_min[0], u_max[0] = clip_box_to_reach(u_min[0], u_max[0], c, h)
         alpha = self._alpha
         free = [k for k in range(N) if not tg[k].is_stone]
         if free and opt.approach_position_weight != 1.0:
@@ -355,8 +406,8 @@ class MPCPlanner:
             u_des=u_des,
             z_des=z_des,
             sigma_des=np.full(N, sd),
-            u_min=u_des - half,
-            u_max=u_des + half,
+            u_min=u_min,
+            u_max=u_max,
             z_min=z_min,
             z_max=z_max,
             sigma_min=sig_min,

@@ -28,6 +28,10 @@ class PlannerInput:
         Measured DCM (2) in the current contact frame, m.
     swing_side : int
         +1 when the left foot swings, -1 when the right foot swings.
+    swing_world, swing_vel : (2,) arrays or None
+        Horizontal position (m) and velocity (m/s) of the swing foot centre, world frame,
+        when the loop has a swing foot with dynamics (MuJoCo); None in the ROM, whose
+        swing reaches any target.
     """
 
     step: int
@@ -35,6 +39,8 @@ class PlannerInput:
     stance_world: np.ndarray
     xi: np.ndarray
     swing_side: int
+    swing_world: np.ndarray | None = None
+    swing_vel: np.ndarray | None = None
 
 
 @dataclass

@@ -177,3 +177,73 @@ def test_qp_solver_answers_every_call_on_random_stones():
         calls += pl.planner.calls
         fails += res.summary["solver_failures"]
     assert calls > 50 and fails == 0
+
+
+# ---- the swing-reach bound (PlannerOptions.swing_reach_acc) ----------------------------
+
+
+def test_swing_reach_is_the_bang_bang_rest_set() -> None:
+    from footstep_opt.planner import swing_reach
+
+    p, v, r, a = np.array([0.1, -0.2]), np.array([1.0, -0.5]), 0.1, 40.0
+    c, h = swing_reach(p, v, r, a)
+    # the extremes: full acceleration towards one side, then full braking to rest at r
+    for sgn in (1.0, -1.0):
+        t1 = (r - sgn * v / a) / 2.0  # switching time of each axis
+        peak = v + sgn * a * t1
+        x = p + (v + peak) / 2.0 * t1 + peak / 2.0 * (r - t1)
+        np.testing.assert_allclose(x, c + sgn * h, atol=1e-12)
+    # a foot that cannot stop in time can reach only the point it stops at
+    c2, h2 = swing_reach(np.zeros(2), np.array([5.0, 0.0]), 0.1, 40.0)
+    assert h2[0] == 0.0 and c2[0] == pytest.approx(0.25)
+
+
+def test_clip_box_to_reach_intersects_or_takes_the_nearest_edge() -> None:
+    from footstep_opt.planner import clip_box_to_reach
+
+    lo, hi = np.array([0.0, -0.05]), np.array([0.1, 0.05])
+    a, b = clip_box_to_reach(lo, hi, np.array([0.09, 0.0]), np.array([0.02, 0.01]))
+    np.testing.assert_allclose(a, [0.07, -0.01])
+    np.testing.assert_allclose(b, [0.1, 0.01])
+    a, b = clip_box_to_reach(lo, hi, np.array([0.2, -0.2]), np.array([0.05, 0.1]))
+    np.testing.assert_allclose(a, [0.1, -0.05])  # beyond the box: its far edge in x,
+    np.testing.assert_allclose(b, [0.1, -0.05])  # its near edge in y
+
+
+def test_swing_reach_bounds_step_one_late_in_the_step() -> None:
+    """Late in a step with the swing foot far from the stone, step 1's box shrinks to the
+    reach; without the swing state (the ROM's input) or with the default option it stays."""
+    course = make_course("push")
+    pl = make_planner("mpc", "ipopt", 4, approach="self", swing_reach_acc=20.0)
+    base = make_planner("mpc", "ipopt", 4, approach="self")
+    k = course.approach_steps  # the first stone
+    tg = course.targets[k]
+    stance = tg.center - np.array([0.4, 0.0])
+    xi = np.array([0.05, 0.0])
+    for p in (pl, base):
+        p.reset(course)
+        T = p.plan(PlannerInput(k, 0.0, stance, xi, tg.side)).T
+    late_t = T - 0.1  # 0.1 s before touchdown: at most 20 * 0.1^2 / 4 = 5 cm from rest
+    foot = tg.center - np.array([0.2, 0.0])  # 0.2 m short of the stone, at rest
+    late = PlannerInput(k, late_t, stance, xi, tg.side, foot, np.zeros(2))
+    inst, ref = pl.build_instance(late), base.build_instance(late)
+    # x: the reach (foot +/- 0.05 m) lies short of the box: step 1 is pinned to its near edge
+    assert inst.u_max[0, 0] == pytest.approx(ref.u_min[0, 0])
+    assert inst.u_min[0, 0] == pytest.approx(ref.u_min[0, 0])
+    # y: the reach covers the box's middle 0.1 m, so the box (0.1 m wide) is unchanged
+    np.testing.assert_allclose(inst.u_min[0, 1], ref.u_min[0, 1])
+    # later steps are untouched, and without the swing state nothing changes
+    np.testing.assert_allclose(inst.u_min[1:], ref.u_min[1:])
+    np.testing.assert_allclose(inst.u_max[1:], ref.u_max[1:])
+    no_state = pl.build_instance(PlannerInput(k, late_t, stance, xi, tg.side))
+    np.testing.assert_allclose(no_state.u_min, ref.u_min)
+    np.testing.assert_allclose(no_state.u_max, ref.u_max)
+    # and the plan from the pinned box lands where the foot can get to
+    plan = pl.plan(late)
+    assert plan.touchdown_world[0] == pytest.approx(stance[0] + ref.u_min[0, 0], abs=1e-6)
+
+
+@pytest.mark.parametrize("bad", [0.0, -1.0, float("nan")])
+def test_swing_reach_acc_must_be_positive(bad: float) -> None:
+    with pytest.raises(ValueError, match="swing-reach-acc"):
+        PlannerOptions(swing_reach_acc=bad)

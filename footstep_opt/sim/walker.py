@@ -507,12 +507,16 @@ class Walker:
                 lock = max(cfg.plan_lock, 0.5 * dt)
                 due = plan is not None and plan.T - lock <= t_step < plan.T + cfg.late_replan
                 if t_step >= next_plan - 1e-9 and not due:
+                    # the swing foot's state, for a planner that bounds step 1 by its reach
+                    # (Jfoot of the last WBC tick: one tick old)
                     inp = PlannerInput(
                         step=step_idx,
                         t=t_step,
                         stance_world=stance_world[:2].copy(),
                         xi=xi.copy(),
                         swing_side=side,
+                        swing_world=dm.foot_pos(swing)[:2].copy(),
+                        swing_vel=wbc.Jfoot[swing][:2] @ d.qvel,
                     )
                     new_plan = self.planner.plan(inp)
                     if new_plan is not None and np.all(np.isfinite(new_plan.touchdown_world)):
