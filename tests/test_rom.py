@@ -353,7 +353,8 @@ def test_files_follow_the_contract(tmp_path: Path) -> None:
     res = run_episode(make_course("flat"), CapturePointPlanner(), seed=4)
     sp, cp = res.write(tmp_path / "out")
     summary = json.loads(sp.read_text())
-    assert list(summary) == list(SUMMARY_FIELDS)
+    # the contract's fields in order, then the stack that produced them
+    assert list(summary) == [*SUMMARY_FIELDS, "provenance"]
     assert summary["sim"] == "rom" and summary["profile"] == "flat"
     assert summary["planner"] == "capture-point" and summary["backend"] is None
     assert summary["seed"] == 4 and set(summary["solve_ms"]) == {"median", "p99", "max"}
