@@ -95,11 +95,14 @@ PUSHED_SEEDS = range(1000, 1020)
 PUSHES = "random:2:25:100"
 
 
-def evaluate(model, pushed: bool = False, pushed_seeds: Iterable[int] = PUSHED_SEEDS) -> list[dict]:
+def evaluate(
+    model, pushed: bool = False, pushed_seeds: Iterable[int] = PUSHED_SEEDS, **planner_options
+) -> list[dict]:
     """The 14 tuning episodes with ``model`` (the loop's current settings).
 
     ``pushed``: also Profile II seeds ``pushed_seeds`` (default :data:`PUSHED_SEEDS`) with
-    :data:`PUSHES`.
+    :data:`PUSHES`. ``planner_options``: :class:`~footstep_opt.planner.PlannerOptions`
+    fields for the MPC (default: the shipped planner).
     """
     params = ALIPParams(mass=MASS, height=model.alip_height)
     opts = loop.MujocoOptions(alip=params, dcm_height=model.dcm_height)
@@ -109,7 +112,9 @@ def evaluate(model, pushed: bool = False, pushed_seeds: Iterable[int] = PUSHED_S
         cases += [("II", s, None, PUSHES) for s in pushed_seeds]
     for prof, seed, L, pushes in cases:
         course = course_for(EpisodeSpec(sim="mujoco", profile=prof, seed=seed, L=L, pushes=pushes))
-        planner = make_planner("mpc", "ipopt", 4, params=params, step_model=model)
+        planner = make_planner(
+            "mpc", "ipopt", 4, params=params, step_model=model, **planner_options
+        )
         s = loop.run_mujoco_episode(course, planner, seed, options=opts).summary
         out.append(
             {
@@ -151,24 +156,61 @@ KEYS = (
 STUDIES = ("gait", "height", "load", "swing", "frame", "arrival", "angmom")
 
 
+STUDY_SETTINGS = {
+    "height": ("height_w", HEIGHT_CANDIDATES),
+    "load": ("stance_load", LOAD_CANDIDATES),
+    "swing": ("swing_w", SWING_CANDIDATES),
+    "frame": ("swing_frame", FRAME_CANDIDATES),
+    "arrival": ("swing_xy_end", ARRIVAL_CANDIDATES),
+    "angmom": ("angmom_w", ANGMOM_CANDIDATES),
+}
+"""The setting each one-setting study varies (a :data:`KEYS` entry) and its candidates."""
+
+
+def shipped_settings() -> dict:
+    """The loop's current settings, by :data:`KEYS`."""
+    values = (
+        loop.MUJOCO_COM_HEIGHT,
+        loop.MUJOCO_SWING_FOLLOW,
+        loop.MUJOCO_HEIGHT_WEIGHT,
+        loop.MUJOCO_STANCE_LOAD,
+        loop.MUJOCO_SWING_WEIGHT,
+        loop.MUJOCO_SWING_FRAME,
+        loop.MUJOCO_SWING_XY_END,
+        loop.MUJOCO_ANGMOM_WEIGHT,
+    )
+    return dict(zip(KEYS, values, strict=True))
+
+
 def candidates(study: str) -> list[tuple]:
     """The candidate settings of ``study`` (the others at the loop's current values)."""
-    H, f = loop.MUJOCO_COM_HEIGHT, loop.MUJOCO_SWING_FOLLOW
-    w, load, sw = loop.MUJOCO_HEIGHT_WEIGHT, loop.MUJOCO_STANCE_LOAD, loop.MUJOCO_SWING_WEIGHT
-    fr, xe, am = loop.MUJOCO_SWING_FRAME, loop.MUJOCO_SWING_XY_END, loop.MUJOCO_ANGMOM_WEIGHT
-    if study == "height":
-        return [(H, f, c, load, sw, fr, xe, am) for c in HEIGHT_CANDIDATES]
-    if study == "load":
-        return [(H, f, w, c, sw, fr, xe, am) for c in LOAD_CANDIDATES]
-    if study == "swing":
-        return [(H, f, w, load, c, fr, xe, am) for c in SWING_CANDIDATES]
-    if study == "frame":
-        return [(H, f, w, load, sw, c, xe, am) for c in FRAME_CANDIDATES]
-    if study == "arrival":
-        return [(H, f, w, load, sw, fr, c, am) for c in ARRIVAL_CANDIDATES]
-    if study == "angmom":
-        return [(H, f, w, load, sw, fr, xe, c) for c in ANGMOM_CANDIDATES]
-    return [(cH, cf, w, load, sw, fr, xe, am) for cH, cf in CANDIDATES]
+    shipped = shipped_settings()
+    if study == "gait":
+        changes = [{"com_height": h, "swing_follow": f} for h, f in CANDIDATES]
+    else:
+        key, values = STUDY_SETTINGS[study]
+        changes = [{key: v} for v in values]
+    return [tuple({**shipped, **c}[k] for k in KEYS) for c in changes]
+
+
+def pushed_seeds_arg(ap: argparse.ArgumentParser) -> None:
+    """Add ``--pushed-seeds A:B`` to ``ap``."""
+    ap.add_argument(
+        "--pushed-seeds",
+        default=f"{PUSHED_SEEDS.start}:{PUSHED_SEEDS.stop}",
+        help="A:B, the pushed Profile II tuning seeds (B exclusive; at or above 1000)",
+    )
+
+
+def parse_pushed_seeds(ap: argparse.ArgumentParser, text: str) -> list[int]:
+    """``--pushed-seeds``' value as seeds, or one argparse error (tuning seeds only)."""
+    try:
+        seeds = parse_seeds(text)
+    except ValueError:
+        seeds = []
+    if not seeds or min(seeds) < 1000:
+        ap.error("--pushed-seeds: A:B with 1000 <= A < B (tuning seeds only)")
+    return list(seeds)
 
 
 def main(
@@ -219,16 +261,7 @@ if __name__ == "__main__":
     ap.add_argument("out", help="results file (JSON), rewritten after every candidate")
     ap.add_argument("only", nargs="?", help="candidate indices, e.g. 0,2 (default: all)")
     ap.add_argument("--study", choices=STUDIES, default="gait")
-    ap.add_argument(
-        "--pushed-seeds",
-        default=f"{PUSHED_SEEDS.start}:{PUSHED_SEEDS.stop}",
-        help="A:B, the pushed Profile II tuning seeds (B exclusive; at or above 1000)",
-    )
+    pushed_seeds_arg(ap)
     a = ap.parse_args()
-    try:
-        pushed_seeds = parse_seeds(a.pushed_seeds)
-    except ValueError:
-        pushed_seeds = []
-    if not pushed_seeds or min(pushed_seeds) < 1000:
-        ap.error("--pushed-seeds: A:B with 1000 <= A < B (tuning seeds only)")
+    pushed_seeds = parse_pushed_seeds(ap, a.pushed_seeds)
     main(a.out, [int(i) for i in a.only.split(",")] if a.only else None, a.study, pushed_seeds)

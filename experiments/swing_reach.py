@@ -10,9 +10,10 @@ can put it.
 For every candidate ``a`` (:data:`CANDIDATES`; inf is the shipped planner, no bound) the
 shipped model and loop walk the tuning episodes of ``experiments/controller_settings.py``:
 flat ground L = 0.2-0.5, Profile II seeds 1000-1009 unpushed, and seeds ``--pushed-seeds``
-(default 1000-1019) with ``random:2:25:100``. Rule (fixed before running): the most
-completed episodes; ties go to the larger ``a`` (the smaller change to the paper's planner).
-No scored course is used. Prints one line per episode; writes ``OUT.json``.
+(default 1000-1019) with ``random:2:25:100`` (``controller_settings.evaluate``). Rule
+(fixed before running): the most completed episodes; ties go to the larger ``a`` (the
+smaller change to the paper's planner). No scored course is used. Prints one line per
+episode; writes ``OUT.json``.
 
 Usage: ``PYTHONPATH=. python experiments/swing_reach.py OUT.json [I,J,...]
 [--pushed-seeds 1000:1020]`` (indices into :data:`CANDIDATES`).
@@ -25,58 +26,24 @@ import json
 import math
 from collections.abc import Iterable
 
-import footstep_opt.sim.loop as loop
-from footstep_opt.alip import ALIPParams
-from footstep_opt.experiments.spec import EpisodeSpec, course_for
-from footstep_opt.experiments.sweep import parse_seeds
-from footstep_opt.planner import make_planner
-from footstep_opt.sim.calibration import MASS, load_model
+from experiments.controller_settings import (
+    evaluate,
+    parse_pushed_seeds,
+    pushed_seeds_arg,
+)
+from footstep_opt.sim.calibration import load_model
 
 CANDIDATES = [math.inf, 40.0, 20.0, 10.0]
 """Swing accelerations credited to the planner's reach bound, m/s^2 (inf: off)."""
 
-FLAT_L = (0.2, 0.3, 0.4, 0.5)
-TUNING_SEEDS = range(1000, 1010)
-PUSHED_SEEDS = range(1000, 1020)
-PUSHES = "random:2:25:100"
-
-
-def evaluate(acc: float, pushed_seeds: Iterable[int]) -> list[dict]:
-    """The tuning episodes with the planner's reach bound at ``acc`` (m/s^2)."""
-    model = load_model()
-    params = ALIPParams(mass=MASS, height=model.alip_height)
-    opts = loop.MujocoOptions(alip=params, dcm_height=model.dcm_height)
-    cases = [("flat", 0, L, None) for L in FLAT_L] + [("II", s, None, None) for s in TUNING_SEEDS]
-    cases += [("II", s, None, PUSHES) for s in pushed_seeds]
-    out = []
-    for prof, seed, L, pushes in cases:
-        course = course_for(EpisodeSpec(sim="mujoco", profile=prof, seed=seed, L=L, pushes=pushes))
-        planner = make_planner(
-            "mpc", "ipopt", 4, params=params, step_model=model, swing_reach_acc=acc
-        )
-        s = loop.run_mujoco_episode(course, planner, seed, options=opts).summary
-        row = {
-            "profile": prof,
-            "seed": seed,
-            "L": L,
-            "pushes": pushes,
-            "completed": bool(s["completed"]),
-            "steps_completed": s["steps_completed"],
-            "failure": s["failure"],
-            "rmse_m": s["rmse_m"],
-            "model_residual_rms_m": s["model_residual_rms_m"],
-        }
-        out.append(row)
-        print(acc, prof, seed, L, pushes, s["completed"], s["steps_completed"], s["failure"])
-    return out
-
 
 def main(path: str, only: list[int] | None, pushed_seeds: Iterable[int]) -> None:
     results = []
+    model = load_model()
     for i, acc in enumerate(CANDIDATES):
         if only is not None and i not in only:
             continue
-        eps = evaluate(acc, pushed_seeds)
+        eps = evaluate(model, pushed=True, pushed_seeds=pushed_seeds, swing_reach_acc=acc)
         row = {
             "swing_reach_acc": acc if math.isfinite(acc) else "inf",
             "completed": sum(e["completed"] for e in eps),
@@ -94,18 +61,9 @@ if __name__ == "__main__":
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("out", help="results file (JSON), rewritten after every candidate")
     ap.add_argument("only", nargs="?", help="candidate indices, e.g. 1,2 (default: all)")
-    ap.add_argument(
-        "--pushed-seeds",
-        default=f"{PUSHED_SEEDS.start}:{PUSHED_SEEDS.stop}",
-        help="A:B, the pushed Profile II tuning seeds (B exclusive; at or above 1000)",
-    )
+    pushed_seeds_arg(ap)
     a = ap.parse_args()
-    try:
-        seeds = parse_seeds(a.pushed_seeds)
-    except ValueError:
-        seeds = []
-    if not seeds or min(seeds) < 1000:
-        ap.error("--pushed-seeds: A:B with 1000 <= A < B (tuning seeds only)")
+    seeds = parse_pushed_seeds(ap, a.pushed_seeds)
     try:
         only = [int(i) for i in a.only.split(",")] if a.only else None
     except ValueError:
