@@ -23,16 +23,16 @@ def cs():
 
 
 def _shipped(cs) -> tuple:
-    return (
-        loop.MUJOCO_COM_HEIGHT,
-        loop.MUJOCO_SWING_FOLLOW,
-        loop.MUJOCO_HEIGHT_WEIGHT,
-        loop.MUJOCO_STANCE_LOAD,
-        loop.MUJOCO_SWING_WEIGHT,
-        loop.MUJOCO_SWING_FRAME,
-        loop.MUJOCO_SWING_XY_END,
-        loop.MUJOCO_ANGMOM_WEIGHT,
-    )
+    return tuple(cs.shipped_settings()[k] for k in cs.KEYS)
+
+
+def test_shipped_settings_read_the_loop(cs, monkeypatch) -> None:
+    monkeypatch.setattr(loop, "MUJOCO_SWING_FRAME", "pelvis")
+    monkeypatch.setattr(loop, "MUJOCO_HEIGHT_WEIGHT", 123.0)
+    got = cs.shipped_settings()
+    assert got["swing_frame"] == "pelvis" and got["height_w"] == 123.0
+    assert got["com_height"] == loop.MUJOCO_COM_HEIGHT
+    assert set(got) == set(cs.KEYS)
 
 
 @pytest.mark.parametrize("study", ["gait", "height", "load", "swing", "frame", "arrival", "angmom"])
