@@ -139,22 +139,20 @@ def _worst(residual) -> float:
     return max(v) if v else float("nan")
 
 
-KEYS = (
-    "com_height",
-    "swing_follow",
-    "height_w",
-    "stance_load",
-    "swing_w",
-    "swing_frame",
-    "swing_xy_end",
-    "angmom_w",
-)
-"""The loop settings of a candidate (``loop.MUJOCO_COM_HEIGHT``, ``MUJOCO_SWING_FOLLOW``,
-``MUJOCO_HEIGHT_WEIGHT``, ``MUJOCO_STANCE_LOAD``, ``MUJOCO_SWING_WEIGHT``,
-``MUJOCO_SWING_FRAME``, ``MUJOCO_SWING_XY_END``, ``MUJOCO_ANGMOM_WEIGHT``)."""
+LOOP_ATTRS = {
+    "com_height": "MUJOCO_COM_HEIGHT",
+    "swing_follow": "MUJOCO_SWING_FOLLOW",
+    "height_w": "MUJOCO_HEIGHT_WEIGHT",
+    "stance_load": "MUJOCO_STANCE_LOAD",
+    "swing_w": "MUJOCO_SWING_WEIGHT",
+    "swing_frame": "MUJOCO_SWING_FRAME",
+    "swing_xy_end": "MUJOCO_SWING_XY_END",
+    "angmom_w": "MUJOCO_ANGMOM_WEIGHT",
+}
+"""The loop settings of a candidate: its key and the ``footstep_opt.sim.loop`` constant."""
 
-STUDIES = ("gait", "height", "load", "swing", "frame", "arrival", "angmom")
-
+KEYS = tuple(LOOP_ATTRS)
+"""The order of a candidate tuple's entries."""
 
 STUDY_SETTINGS = {
     "height": ("height_w", HEIGHT_CANDIDATES),
@@ -167,19 +165,12 @@ STUDY_SETTINGS = {
 """The setting each one-setting study varies (a :data:`KEYS` entry) and its candidates."""
 
 
+STUDIES = ("gait", *STUDY_SETTINGS)
+
+
 def shipped_settings() -> dict:
     """The loop's current settings, by :data:`KEYS`."""
-    values = (
-        loop.MUJOCO_COM_HEIGHT,
-        loop.MUJOCO_SWING_FOLLOW,
-        loop.MUJOCO_HEIGHT_WEIGHT,
-        loop.MUJOCO_STANCE_LOAD,
-        loop.MUJOCO_SWING_WEIGHT,
-        loop.MUJOCO_SWING_FRAME,
-        loop.MUJOCO_SWING_XY_END,
-        loop.MUJOCO_ANGMOM_WEIGHT,
-    )
-    return dict(zip(KEYS, values, strict=True))
+    return {k: getattr(loop, attr) for k, attr in LOOP_ATTRS.items()}
 
 
 def candidates(study: str) -> list[tuple]:
@@ -225,10 +216,8 @@ def main(
         if only is not None and i not in only:
             continue
         setting = dict(zip(KEYS, cand, strict=True))
-        (loop.MUJOCO_COM_HEIGHT, loop.MUJOCO_SWING_FOLLOW, loop.MUJOCO_HEIGHT_WEIGHT,
-         loop.MUJOCO_STANCE_LOAD, loop.MUJOCO_SWING_WEIGHT,
-         loop.MUJOCO_SWING_FRAME, loop.MUJOCO_SWING_XY_END,
-         loop.MUJOCO_ANGMOM_WEIGHT) = cand  # fmt: skip
+        for k, v in setting.items():
+            setattr(loop, LOOP_ATTRS[k], v)
         try:
             model, stats = calibrate(seed=0, episodes=1, iterations=2, track_walks=0)
         except (RuntimeError, ValueError) as e:  # a candidate that cannot be calibrated
