@@ -27,7 +27,8 @@ import numpy as np
 
 MIN_XY_SPAN = 0.05
 """Shortest phase span (dimensionless) of a re-targeted horizontal quintic that still ends at
-``xy_end``; a later re-target ends at ``tau = 1``."""
+``xy_end``; a later re-target ends at ``tau = 1``. Set a priori (a re-target closer to
+``xy_end`` would ask for an abrupt stop), not tuned; it acts only with ``xy_end < 1``."""
 
 
 def _quintic_coeffs(p0: np.ndarray, v0: np.ndarray, a0: np.ndarray, p1: np.ndarray) -> np.ndarray:

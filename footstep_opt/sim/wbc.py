@@ -94,6 +94,8 @@ class WBCGains:
     ``mj_angmomMat``, kg m^2/s; ``k_dot`` from the matrix's change over the last tick), so
     the QP damps the momentum that the ALIP leaves out, against the other tasks."""
     angmom_kd: float = 10.0
+    """Damping rate of the angular-momentum task, 1/s (0.1 s time constant; set a priori,
+    not tuned: the task is off in the loop, docs/mujoco.md round 10)."""
     posture_kp: float = 50.0
     posture_kd: float = 10.0
     posture_w: float = 0.05
