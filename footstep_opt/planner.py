@@ -178,6 +178,14 @@ class PlannerOptions:
         can reach and stop at by the step's last planned touchdown time (:func:`swing_reach`;
         a reach set beside the box gives the box edge nearest to it). ``inf``: no bound
         (the paper).
+    z_tube : float
+        Tightening of the z bounds (17), as a multiple of the step model's step-to-step
+        residual RMS per axis (``step_model.residual_rms``, m: what ``footstep-opt
+        calibrate`` measured the robot to miss the model's prediction by): both bounds of
+        every step move inward by ``z_tube * residual_rms``, at most by a quarter of the
+        bounds' width, so that a plan keeps room for the robot's departure from the model.
+        The same at every step of the horizon: each step is re-planned from a measurement.
+        0 (default, the paper), or no step model (the ROM, exact): the bounds as they are.
     """
 
     horizon: int = 4
@@ -191,6 +199,7 @@ class PlannerOptions:
     approach_half_size: tuple[float, float] = (0.5, 0.2)
     qp_target: QPTarget = "stone"
     swing_reach_acc: float = math.inf
+    z_tube: float = 0.0
 
     def __post_init__(self) -> None:
         if self.horizon < 1:
@@ -211,6 +220,8 @@ class PlannerOptions:
             raise ValueError(
                 f"swing-reach-acc: must be a positive number or inf, got {self.swing_reach_acc}"
             )
+        if not (math.isfinite(self.z_tube) and self.z_tube >= 0):
+            raise ValueError(f"z-tube: must be a finite number >= 0, got {self.z_tube}")
 
     @classmethod
     def preset(cls, name: str, **overrides) -> PlannerOptions:
@@ -311,6 +322,9 @@ class MPCPlanner:
         N = self.horizon
         self._beta = self.options.beta_base ** (4.0 - np.arange(1, N + 1))
         self._alpha = np.tile(np.asarray(self.options.alpha, float), (N, 1))
+        # z-bound tightening (x, y), m: once, it depends on the model alone
+        residual = getattr(step_model, "residual_rms", (0.0, 0.0)) if step_model else (0.0, 0.0)
+        self._z_tube = self.options.z_tube * np.asarray(residual, float)
         self.course: Course | None = None
 
     # -- episode state -----------------------------------------------------------------
@@ -368,6 +382,9 @@ class MPCPlanner:
         side_next = np.array([t.side for t in tg[1:]], dtype=float)
         z_des = alip.nominal_dcm(L, W, side_next, sd, P.step_width)
         z_min, z_max = alip.z_bounds_steps(P, side_next)
+        if self._z_tube.any():
+            shrink = np.minimum(self._z_tube, 0.25 * (z_max - z_min))
+            z_min, z_max = z_min + shrink, z_max - shrink
         # Step 1 may not end before the next planner call, unless the previous plan of
         # this step already ends before it: then it may still end there (a lower bound of
         # t + period would push every touchdown onto the planner's 40 ms grid).

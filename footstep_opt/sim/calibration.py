@@ -89,6 +89,19 @@ class LoopModel:
         """Planner lambda, 1/s."""
         return math.sqrt(GRAVITY / self.alip_height)
 
+    @property
+    def residual_rms(self) -> tuple[float, float]:
+        """Step-to-step residual RMS of the fit (x, y), m: the measured initial DCM minus
+        the model's prediction on the calibration walks (``[fit] residual_rms_m``; 0 for a
+        model file without it). :attr:`PlannerOptions.z_tube
+        <footstep_opt.planner.PlannerOptions.z_tube>` tightens the z bounds by it."""
+        r = self.fit.get("residual_rms_m", (0.0, 0.0))
+        try:
+            x, y = (float(v) for v in r)
+        except (TypeError, ValueError):
+            return (0.0, 0.0)
+        return (x, y) if all(math.isfinite(v) and v >= 0 for v in (x, y)) else (0.0, 0.0)
+
     def offset(self, phase: float, side: int) -> np.ndarray:
         """In-step offset ``d`` of the first step's map (x, y), m, at a planner call.
 
