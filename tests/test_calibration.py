@@ -102,6 +102,15 @@ def test_a_model_without_margin_reads_as_zero(tmp_path):
     bad = tmp_path / "old.toml"
     bad.write_text("[model]\nalip_height_m = 0.9\ndcm_height_m = [0.9, 0.9]\n")
     assert load_model(bad).placement_margin == (0.0, 0.0)
+    assert load_model(bad).residual_rms == (0.0, 0.0)  # no [fit] table: no tube
+
+
+def test_residual_rms_is_the_fit_s():
+    m = load_model()
+    assert m.residual_rms == tuple(m.fit["residual_rms_m"])
+    assert all(0 < r < 0.05 for r in m.residual_rms)
+    for bad in ("x", [1.0], [float("nan"), 0.0], [-0.01, 0.0]):
+        assert LoopModel(0.9, (0.9, 0.9), fit={"residual_rms_m": bad}).residual_rms == (0, 0)
 
 
 def test_placement_margin_shrinks_the_stone_boxes_only():

@@ -247,3 +247,61 @@ def test_swing_reach_bounds_step_one_late_in_the_step() -> None:
 def test_swing_reach_acc_must_be_positive(bad: float) -> None:
     with pytest.raises(ValueError, match="swing-reach-acc"):
         PlannerOptions(swing_reach_acc=bad)
+
+
+# ---- the z-bound tube (PlannerOptions.z_tube) ------------------------------------------
+
+
+class _ResidualModel:
+    """A step model with the ALIP's map and a stated residual (LoopModel's interface)."""
+
+    residual_rms = (0.01, 0.02)
+    placement_margin = (0.0, 0.0)
+
+    def offset(self, phase: float, side: int) -> np.ndarray:
+        return np.zeros(2)
+
+    def u_gain(self, phase: float) -> np.ndarray:
+        return np.zeros(2)
+
+
+def test_z_tube_tightens_every_bound_by_the_model_residual() -> None:
+    course = make_course("push")
+    k = course.approach_steps
+    tg = course.targets[k]
+    inp = PlannerInput(k, 0.1, tg.center - np.array([0.4, 0.0]), np.array([0.05, 0.0]), tg.side)
+    ref = make_planner("mpc", "ipopt", 4, approach="self", step_model=_ResidualModel())
+    tube = make_planner("mpc", "ipopt", 4, approach="self", step_model=_ResidualModel(), z_tube=2)
+    for p in (ref, tube):
+        p.reset(course)
+    a, b = ref.build_instance(inp), tube.build_instance(inp)
+    np.testing.assert_allclose(b.z_min - a.z_min, np.tile([0.02, 0.04], (4, 1)))
+    np.testing.assert_allclose(a.z_max - b.z_max, np.tile([0.02, 0.04], (4, 1)))
+    np.testing.assert_array_equal(b.u_min, a.u_min)  # the stones are the same
+    # a tube wider than the bounds keeps half of them (a quarter off each side)
+    wide = make_planner("mpc", "ipopt", 4, approach="self", step_model=_ResidualModel(), z_tube=1e3)
+    wide.reset(course)
+    c = wide.build_instance(inp)
+    np.testing.assert_allclose(c.z_max - c.z_min, 0.5 * (a.z_max - a.z_min))
+    # the plan of the tightened bounds keeps its next initial DCM inside them
+    plan = tube.plan(inp)
+    assert b.z_min[0, 1] - 1e-6 <= plan.z[0, 1] <= b.z_max[0, 1] + 1e-6
+
+
+def test_z_tube_needs_a_model_residual() -> None:
+    """The ROM's planner has no step model: the tube leaves its bounds as they are."""
+    course = make_course("push")
+    k = course.approach_steps
+    tg = course.targets[k]
+    inp = PlannerInput(k, 0.1, tg.center - np.array([0.4, 0.0]), np.array([0.05, 0.0]), tg.side)
+    a = make_planner("mpc", "ipopt", 4, approach="self")
+    b = make_planner("mpc", "ipopt", 4, approach="self", z_tube=2.0)
+    for p in (a, b):
+        p.reset(course)
+    np.testing.assert_array_equal(a.build_instance(inp).z_min, b.build_instance(inp).z_min)
+
+
+@pytest.mark.parametrize("bad", [-0.5, float("nan"), float("inf")])
+def test_z_tube_must_be_finite_and_non_negative(bad: float) -> None:
+    with pytest.raises(ValueError, match="z-tube"):
+        PlannerOptions(z_tube=bad)

@@ -1,0 +1,58 @@
+"""``experiments/planner_settings.py``: each study's first candidate is the shipped
+planner, every candidate is a valid option, and bad input is one argparse error."""
+
+import importlib.util
+import sys
+from dataclasses import fields
+from pathlib import Path
+
+import pytest
+
+from footstep_opt.planner import PlannerOptions
+
+ROOT = Path(__file__).resolve().parent.parent
+SCRIPT = ROOT / "experiments" / "planner_settings.py"
+
+
+@pytest.fixture(scope="module")
+def ps():
+    sys.path.insert(0, str(ROOT))  # the script imports experiments.controller_settings
+    try:
+        spec = importlib.util.spec_from_file_location("planner_settings", SCRIPT)
+        mod = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(mod)
+    finally:
+        sys.path.remove(str(ROOT))
+    return mod
+
+
+@pytest.mark.parametrize("study", ["reach", "tube"])
+def test_first_candidate_is_the_shipped_planner(ps, study: str) -> None:
+    option, values = ps.STUDIES[study]
+    default = {f.name: f.default for f in fields(PlannerOptions)}[option]
+    assert values[0] == default
+    assert len(set(values)) == len(values) > 1
+    for v in values:
+        PlannerOptions(**{option: v})  # every candidate is a valid option
+
+
+def test_arguments_parse(ps) -> None:
+    out, only, seeds, study = ps.parse_args(["o.json", "1,2", "--study", "tube"])
+    assert (out, only, study) == ("o.json", [1, 2], "tube")
+    assert seeds == list(range(1000, 1020))
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        ["o.json", "--pushed-seeds", "5:10"],
+        ["o.json", "--study", "nope"],
+        ["o.json", "3", "--study", "tube"],
+        ["o.json", "a,b"],
+    ],
+)
+def test_bad_arguments_are_one_error(ps, args: list[str], capsys) -> None:
+    with pytest.raises(SystemExit) as e:
+        ps.parse_args(args)
+    assert e.value.code == 2
+    assert "error:" in capsys.readouterr().err
