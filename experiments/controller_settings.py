@@ -34,13 +34,17 @@ weight and load.
 or relative to the pelvis, :data:`FRAME_CANDIDATES`) on the same 34 episodes and by the same
 rule, at the shipped weights and load.
 
+``--study arms`` measures ``MUJOCO_ARMS`` (Digit's arms as fixed bodies or actuated, four
+joints each) together with ``MUJOCO_ANGMOM_WEIGHT``, whose task the actuated arms can serve
+(:data:`ARMS_CANDIDATES`), the same way.
+
 ``--study arrival`` measures ``MUJOCO_SWING_XY_END`` (the phase at which the swing foot's
 horizontal reference reaches its target, :data:`ARRIVAL_CANDIDATES`) the same way, and
 ``--study angmom`` ``MUJOCO_ANGMOM_WEIGHT`` (a centroidal angular-momentum task in the
 whole-body QP, :data:`ANGMOM_CANDIDATES`).
 
 Usage: ``PYTHONPATH=. python experiments/controller_settings.py OUT.json [I,J,...]
-[--study gait|height|load|swing|frame|arrival|angmom] [--pushed-seeds 1000:1020]`` (the
+[--study gait|arms|height|load|swing|frame|arrival|angmom] [--pushed-seeds 1000:1020]`` (the
 candidates' indices; default all; ``--pushed-seeds``: a larger pushed tuning set; about 7 min per
 candidate on the shared 2-core machine, 15 min with ``--study height``, ``load``,
 ``swing``, ``frame``, ``arrival`` or ``angmom``).
@@ -79,6 +83,10 @@ first (off) is shipped."""
 ARRIVAL_CANDIDATES = [1.0, 0.9, 0.8]
 """Phases at which the swing foot's horizontal reference reaches its target (``--study
 arrival``); the first is shipped."""
+
+ARMS_CANDIDATES = [("fixed", 0.0), ("actuated", 0.0), ("actuated", 0.3), ("actuated", 1.0)]
+"""(arms, angular-momentum weight) pairs (``--study arms``): Digit's actuated arms, alone and
+with the momentum task that can now swing them; the first is shipped."""
 
 FRAME_CANDIDATES = ["world", "pelvis"]
 """Frames of the swing-foot position task (``--study frame``); the first is shipped."""
@@ -148,6 +156,7 @@ LOOP_ATTRS = {
     "swing_frame": "MUJOCO_SWING_FRAME",
     "swing_xy_end": "MUJOCO_SWING_XY_END",
     "angmom_w": "MUJOCO_ANGMOM_WEIGHT",
+    "arms": "MUJOCO_ARMS",
 }
 """The loop settings of a candidate: its key and the ``footstep_opt.sim.loop`` constant."""
 
@@ -165,7 +174,7 @@ STUDY_SETTINGS = {
 """The setting each one-setting study varies (a :data:`KEYS` entry) and its candidates."""
 
 
-STUDIES = ("gait", *STUDY_SETTINGS)
+STUDIES = ("gait", "arms", *STUDY_SETTINGS)
 
 
 def shipped_settings() -> dict:
@@ -178,6 +187,8 @@ def candidates(study: str) -> list[tuple]:
     shipped = shipped_settings()
     if study == "gait":
         changes = [{"com_height": h, "swing_follow": f} for h, f in CANDIDATES]
+    elif study == "arms":
+        changes = [{"arms": a, "angmom_w": w} for a, w in ARMS_CANDIDATES]
     else:
         key, values = STUDY_SETTINGS[study]
         changes = [{key: v} for v in values]

@@ -77,7 +77,7 @@ import numpy as np
 from footstep_opt.alip import ALIPParams, z_bounds_x, z_bounds_y
 from footstep_opt.episode import EpisodeResult, StepRecord, build_summary, planner_model
 from footstep_opt.planner import PlannerOptions
-from footstep_opt.sim.model import FOOT_HALF, SCENE_XML, DigitModel
+from footstep_opt.sim.model import ARM_MODES, FOOT_HALF, SCENE_XML, DigitModel, actuate_arms
 from footstep_opt.sim.walker import StepRecord as WalkStep
 from footstep_opt.sim.walker import Walker, WalkerConfig
 from footstep_opt.sim.wbc import WBCGains
@@ -121,6 +121,13 @@ MUJOCO_SWING_FRAME = "world"
 """``WBCGains.swing_frame`` of the MuJoCo loop's whole-body QP: the frame of the swing-foot
 position task (``"world"`` or ``"pelvis"``). Measured on the tuning set by
 ``experiments/controller_settings.py --study frame`` (docs/mujoco.md, round 10)."""
+
+MUJOCO_ARMS = "fixed"
+"""The robot's arms in the MuJoCo loop (:data:`~footstep_opt.sim.model.ARM_MODES`):
+``"fixed"``, one rigid body each (the packaged model), or ``"actuated"``, Digit's four arm
+joints per arm with their motors, held by the whole-body QP's arm posture task and free for
+its angular-momentum task. Measured on the tuning set by
+``experiments/controller_settings.py --study arms`` (docs/mujoco.md, round 11)."""
 
 MUJOCO_ANGMOM_WEIGHT = 0.0
 """``WBCGains.angmom_w`` of the MuJoCo loop's whole-body QP: the weight of the centroidal
@@ -199,6 +206,8 @@ class MujocoOptions:
     ----------
     stone_height : float
         Height of the stone tops and the approach strip above the floor, m.
+    arms : str
+        ``"fixed"`` or ``"actuated"`` (default :data:`MUJOCO_ARMS`; :func:`build_scene`).
     strip_back : float
         The approach strip extends this far behind the standing feet, m.
     strip_side : float
@@ -241,6 +250,7 @@ class MujocoOptions:
     """
 
     stone_height: float = 0.2
+    arms: str = field(default_factory=lambda: MUJOCO_ARMS)
     strip_back: float = 0.4
     strip_side: float = 0.25
     box_tol: float = 1e-3
@@ -286,6 +296,10 @@ def build_scene(
     """
     o = options or MujocoOptions()
     spec = mujoco.MjSpec.from_file(str(SCENE_XML))
+    if o.arms not in ARM_MODES:
+        raise ValueError(f"arms must be one of {ARM_MODES}, got {o.arms!r}")
+    if o.arms == "actuated":
+        actuate_arms(spec)
     if course.flat:
         return spec.compile(), 0.0
     h = float(o.stone_height)

@@ -24,6 +24,78 @@ ROBOT_XML = SIM_DIR / "digit.xml"
 
 LEG_JOINTS = ("hip_roll", "hip_yaw", "hip_pitch", "knee", "ankle_pitch", "ankle_roll")
 SIDES = ("left", "right")
+ARM_JOINTS = ("shoulder_roll", "shoulder_pitch", "shoulder_yaw", "elbow")
+ARM_MODES = ("fixed", "actuated")
+"""``fixed``: each arm one rigid body on the torso (``digit.xml``); ``actuated``: Digit's four
+arm joints with their motors (:func:`actuate_arms`)."""
+
+# Digit v3's arm links, serial chain with world-aligned axes at q = 0 (arm hanging, forearm
+# forward: the fixed arm's pose), per link: joint, axis, range (deg), armature (kg m^2),
+# torque limit (N m: gear x control range of the public description), body position in the
+# parent (m, left arm; y mirrors), mass (kg), CoM (m), diagonal inertia (kg m^2). Masses,
+# ranges, armatures and limits from the public Digit v3 description (3.59 kg per arm in
+# all, as the fixed arm); positions and inertias ours, placed on the capsule geometry so
+# that the arm's CoM is the fixed arm's (0.02, 0.03, -0.15) m from the shoulder.
+_ARM_LINKS = (
+    ("shoulder_roll", (1, 0, 0), 75.0, 0.1738, 113.0, (-0.001, 0.12, 0.4), 0.535,
+     (0.0, 0.0, -0.03), (0.0007, 0.00075, 0.0003)),
+    ("shoulder_pitch", (0, 1, 0), 145.0, 0.1738, 113.0, (0.0, 0.03, 0.0), 1.440,
+     (0.005, 0.005, -0.10), (0.0068, 0.0058, 0.0021)),
+    ("shoulder_yaw", (0, 0, 1), 100.0, 0.0679, 79.2, (0.0, 0.0, -0.12), 1.065,
+     (0.01, 0.005, -0.09), (0.0070, 0.0070, 0.0007)),
+    ("elbow", (0, 1, 0), 77.5, 0.1738, 113.0, (0.02, 0.01, -0.13), 0.551,
+     (0.09, -0.005, -0.035), (0.0005, 0.0095, 0.0094)),
+)  # fmt: skip
+
+
+def actuate_arms(spec: mujoco.MjSpec) -> None:
+    """Replace the fixed arm bodies of the packaged robot in ``spec`` by Digit's jointed
+    arms (shoulder roll, pitch, yaw and elbow per arm, :data:`ARM_JOINTS`, joints
+    ``{side}_{joint}``) with one torque motor each, appended after the leg motors (so that
+    the legs' actuator indices stay the same). At q = 0 the arms take the fixed arms' pose;
+    the capsules are the fixed arms' (upper arm on the shoulder-pitch link, forearm on the
+    elbow link)."""
+    for side, sgn in (("left", 1.0), ("right", -1.0)):
+        fixed = spec.body(f"{side}_arm")
+        if fixed is None:
+            raise ValueError(f"the robot has no fixed '{side}_arm' body to actuate")
+        parent = fixed.parent
+        spec.delete(fixed)
+        body = parent
+        for name, axis, rng, arm, tau, pos, mass, com, inertia in _ARM_LINKS:
+            body = body.add_body(
+                name=f"{side}_{name}_link",
+                pos=[pos[0], sgn * pos[1], pos[2]],
+                mass=mass,
+                ipos=[com[0], sgn * com[1], com[2]],
+                inertia=list(inertia),
+                explicitinertial=True,
+            )
+            body.add_joint(
+                name=f"{side}_{name}",
+                type=mujoco.mjtJoint.mjJNT_HINGE,
+                axis=list(axis),
+                range=[-rng, rng],  # degrees: the robot file's compiler setting
+                limited=mujoco.mjtLimited.mjLIMITED_TRUE,
+                armature=arm,
+                damping=0.5,
+            )
+            act = spec.add_actuator(name=f"{side}_{name}", target=f"{side}_{name}")
+            act.trntype = mujoco.mjtTrn.mjTRN_JOINT
+            act.ctrlrange = [-tau, tau]
+            act.forcerange = [-tau, tau]
+            act.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
+            act.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
+            geom = dict(type=mujoco.mjtGeom.mjGEOM_CAPSULE, contype=2, conaffinity=0,
+                        density=0, rgba=[0.55, 0.55, 0.6, 1], group=1)  # fmt: skip
+            if name == "shoulder_pitch":
+                body.add_geom(name=f"{side}_upper_arm", fromto=[0, 0, 0, 0.02, sgn * 0.01, -0.25],
+                              size=[0.04, 0, 0], **geom)  # fmt: skip
+            elif name == "elbow":
+                body.add_geom(name=f"{side}_forearm", fromto=[0, 0, 0, 0.18, -sgn * 0.01, -0.05],
+                              size=[0.025, 0, 0], **geom)  # fmt: skip
+
+
 FOOT_HALF = np.array([0.1175, 0.04])
 """Half lengths of the foot sole, x and y in the foot frame (m)."""
 
@@ -105,6 +177,9 @@ class DigitModel:
         Total mass, kg.
     legs : dict[str, LegIndex]
         ``'left'`` / ``'right'`` index sets.
+    arm_qpos, arm_dofs : int arrays
+        Addresses of the arm joints (:data:`ARM_JOINTS`, left arm first) when the arms are
+        actuated (:func:`actuate_arms`); empty with the packaged fixed arms.
     act_dof : (nu,) int array
         ``qvel`` address of the joint driven by each actuator.
     torque_limit : (nu,) array
@@ -153,6 +228,15 @@ class DigitModel:
             for s in SIDES
         }
         """Joint ids of the ankle pitch and roll of each leg."""
+        arm_ids = [
+            m.joint(f"{s}_{j}").id
+            for s in SIDES
+            for j in ARM_JOINTS
+            if mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, f"{s}_{j}") >= 0
+        ]
+        self.arm_qpos = np.array([m.jnt_qposadr[j] for j in arm_ids], dtype=int)
+        self.arm_dofs = np.array([m.jnt_dofadr[j] for j in arm_ids], dtype=int)
+        """``qpos`` / ``qvel`` addresses of the arm joints (empty with fixed arms)."""
         self.act_dof = np.array([m.jnt_dofadr[m.actuator_trnid[a, 0]] for a in range(m.nu)])
         self.torque_limit = np.abs(m.actuator_ctrlrange[:, 1]).copy()
         # CoM height minus pelvis height at the default standing pose (m), set by stand_pose

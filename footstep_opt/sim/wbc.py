@@ -99,6 +99,12 @@ class WBCGains:
     posture_kp: float = 50.0
     posture_kd: float = 10.0
     posture_w: float = 0.05
+    arm_kp: float = 100.0
+    arm_kd: float = 20.0
+    arm_w: float = 1.0
+    """Posture task of actuated arms (``DigitModel.arm_dofs``; none with fixed arms): the
+    arms held at their nominal pose, 20 times the legs' posture weight so that they stay
+    there unless a task (the angular-momentum task) asks for them. Set a priori."""
     reg_qdd: float = 1e-4
     reg_f: float = 1e-6
 
@@ -219,6 +225,7 @@ class WholeBodyController:
         self.ankle_dofs = {s: np.array([dm.legs[s].qvel[4], dm.legs[s].qvel[5]]) for s in SIDES}
         self.leg_dofs = np.concatenate([dm.legs[s].qvel for s in SIDES])
         self.leg_qpos = np.concatenate([dm.legs[s].qpos for s in SIDES])
+        self.arm_dofs, self.arm_qpos = dm.arm_dofs, dm.arm_qpos
         self.fcol = {"left": slice(nv, nv + 12), "right": slice(nv + 12, nv + 24)}
         self.crow = {"left": slice(nv, nv + 6), "right": slice(nv + 6, nv + 12)}
         self.r_fr0 = nv + 12
@@ -496,6 +503,12 @@ class WholeBodyController:
             a_p -= g.posture_kd * qd[idx]
             P[idx, idx] += 2.0 * g.posture_w
             q[idx] -= 2.0 * g.posture_w * a_p
+        if self.q_nominal is not None and self.arm_dofs.size and g.arm_w > 0:
+            idx = self.arm_dofs
+            a_p = g.arm_kp * (self.q_nominal[self.arm_qpos] - d.qpos[self.arm_qpos])
+            a_p -= g.arm_kd * qd[idx]
+            P[idx, idx] += 2.0 * g.arm_w
+            q[idx] -= 2.0 * g.arm_w * a_p
         P[np.arange(nv), np.arange(nv)] += 2.0 * g.reg_qdd
         P[np.arange(nv, self.n), np.arange(nv, self.n)] += 2.0 * g.reg_f
 
