@@ -35,7 +35,9 @@ def test_shipped_settings_read_the_loop(cs, monkeypatch) -> None:
     assert set(got) == set(cs.KEYS)
 
 
-@pytest.mark.parametrize("study", ["gait", "height", "load", "swing", "frame", "arrival", "angmom"])
+@pytest.mark.parametrize(
+    "study", ["gait", "arms", "height", "load", "swing", "frame", "arrival", "angmom"]
+)
 def test_every_study_has_the_shipped_loop_as_a_row(cs, study: str) -> None:
     """A study holds the loop as shipped (its first row, except ``height``, whose first row
     is the weight shipped before round 8 and whose indices the docs cite); every other row
@@ -47,7 +49,7 @@ def test_every_study_has_the_shipped_loop_as_a_row(cs, study: str) -> None:
     assert cands.count(shipped) == 1
     if study != "height":
         assert cands[0] == shipped
-    allowed = {"com_height", "swing_follow"} if study == "gait" else None
+    allowed = {"gait": {"com_height", "swing_follow"}, "arms": {"arms", "angmom_w"}}.get(study)
     for c in cands:
         if c == shipped:
             continue

@@ -1,21 +1,28 @@
-"""The whole-body QP's optional tasks: the swing-foot task's frame (``WBCGains.swing_frame``)
-and the centroidal angular-momentum task (``WBCGains.angmom_w``)."""
+"""The whole-body QP's optional tasks: the swing-foot task's frame (``WBCGains.swing_frame``),
+the centroidal angular-momentum task (``WBCGains.angmom_w``) and Digit's actuated arms
+(``actuate_arms``, the arm posture task)."""
 
 import mujoco
 import numpy as np
 import pytest
 
-from footstep_opt.sim.model import DigitModel
+from footstep_opt.sim.model import SCENE_XML, DigitModel, actuate_arms
 from footstep_opt.sim.wbc import WBCCommand, WBCGains, WholeBodyController
 
 
-def _swing(gains: WBCGains, offset: tuple[float, float, float], ticks: int = 1):
+def _armed_model() -> DigitModel:
+    spec = mujoco.MjSpec.from_file(str(SCENE_XML))
+    actuate_arms(spec)
+    return DigitModel(model=spec.compile())
+
+
+def _swing(gains: WBCGains, offset: tuple[float, float, float], ticks: int = 1, arms: bool = False):
     """Left stance at rest, zero ankle torque, the pelvis held at its height, and the right
     foot asked to move by ``offset`` (m, world; Kp 1000). ``ticks`` QP solves at the same
     state (the pelvis-frame task's feedforward is the previous solution's pelvis
     acceleration). Returns the model, the controller and the swing foot's acceleration
-    (m/s^2, world) in the last solution."""
-    dm = DigitModel()
+    (m/s^2, world) in the last solution. ``arms``: Digit's actuated arms."""
+    dm = _armed_model() if arms else DigitModel()
     dm.reset_standing(com_height=0.85, stance_width=0.28)
     mujoco.mj_forward(dm.model, dm.data)
     wbc = WholeBodyController(dm, gains=gains, q_nominal=dm.data.qpos.copy())
@@ -81,3 +88,54 @@ def test_the_momentum_task_damps_the_pitch_momentum_of_a_forward_swing() -> None
     assert abs(rate[0.0][1]) > 50.0
     assert abs(rate[10.0][1]) < 0.9 * abs(rate[0.0][1])
     np.testing.assert_allclose(foot[10.0], foot[0.0], rtol=0.05, atol=0.5)
+
+
+def test_actuated_arms_are_digits_and_keep_the_fixed_arms_mass() -> None:
+    fixed, armed = DigitModel(), _armed_model()
+    m = armed.model
+    assert armed.nv == fixed.nv + 8 and armed.nu == fixed.nu + 8
+    assert fixed.arm_dofs.size == 0 and armed.arm_dofs.size == 8
+    # the legs' motors keep their indices; the arm motors follow them
+    for s in ("left", "right"):
+        np.testing.assert_array_equal(armed.legs[s].act, fixed.legs[s].act)
+    limits = {"shoulder_roll": 113.0, "shoulder_pitch": 113.0, "shoulder_yaw": 79.2, "elbow": 113.0}
+    ranges = {"shoulder_roll": 75.0, "shoulder_pitch": 145.0, "shoulder_yaw": 100.0, "elbow": 77.5}
+    for s in ("left", "right"):
+        for j, tau in limits.items():
+            a = m.actuator(f"{s}_{j}")
+            assert a.id >= fixed.nu and a.ctrlrange[1] == pytest.approx(tau)
+            assert np.rad2deg(m.joint(f"{s}_{j}").range[1]) == pytest.approx(ranges[j])
+    # same total mass, CoM within a millimetre of the fixed arms' at q = 0
+    assert armed.mass == pytest.approx(fixed.mass, abs=0.01)
+    for dm in (fixed, armed):
+        mujoco.mj_forward(dm.model, dm.data)
+    np.testing.assert_allclose(armed.data.subtree_com[1], fixed.data.subtree_com[1], atol=1e-3)
+
+
+def test_the_momentum_task_swings_the_actuated_arms() -> None:
+    """On a forward swing the momentum task moves the actuated arms (their largest
+    acceleration doubles) and takes back more of the pitch momentum rate than the fixed-arm
+    robot can; a stiffer arm posture holds them (``arm_w``)."""
+    rate, arm_acc = {}, {}
+    for arms, w, arm_w in (
+        (False, 10.0, 1.0),
+        (True, 0.0, 1.0),
+        (True, 10.0, 1.0),
+        (True, 0.0, 10.0),
+    ):
+        dm, wbc, _ = _swing(WBCGains(angmom_w=w, arm_w=arm_w), FORWARD, arms=arms)
+        H = np.zeros((3, dm.model.nv))
+        mujoco.mj_angmomMat(dm.model, dm.data, H, dm.pelvis_body)
+        rate[arms, w, arm_w] = abs((H @ wbc.x[: wbc.nv])[1])
+        arm_acc[arms, w, arm_w] = np.abs(wbc.x[dm.arm_dofs]).max() if arms else 0.0
+    assert arm_acc[True, 10.0, 1.0] > 1.5 * arm_acc[True, 0.0, 1.0]
+    assert rate[True, 10.0, 1.0] < rate[False, 10.0, 1.0] < rate[True, 0.0, 1.0]
+    assert arm_acc[True, 0.0, 10.0] < 5.0  # rad/s^2
+
+
+def test_unknown_arms_mode_is_refused() -> None:
+    from footstep_opt.sim.loop import MujocoOptions, build_scene
+    from footstep_opt.terrain import make_course
+
+    with pytest.raises(ValueError, match="arms must be one of"):
+        build_scene(make_course("flat"), MujocoOptions(arms="loose"))
