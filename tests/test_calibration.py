@@ -172,9 +172,10 @@ def test_shipped_model_is_calibrate_output():
     # the placement margin: fitted from the pushed tracking walks, a few millimetres
     assert f["placement_steps"] >= 60 and 0.0 < max(m.placement_margin) < 0.02
     # ... at the loop's own controller settings (the model depends on the gait)
-    from footstep_opt.sim.loop import loop_settings, settings_mismatch
+    from footstep_opt.sim.loop import SETTINGS_BEFORE_RECORDS, loop_settings, settings_mismatch
 
-    assert set(loop_settings()) <= set(f) and settings_mismatch(m) == []
+    assert set(loop_settings()) - set(SETTINGS_BEFORE_RECORDS) <= set(f)
+    assert settings_mismatch(m) == []
 
 
 def test_a_model_calibrated_at_other_loop_settings_warns(tmp_path, monkeypatch):
@@ -189,6 +190,12 @@ def test_a_model_calibrated_at_other_loop_settings_warns(tmp_path, monkeypatch):
     monkeypatch.setattr(loop, "MUJOCO_HEIGHT_WEIGHT", loop.MUJOCO_HEIGHT_WEIGHT * 2)
     with pytest.warns(UserWarning, match="loop_height_weight"):
         loop_model(spec)
+    # an option added after the file was written counts at the value it was written with
+    monkeypatch.setattr(loop, "MUJOCO_HEIGHT_WEIGHT", loop.MUJOCO_HEIGHT_WEIGHT / 2)
+    monkeypatch.setattr(loop, "MUJOCO_ARMS", "actuated")
+    with pytest.warns(UserWarning, match="loop_arms = fixed in the model file, actuated"):
+        loop_model(spec)
+    monkeypatch.setattr(loop, "MUJOCO_ARMS", "fixed")
     # a file written before the records existed is not second-guessed
     old = tmp_path / "old.toml"
     old.write_text("[model]\nalip_height_m = 0.9\ndcm_height_m = [0.9, 0.9]\n")

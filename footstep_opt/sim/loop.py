@@ -146,7 +146,17 @@ single support, a fraction of the weight. Chosen by ``experiments/controller_set
 --study load`` (docs/mujoco.md, round 8)."""
 
 
-def loop_settings() -> dict[str, float]:
+SETTINGS_BEFORE_RECORDS: dict[str, float | str] = {
+    "loop_swing_frame": "world",
+    "loop_swing_xy_end": 1.0,
+    "loop_angmom_weight": 0.0,
+    "loop_arms": "fixed",
+}
+"""Loop settings added after the first model files: a file without the record was
+calibrated before the option existed, so at the value that reproduces the loop as it was."""
+
+
+def loop_settings() -> dict[str, float | str]:
     """The controller settings of the MuJoCo loop that its calibrated model depends on.
 
     ``footstep-opt calibrate`` writes them into the model file's ``[fit]`` (``loop_*``
@@ -157,20 +167,32 @@ def loop_settings() -> dict[str, float]:
         "loop_swing_follow": float(MUJOCO_SWING_FOLLOW),
         "loop_height_weight": float(MUJOCO_HEIGHT_WEIGHT),
         "loop_stance_load": float(MUJOCO_STANCE_LOAD),
+        "loop_swing_frame": str(MUJOCO_SWING_FRAME),
+        "loop_swing_xy_end": float(MUJOCO_SWING_XY_END),
+        "loop_angmom_weight": float(MUJOCO_ANGMOM_WEIGHT),
+        "loop_arms": str(MUJOCO_ARMS),
     }
 
 
 def settings_mismatch(model: Any) -> list[str]:
     """The loop settings that differ from those ``model`` was calibrated at.
 
-    ``model``: a :class:`~footstep_opt.sim.calibration.LoopModel`. A file without the
-    ``loop_*`` records (written before they existed) gives an empty list.
+    ``model``: a :class:`~footstep_opt.sim.calibration.LoopModel`. A record missing from the
+    file counts as :data:`SETTINGS_BEFORE_RECORDS`' value, or, for the first four, is not
+    checked (a file written before any record existed gives an empty list for them).
     """
     fit = getattr(model, "fit", {}) or {}
     out = []
     for k, v in loop_settings().items():
-        if k in fit and not math.isclose(float(fit[k]), v, rel_tol=1e-9, abs_tol=1e-12):
-            out.append(f"{k} = {fit[k]} in the model file, {v} in the loop")
+        was = fit.get(k, SETTINGS_BEFORE_RECORDS.get(k))
+        if was is None:
+            continue
+        if isinstance(v, str) or isinstance(was, str):
+            same = str(was) == str(v)
+        else:
+            same = math.isclose(float(was), v, rel_tol=1e-9, abs_tol=1e-12)
+        if not same:
+            out.append(f"{k} = {was} in the model file, {v} in the loop")
     return out
 
 
