@@ -30,10 +30,15 @@ SETTING_KEYS = (
     "swing_frame",
     "swing_xy_end",
     "angmom_w",
+    "arms",
     "swing_reach_acc",
     "z_tube",
 )
-"""Row fields that name a candidate's setting (those present are shown)."""
+"""Row fields that name a candidate's setting."""
+
+BEFORE_THE_FIELD = {"swing_xy_end": 1.0, "angmom_w": 0.0, "arms": "fixed"}
+"""Settings added to the studies' rows later: a row without the field was measured at this
+value (the loop before the option existed)."""
 
 
 def episode_key(e: dict) -> tuple:
@@ -75,7 +80,11 @@ def paired(ref: dict, row: dict) -> dict:
 
 def setting_of(row: dict, ref: dict | None = None) -> str:
     """The row's settings that differ from ``ref`` (all of them without ``ref``)."""
-    keys = [k for k in SETTING_KEYS if k in row and (ref is None or ref.get(k) != row[k])]
+
+    def value(r: dict, k: str):
+        return r.get(k, BEFORE_THE_FIELD.get(k))
+
+    keys = [k for k in SETTING_KEYS if k in row and (ref is None or value(ref, k) != row[k])]
     return ", ".join(f"{k} {row[k]}" for k in keys) or "as the reference"
 
 

@@ -55,3 +55,11 @@ def test_table_names_settings_and_reference(st, tmp_path: Path) -> None:
     assert "| z_tube 2.0 | 3/3 | 2 | II 1000 pushed | - | 1.00 |" in text
     with pytest.raises(ValueError, match="no such row"):
         st.table([a, b], ref_index=3)
+
+
+def test_a_field_the_reference_predates_counts_at_its_old_value(st) -> None:
+    ref = _row({1000: True}, swing_w=100.0)  # written before "arms" existed
+    same = _row({1000: True}, swing_w=100.0, arms="fixed", angmom_w=0.0)
+    armed = _row({1000: True}, swing_w=100.0, arms="actuated", angmom_w=0.3)
+    assert st.setting_of(same, ref) == "as the reference"
+    assert st.setting_of(armed, ref) == "angmom_w 0.3, arms actuated"
