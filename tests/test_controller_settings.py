@@ -1,7 +1,6 @@
 """``experiments/controller_settings.py``: every study holds the shipped loop as a row, and
 bad input is one argparse error."""
 
-import importlib.util
 import subprocess
 import sys
 from pathlib import Path
@@ -15,11 +14,8 @@ SCRIPT = ROOT / "experiments" / "controller_settings.py"
 
 
 @pytest.fixture(scope="module")
-def cs():
-    spec = importlib.util.spec_from_file_location("controller_settings", SCRIPT)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+def cs(load_experiment):
+    return load_experiment("controller_settings")
 
 
 def _shipped(cs) -> tuple:

@@ -1,29 +1,16 @@
 """``experiments/planner_settings.py``: each study's first candidate is the shipped
 planner, every candidate is a valid option, and bad input is one argparse error."""
 
-import importlib.util
-import sys
 from dataclasses import fields
-from pathlib import Path
 
 import pytest
 
 from footstep_opt.planner import PlannerOptions
 
-ROOT = Path(__file__).resolve().parent.parent
-SCRIPT = ROOT / "experiments" / "planner_settings.py"
-
 
 @pytest.fixture(scope="module")
-def ps():
-    sys.path.insert(0, str(ROOT))  # the script imports experiments.controller_settings
-    try:
-        spec = importlib.util.spec_from_file_location("planner_settings", SCRIPT)
-        mod = importlib.util.module_from_spec(spec)
-        spec.loader.exec_module(mod)
-    finally:
-        sys.path.remove(str(ROOT))
-    return mod
+def ps(load_experiment):
+    return load_experiment("planner_settings")
 
 
 @pytest.mark.parametrize("study", ["reach", "tube"])

@@ -1,21 +1,14 @@
 """``experiments/study_table.py``: episode-by-episode comparison of study rows."""
 
-import importlib.util
 import json
 from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parent.parent
-SCRIPT = ROOT / "experiments" / "study_table.py"
-
 
 @pytest.fixture(scope="module")
-def st():
-    spec = importlib.util.spec_from_file_location("study_table", SCRIPT)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+def st(load_experiment):
+    return load_experiment("study_table")
 
 
 def _row(done: dict[int, bool], **setting) -> dict:
