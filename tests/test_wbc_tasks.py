@@ -114,8 +114,8 @@ def test_actuated_arms_are_digits_and_keep_the_fixed_arms_mass() -> None:
 
 def test_the_momentum_task_swings_the_actuated_arms() -> None:
     """On a forward swing the momentum task moves the actuated arms (their largest
-    acceleration doubles) and takes back more of the pitch momentum rate than the fixed-arm
-    robot can; a stiffer arm posture holds them (``arm_w``)."""
+    acceleration grows by more than half) and takes back more of the pitch momentum rate
+    than the fixed-arm robot can; a stiffer arm posture holds them (``arm_w``)."""
     rate, arm_acc = {}, {}
     for arms, w, arm_w in (
         (False, 10.0, 1.0),
