@@ -163,18 +163,20 @@ LOOP_ATTRS = {
 KEYS = tuple(LOOP_ATTRS)
 """The order of a candidate tuple's entries."""
 
-STUDY_SETTINGS = {
-    "height": ("height_w", HEIGHT_CANDIDATES),
-    "load": ("stance_load", LOAD_CANDIDATES),
-    "swing": ("swing_w", SWING_CANDIDATES),
-    "frame": ("swing_frame", FRAME_CANDIDATES),
-    "arrival": ("swing_xy_end", ARRIVAL_CANDIDATES),
-    "angmom": ("angmom_w", ANGMOM_CANDIDATES),
+STUDY_SETTINGS: dict[str, tuple[tuple[str, ...], list]] = {
+    "gait": (("com_height", "swing_follow"), CANDIDATES),
+    "arms": (("arms", "angmom_w"), ARMS_CANDIDATES),
+    "height": (("height_w",), HEIGHT_CANDIDATES),
+    "load": (("stance_load",), LOAD_CANDIDATES),
+    "swing": (("swing_w",), SWING_CANDIDATES),
+    "frame": (("swing_frame",), FRAME_CANDIDATES),
+    "arrival": (("swing_xy_end",), ARRIVAL_CANDIDATES),
+    "angmom": (("angmom_w",), ANGMOM_CANDIDATES),
 }
-"""The setting each one-setting study varies (a :data:`KEYS` entry) and its candidates."""
+"""The settings each study varies (:data:`KEYS` entries) and its candidates: a value each
+for a one-setting study, a tuple of values in the settings' order otherwise."""
 
-
-STUDIES = ("gait", "arms", *STUDY_SETTINGS)
+STUDIES = tuple(STUDY_SETTINGS)
 
 
 def shipped_settings() -> dict:
@@ -185,13 +187,8 @@ def shipped_settings() -> dict:
 def candidates(study: str) -> list[tuple]:
     """The candidate settings of ``study`` (the others at the loop's current values)."""
     shipped = shipped_settings()
-    if study == "gait":
-        changes = [{"com_height": h, "swing_follow": f} for h, f in CANDIDATES]
-    elif study == "arms":
-        changes = [{"arms": a, "angmom_w": w} for a, w in ARMS_CANDIDATES]
-    else:
-        key, values = STUDY_SETTINGS[study]
-        changes = [{key: v} for v in values]
+    keys, values = STUDY_SETTINGS[study]
+    changes = [dict(zip(keys, v if len(keys) > 1 else (v,), strict=True)) for v in values]
     return [tuple({**shipped, **c}[k] for k in KEYS) for c in changes]
 
 

@@ -21,20 +21,11 @@ from pathlib import Path
 
 from scipy.stats import binomtest
 
-SETTING_KEYS = (
-    "com_height",
-    "swing_follow",
-    "height_w",
-    "stance_load",
-    "swing_w",
-    "swing_frame",
-    "swing_xy_end",
-    "angmom_w",
-    "arms",
-    "swing_reach_acc",
-    "z_tube",
-)
-"""Row fields that name a candidate's setting."""
+from experiments.controller_settings import KEYS
+from experiments.planner_settings import STUDIES as PLANNER_STUDIES
+
+SETTING_KEYS = (*KEYS, *(option for option, _ in PLANNER_STUDIES.values()))
+"""Row fields that name a candidate's setting: the studies' loop and planner settings."""
 
 BEFORE_THE_FIELD = {"swing_xy_end": 1.0, "angmom_w": 0.0, "arms": "fixed"}
 """Settings added to the studies' rows later: a row without the field was measured at this

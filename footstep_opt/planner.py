@@ -323,7 +323,7 @@ class MPCPlanner:
         self._beta = self.options.beta_base ** (4.0 - np.arange(1, N + 1))
         self._alpha = np.tile(np.asarray(self.options.alpha, float), (N, 1))
         # z-bound tightening (x, y), m: once, it depends on the model alone
-        residual = getattr(step_model, "residual_rms", (0.0, 0.0)) if step_model else (0.0, 0.0)
+        residual = getattr(step_model, "residual_rms", (0.0, 0.0))  # None: the ALIP, exact
         self._z_tube = self.options.z_tube * np.asarray(residual, float)
         self.course: Course | None = None
 

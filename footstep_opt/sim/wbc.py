@@ -496,19 +496,16 @@ class WholeBodyController:
             self.Hk_prev[:] = self.Hk
             a_k = -g.angmom_kd * k[:2] - hdq[:2]
             self._add_task(self.Hk[:2], a_k, np.full(2, g.angmom_w))
-        # weak posture task on the leg joints
-        if self.q_nominal is not None and g.posture_w > 0:
-            idx = self.leg_dofs
-            a_p = g.posture_kp * (self.q_nominal[self.leg_qpos] - d.qpos[self.leg_qpos])
-            a_p -= g.posture_kd * qd[idx]
-            P[idx, idx] += 2.0 * g.posture_w
-            q[idx] -= 2.0 * g.posture_w * a_p
-        if self.q_nominal is not None and self.arm_dofs.size and g.arm_w > 0:
-            idx = self.arm_dofs
-            a_p = g.arm_kp * (self.q_nominal[self.arm_qpos] - d.qpos[self.arm_qpos])
-            a_p -= g.arm_kd * qd[idx]
-            P[idx, idx] += 2.0 * g.arm_w
-            q[idx] -= 2.0 * g.arm_w * a_p
+        # joint posture tasks: weak on the legs, stiffer on actuated arms (none if fixed)
+        if self.q_nominal is not None:
+            for idx, qidx, kp, kd, w in (
+                (self.leg_dofs, self.leg_qpos, g.posture_kp, g.posture_kd, g.posture_w),
+                (self.arm_dofs, self.arm_qpos, g.arm_kp, g.arm_kd, g.arm_w),
+            ):
+                if idx.size and w > 0:
+                    a_p = kp * (self.q_nominal[qidx] - d.qpos[qidx]) - kd * qd[idx]
+                    P[idx, idx] += 2.0 * w
+                    q[idx] -= 2.0 * w * a_p
         P[np.arange(nv), np.arange(nv)] += 2.0 * g.reg_qdd
         P[np.arange(nv, self.n), np.arange(nv, self.n)] += 2.0 * g.reg_f
 
