@@ -183,8 +183,9 @@ class PlannerOptions:
         residual RMS per axis (``step_model.residual_rms``, m: what ``footstep-opt
         calibrate`` measured the robot to miss the model's prediction by): both bounds of
         every step move inward by ``z_tube * residual_rms``, at most by a quarter of the
-        bounds' width, so that a plan keeps room for the robot's departure from the model.
-        The same at every step of the horizon: each step is re-planned from a measurement.
+        bounds' width (a cap set a priori, so the bounds never cross), so that a plan keeps
+        room for the robot's departure from the model. The same at every step of the
+        horizon: each step is re-planned from a measurement.
         0 (default, the paper), or no step model (the ROM, exact): the bounds as they are.
     """
 
