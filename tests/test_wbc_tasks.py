@@ -139,3 +139,26 @@ def test_unknown_arms_mode_is_refused() -> None:
 
     with pytest.raises(ValueError, match="arms must be one of"):
         build_scene(make_course("flat"), MujocoOptions(arms="loose"))
+
+
+def test_a_forearm_swung_into_the_torso_stops_on_it_and_is_not_a_fall() -> None:
+    """Actuated arms collide with the torso (and thighs): a left forearm yawed across the
+    body (-90 deg) makes contacts with the torso, which the estimator does not count as a
+    self-collision; a leg on the other leg still is one. Fixed arms have no arm pairs."""
+    from footstep_opt.sim.estimation import StateEstimator
+
+    assert DigitModel().model.npair == 9  # the leg-leg pairs only
+    dm = _armed_model()
+    m, d = dm.model, dm.data
+    d.qpos[m.joint("left_shoulder_yaw").qposadr[0]] = np.deg2rad(-90.0)
+    mujoco.mj_forward(m, d)
+    pairs = {frozenset((m.geom(g1).name, m.geom(g2).name)) for g1, g2 in d.contact.geom[: d.ncon]}
+    assert frozenset(("left_forearm", "torso")) in pairs
+    est = StateEstimator(dm)
+    est.read_contacts()
+    assert not est.self_contact
+    # the right thigh swung across onto the left one: a fall
+    d.qpos[m.joint("right_hip_roll").qposadr[0]] = np.deg2rad(25.0)
+    mujoco.mj_forward(m, d)
+    est.read_contacts()
+    assert est.self_contact

@@ -144,14 +144,15 @@ class StateEstimator:
         self.other_contact = False
         """True when a non-foot geom touched the floor in the last step."""
         self.self_contact = False
-        """True when two robot geoms (one leg on the other) touched in the last step."""
+        """True when two leg geoms (one leg on the other) touched in the last step."""
 
     def read_contacts(self) -> np.ndarray:
         """Normal forces on the left and right foot (N) from the last constraint solve.
 
         Also sets :attr:`other_contact` when any other robot geom touches the environment
         (floor, stones, approach strip: the geoms of the world body) and
-        :attr:`self_contact` when two robot geoms touch (the leg-leg pairs of the model).
+        :attr:`self_contact` when two robot geoms touch (the leg-leg pairs of the model; an
+        arm against the torso or a thigh is not one).
         """
         m, d = self.dm.model, self.dm.data
         self.foot_force[:] = 0.0
@@ -162,10 +163,13 @@ class StateEstimator:
             geoms = d.contact.geom[:n]
             lg, rg = self._foot_geoms
             env = self.dm.env_geom
+            arm = self.dm.arm_geom
             for i in range(n):
                 g1, g2 = geoms[i]
                 if not (env[g1] or env[g2]):
-                    self.self_contact = True
+                    # an arm on the torso or a thigh is contact, not a fall
+                    if not (arm[g1] or arm[g2]):
+                        self.self_contact = True
                     continue
                 other = g2 if env[g1] else g1
                 if other == lg:

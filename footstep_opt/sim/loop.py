@@ -44,7 +44,8 @@ exit_steps`` while standing after the exit)
   the walking surface), ``"fell: torso tilt ..."`` (pelvis z axis more than
   ``WalkerConfig.fall_tilt`` = 0.6 rad from vertical), ``"fell: non-foot contact"`` (any
   robot geom other than a foot touching the environment), ``"fell: self-collision"`` (a
-  foot, shin or thigh touching one of the other leg: the contact pairs of ``digit.xml``);
+  foot, shin or thigh touching one of the other leg: the contact pairs of ``digit.xml``;
+  actuated arms also collide with the torso and thighs, which is not a fall);
 * ``"step too long: ..."`` (no touchdown after ``WalkerConfig.max_step_time``);
 * ``"simulation unstable: <warnings> at tick k (t = ... s)"``: a MuJoCo warning (bad
   ``qpos``/``qvel``/``qacc``, full contact or constraint buffer; read every tick) or a

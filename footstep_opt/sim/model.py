@@ -25,6 +25,8 @@ ROBOT_XML = SIM_DIR / "digit.xml"
 LEG_JOINTS = ("hip_roll", "hip_yaw", "hip_pitch", "knee", "ankle_pitch", "ankle_roll")
 SIDES = ("left", "right")
 ARM_JOINTS = ("shoulder_roll", "shoulder_pitch", "shoulder_yaw", "elbow")
+ARM_GEOMS = ("upper_arm", "forearm")
+"""The arm capsules of either arm mode, ``{side}_{geom}``."""
 ARM_MODES = ("fixed", "actuated")
 """``fixed``: each arm one rigid body on the torso (``digit.xml``); ``actuated``: Digit's four
 arm joints with their motors (:func:`actuate_arms`)."""
@@ -94,6 +96,15 @@ def actuate_arms(spec: mujoco.MjSpec) -> None:
             elif name == "elbow":
                 body.add_geom(name=f"{side}_forearm", fromto=[0, 0, 0, 0.18, -sgn * 0.01, -0.05],
                               size=[0.025, 0, 0], **geom)  # fmt: skip
+    # The arms against the torso and the thighs (the geoms within 0.3 m of an arm while
+    # walking, experiments/arm_clearance.py): a forearm swung by the momentum task stops on
+    # the torso instead of passing through it. The upper arm meets the torso at its shoulder
+    # by construction and is left out. Arm contacts are not falls (``ARM_GEOMS``).
+    for side in SIDES:
+        spec.add_pair(geomname1=f"{side}_forearm", geomname2="torso")
+        for other in SIDES:
+            for part in ARM_GEOMS:
+                spec.add_pair(geomname1=f"{side}_{part}", geomname2=f"{other}_thigh")
 
 
 FOOT_HALF = np.array([0.1175, 0.04])
@@ -211,6 +222,14 @@ class DigitModel:
         self.floor_geom = m.geom("floor").id
         self.env_geom = np.asarray(m.geom_bodyid == 0)
         """True for the geoms of the world body (floor, stones, strip)."""
+        self.arm_geom = np.zeros(m.ngeom, dtype=bool)
+        """True for the arm capsules (:data:`ARM_GEOMS`): their contacts with the torso and
+        thighs (actuated arms) are not a self-collision fall."""
+        for s in SIDES:
+            for part in ARM_GEOMS:
+                gid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f"{s}_{part}")
+                if gid >= 0:
+                    self.arm_geom[gid] = True
         self.legs: dict[str, LegIndex] = {}
         for s in SIDES:
             jids = [m.joint(f"{s}_{j}").id for j in LEG_JOINTS]
