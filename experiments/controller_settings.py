@@ -78,7 +78,7 @@ LOAD_CANDIDATES = [0.0, 0.2, 0.4]
 
 ANGMOM_CANDIDATES = [0.0, 0.3, 1.0]
 """Weights of the whole-body QP's centroidal angular-momentum task (``--study angmom``); the
-first (off) is shipped."""
+second (0.3, with the actuated arms) is shipped since session 15, the first (off) before."""
 
 ARRIVAL_CANDIDATES = [1.0, 0.9, 0.8]
 """Phases at which the swing foot's horizontal reference reaches its target (``--study
@@ -86,7 +86,8 @@ arrival``); the first is shipped."""
 
 ARMS_CANDIDATES = [("fixed", 0.0), ("actuated", 0.0), ("actuated", 0.3), ("actuated", 1.0)]
 """(arms, angular-momentum weight) pairs (``--study arms``): Digit's actuated arms, alone and
-with the momentum task that can now swing them; the first is shipped."""
+with the momentum task that can now swing them; the third is shipped (since session 15; the
+first before)."""
 
 FRAME_CANDIDATES = ["world", "pelvis"]
 """Frames of the swing-foot position task (``--study frame``); the first is shipped."""

@@ -123,17 +123,19 @@ MUJOCO_SWING_FRAME = "world"
 position task (``"world"`` or ``"pelvis"``). Measured on the tuning set by
 ``experiments/controller_settings.py --study frame`` (docs/mujoco.md, round 10)."""
 
-MUJOCO_ARMS = "fixed"
+MUJOCO_ARMS = "actuated"
 """The robot's arms in the MuJoCo loop (:data:`~footstep_opt.sim.model.ARM_MODES`):
 ``"fixed"``, one rigid body each (the packaged model), or ``"actuated"``, Digit's four arm
 joints per arm with their motors, held by the whole-body QP's arm posture task and free for
-its angular-momentum task. Measured on the tuning set by
-``experiments/controller_settings.py --study arms`` (docs/mujoco.md, round 11)."""
+its angular-momentum task. Chosen on the tuning set by
+``experiments/controller_settings.py --study arms`` together with
+:data:`MUJOCO_ANGMOM_WEIGHT` (docs/mujoco.md, rounds 11-12; ``"fixed"`` until session 15)."""
 
-MUJOCO_ANGMOM_WEIGHT = 0.0
+MUJOCO_ANGMOM_WEIGHT = 0.3
 """``WBCGains.angmom_w`` of the MuJoCo loop's whole-body QP: the weight of the centroidal
-angular-momentum task (x, y; 0: off). Measured on the tuning set by
-``experiments/controller_settings.py --study angmom`` (docs/mujoco.md, round 10)."""
+angular-momentum task (x, y; 0: off). Chosen with the actuated arms on the tuning set by
+``experiments/controller_settings.py --study arms`` (docs/mujoco.md, rounds 10-12; 0 until
+session 15: with fixed arms, ``--study angmom`` kept it off)."""
 
 MUJOCO_SWING_XY_END = 1.0
 """``WalkerConfig.swing_xy_end`` of the MuJoCo loop: the phase at which the swing foot's
