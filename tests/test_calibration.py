@@ -2,6 +2,7 @@
 
 import math
 import warnings
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -190,16 +191,30 @@ def test_a_model_calibrated_at_other_loop_settings_warns(tmp_path, monkeypatch):
     monkeypatch.setattr(loop, "MUJOCO_HEIGHT_WEIGHT", loop.MUJOCO_HEIGHT_WEIGHT * 2)
     with pytest.warns(UserWarning, match="loop_height_weight"):
         loop_model(spec)
-    # an option added after the file was written counts at the value it was written with
+    # an option added after the file was written counts at the value it was written with:
+    # a file without the arms' record was calibrated with fixed arms
     monkeypatch.setattr(loop, "MUJOCO_HEIGHT_WEIGHT", loop.MUJOCO_HEIGHT_WEIGHT / 2)
+    model = load_model()
+    fit = {k: v for k, v in model.fit.items() if k != "loop_arms"}
+    older = write_model(tmp_path / "older.toml", replace(model, fit=fit))
+    spec = EpisodeSpec(sim="mujoco", profile="flat", model=str(older))
     monkeypatch.setattr(loop, "MUJOCO_ARMS", "actuated")
     with pytest.warns(UserWarning, match="loop_arms = fixed in the model file, actuated"):
         loop_model(spec)
     monkeypatch.setattr(loop, "MUJOCO_ARMS", "fixed")
-    # a file written before the records existed is not second-guessed
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        loop_model(spec)  # the loop as calibrated again: silent
+    # a file written before the records existed is not second-guessed on the first four,
+    # and counts at the late options' first values (fixed arms, no momentum task)
     old = tmp_path / "old.toml"
     old.write_text("[model]\nalip_height_m = 0.9\ndcm_height_m = [0.9, 0.9]\n")
+    monkeypatch.setattr(loop, "MUJOCO_ANGMOM_WEIGHT", 0.0)
     assert loop.settings_mismatch(load_model(old)) == []
+    monkeypatch.setattr(loop, "MUJOCO_ANGMOM_WEIGHT", 0.3)
+    assert loop.settings_mismatch(load_model(old)) == [
+        "loop_angmom_weight = 0.0 in the model file, 0.3 in the loop"
+    ]
 
 
 @pytest.mark.slow
