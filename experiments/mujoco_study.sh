@@ -4,7 +4,7 @@
 #
 #   bash experiments/mujoco_study.sh OUT [A|B|all]
 #
-# Two streams for a 2-core machine: A (the seed sweeps, about 1 h) and B (the single
+# Two streams for a 2-core machine: A (the seed sweeps, both planners, about 1.5 h) and B (the single
 # courses, the paper command, every backend, the ALIP-QP's tuning protocol and the ankle
 # studies, about 1.5 h); `all` runs A then B. Every sweep resumes if interrupted. The
 # real-time factor is read from `OUT/rtf_flat/summary.json` (`rtf`): run stream B first on
@@ -20,6 +20,8 @@ stream_a() {
   footstep-opt sweep $MJ --profile II,III,IV --seeds 0:20 --workers 1 --out "$OUT/mj_II_IV"
   footstep-opt sweep $MJ --profile II --seeds 0:60 --pushes random:2:25:100 --workers 1 --out "$OUT/mj_push"
   footstep-opt sweep $MJ --profile II,III,IV --seeds 0:20 --ankle on --workers 1 --out "$OUT/mj_II_IV_ankle"
+  # the tuned one-step ALIP-QP on the same robot, with and without the ankle strategy
+  footstep-opt sweep --sim mujoco --profile II,III,IV --planner qp --backend ipopt --ankle off,on --seeds 0:20 --workers 1 --out "$OUT/mj_qp_II_IV_ankle"
 }
 
 stream_b() {

@@ -115,19 +115,13 @@ def test_unknown_ankle_option_is_an_error() -> None:
         ("ipopt", 13),
         # sqp-osqp survives both pushes but, since session 13's library stack (the same code
         # crossed all 13 in session 12), misses stone 13 by 36 mm from a plan on the box
-        # corner; on the full push test it lost stone 13 in session 12 too (docs/results.md)
+        # corner; on the full push test it lost stone 13 in session 12 too (docs/results.md).
+        # With the actuated arms (session 15) its DCM leaves the bounds at step 13 instead.
         ("sqp-osqp", 12),
-        pytest.param(
-            "sqp-osqp-rti",
-            13,
-            marks=pytest.mark.xfail(
-                strict=True,
-                reason="with the default step weight base 0.5 the RTI reaches the 13 stones "
-                "and loses the exit (step 15, DCM outside its bounds); with the paper's 10 "
-                "(since the loop's height weight 300, docs/mujoco.md, round 8) its plan "
-                "after the +150 N push landed 13 mm beyond its box edge at stone 5",
-            ),
-        ),
+        # the RTI: with the fixed arms it reached the 13 stones and lost the exit (step 15,
+        # DCM outside its bounds; an xfail until session 15), with the actuated arms it
+        # crosses
+        ("sqp-osqp-rti", 13),
     ],
 )
 def test_mujoco_digit_survives_the_backward_push_with_the_ankle(backend: str, stones: int) -> None:
@@ -146,7 +140,9 @@ def test_mujoco_digit_survives_the_backward_push_with_the_ankle(backend: str, st
     assert s["steps_completed"] >= stones, s["failure"]
     if stones == 13:
         assert s["completed"], s["failure"]
-    elif not s["completed"]:  # a miss of a stone after the pushes, never a fall
-        assert s["failure"]["reason"] == "outside stone", s["failure"]
+    elif not s["completed"]:  # a stone missed or a DCM out of bounds after the pushes, never a fall
+        assert s["failure"]["reason"] in ("outside stone", "DCM outside viability bound"), s[
+            "failure"
+        ]
     assert s["wbc_failures"] == 0
     assert s["solver_failures"] == 0

@@ -35,16 +35,17 @@ def test_shipped_settings_read_the_loop(cs, monkeypatch) -> None:
     "study", ["gait", "arms", "height", "load", "swing", "frame", "arrival", "angmom"]
 )
 def test_every_study_has_the_shipped_loop_as_a_row(cs, study: str) -> None:
-    """A study holds the loop as shipped (its first row, except ``height``, whose first row
-    is the weight shipped before round 8 and whose indices the docs cite); every other row
-    differs from it in the one setting the study is about."""
+    """A study holds the loop as shipped, once (its first row, except where the docs cite
+    the rows by index and the selection came later: ``height``, whose first row is the
+    weight shipped before round 8, and ``arms`` and ``angmom``, whose first rows are the
+    fixed arms and no momentum task shipped before session 15); every other row differs
+    from it in the one setting the study is about."""
     cands = cs.candidates(study)
     shipped = _shipped(cs)
     assert len(cs.KEYS) == len(shipped)
     assert all(len(c) == len(cs.KEYS) for c in cands)
     assert cands.count(shipped) == 1
-    if study != "height":
-        assert cands[0] == shipped
+    assert cands.index(shipped) == {"height": 1, "arms": 2, "angmom": 1}.get(study, 0)
     allowed = {"gait": {"com_height", "swing_follow"}, "arms": {"arms", "angmom_w"}}.get(study)
     for c in cands:
         if c == shipped:
