@@ -39,7 +39,7 @@ def test_alip_qp_walks_mujoco_upright_onto_its_targets(qp_episode):
 @pytest.mark.xfail(
     strict=True,
     reason="since the actuated arms (session 15) the one-step QP drifts off this course: "
-    "outside stone 19 (its lateral touchdown error grows from 49 to 126 mm over stones "
+    "outside stone 19 (its touchdown error grows from 55 to 126 mm over steps "
     "15-19); on 16 stones it reaches both exit steps and falls in the stand "
     "(self-collision), where the fixed arms complete (docs/mujoco.md, round 12)",
 )
