@@ -25,17 +25,18 @@ from footstep_opt.alip import ALIPParams
 from footstep_opt.experiments.spec import EpisodeSpec, course_for
 from footstep_opt.experiments.sweep import parse_seeds
 from footstep_opt.planner import make_planner
-from footstep_opt.sim.calibration import MASS, load_model
+from footstep_opt.sim.calibration import MASS, LoopModel, load_model
+from footstep_opt.sim.model import ARM_GEOMS, SIDES
 
-ARM_GEOMS = ("left_upper_arm", "left_forearm", "right_upper_arm", "right_forearm")
-BODY_GEOMS = (
-    "torso", "left_thigh", "left_shin", "left_foot", "right_thigh", "right_shin", "right_foot",
-)  # fmt: skip
+ARMS = tuple(f"{s}_{p}" for s in SIDES for p in ARM_GEOMS)
+BODY_GEOMS = ("torso", *(f"{s}_{p}" for s in SIDES for p in ("thigh", "shin", "foot")))
 
 
-def clearance(profile: str, seed: int, L: float | None, pushes: str | None, every: int) -> dict:
-    """Least arm-to-body distance per pair (m) over one episode, and the episode's outcome."""
-    model = load_model()
+def clearance(
+    model: LoopModel, profile: str, seed: int, L: float | None, pushes: str | None, every: int
+) -> dict:
+    """Least arm-to-body distance per pair (m) over one episode with ``model``, and the
+    episode's outcome."""
     params = ALIPParams(mass=MASS, height=model.alip_height)
     opts = loop.MujocoOptions(alip=params, dcm_height=model.dcm_height, arms="actuated")
     course = course_for(EpisodeSpec(sim="mujoco", profile=profile, seed=seed, L=L, pushes=pushes))
@@ -49,7 +50,7 @@ def clearance(profile: str, seed: int, L: float | None, pushes: str | None, ever
     def hook(w) -> None:
         m, d = w.dm.model, w.dm.data
         if not ids:
-            for a in ARM_GEOMS:
+            for a in ARMS:
                 for b in BODY_GEOMS:
                     ga = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, a)
                     gb = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, b)
@@ -87,12 +88,12 @@ def main() -> None:
         ap.error("--seeds: tuning seeds only (at or above 1000)")
     if a.every < 1:
         ap.error("--every: a positive number of ticks")
-    loop.MUJOCO_ARMS = "actuated"
-    loop.MUJOCO_ANGMOM_WEIGHT = a.angmom
+    loop.MUJOCO_ANGMOM_WEIGHT = a.angmom  # the gains read it; the arms are an option
+    model = load_model()
     cases = [("flat", 0, 0.5, None)] + [("II", s, None, "random:2:25:100") for s in seeds]
     overall: dict[tuple[str, str], float] = {}
     for case in cases:
-        r = clearance(*case, every=a.every)
+        r = clearance(model, *case, every=a.every)
         worst = min(r["least"], key=r["least"].get)
         print(case, "completed" if r["completed"] else r["failure"],
               f"least {r['least'][worst]:+.3f} m ({worst[0]}-{worst[1]})", flush=True)  # fmt: skip

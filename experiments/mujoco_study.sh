@@ -7,7 +7,7 @@
 # Two streams for a 2-core machine: A (the seed sweeps, both planners, about 1.5 h) and B (the single
 # courses, the paper command, every backend, the ALIP-QP's tuning protocol and the ankle
 # studies, about 1.5 h); `all` runs A then B. Every sweep resumes if interrupted. The
-# real-time factor is read from `OUT/rtf_flat/summary.json` (`rtf`): run stream B first on
+# real-time factor is read from `OUT/rtf_flat/summary.json` (`realtime_factor`): run stream B first on
 # an otherwise idle machine for it to mean anything.
 set -euo pipefail
 OUT=${1:?usage: mujoco_study.sh OUT [A|B|all]}

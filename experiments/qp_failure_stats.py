@@ -2,10 +2,11 @@
 
 Usage: python experiments/qp_failure_stats.py DIR/episodes.csv [...]
 
-Per (profile, planner and horizon, QP weights, QP target): episodes, completed, and the
-failing stone (``failure.step``, the 1-based stone of the failed step; a completed episode counts as
-n_stones + 1) as median and quartiles, and the fraction of episodes that reach stone 14
-(fail there or later, or complete: at least as far as the paper's ALIP-QP on Profile II).
+Per (profile, planner and horizon, QP weights, QP target, ankle strategy): episodes,
+completed, and the failing stone (``failure.step``, the 1-based stone of the failed step; a
+completed episode counts as n_stones + 1) as median and quartiles, and the fraction of
+episodes that reach stone 14 (fail there or later, or complete: at least as far as the
+paper's ALIP-QP on Profile II).
 """
 
 import csv
@@ -29,6 +30,7 @@ def main(paths: list[str]) -> str:
                     f"{r['spec_planner']} N={r['spec_horizon']}",
                     r.get("spec_qp_weights") or "-",
                     r.get("spec_qp_target") or "-",
+                    "on" if r.get("spec_ankle") == "True" else "off",
                 )
                 f = r.get("failure")
                 if str(r["completed"]) == "True":
@@ -38,15 +40,15 @@ def main(paths: list[str]) -> str:
                     stone = float(json.loads(f)["step"]) if f not in (None, "", "null") else np.nan
                 groups[key].append(stone)
     lines = [
-        "| profile | planner | QP weights | QP target | episodes | completed | failing stone "
-        "median [q1, q3] | reach stone 14 |",
-        "|---|---|---|---|---|---|---|---|",
+        "| profile | planner | QP weights | QP target | ankle | episodes | completed | failing "
+        "stone median [q1, q3] | reach stone 14 |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for key in sorted(groups):
         s = np.asarray(groups[key])
         q1, med, q3 = np.nanpercentile(s, [25, 50, 75])
         lines.append(
-            f"| {key[0]} | {key[1]} | {key[2]} | {key[3]} | {len(s)} | {done[key]} | "
+            f"| {key[0]} | {key[1]} | {key[2]} | {key[3]} | {key[4]} | {len(s)} | {done[key]} | "
             f"{med:g} [{q1:g}, {q3:g}] | {np.mean(s >= 14):.2f} |"
         )
     return "\n".join(lines)
