@@ -67,13 +67,6 @@ def test_injected_blowup_is_simulation_unstable_at_that_tick(capture_dm, value):
 # --------------------------------------------------------------------------------------
 
 
-class _Failed:
-    x = None
-
-    class info:  # noqa: N801 - mimics OSQP's result
-        status = "primal infeasible"
-
-
 def test_wbc_double_failure_gives_the_safe_command_not_the_previous_torque():
     import mujoco
 
@@ -98,7 +91,7 @@ def test_wbc_double_failure_gives_the_safe_command_not_the_previous_torque():
     # next tick: left stance, zero ankle; both QP solves fail
     d.qvel[dm.act_dof] = np.linspace(-1.0, 1.0, dm.nu)
     mujoco.mj_forward(m, d)
-    wbc.solver.solve = lambda **kw: _Failed()
+    wbc.qp.solve = lambda: (None, "primal infeasible")
     ss = WBCCommand(
         contact=np.array([True, False]),
         zero_ankle=np.array([True, True]),
@@ -297,17 +290,17 @@ def test_zero_stance_ankle_torque_through_run_spec_and_fallbacks(monkeypatch):
 
     def init(self, *a, **k):
         real_init(self, *a, **k)
-        solve = self.solver.solve
+        solve = self.qp.solve
         self._mode = None
 
-        def flaky(**kw):
+        def flaky():
             if self._mode == "both" or self._mode == "first":
                 if self._mode == "first":
                     self._mode = None  # the relaxed re-solve succeeds
-                return _Failed()
-            return solve(**kw)
+                return None, "primal infeasible"
+            return solve()
 
-        self.solver.solve = flaky
+        self.qp.solve = flaky
 
     def compute(self, cmd):
         seen["calls"] += 1

@@ -161,6 +161,69 @@ class WBCCommand:
     cop: np.ndarray = field(default_factory=lambda: np.zeros((2, 2)))
 
 
+class PersistentOSQP:
+    """One OSQP instance whose data are replaced in place on every call.
+
+    ``update`` and ``solve`` go to OSQP's extension object directly when it has the
+    methods this needs (osqp 1.x): the Python wrapper's own ``update``/``solve`` add about
+    0.2 ms per 1 kHz tick (copies of the bounds, a derivative cache, a namespace built
+    from the solver info) and nothing this controller uses. The data and the order of the
+    calls are the wrapper's, so the solutions are the same. Parameters are those of
+    ``osqp.OSQP.setup``.
+    """
+
+    _EXT_METHODS = ("update_data_vec", "update_data_mat", "solve", "warm_start")
+
+    def __init__(self, P, q, A, l, u, **settings) -> None:  # noqa: E741 - OSQP's names
+        self.solver = osqp.OSQP()
+        self.solver.setup(P, q, A, l, u, **settings)
+        ext = getattr(self.solver, "_solver", None)
+        ok = ext is not None and all(hasattr(ext, k) for k in self._EXT_METHODS)
+        self._ext = ext if ok else None
+        self._inf = float(self.solver.constant("OSQP_INFTY"))
+        self._l = np.empty(len(l))
+        self._u = np.empty(len(u))
+
+    @property
+    def direct(self) -> bool:
+        """True when calls bypass the Python wrapper."""
+        return self._ext is not None
+
+    def update(
+        self, Px: np.ndarray, Ax: np.ndarray, q: np.ndarray, l: np.ndarray, u: np.ndarray
+    ) -> None:  # noqa: E741
+        """New values of P (upper triangle, CSC order), A (CSC order), q and the bounds."""
+        if self._ext is None:
+            self.solver.update(Px=Px, Ax=Ax, q=q, l=l, u=u)
+            return
+        # as the wrapper: bounds clipped to OSQP's infinity, vectors before matrices
+        np.maximum(l, -self._inf, out=self._l)
+        np.minimum(u, self._inf, out=self._u)
+        self._ext.update_data_vec(q=q, l=self._l, u=self._u)
+        self._ext.update_data_mat(P_x=Px, P_i=None, A_x=Ax, A_i=None)
+
+    def update_bounds(self, l: np.ndarray, u: np.ndarray) -> None:  # noqa: E741
+        """New bounds only."""
+        if self._ext is None:
+            self.solver.update(l=l, u=u)
+            return
+        np.maximum(l, -self._inf, out=self._l)
+        np.minimum(u, self._inf, out=self._u)
+        self._ext.update_data_vec(q=None, l=self._l, u=self._u)
+
+    def warm_start(self, x: np.ndarray, y: np.ndarray) -> None:
+        """Primal and dual starting point of the next solve."""
+        self.solver.warm_start(x=x, y=y)
+
+    def solve(self) -> tuple[np.ndarray | None, str]:
+        """Solve; the primal solution (None if OSQP gave none) and OSQP's status text."""
+        if self._ext is None:
+            res = self.solver.solve(raise_error=False)
+            return res.x, res.info.status
+        self._ext.solve()
+        return self._ext.solution.x, self._ext.info.status
+
+
 class WholeBodyController:
     """Inverse-dynamics QP whole-body controller for :class:`DigitModel`.
 
@@ -296,17 +359,50 @@ class WholeBodyController:
         Pm[np.arange(nv, self.n), np.arange(nv, self.n)] = True
         pr, pc = np.nonzero(Pm.T)
         self.P_rows, self.P_cols = pc, pr
-        self.P_flat = self.P_rows * self.n + self.P_cols
-        self.P = np.zeros((self.n, self.n))
+        # the Hessian's values, in that order: the qdd upper triangle (of the contiguous
+        # qdd block Pqq, where the tasks accumulate), then the constant force diagonal
+        self._n_pqq = nv * (nv + 1) // 2
+        self._Pqq_flat = self.P_rows[: self._n_pqq] * nv + self.P_cols[: self._n_pqq]
+        self._Px = np.full(len(self.P_rows), 2.0 * self.gains.reg_f)
+        self.Pqq = np.zeros((nv, nv))
+        self._Pqq_diag = self.Pqq.ravel()[:: nv + 1]  # a view: the regularization's entries
+        self._reg_qdd2 = 2.0 * self.gains.reg_qdd
         P0 = sp.csc_matrix(
             (np.ones(len(self.P_rows)), (self.P_rows, self.P_cols)), shape=(self.n, self.n)
         )
         P0.sort_indices()
         self._check_order(P0, self.P_rows, self.P_cols)
         self.q = np.zeros(self.n)
+        self._Ax = np.empty(len(self.A_flat))
 
-        self.solver = osqp.OSQP()
-        self.solver.setup(
+        # ---- per-tick scratch and constants (the gains are read here, once) ----
+        g = self.gains
+        self.h = np.zeros(nv)
+        self._h2 = np.zeros(2)
+        self._neg_tau_max = -self.tau_max_dof
+        self._skew = np.zeros((3, 3 * self.N_CORNER))
+        self._cmap = np.empty((nv, 3 * self.N_CORNER))
+        self._a1 = np.zeros(1)
+        self._a6 = np.zeros(6)
+        self._zero2 = np.zeros(2)
+        self._w2 = {
+            "torso": 2.0 * np.asarray(g.torso_w, dtype=float),
+            "height": 2.0 * np.array([g.height_w]),
+            "com": 2.0 * np.full(2, g.com_w),
+            "swing": 2.0 * np.asarray(g.swing_w, dtype=float),
+            "angmom": 2.0 * np.full(2, g.angmom_w),
+        }
+        """Twice the task weights (see :meth:`_add_task`)."""
+        self._posture = [
+            (idx, qidx, kp, kd, w)
+            for idx, qidx, kp, kd, w in (
+                (self.leg_dofs, self.leg_qpos, g.posture_kp, g.posture_kd, g.posture_w),
+                (self.arm_dofs, self.arm_qpos, g.arm_kp, g.arm_kd, g.arm_w),
+            )
+            if self.q_nominal is not None and idx.size and w > 0
+        ]
+
+        self.qp = PersistentOSQP(
             P0,
             self.q,
             A0,
@@ -344,28 +440,34 @@ class WholeBodyController:
         m, d = self.dm.model, self.dm.data
         leg = self.dm.legs[s]
         J = self.Jfoot[s]
-        mujoco.mj_jacSite(m, d, self.jacp, self.jacr, leg.foot_site)
-        J[:3] = self.jacp
-        J[3:] = self.jacr
+        mujoco.mj_jacSite(m, d, J[:3], J[3:], leg.foot_site)
         mujoco.mj_jacDot(m, d, self.jdp, self.jdr, d.site_xpos[leg.foot_site], leg.foot_body)
         qd = d.qvel
-        self.Jdqd[s][:3] = self.jdp @ qd
-        self.Jdqd[s][3:] = self.jdr @ qd
+        jd = self.Jdqd[s]
+        np.matmul(self.jdp, qd, out=jd[:3])
+        np.matmul(self.jdr, qd, out=jd[3:])
 
-    def _contact_map(self, s: str) -> np.ndarray:
-        """``J_c'`` (nv x 12): generalized force of the 4 world-frame corner forces."""
-        d = self.dm.data
-        R = d.site_xmat[self.dm.legs[s].foot_site].reshape(3, 3)
-        r = self.corners @ R.T  # (4, 3) corner offsets, world
+    def _corner_offsets(self, s: str) -> np.ndarray:
+        """Sole-corner offsets from the sole centre of ``s``, world axes, (4, 3), m."""
+        R = self.dm.data.site_xmat[self.dm.legs[s].foot_site].reshape(3, 3)
+        return self.corners @ R.T
+
+    def _contact_map(self, s: str, out: np.ndarray) -> None:
+        """Write ``-J_c'`` (nv x 12) into ``out``: minus the generalized force of the 4
+        world-frame corner forces of foot ``s``."""
+        r = self._corner_offsets(s)
         J = self.Jfoot[s]
-        Jp_T, Jr_T = J[:3].T, J[3:].T
-        out = np.empty((self.nv, 12))
-        for k in range(self.N_CORNER):
-            rx, ry, rz = r[k]
-            # J_ck' f = Jp' f + Jr' (r x f) = (Jp' + Jr' [r]x) f
-            S = np.array([[0.0, -rz, ry], [rz, 0.0, -rx], [-ry, rx, 0.0]])
-            out[:, 3 * k : 3 * k + 3] = Jp_T + Jr_T @ S
-        return out
+        # J_ck' f = Jp' f + Jr' (r_k x f) = (Jp' + Jr' [r_k]x) f, the four [r_k]x side by side
+        S = self._skew
+        rx, ry, rz = r[:, 0], r[:, 1], r[:, 2]
+        S[0, 1::3], S[0, 2::3] = -rz, ry
+        S[1, 0::3], S[1, 2::3] = rz, -rx
+        S[2, 0::3], S[2, 1::3] = -ry, rx
+        cm = self._cmap
+        np.matmul(J[3:].T, S, out=cm)
+        cm3 = cm.reshape(self.nv, self.N_CORNER, 3)
+        cm3 += J[:3].T[:, None, :]
+        np.negative(cm, out=out)
 
     def compute(self, cmd: WBCCommand) -> np.ndarray:
         """Torques (N m, actuator order) for the current MuJoCo state and ``cmd``.
@@ -378,8 +480,9 @@ class WholeBodyController:
         nv = self.nv
         qd = d.qvel
         mujoco.mj_fullM(m, d, self.M)
-        h = d.qfrc_bias - d.qfrc_passive
-        if not (np.all(np.isfinite(qd)) and np.all(np.isfinite(h))):
+        h = self.h
+        np.subtract(d.qfrc_bias, d.qfrc_passive, out=h)
+        if not (np.isfinite(qd).all() and np.isfinite(h).all()):
             self.fail_count += 1
             return self.safe_command(cmd)
         A, lo, up = self.A, self.l, self.u
@@ -388,15 +491,14 @@ class WholeBodyController:
         A[:nv, :nv] = self.M
         for i, s in enumerate(SIDES):
             self._foot_terms(s)
-            cols = self.fcol[s]
             if cmd.contact[i]:
-                A[:nv, cols] = -self._contact_map(s)
+                self._contact_map(s, A[:nv, self.fcol[s]])
             else:
-                A[:nv, cols] = 0.0
-        lo[:6] = -h[:6]
-        up[:6] = -h[:6]
-        lo[6:nv] = -self.tau_max_dof[6:] - h[6:]
-        up[6:nv] = self.tau_max_dof[6:] - h[6:]
+                A[:nv, self.fcol[s]] = 0.0
+        # free-floating rows: l = u = -h; torque rows: -tau_max - h <= . <= tau_max - h
+        np.subtract(self._neg_tau_max, h, out=lo[:nv])
+        np.subtract(self.tau_max_dof, h, out=up[:nv])
+        np.negative(h[:6], out=up[:6])
         lo[self.r_cop0 :] = -np.inf  # CoP rows free unless a foot below commands a CoP
         up[self.r_cop0 :] = np.inf
         for i, s in enumerate(SIDES):
@@ -404,14 +506,13 @@ class WholeBodyController:
             A[rows_c, :nv] = self.Jfoot[s]
             fz = self.fz_rows[s]
             if cmd.contact[i]:
-                lo[rows_c] = -self.Jdqd[s]
-                up[rows_c] = -self.Jdqd[s]
+                np.negative(self.Jdqd[s], out=lo[rows_c])
+                up[rows_c] = lo[rows_c]
                 up[fz] = cmd.f_max[i] / self.N_CORNER
                 lo[fz] = min(cmd.f_min[i], cmd.f_max[i]) / self.N_CORNER
                 if cmd.cop_active[i]:
                     # sum_k f_z,k (r_k - d) = 0 with r_k the corner offsets (world x, y)
-                    R = d.site_xmat[dm.legs[s].foot_site].reshape(3, 3)
-                    r = self.corners @ R.T
+                    r = self._corner_offsets(s)
                     rc = self.cop_rows[s]
                     fc = self.fz_cols[s]
                     A[rc[0], fc] = r[:, 0] - cmd.cop[i, 0]
@@ -420,20 +521,20 @@ class WholeBodyController:
                     up[rc] = 0.0
                 elif cmd.zero_ankle[i]:
                     ad = self.ankle_dofs[s]
-                    lo[ad] = -h[ad]
-                    up[ad] = -h[ad]
+                    np.negative(h[ad], out=self._h2)
+                    lo[ad] = self._h2
+                    up[ad] = self._h2
             else:
                 lo[rows_c] = -np.inf
                 up[rows_c] = np.inf
                 lo[fz] = 0.0
                 up[fz] = 0.0
 
-        # ---- cost ----
-        P = self.P
-        P[:] = 0.0
-        q = self.q
-        q[:] = 0.0
+        # ---- cost: the qdd block Pqq (dense) and q; the force block is constant ----
+        self.Pqq[:] = 0.0
+        self.q[:] = 0.0
         pelvis = dm.pelvis_body
+        w2 = self._w2
 
         # torso orientation (pelvis angular acceleration, world axes)
         mujoco.mj_jacBody(m, d, self.jacp, self.jacr, pelvis)
@@ -441,23 +542,24 @@ class WholeBodyController:
         w_world = self.jacr @ qd
         e = orientation_error(R, cmd.torso_R)
         a = g.torso_kp * e - g.torso_kd * w_world
-        self._add_task(self.jacr, a, g.torso_w)
+        self._add_task(self.jacr, a, w2["torso"])
         # pelvis height (free-joint origin: Jdot qd = 0)
         zerr = cmd.pelvis_height - d.xpos[pelvis, 2]
         zd = self.jacp[2] @ qd
         a_z = (
             cmd.pelvis_height_acc + g.height_kp * zerr + g.height_kd * (cmd.pelvis_height_vel - zd)
         )
-        self._add_task(self.jacp[2:3], np.array([a_z]), np.array([g.height_w]))
+        self._a1[0] = a_z
+        self._add_task(self.jacp[2:3], self._a1, w2["height"])
         # CoM x, y (double support)
         if cmd.com_xy is not None:
             mujoco.mj_jacSubtreeCom(m, d, self.jcom, pelvis)
             c = d.subtree_com[pelvis]
             Jc = self.jcom[:2]
             cv = Jc @ qd
-            vdes = np.zeros(2) if cmd.com_xy_vel is None else cmd.com_xy_vel
+            vdes = self._zero2 if cmd.com_xy_vel is None else cmd.com_xy_vel
             a_c = g.com_kp * (cmd.com_xy - c[:2]) + g.com_kd * (vdes - cv)
-            self._add_task(Jc, a_c, np.full(2, g.com_w))
+            self._add_task(Jc, a_c, w2["com"])
         # swing foot
         if cmd.swing_side is not None:
             s = cmd.swing_side
@@ -465,7 +567,7 @@ class WholeBodyController:
             site = dm.legs[s].foot_site
             p = d.site_xpos[site]
             v6 = J @ qd
-            a6 = np.empty(6)
+            a6 = self._a6
             a6[:3] = (
                 cmd.swing_acc
                 + g.swing_kp * (cmd.swing_pos - p)
@@ -478,42 +580,37 @@ class WholeBodyController:
                 # r = p_foot - p_pelvis: J_r = J_foot - [I 0] (the free joint's linear
                 # velocity is the pelvis origin's, world axes; its Jdot qd is 0)
                 Jr = self.Jrel
-                Jr[:3] = J[:3]
+                Jr[:] = J
                 Jr[:3, :3] -= np.eye(3)
-                Jr[3:] = J[3:]
                 a6[:3] -= self.x[:3]
                 J = Jr
-            self._add_task(J, a6, g.swing_w)
+            self._add_task(J, a6, w2["swing"])
         # centroidal angular momentum (x, y): k_dot = H qdd + H_dot qd, H_dot by difference
         if g.angmom_w > 0.0:
             mujoco.mj_angmomMat(m, d, self.Hk, pelvis)
             k = self.Hk @ qd
-            hdq = np.zeros(3)
             if self.Hk_prev is not None:
                 hdq = (self.Hk - self.Hk_prev) @ qd / self.dt
             else:
+                hdq = np.zeros(3)
                 self.Hk_prev = np.empty_like(self.Hk)
             self.Hk_prev[:] = self.Hk
             a_k = -g.angmom_kd * k[:2] - hdq[:2]
-            self._add_task(self.Hk[:2], a_k, np.full(2, g.angmom_w))
+            self._add_task(self.Hk[:2], a_k, w2["angmom"])
         # joint posture tasks: weak on the legs, stiffer on actuated arms (none if fixed)
-        if self.q_nominal is not None:
-            for idx, qidx, kp, kd, w in (
-                (self.leg_dofs, self.leg_qpos, g.posture_kp, g.posture_kd, g.posture_w),
-                (self.arm_dofs, self.arm_qpos, g.arm_kp, g.arm_kd, g.arm_w),
-            ):
-                if idx.size and w > 0:
-                    a_p = kp * (self.q_nominal[qidx] - d.qpos[qidx]) - kd * qd[idx]
-                    P[idx, idx] += 2.0 * w
-                    q[idx] -= 2.0 * w * a_p
-        P[np.arange(nv), np.arange(nv)] += 2.0 * g.reg_qdd
-        P[np.arange(nv, self.n), np.arange(nv, self.n)] += 2.0 * g.reg_f
+        Pqq, qq = self.Pqq, self.q[:nv]
+        for idx, qidx, kp, kd, w in self._posture:
+            a_p = kp * (self.q_nominal[qidx] - d.qpos[qidx]) - kd * qd[idx]
+            Pqq[idx, idx] += 2.0 * w
+            qq[idx] -= 2.0 * w * a_p
+        self._Pqq_diag += self._reg_qdd2
 
         t1 = time.perf_counter()
-        self.solver.update(Px=P.ravel()[self.P_flat], Ax=A.ravel()[self.A_flat], q=q, l=lo, u=up)
-        res = self.solver.solve(raise_error=False)
-        x = res.x
-        ok = x is not None and res.info.status in _OK and bool(np.all(np.isfinite(x)))
+        Px = self._Px
+        np.take(Pqq.ravel(), self._Pqq_flat, out=Px[: self._n_pqq])
+        self.qp.update(Px, np.take(A.ravel(), self.A_flat, out=self._Ax), self.q, lo, up)
+        x, status = self.qp.solve()
+        ok = x is not None and status in _OK and bool(np.isfinite(x).all())
         if not ok:
             # Usually the torque limits cannot be met together with the contact and
             # zero-ankle equalities: re-solve with the limits relaxed (the torques are
@@ -522,16 +619,15 @@ class WholeBodyController:
             big = 10.0 * self.tau_max_dof[6:]
             lo[6:nv] = np.minimum(lo[6:nv], -big - h[6:])
             up[6:nv] = np.maximum(up[6:nv], big - h[6:])
-            self.solver.update(l=lo, u=up)
-            self.solver.warm_start(x=np.zeros(self.n), y=np.zeros(self.m_rows))
-            res = self.solver.solve(raise_error=False)
-            x = res.x
-            ok = x is not None and res.info.status in _OK and bool(np.all(np.isfinite(x)))
+            self.qp.update_bounds(lo, up)
+            self.qp.warm_start(np.zeros(self.n), np.zeros(self.m_rows))
+            x, status = self.qp.solve()
+            ok = x is not None and status in _OK and bool(np.isfinite(x).all())
         t2 = time.perf_counter()
         self.timing["build"] += t1 - t0
         self.timing["solve"] += t2 - t1
         self.timing["calls"] += 1
-        self.status = res.info.status
+        self.status = status
         if not ok:
             self.fail_count += 1
             return self.safe_command(cmd)
@@ -566,12 +662,13 @@ class WholeBodyController:
         self.tau = tau
         return tau
 
-    def _add_task(self, J: np.ndarray, a: np.ndarray, w: np.ndarray) -> None:
-        """Add ``|J qdd - a|^2_W`` to the qdd block of the cost (``0.5 x'Px + q'x``)."""
-        nv = self.nv
-        JW = J.T * w
-        self.P[:nv, :nv] += 2.0 * (JW @ J)
-        self.q[:nv] -= 2.0 * (JW @ a)
+    def _add_task(self, J: np.ndarray, a: np.ndarray, w2: np.ndarray) -> None:
+        """Add ``|J qdd - a|^2_W`` to the qdd block of the cost (``0.5 x'Px + q'x``);
+        ``w2`` is twice the task weights ``W`` (diagonal)."""
+        # (J' 2W) J = 2 (J' W) J exactly: scaling by 2 is exact in floating point
+        JW2 = J.T * w2
+        self.Pqq += JW2 @ J
+        self.q[: self.nv] -= JW2 @ a
 
     def contact_forces(self) -> np.ndarray:
         """Last solution's corner forces, shape (2, 4, 3) (foot, corner, xyz), world, N."""
