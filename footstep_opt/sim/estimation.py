@@ -139,6 +139,7 @@ class StateEstimator:
         self._k = 1.0 / (p.mass * np.sqrt(p.g * np.asarray(H, dtype=float)))
         self.root = dm.pelvis_body
         self._foot_geoms = np.array([dm.legs[s].foot_geom for s in SIDES])
+        self._foot_geom_ids = tuple(int(g) for g in self._foot_geoms)
         self._f6 = np.zeros(6)
         self.foot_force = np.zeros(2)
         self.other_contact = False
@@ -160,8 +161,8 @@ class StateEstimator:
         self.self_contact = False
         n = d.ncon
         if n:
-            geoms = d.contact.geom[:n]
-            lg, rg = self._foot_geoms
+            geoms = d.contact.geom[:n].tolist()
+            lg, rg = self._foot_geom_ids
             env = self.dm.env_geom
             arm = self.dm.arm_geom
             for i in range(n):
@@ -191,7 +192,10 @@ class StateEstimator:
         cd = d.subtree_linvel[self.root].copy()
         L = d.subtree_angmom[self.root].copy()
         p = d.site_xpos[self.dm.legs[stance].foot_site].copy()
-        Lp = L + self.dm.mass * np.cross(c - p, cd)
+        # (c - p) x cd written out: np.cross costs ~0.1 ms on 3-vectors, same products
+        rx, ry, rz = (c - p).tolist()
+        vx, vy, vz = cd.tolist()
+        Lp = L + self.dm.mass * np.array([ry * vz - rz * vy, rz * vx - rx * vz, rx * vy - ry * vx])
         k = self._k
         xi = np.array([c[0] - p[0] + k[0] * Lp[1], c[1] - p[1] - k[1] * Lp[0]])
         return Estimate(c, cd, L, p, Lp, xi, self.foot_force.copy())

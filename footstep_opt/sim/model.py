@@ -126,6 +126,10 @@ def disable_autoreset(model: mujoco.MjModel) -> None:
     model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_AUTORESET)
 
 
+_LIMIT_JOINT = int(mujoco.mjtConstraint.mjCNSTR_LIMIT_JOINT)
+"""The joint-limit constraint type as an int (comparing an array with the enum is slow)."""
+
+
 class WarningReader:
     """How often each MuJoCo warning has fired since the last reset, read every tick.
 
@@ -141,6 +145,10 @@ class WarningReader:
     def counts(self) -> np.ndarray:
         """The warning counts now (order of :data:`WARNING_NAMES`)."""
         return np.array([w.number for w in self._items], dtype=np.int64)
+
+    def any_above(self, base: np.ndarray) -> bool:
+        """True when some warning fired more often than ``base`` (from :meth:`counts`)."""
+        return any(w.number > b for w, b in zip(self._items, base.tolist(), strict=True))
 
 
 def side_name(side: int) -> str:
@@ -274,7 +282,7 @@ class DigitModel:
         if n == 0:
             return False
         typ = d.efc_type[:n]
-        rows = np.flatnonzero(typ == mujoco.mjtConstraint.mjCNSTR_LIMIT_JOINT)
+        rows = np.flatnonzero(typ == _LIMIT_JOINT)
         if rows.size == 0:
             return False
         pitch, roll = self.ankle_joints[side]

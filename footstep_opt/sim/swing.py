@@ -72,12 +72,14 @@ def _quintic_general(
     return _M5 @ np.array([p0, v0, a0, p1, v1, a1])
 
 
-def _poly_eval(c: np.ndarray, s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Value, first and second derivative in ``s`` of the quintic with coefficients ``c``."""
+def _poly_eval_f(c: tuple[float, ...], s: float) -> tuple[float, float, float]:
+    """Value, first and second derivative in ``s`` of the quintic with coefficients ``c``
+    (floats: on the per-tick path NumPy's per-call cost would dominate)."""
+    c0, c1, c2, c3, c4, c5 = c
     s2, s3, s4 = s * s, s * s * s, s * s * s * s
-    p = c[0] + c[1] * s + c[2] * s2 + c[3] * s3 + c[4] * s4 + c[5] * s4 * s
-    dp = c[1] + 2 * c[2] * s + 3 * c[3] * s2 + 4 * c[4] * s3 + 5 * c[5] * s4
-    ddp = 2 * c[2] + 6 * c[3] * s + 12 * c[4] * s2 + 20 * c[5] * s3
+    p = c0 + c1 * s + c2 * s2 + c3 * s3 + c4 * s4 + c5 * s4 * s
+    dp = c1 + 2 * c2 * s + 3 * c3 * s2 + 4 * c4 * s3 + 5 * c5 * s4
+    ddp = 2 * c2 + 6 * c3 * s + 12 * c4 * s2 + 20 * c5 * s3
     return p, dp, ddp
 
 
@@ -149,21 +151,47 @@ class SwingTrajectory:
         """Re-targets that re-planned the vertical motion with an extra lift."""
 
     # ---------------------------------------------------------------------------------
-    def _xy(self, tau: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """x, y and their first/second derivatives in ``tau`` (m, m, m)."""
+    @property
+    def coef(self) -> np.ndarray:
+        """Coefficients (6, 2) of the horizontal quintic (rows: powers of ``s``)."""
+        return self._coef
+
+    @coef.setter
+    def coef(self, c: np.ndarray) -> None:
+        self._coef = np.asarray(c, dtype=float)
+        self._coef_xy = (tuple(self._coef[:, 0].tolist()), tuple(self._coef[:, 1].tolist()))
+
+    @property
+    def zcoef(self) -> np.ndarray:
+        """Coefficients (6,) of the vertical re-plan's quintic (late re-targets)."""
+        return self._zcoef
+
+    @zcoef.setter
+    def zcoef(self, c: np.ndarray) -> None:
+        self._zcoef = np.asarray(c, dtype=float)
+        self._zcoef_f = tuple(self._zcoef.tolist())
+
+    def _xy_f(self, tau: float) -> tuple[float, float, float, float, float, float]:
+        """x, y, their first and their second derivatives in ``tau`` (m), as floats."""
         span = self._xy_stop - self.tau_i
         s = min(max((tau - self.tau_i) / span, 0.0), 1.0)
-        p, dp, ddp = _poly_eval(self.coef, s)
+        px, dpx, ddpx = _poly_eval_f(self._coef_xy[0], s)
+        py, dpy, ddpy = _poly_eval_f(self._coef_xy[1], s)
         if tau >= self._xy_stop:
-            dp = dp * 0.0
-            ddp = ddp * 0.0
-        return p, dp / span, ddp / (span * span)
+            dpx, dpy, ddpx, ddpy = dpx * 0.0, dpy * 0.0, ddpx * 0.0, ddpy * 0.0
+        s2 = span * span
+        return px, py, dpx / span, dpy / span, ddpx / s2, ddpy / s2
+
+    def _xy(self, tau: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """x, y and their first/second derivatives in ``tau`` (m, m, m)."""
+        px, py, dpx, dpy, ddpx, ddpy = self._xy_f(tau)
+        return np.array([px, py]), np.array([dpx, dpy]), np.array([ddpx, ddpy])
 
     def _z(self, tau: float) -> tuple[float, float, float]:
         if self.tau_z is not None:
             span = 1.0 - self.tau_z
             u = min(max((tau - self.tau_z) / span, 0.0), 1.0)
-            z, dz, ddz = _poly_eval(self.zcoef, u)
+            z, dz, ddz = _poly_eval_f(self._zcoef_f, u)
             h = self.zbump
             b = 64 * u**3 * (1 - u) ** 3
             db = 192 * u * u * (1 - u) ** 2 * (1 - 2 * u)
@@ -235,11 +263,11 @@ class SwingTrajectory:
         tau_dot : float
             Phase rate (20), 1/s.
         """
-        xy, dxy, ddxy = self._xy(tau)
+        px, py, dpx, dpy, ddpx, ddpy = self._xy_f(tau)
         z, dz, ddz = self._z(tau)
-        pos = np.array([xy[0], xy[1], z])
-        vel = np.array([dxy[0], dxy[1], dz]) * tau_dot
-        acc = np.array([ddxy[0], ddxy[1], ddz]) * (tau_dot * tau_dot)
+        pos = np.array([px, py, z])
+        vel = np.array([dpx, dpy, dz]) * tau_dot
+        acc = np.array([ddpx, ddpy, ddz]) * (tau_dot * tau_dot)
         if tau <= 0.0:
             vel[:] = 0.0
             acc[:] = 0.0

@@ -608,13 +608,13 @@ class Walker:
                 logs["cop"].append(cop.copy() if walking else np.zeros(2))
 
             # ---------------- events ----------------
-            R = d.xmat[dm.pelvis_body].reshape(3, 3)
-            tilt = float(np.arccos(np.clip(R[2, 2], -1.0, 1.0)))
+            tilt = float(np.arccos(min(max(float(d.xmat[dm.pelvis_body, 8]), -1.0), 1.0)))
             hz = d.qpos[2] - dm.ground_z
-            warn = warnings.counts()
-            if np.any(warn > warn0) or not (
-                np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))
+            # a sum is finite exactly when every term is (short of overflow at ~1e308)
+            if warnings.any_above(warn0) or not (
+                np.isfinite(d.qpos.sum()) and np.isfinite(d.qvel.sum())
             ):
+                warn = warnings.counts()
                 names = [WARNING_NAMES[i] for i in np.flatnonzero(warn > warn0)]
                 fell, unstable_tick = True, ticks
                 failure = (

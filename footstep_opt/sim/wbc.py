@@ -46,10 +46,10 @@ def orientation_error(R: np.ndarray, R_des: np.ndarray) -> np.ndarray:
 
     Both are 3x3 body-to-world rotation matrices.
     """
-    Re = R_des @ R.T
-    cos = 0.5 * (Re[0, 0] + Re[1, 1] + Re[2, 2] - 1.0)
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = (R_des @ R.T).tolist()
+    cos = 0.5 * (r00 + r11 + r22 - 1.0)
     cos = min(max(cos, -1.0), 1.0)
-    v = 0.5 * np.array([Re[2, 1] - Re[1, 2], Re[0, 2] - Re[2, 0], Re[1, 0] - Re[0, 1]])
+    v = np.array([0.5 * (r21 - r12), 0.5 * (r02 - r20), 0.5 * (r10 - r01)])
     ang = np.arccos(cos)
     if ang < 1e-6:
         return v
@@ -380,7 +380,19 @@ class WholeBodyController:
         self.h = np.zeros(nv)
         self._h2 = np.zeros(2)
         self._neg_tau_max = -self.tau_max_dof
+        self._neg_torque_limit = -dm.torque_limit
         self._skew = np.zeros((3, 3 * self.N_CORNER))
+        # [r_k]x = [[0, -z, y], [z, 0, -x], [-y, x, 0]] for corner k in columns 3k..3k+2:
+        # entry (row, col) = sign * r[k, axis]
+        skew = [(0, 1, 2, -1.0), (0, 2, 1, 1.0), (1, 0, 2, 1.0)]
+        skew += [(1, 2, 0, -1.0), (2, 0, 1, -1.0), (2, 1, 0, 1.0)]
+        ks = np.arange(self.N_CORNER)
+        self._skew_dst = np.concatenate(
+            [row * 3 * self.N_CORNER + 3 * ks + col for row, col, _, _ in skew]
+        )
+        self._skew_src = np.concatenate([3 * ks + axis for _, _, axis, _ in skew])
+        self._skew_sign = np.concatenate([np.full(self.N_CORNER, sg) for *_, sg in skew])
+        self._skew_val = np.zeros(len(self._skew_src))
         self._cmap = np.empty((nv, 3 * self.N_CORNER))
         self._a1 = np.zeros(1)
         self._a6 = np.zeros(6)
@@ -393,7 +405,7 @@ class WholeBodyController:
             "angmom": 2.0 * np.full(2, g.angmom_w),
         }
         """Twice the task weights (see :meth:`_add_task`)."""
-        self._posture = [
+        parts = [
             (idx, qidx, kp, kd, w)
             for idx, qidx, kp, kd, w in (
                 (self.leg_dofs, self.leg_qpos, g.posture_kp, g.posture_kd, g.posture_w),
@@ -401,6 +413,21 @@ class WholeBodyController:
             )
             if self.q_nominal is not None and idx.size and w > 0
         ]
+        self._posture: dict[str, np.ndarray] | None = None
+        """Joint posture tasks (weak on the legs, stiffer on actuated arms), stacked."""
+        if parts:
+            dofs = np.concatenate([p[0] for p in parts])
+            diag2 = np.zeros(nv)
+            diag2[dofs] = np.concatenate([np.full(p[0].size, 2.0 * p[4]) for p in parts])
+            self._posture = {
+                "dofs": dofs,
+                "qpos": np.concatenate([p[1] for p in parts]),
+                "q_nom": np.concatenate([self.q_nominal[p[1]] for p in parts]),
+                "kp": np.concatenate([np.full(p[0].size, float(p[2])) for p in parts]),
+                "kd": np.concatenate([np.full(p[0].size, float(p[3])) for p in parts]),
+                "w2": diag2[dofs],
+                "diag2": diag2,
+            }
 
         self.qp = PersistentOSQP(
             P0,
@@ -459,10 +486,8 @@ class WholeBodyController:
         J = self.Jfoot[s]
         # J_ck' f = Jp' f + Jr' (r_k x f) = (Jp' + Jr' [r_k]x) f, the four [r_k]x side by side
         S = self._skew
-        rx, ry, rz = r[:, 0], r[:, 1], r[:, 2]
-        S[0, 1::3], S[0, 2::3] = -rz, ry
-        S[1, 0::3], S[1, 2::3] = rz, -rx
-        S[2, 0::3], S[2, 1::3] = -ry, rx
+        np.multiply(r.ravel()[self._skew_src], self._skew_sign, out=self._skew_val)
+        S.ravel()[self._skew_dst] = self._skew_val
         cm = self._cmap
         np.matmul(J[3:].T, S, out=cm)
         cm3 = cm.reshape(self.nv, self.N_CORNER, 3)
@@ -482,7 +507,8 @@ class WholeBodyController:
         mujoco.mj_fullM(m, d, self.M)
         h = self.h
         np.subtract(d.qfrc_bias, d.qfrc_passive, out=h)
-        if not (np.isfinite(qd).all() and np.isfinite(h).all()):
+        # a sum is finite exactly when every term is (short of overflow at ~1e308)
+        if not (np.isfinite(qd.sum()) and np.isfinite(h.sum())):
             self.fail_count += 1
             return self.safe_command(cmd)
         A, lo, up = self.A, self.l, self.u
@@ -598,19 +624,20 @@ class WholeBodyController:
             a_k = -g.angmom_kd * k[:2] - hdq[:2]
             self._add_task(self.Hk[:2], a_k, w2["angmom"])
         # joint posture tasks: weak on the legs, stiffer on actuated arms (none if fixed)
-        Pqq, qq = self.Pqq, self.q[:nv]
-        for idx, qidx, kp, kd, w in self._posture:
-            a_p = kp * (self.q_nominal[qidx] - d.qpos[qidx]) - kd * qd[idx]
-            Pqq[idx, idx] += 2.0 * w
-            qq[idx] -= 2.0 * w * a_p
+        pp = self._posture
+        if pp is not None:
+            # legs and arms at once: their dofs are disjoint, the entries' formulas are theirs
+            a_p = pp["kp"] * (pp["q_nom"] - d.qpos[pp["qpos"]]) - pp["kd"] * qd[pp["dofs"]]
+            self._Pqq_diag += pp["diag2"]
+            self.q[pp["dofs"]] -= pp["w2"] * a_p
         self._Pqq_diag += self._reg_qdd2
 
         t1 = time.perf_counter()
         Px = self._Px
-        np.take(Pqq.ravel(), self._Pqq_flat, out=Px[: self._n_pqq])
+        np.take(self.Pqq.ravel(), self._Pqq_flat, out=Px[: self._n_pqq])
         self.qp.update(Px, np.take(A.ravel(), self.A_flat, out=self._Ax), self.q, lo, up)
         x, status = self.qp.solve()
-        ok = x is not None and status in _OK and bool(np.isfinite(x).all())
+        ok = x is not None and status in _OK and bool(np.isfinite(x.sum()))
         if not ok:
             # Usually the torque limits cannot be met together with the contact and
             # zero-ankle equalities: re-solve with the limits relaxed (the torques are
@@ -622,7 +649,7 @@ class WholeBodyController:
             self.qp.update_bounds(lo, up)
             self.qp.warm_start(np.zeros(self.n), np.zeros(self.m_rows))
             x, status = self.qp.solve()
-            ok = x is not None and status in _OK and bool(np.isfinite(x).all())
+            ok = x is not None and status in _OK and bool(np.isfinite(x.sum()))
         t2 = time.perf_counter()
         self.timing["build"] += t1 - t0
         self.timing["solve"] += t2 - t1
@@ -635,7 +662,8 @@ class WholeBodyController:
         # A[:nv, nv:] holds -J_c', so S' tau = M qdd + h - J_c' f = M qdd + h + A[:nv, nv:] f
         tau_full = self.M @ x[:nv] + h + A[:nv, nv:] @ x[nv:]
         tau = tau_full[dm.act_dof]
-        np.clip(tau, -dm.torque_limit, dm.torque_limit, out=tau)
+        np.minimum(tau, dm.torque_limit, out=tau)
+        np.maximum(tau, self._neg_torque_limit, out=tau)
         for i, s in enumerate(SIDES):
             if cmd.contact[i] and cmd.zero_ankle[i] and not cmd.cop_active[i]:
                 tau[dm.legs[s].act[4:6]] = 0.0
