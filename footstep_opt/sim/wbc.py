@@ -25,6 +25,7 @@ is fixed (dense blocks); one persistent OSQP instance is updated and warm-starte
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 
@@ -373,7 +374,6 @@ class WholeBodyController:
         P0.sort_indices()
         self._check_order(P0, self.P_rows, self.P_cols)
         self.q = np.zeros(self.n)
-        self._Ax = np.empty(len(self.A_flat))
 
         # ---- per-tick scratch and constants (the gains are read here, once) ----
         g = self.gains
@@ -383,7 +383,7 @@ class WholeBodyController:
         self._neg_torque_limit = -dm.torque_limit
         self._skew = np.zeros((3, 3 * self.N_CORNER))
         # [r_k]x = [[0, -z, y], [z, 0, -x], [-y, x, 0]] for corner k in columns 3k..3k+2:
-        # entry (row, col) = sign * r[k, axis]
+        # entry (row, col) = sign * r[k, axis]; _skew holds -[r_k]x
         skew = [(0, 1, 2, -1.0), (0, 2, 1, 1.0), (1, 0, 2, 1.0)]
         skew += [(1, 2, 0, -1.0), (2, 0, 1, -1.0), (2, 1, 0, 1.0)]
         ks = np.arange(self.N_CORNER)
@@ -391,9 +391,15 @@ class WholeBodyController:
             [row * 3 * self.N_CORNER + 3 * ks + col for row, col, _, _ in skew]
         )
         self._skew_src = np.concatenate([3 * ks + axis for _, _, axis, _ in skew])
-        self._skew_sign = np.concatenate([np.full(self.N_CORNER, sg) for *_, sg in skew])
+        self._skew_sign = np.concatenate([np.full(self.N_CORNER, -sg) for *_, sg in skew])
         self._skew_val = np.zeros(len(self._skew_src))
         self._cmap = np.empty((nv, 3 * self.N_CORNER))
+        self._A_contact = {
+            s: self.A[:nv, self.fcol[s]].reshape(nv, self.N_CORNER, 3) for s in SIDES
+        }
+        """Views of the dynamics rows' force columns of ``A``, (nv, corner, xyz)."""
+        if not all(np.shares_memory(v, self.A) for v in self._A_contact.values()):
+            raise RuntimeError("internal: the contact-map views must be views of A")
         self._a1 = np.zeros(1)
         self._a6 = np.zeros(6)
         self._zero2 = np.zeros(2)
@@ -479,20 +485,23 @@ class WholeBodyController:
         R = self.dm.data.site_xmat[self.dm.legs[s].foot_site].reshape(3, 3)
         return self.corners @ R.T
 
-    def _contact_map(self, s: str, out: np.ndarray) -> None:
-        """Write ``-J_c'`` (nv x 12) into ``out``: minus the generalized force of the 4
-        world-frame corner forces of foot ``s``."""
+    def _contact_map(self, s: str) -> None:
+        """Write ``-J_c'`` (nv x 12) into the dynamics rows of ``A``: minus the generalized
+        force of the 4 world-frame corner forces of foot ``s``."""
         r = self._corner_offsets(s)
         J = self.Jfoot[s]
         # J_ck' f = Jp' f + Jr' (r_k x f) = (Jp' + Jr' [r_k]x) f, the four [r_k]x side by side
         S = self._skew
         np.multiply(r.ravel()[self._skew_src], self._skew_sign, out=self._skew_val)
         S.ravel()[self._skew_dst] = self._skew_val
+        # the skews are stored negated: Jr' (-[r]x) - Jp' = -(Jp' + Jr' [r]x) exactly
         cm = self._cmap
         np.matmul(J[3:].T, S, out=cm)
-        cm3 = cm.reshape(self.nv, self.N_CORNER, 3)
-        cm3 += J[:3].T[:, None, :]
-        np.negative(cm, out=out)
+        np.subtract(
+            cm.reshape(self.nv, self.N_CORNER, 3),
+            J[:3].T[:, None, :],
+            out=self._A_contact[s],
+        )
 
     def compute(self, cmd: WBCCommand) -> np.ndarray:
         """Torques (N m, actuator order) for the current MuJoCo state and ``cmd``.
@@ -508,7 +517,7 @@ class WholeBodyController:
         h = self.h
         np.subtract(d.qfrc_bias, d.qfrc_passive, out=h)
         # a sum is finite exactly when every term is (short of overflow at ~1e308)
-        if not (np.isfinite(qd.sum()) and np.isfinite(h.sum())):
+        if not (math.isfinite(qd.sum()) and math.isfinite(h.sum())):
             self.fail_count += 1
             return self.safe_command(cmd)
         A, lo, up = self.A, self.l, self.u
@@ -518,7 +527,7 @@ class WholeBodyController:
         for i, s in enumerate(SIDES):
             self._foot_terms(s)
             if cmd.contact[i]:
-                self._contact_map(s, A[:nv, self.fcol[s]])
+                self._contact_map(s)
             else:
                 A[:nv, self.fcol[s]] = 0.0
         # free-floating rows: l = u = -h; torque rows: -tau_max - h <= . <= tau_max - h
@@ -634,10 +643,10 @@ class WholeBodyController:
 
         t1 = time.perf_counter()
         Px = self._Px
-        np.take(self.Pqq.ravel(), self._Pqq_flat, out=Px[: self._n_pqq])
-        self.qp.update(Px, np.take(A.ravel(), self.A_flat, out=self._Ax), self.q, lo, up)
+        Px[: self._n_pqq] = self.Pqq.ravel()[self._Pqq_flat]
+        self.qp.update(Px, A.ravel()[self.A_flat], self.q, lo, up)
         x, status = self.qp.solve()
-        ok = x is not None and status in _OK and bool(np.isfinite(x.sum()))
+        ok = x is not None and status in _OK and math.isfinite(x.sum())
         if not ok:
             # Usually the torque limits cannot be met together with the contact and
             # zero-ankle equalities: re-solve with the limits relaxed (the torques are
@@ -649,7 +658,7 @@ class WholeBodyController:
             self.qp.update_bounds(lo, up)
             self.qp.warm_start(np.zeros(self.n), np.zeros(self.m_rows))
             x, status = self.qp.solve()
-            ok = x is not None and status in _OK and bool(np.isfinite(x.sum()))
+            ok = x is not None and status in _OK and math.isfinite(x.sum())
         t2 = time.perf_counter()
         self.timing["build"] += t1 - t0
         self.timing["solve"] += t2 - t1
