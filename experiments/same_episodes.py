@@ -7,7 +7,8 @@ Usage::
 Each directory holds ``run --out`` directories (or is one). For every episode directory
 present in both, ``steps.csv`` must be byte-identical, every array of ``trace.npz`` equal
 (``np.array_equal``), and every ``summary.json`` field equal except the ones that measure
-the machine (wall time, solve times, real-time factor, per-tick timing, provenance). Used
+the machine (wall time, solve times, real-time factor, per-tick timing, provenance, the
+model file's path). Used
 to check that a speed change (the whole-body controller's per-tick work, say) leaves the
 physics unchanged, so that results measured before it still stand. Exit status 1 when any
 episode differs or the two share none.
@@ -31,25 +32,34 @@ MACHINE_FIELDS = {
 }
 """``summary.json`` fields that depend on the machine's speed, not on the simulation."""
 
+PATH_FIELDS = {("planner_model", "model_file")}
+"""Nested ``summary.json`` fields that hold a path (the code tree's model file)."""
+
+
+def _strip_paths(summary: dict) -> dict:
+    out = dict(summary)
+    for outer, inner in PATH_FIELDS:
+        if isinstance(out.get(outer), dict):
+            out[outer] = {k: v for k, v in out[outer].items() if k != inner}
+    return out
+
 
 def episode_dirs(root: Path) -> dict[str, Path]:
     """Episode directories under ``root`` (``root`` itself if it is one), by relative name."""
     if (root / "summary.json").is_file():
         return {".": root}
-    return {
-        str(p.parent.relative_to(root)): p.parent for p in sorted(root.rglob("summary.json"))
-    }
+    return {str(p.parent.relative_to(root)): p.parent for p in sorted(root.rglob("summary.json"))}
 
 
 def differences(a: Path, b: Path) -> list[str]:
     """What differs between episode directories ``a`` and ``b`` (empty: the same)."""
     out = []
-    sa, sb = (json.loads((p / "summary.json").read_text()) for p in (a, b))
+    sa, sb = (_strip_paths(json.loads((p / "summary.json").read_text())) for p in (a, b))
     for k in sorted(set(sa) | set(sb)):
         if k in MACHINE_FIELDS:
             continue
         if sa.get(k) != sb.get(k):
-            out.append(f"summary.{k}: {sa.get(k)!r} != {sb.get(k)!r}")
+            out.append(f"summary.{k}: {str(sa.get(k))[:80]} != {str(sb.get(k))[:80]}")
     for name in ("steps.csv",):
         fa, fb = a / name, b / name
         if fa.is_file() != fb.is_file():
