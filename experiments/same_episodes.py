@@ -2,21 +2,29 @@
 
 Usage::
 
-    python experiments/same_episodes.py REF_DIR NEW_DIR
+    python experiments/same_episodes.py REF NEW
 
-Each directory holds ``run --out`` directories (or is one). For every episode directory
-present in both, ``steps.csv`` must be byte-identical, every array of ``trace.npz`` equal
-(``np.array_equal``), and every ``summary.json`` field equal except the ones that measure
-the machine (wall time, solve times, real-time factor, per-tick timing, provenance, the
-model file's path). Used
-to check that a speed change (the whole-body controller's per-tick work, say) leaves the
-physics unchanged, so that results measured before it still stand. Exit status 1 when any
-episode differs or the two share none.
+``REF`` and ``NEW`` are two ``run --out`` directories, two directories of them, or two
+sweep ``episodes.csv`` files (or sweep directories holding one).
+
+- ``run`` outputs: for every episode directory present in both, ``steps.csv`` must be
+  byte-identical, every array of ``trace.npz`` equal (``np.array_equal``) and every
+  ``summary.json`` field equal;
+- sweep outputs: the episodes are matched by their ``spec_*`` columns; every episode of
+  ``NEW`` must be in ``REF`` (``NEW`` may be a subset: a few seeds re-run) with every
+  column equal.
+
+Fields that measure the machine are left out (wall time, solve times, real-time factor,
+per-tick timing, provenance) and so is the model file's path. Used to check that a speed
+change (the whole-body controller's per-tick work, say) leaves the physics unchanged, so
+that the results measured before it still stand. Exit status 1 when any episode differs
+or the two share none.
 """
 
 from __future__ import annotations
 
 import argparse
+import csv
 import json
 import sys
 from pathlib import Path
@@ -30,18 +38,31 @@ MACHINE_FIELDS = {
     "timing_us_per_tick",
     "provenance",
 }
-"""``summary.json`` fields that depend on the machine's speed, not on the simulation."""
+"""Fields (``summary.json`` keys, ``episodes.csv`` columns) that depend on the machine's
+speed, not on the simulation."""
 
 PATH_FIELDS = {("planner_model", "model_file")}
-"""Nested ``summary.json`` fields that hold a path (the code tree's model file)."""
+"""Nested fields that hold a path (the code tree's model file)."""
 
 
-def _strip_paths(summary: dict) -> dict:
-    out = dict(summary)
+def _strip_paths(record: dict) -> dict:
+    out = dict(record)
     for outer, inner in PATH_FIELDS:
-        if isinstance(out.get(outer), dict):
-            out[outer] = {k: v for k, v in out[outer].items() if k != inner}
+        value = out.get(outer)
+        if isinstance(value, str) and value.startswith("{"):
+            value = json.loads(value)  # a JSON column of episodes.csv
+        if isinstance(value, dict):
+            out[outer] = {k: v for k, v in value.items() if k != inner}
     return out
+
+
+def _field_diffs(a: dict, b: dict, prefix: str) -> list[str]:
+    a, b = _strip_paths(a), _strip_paths(b)
+    return [
+        f"{prefix}{k}: {str(a.get(k))[:80]} != {str(b.get(k))[:80]}"
+        for k in sorted(set(a) | set(b))
+        if k not in MACHINE_FIELDS and a.get(k) != b.get(k)
+    ]
 
 
 def episode_dirs(root: Path) -> dict[str, Path]:
@@ -53,19 +74,13 @@ def episode_dirs(root: Path) -> dict[str, Path]:
 
 def differences(a: Path, b: Path) -> list[str]:
     """What differs between episode directories ``a`` and ``b`` (empty: the same)."""
-    out = []
-    sa, sb = (_strip_paths(json.loads((p / "summary.json").read_text())) for p in (a, b))
-    for k in sorted(set(sa) | set(sb)):
-        if k in MACHINE_FIELDS:
-            continue
-        if sa.get(k) != sb.get(k):
-            out.append(f"summary.{k}: {str(sa.get(k))[:80]} != {str(sb.get(k))[:80]}")
-    for name in ("steps.csv",):
-        fa, fb = a / name, b / name
-        if fa.is_file() != fb.is_file():
-            out.append(f"{name}: present in one only")
-        elif fa.is_file() and fa.read_bytes() != fb.read_bytes():
-            out.append(f"{name}: differs")
+    sa, sb = (json.loads((p / "summary.json").read_text()) for p in (a, b))
+    out = _field_diffs(sa, sb, "summary.")
+    fa, fb = a / "steps.csv", b / "steps.csv"
+    if fa.is_file() != fb.is_file():
+        out.append("steps.csv: present in one only")
+    elif fa.is_file() and fa.read_bytes() != fb.read_bytes():
+        out.append("steps.csv: differs")
     ta, tb = a / "trace.npz", b / "trace.npz"
     if ta.is_file() and tb.is_file():
         with np.load(ta) as za, np.load(tb) as zb:
@@ -79,14 +94,57 @@ def differences(a: Path, b: Path) -> list[str]:
     return out
 
 
+def _episodes_csv(p: Path) -> Path | None:
+    if p.is_file() and p.name.endswith(".csv"):
+        return p
+    if (p / "episodes.csv").is_file():
+        return p / "episodes.csv"
+    return None
+
+
+def _rows(p: Path) -> dict[tuple, dict]:
+    with p.open(newline="") as f:
+        rows = list(csv.DictReader(f))
+    out = {}
+    for r in rows:
+        key = tuple((k, v) for k, v in r.items() if k.startswith("spec_"))
+        out[key] = r
+    return out
+
+
+def compare_sweeps(ref: Path, new: Path) -> int:
+    """Compare two sweeps' ``episodes.csv``; the number of episodes that differ."""
+    ra, rb = _rows(ref), _rows(new)
+    bad = 0
+    missing = [k for k in rb if k not in ra]
+    for key, row in rb.items():
+        if key not in ra:
+            continue
+        diff = _field_diffs(ra[key], row, "")
+        spec = {k[5:]: v for k, v in key if v and k != "spec_sim"}
+        name = " ".join(f"{k}={v}" for k, v in spec.items())
+        print(f"{name}: {'same' if not diff else 'DIFFERS'}")
+        for line in diff[:10]:
+            print(f"    {line}")
+        bad += bool(diff)
+    n = len(rb) - len(missing)
+    if missing:
+        print(f"{len(missing)} episode(s) of {new} are not in {ref}")
+    print(f"{n - bad}/{n} the same")
+    return bad + len(missing) if n else 1
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("ref", type=Path)
     ap.add_argument("new", type=Path)
     args = ap.parse_args(argv)
     for p in (args.ref, args.new):
-        if not p.is_dir():
-            ap.error(f"{p} is not a directory")
+        if not p.exists():
+            ap.error(f"{p} does not exist")
+    ca, cb = _episodes_csv(args.ref), _episodes_csv(args.new)
+    if ca is not None and cb is not None:
+        return 1 if compare_sweeps(ca, cb) else 0
     ra, rb = episode_dirs(args.ref), episode_dirs(args.new)
     common = sorted(set(ra) & set(rb))
     if not common:
