@@ -4,7 +4,9 @@ Usage: ``python experiments/residual_table.py DIR/episodes.csv [--against OTHER.
 
 Per (planner, profile, ankle strategy): completed episodes, the RMSE median of the completed
 ones, the median and max of ``model_residual_rms_m`` per axis (m) and the number of
-episodes at or below 0.01 m on both axes (issue 9's bound). ``--against``: also list the
+episodes at or below 0.01 m on both axes (issue 9's bound), and the residual RMS pooled over
+every step of the completed episodes (from their RMS and step counts: exact when, as on one
+profile, every completed episode has the same number of steps). ``--against``: also list the
 episodes (planner, profile, seed) whose outcome or RMSE differs between the two files, as
 for a sweep with and without ``--ankle on``.
 """
@@ -32,8 +34,9 @@ def table(rows: list[dict]) -> str:
         groups[(r["planner"], r["profile"], "on" if r["spec_ankle"] == "True" else "off")].append(r)
     lines = [
         "| planner | profile | ankle | completed | RMSE median (m) | residual median x / y (m) "
-        f"| residual max x / y (m) | at or below {BOUND_M} m on both axes |",
-        "|---|---|---|---|---|---|---|---|",
+        f"| residual max x / y (m) | at or below {BOUND_M} m on both axes "
+        "| residual pooled x / y (m, completed) |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for key in sorted(groups):
         rs = groups[key]
@@ -45,9 +48,17 @@ def table(rows: list[dict]) -> str:
         ).reshape(-1, 2)
         med, top = np.median(res, axis=0), res.max(axis=0)
         within = int(np.sum(np.all(res <= BOUND_M, axis=1)))
+        pooled = "-"
+        done_res = [r for r in done if r["model_residual_rms_m"]]
+        if done_res:
+            rr = np.array([json.loads(r["model_residual_rms_m"]) for r in done_res], dtype=float)
+            n = np.array([float(r["steps_completed"]) for r in done_res])
+            pr = np.sqrt((n[:, None] * rr**2).sum(axis=0) / n.sum())
+            pooled = f"{pr[0]:.4f} / {pr[1]:.4f}"
         lines.append(
             f"| {key[0]} | {key[1]} | {key[2]} | {len(done)}/{len(rs)} | {rmse} | "
-            f"{med[0]:.4f} / {med[1]:.4f} | {top[0]:.4f} / {top[1]:.4f} | {within}/{len(res)} |"
+            f"{med[0]:.4f} / {med[1]:.4f} | {top[0]:.4f} / {top[1]:.4f} | {within}/{len(res)} "
+            f"| {pooled} |"
         )
     return "\n".join(lines)
 
