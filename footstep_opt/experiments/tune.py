@@ -6,7 +6,7 @@ best a declared search finds, on courses that no result uses. The protocol:
 Tuning set (:func:`tuning_set`; shares no course with any evaluation: Profile I is
 L in {0.2, 0.4, 0.55} x W = +-0.15, the scored random profiles are seeds 0-199)
     * ``flat``: continuous ground, 20 steps of L = 0.3, W = 0;
-    * constant stones, 32 each: L in {0.25, 0.35, 0.45} x W in {0, +0.05, -0.05};
+    * constant stones, 32 each: L in {0.25, 0.35, 0.45} x W in {0, +-0.05, +-0.18};
     * Profile II seeds 1000-1049.
 Grid (:data:`GRID`; weights of (z_x, z_y, sigma, u_x, u_y), the offset weight fixed at
     1000 as in Khadiv et al.'s ratio, since only ratios matter)
@@ -20,13 +20,14 @@ Objective (:func:`score`), lexicographic
        the same random courses);
     3. mean step-position RMSE over the completed episodes (lower is better).
 Stages
-    1. ROM screening: every grid point on the screening subset (flat, the 9 constant
+    1. ROM screening: every grid point on the screening subset (flat, the 15 constant
        courses and Profile II seeds 1000-1009);
     2. ROM: the best ``keep`` (20) of the screening and the Khadiv-ratio weights on the
        whole tuning set (ranked on it);
     3. MuJoCo: the best ``confirm`` (3) ROM candidates and the Khadiv-ratio weights on
-       ``flat`` and one constant course (L = 0.35, W = +0.05); the selection is the MuJoCo
-       best of those (same objective), ties broken by the ROM rank.
+       ``flat``, a slanted course (L = 0.35, W = +0.05) and four sideways ones (L = 0.35,
+       0.45 x W = +-0.18) (:data:`CONFIRM_COURSES`); the selection is the MuJoCo best of
+       those (same objective), ties broken by the ROM rank.
 
 Output ``DIR/alip_qp_tuned.json``: the selection (``selected.alpha``, ``selected.qp_target``),
 the tuning set, the grid, the command and every candidate's scores. The packaged default
@@ -60,14 +61,28 @@ GRID: dict[str, list] = {
 """The search grid (7 x 7 x 2 x 2 = 196 candidates)."""
 
 CONSTANT_L = (0.25, 0.35, 0.45)
-CONSTANT_W = (0.0, 0.05, -0.05)
+CONSTANT_W = (0.0, 0.05, -0.05, 0.18, -0.18)
+"""Lateral offsets per step (m) of the constant courses: straight and slightly slanted
+gaits, and sideways gaits beyond the scored Profile I's +-0.15 (since session 16: with
+W in {0, +-0.05} alone no tuning course walked sideways)."""
 RANDOM_SEEDS = range(1000, 1050)
 SCREEN_SEEDS = 10
 """Profile II seeds (the first of :data:`RANDOM_SEEDS`) of the ROM screening stage."""
 KEEP = 20
 """Screening survivors evaluated on the whole tuning set."""
-CONFIRM_COURSES = (("flat", None, None), ("I", 0.35, 0.05))
-"""MuJoCo confirmation courses (profile, L, W)."""
+CONFIRM_COURSES = (
+    ("flat", None, None),
+    ("I", 0.35, 0.05),
+    ("I", 0.35, 0.18),
+    ("I", 0.35, -0.18),
+    ("I", 0.45, 0.18),
+    ("I", 0.45, -0.18),
+)
+"""MuJoCo confirmation courses (profile, L, W): flat, a slanted course and the sideways
+courses of the tuning set that Digit can walk (at L = 0.25 a 0.18 m sideways step crosses
+the legs, for the ALIP-MPC too). Until session 16 only the first two: every ROM finalist
+completed both, and the selection then failed every sideways course on the robot
+(``docs/backends.md``)."""
 
 
 def weights_label(alpha: tuple[float, ...]) -> str:
@@ -211,7 +226,7 @@ def run_tune(
         pool_cands = [
             {k: c[k] for k in ("alpha", "qp_target", "label", "qp_weights") if k in c} for c in pool
         ]
-        mj = _evaluate(pool_cands, confirm_set(), out / "mujoco", 1, progress)
+        mj = _evaluate(pool_cands, confirm_set(), out / "mujoco", workers, progress)
         rom_rank = {c["label"]: i for i, c in enumerate(rom)}
         mj.sort(key=lambda c: (*rank_key(c), rom_rank[c["label"]]))
         chosen_label = next(c["label"] for c in mj if "qp_weights" not in c)
