@@ -43,6 +43,23 @@ def test_expand_product_and_profile_I_cases():
     assert len(specs) == 6 and len({(s.L, s.W) for s in specs}) == 6
 
 
+def test_a_course_that_ignores_the_seed_is_named_when_swept_over_seeds():
+    """``sweep`` notes (without changing the episode list) the courses whose seeds would all
+    run the same episode: flat ground and a constant course, not a random profile and not a
+    course with random pushes; a single seed gives no note."""
+    from footstep_opt.cli.episodes import seed_free_notes
+
+    base = EpisodeSpec(sim="rom")
+    specs = expand(base, [0, 1, 2], profile=["flat", "II"])
+    specs += expand(EpisodeSpec(sim="rom", L=0.3, W=0.05), [0, 1], profile=["I"])
+    specs += expand(EpisodeSpec(sim="rom", pushes="random:2:25:100"), [0, 1], profile=["push"])
+    notes = seed_free_notes(specs)
+    assert len(notes) == 2
+    assert any(n.startswith("note: flat ") and "3 seeds" in n for n in notes)
+    assert any("I (L=0.3, W=0.05)" in n and "2 seeds" in n for n in notes)
+    assert seed_free_notes(expand(base, [0], profile=["flat"])) == []
+
+
 def _small_specs():
     base = EpisodeSpec(steps=4)
     return expand(base, [0, 1], planner=["mpc"], backend=["sqp-osqp"], profile=["II"])

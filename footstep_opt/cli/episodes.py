@@ -122,6 +122,29 @@ def cmd_run(args: argparse.Namespace) -> int:
     return 0
 
 
+def seed_free_notes(specs: list) -> list[str]:
+    """Notes for the courses swept over several seeds that do not depend on the seed (no
+    random profile: ``Course.seed`` None; no ``--pushes``): each seed repeats the same
+    episode."""
+    from footstep_opt.experiments.spec import course_for
+
+    seeds: dict[tuple, set[int]] = {}
+    for x in specs:
+        seeds.setdefault((x.profile, x.L, x.W, x.pushes), set()).add(x.seed)
+    out = []
+    for (profile, L, W, pushes), ss in sorted(seeds.items(), key=str):
+        if len(ss) < 2 or pushes is not None:
+            continue
+        probe = next(x for x in specs if (x.profile, x.L, x.W, x.pushes) == (profile, L, W, None))
+        if course_for(probe).seed is None:
+            where = profile if L is None and W is None else f"{profile} (L={L}, W={W})"
+            out.append(
+                f"note: {where} does not depend on the seed: its {len(ss)} seeds run the same "
+                "episode (--seeds 0:1 runs it once)"
+            )
+    return out
+
+
 def cmd_sweep(args: argparse.Namespace) -> int:
     from footstep_opt.experiments.spec import EpisodeSpec, course_for, planner_for
     from footstep_opt.experiments.sweep import expand, format_aggregate, parse_seeds, run_sweep
@@ -190,6 +213,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         raise err(str(exc)) from None
     if args.workers < 1:
         raise err("--workers: must be at least 1")
+    for note in seed_free_notes(specs):
+        print(note, file=sys.stderr)
     from footstep_opt.episode import write_atomic
     from footstep_opt.experiments.sweep import SweepLocked
 
