@@ -173,7 +173,7 @@ class PersistentOSQP:
     ``osqp.OSQP.setup``.
     """
 
-    _EXT_METHODS = ("update_data_vec", "update_data_mat", "solve", "warm_start")
+    _EXT_METHODS = ("update_data_vec", "update_data_mat", "solve", "warm_start", "info", "solution")
 
     def __init__(self, P, q, A, l, u, **settings) -> None:  # noqa: E741 - OSQP's names
         self.solver = osqp.OSQP()
