@@ -138,8 +138,7 @@ class StateEstimator:
         # xi = c + k (L_y, -L_x): k_a = 1 / (m sqrt(g H_a)) (= 1 / (m H lambda) for H_a = H)
         self._k = 1.0 / (p.mass * np.sqrt(p.g * np.asarray(H, dtype=float)))
         self.root = dm.pelvis_body
-        self._foot_geoms = np.array([dm.legs[s].foot_geom for s in SIDES])
-        self._foot_geom_ids = tuple(int(g) for g in self._foot_geoms)
+        self._foot_geoms = tuple(int(dm.legs[s].foot_geom) for s in SIDES)
         self._f6 = np.zeros(6)
         self.foot_force = np.zeros(2)
         self.other_contact = False
@@ -162,7 +161,7 @@ class StateEstimator:
         n = d.ncon
         if n:
             geoms = d.contact.geom[:n].tolist()
-            lg, rg = self._foot_geom_ids
+            lg, rg = self._foot_geoms
             env = self.dm.env_geom
             arm = self.dm.arm_geom
             for i in range(n):

@@ -19,6 +19,7 @@ ALIP about the stance foot and is controlled through foot placement only. In dou
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 from typing import Protocol
@@ -597,22 +598,22 @@ class Walker:
             ticks += 1
             t += dt
 
+            # torso tilt from the pelvis z axis (logged, and a fall criterion below)
+            tilt = float(np.arccos(min(max(float(d.xmat[dm.pelvis_body, 8]), -1.0), 1.0)))
             if ticks % cfg.log_every == 0:
-                R = d.xmat[dm.pelvis_body].reshape(3, 3)
                 logs["t"].append(t)
                 logs["pelvis"].append(d.qpos[:3].copy())
-                logs["tilt"].append(float(np.arccos(np.clip(R[2, 2], -1.0, 1.0))))
+                logs["tilt"].append(tilt)
                 logs["com"].append(d.subtree_com[dm.pelvis_body].copy())
                 logs["xi"].append(xi.copy() if walking else np.zeros(2))
                 logs["phase"].append(phase_id)
                 logs["cop"].append(cop.copy() if walking else np.zeros(2))
 
             # ---------------- events ----------------
-            tilt = float(np.arccos(min(max(float(d.xmat[dm.pelvis_body, 8]), -1.0), 1.0)))
             hz = d.qpos[2] - dm.ground_z
             # a sum is finite exactly when every term is (short of overflow at ~1e308)
             if warnings.any_above(warn0) or not (
-                np.isfinite(d.qpos.sum()) and np.isfinite(d.qvel.sum())
+                math.isfinite(d.qpos.sum()) and math.isfinite(d.qvel.sum())
             ):
                 warn = warnings.counts()
                 names = [WARNING_NAMES[i] for i in np.flatnonzero(warn > warn0)]

@@ -197,10 +197,8 @@ class PersistentOSQP:
         if self._ext is None:
             self.solver.update(Px=Px, Ax=Ax, q=q, l=l, u=u)
             return
-        # as the wrapper: bounds clipped to OSQP's infinity, vectors before matrices
-        np.maximum(l, -self._inf, out=self._l)
-        np.minimum(u, self._inf, out=self._u)
-        self._ext.update_data_vec(q=q, l=self._l, u=self._u)
+        # as the wrapper: vectors before matrices
+        self._ext.update_data_vec(q=q, **self._clipped(l, u))
         self._ext.update_data_mat(P_x=Px, P_i=None, A_x=Ax, A_i=None)
 
     def update_bounds(self, l: np.ndarray, u: np.ndarray) -> None:  # noqa: E741
@@ -208,9 +206,13 @@ class PersistentOSQP:
         if self._ext is None:
             self.solver.update(l=l, u=u)
             return
+        self._ext.update_data_vec(q=None, **self._clipped(l, u))
+
+    def _clipped(self, l: np.ndarray, u: np.ndarray) -> dict[str, np.ndarray]:  # noqa: E741
+        """The bounds clipped to OSQP's infinity, as the wrapper does (in scratch arrays)."""
         np.maximum(l, -self._inf, out=self._l)
         np.minimum(u, self._inf, out=self._u)
-        self._ext.update_data_vec(q=None, l=self._l, u=self._u)
+        return {"l": self._l, "u": self._u}
 
     def warm_start(self, x: np.ndarray, y: np.ndarray) -> None:
         """Primal and dual starting point of the next solve."""
@@ -378,7 +380,6 @@ class WholeBodyController:
         # ---- per-tick scratch and constants (the gains are read here, once) ----
         g = self.gains
         self.h = np.zeros(nv)
-        self._h2 = np.zeros(2)
         self._neg_tau_max = -self.tau_max_dof
         self._neg_torque_limit = -dm.torque_limit
         self._skew = np.zeros((3, 3 * self.N_CORNER))
@@ -556,9 +557,7 @@ class WholeBodyController:
                     up[rc] = 0.0
                 elif cmd.zero_ankle[i]:
                     ad = self.ankle_dofs[s]
-                    np.negative(h[ad], out=self._h2)
-                    lo[ad] = self._h2
-                    up[ad] = self._h2
+                    lo[ad] = up[ad] = -h[ad]
             else:
                 lo[rows_c] = -np.inf
                 up[rows_c] = np.inf
