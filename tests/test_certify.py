@@ -8,7 +8,7 @@ import pytest
 from footstep_opt.cli import main
 from footstep_opt.experiments.instance_gen import random_instance
 from footstep_opt.solvers import make_backend
-from footstep_opt.solvers.qp import qp_solver_names
+from footstep_opt.solvers.engines import qp_solver_names
 
 
 def test_certify_writes_the_design_schema(tmp_path, capsys):

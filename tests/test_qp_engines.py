@@ -6,14 +6,10 @@ import pytest
 
 from footstep_opt.experiments.instance_gen import random_instance
 from footstep_opt.formulations.mpc import build_formulation
-from footstep_opt.solvers.qp import (
-    DAQPEngine,
-    DenseMaps,
-    lagrangian_qp,
-    linearized_qp,
-    make_engine,
-    mccormick_qp,
-)
+from footstep_opt.solvers.engines import make_engine
+from footstep_opt.solvers.engines.base import DenseMaps
+from footstep_opt.solvers.engines.daqp import DAQPEngine
+from footstep_opt.solvers.qp_templates import lagrangian_qp, linearized_qp, mccormick_qp
 
 MODES = [("hard", "paper"), ("soft", "exact")]
 

@@ -167,12 +167,10 @@ def parse_ankle(v: str) -> bool:
 
 def validate_backend(name: str) -> None:
     """Refuse an unknown MPC backend name, listing the valid ones."""
-    from footstep_opt.solvers import BACKENDS, is_backend_name
+    from footstep_opt.solvers import backend_patterns, is_backend_name
 
     if not is_backend_name(name):
-        valid = ", ".join(
-            [*BACKENDS, "sqp-osqp-rti", "sqp-clarabel-rti", "<family>-<qp solver>", "scip"]
-        )
+        valid = ", ".join(backend_patterns())
         raise err(f"--backend: unknown backend {name!r}; valid names: {valid}")
 
 

@@ -11,14 +11,14 @@ from footstep_opt.cli.errors import UserError
 
 
 def _add_solve(sub: argparse._SubParsersAction) -> None:
-    from footstep_opt.solvers import backend_names
+    from footstep_opt.solvers import backend_patterns
 
     p = sub.add_parser("solve", help="solve one problem instance (JSON)")
     p.add_argument("--instance", required=True, help="problem instance JSON file")
     p.add_argument(
         "--backend",
         default="ipopt",
-        help=f"one of {', '.join(backend_names())}, sqp-*-rti, alip-qp",
+        help=f"one of {', '.join(backend_patterns())} (<qp>: a QP solver, <K>: an integer)",
     )
     p.add_argument("--z-bounds", choices=("hard", "soft"), default="hard")
     p.add_argument(
@@ -81,7 +81,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
     if args.instances < 1 or args.horizon < 1 or args.scaling_instances < 1:
         raise UserError("--instances/--horizon/--scaling-instances: must be positive")
-    from footstep_opt.solvers.qp import qp_solver_names
+    from footstep_opt.solvers.engines import qp_solver_names
 
     qps = qp_solver_names() if args.qp_solvers == "all" else args.qp_solvers.split(",")
     bad = [q for q in qps if q and q not in qp_solver_names()]

@@ -19,10 +19,13 @@ import numpy as np
 
 from footstep_opt.experiments.instance_gen import random_instance
 from footstep_opt.instance import ProblemInstance
-from footstep_opt.solvers import BACKENDS, make_backend
+from footstep_opt.solvers import BACKENDS, BackendName, make_backend
 from footstep_opt.solvers.base import STATUSES, Solution
 
-BENCH_BACKENDS = [*(b for b in BACKENDS if b != "bnb"), "sqp-osqp-rti", "sqp-clarabel-rti"]
+BENCH_BACKENDS = [
+    *(b for b in BACKENDS if b != "bnb"),
+    *(str(BackendName("sqp", q, rti=True)) for q in ("osqp", "clarabel")),
+]
 """The backends (bnb has its own study, ``certify``) plus the RTI mode of both SQPs."""
 
 
@@ -33,7 +36,11 @@ def qp_variants(qp_solvers: list[str]) -> list[str]:
     for q in qp_solvers:
         if q in ("osqp", "clarabel"):
             continue
-        out += [f"sqp-{q}", f"sqp-{q}-rti", f"mccormick-{q}", f"fixed-timing-{q}"]
+        out += [
+            str(BackendName(method, q, rti))
+            for method, rti in (("sqp", False), ("sqp", True), ("mccormick", False),
+                                ("fixed-timing", False))
+        ]  # fmt: skip
     return out
 
 

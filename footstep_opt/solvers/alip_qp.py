@@ -12,7 +12,7 @@ weights) on instances Clarabel solves, with the same plans where both solve (doc
 
 from __future__ import annotations
 
-from footstep_opt.solvers.fixed_timing import LinearQPBackend
+from footstep_opt.solvers.linear_qp import LinearQPBackend
 
 
 class ALIPQP(LinearQPBackend):

@@ -34,9 +34,10 @@ import numpy as np
 
 from footstep_opt.instance import ProblemInstance
 from footstep_opt.solvers.base import Backend, RawResult
-from footstep_opt.solvers.fixed_timing import LinearQPBackend
+from footstep_opt.solvers.engines import make_engine
+from footstep_opt.solvers.linear_qp import LinearQPBackend
 from footstep_opt.solvers.mccormick import McCormickBackend
-from footstep_opt.solvers.qp import lagrangian_qp, make_engine
+from footstep_opt.solvers.qp_templates import lagrangian_qp
 from footstep_opt.solvers.sqp import SQPBackend
 
 RTOL = 1e-4

@@ -17,7 +17,8 @@ import numpy as np
 from footstep_opt.formulations.fastcall import FastFunction
 from footstep_opt.instance import ProblemInstance
 from footstep_opt.solvers.base import Backend, RawResult
-from footstep_opt.solvers.qp import INF, make_engine, mccormick_qp
+from footstep_opt.solvers.engines import make_engine
+from footstep_opt.solvers.qp_templates import INF, mccormick_qp
 
 
 class McCormickBackend(Backend):

@@ -11,7 +11,7 @@ All reuse the pieces of :mod:`.bnb` (one formulation, persistent QP engines):
   of the McCormick bound on each sub-box (tightened as above), is that of the disjunctive
   (MIQP) piecewise relaxation, computed by enumerating the ``K^(N-1)`` sub-boxes;
 * ``lagrangian-<qp>``: the alpha-BB convexified Lagrangian of (14) over the tightened box
-  (:func:`~footstep_opt.solvers.qp.lagrangian_qp`) at the local solution's multipliers;
+  (:func:`~footstep_opt.solvers.qp_templates.lagrangian_qp`) at the local solution's multipliers;
 * ``shor``: in :mod:`.shor` (semidefinite, cvxpy).
 
 The returned plan is the feasible incumbent (a relaxation of this kind has no plan of its

@@ -131,3 +131,9 @@ class ShorSDP(_TightenedRelaxation):
         if self._prob.status not in ("optimal", "optimal_inaccurate"):
             return None
         return (float(self._prob.value) + float(f0.ravel()[0])) * self._scale
+
+
+def shor_backend(horizon: int, z_bounds="hard", stones="paper", qp_solver=None, **kw) -> ShorSDP:
+    """``shor`` (the SDP on Clarabel) or ``shor-scs`` (on SCS): the conic solver by name."""
+    solver = "SCS" if qp_solver == "scs" else "CLARABEL"
+    return ShorSDP(horizon, z_bounds, stones, solver=solver, **kw)

@@ -1,6 +1,6 @@
 """``sqp-osqp``, ``sqp-clarabel``: sequential QP on the linearised bilinear dynamics.
 
-Each iteration solves the QP of :func:`~footstep_opt.solvers.qp.linearized_qp` at the
+Each iteration solves the QP of :func:`~footstep_opt.solvers.qp_templates.linearized_qp` at the
 current point, with the exact Lagrangian Hessian whose coupled blocks
 ``{sigma^k, z^(k-1)}`` are convexified by eigenvalue clipping, then takes a step chosen by
 a backtracking (Armijo) line search on the exact L1 merit function
@@ -21,7 +21,9 @@ import numpy as np
 from footstep_opt.formulations.fastcall import FastFunction
 from footstep_opt.instance import ProblemInstance
 from footstep_opt.solvers.base import Backend, RawResult
-from footstep_opt.solvers.qp import INF, DenseMaps, convexify_blocks, linearized_qp, make_engine
+from footstep_opt.solvers.engines import make_engine
+from footstep_opt.solvers.engines.base import DenseMaps
+from footstep_opt.solvers.qp_templates import INF, convexify_blocks, linearized_qp
 
 MAX_BACKTRACKS = 8
 """Halvings of the step before the line search gives up and takes the smallest one."""
