@@ -1,6 +1,6 @@
 """Problem instances of the N-step MPC (13)-(17): the numbers one solve needs.
 
-The JSON schema is fixed by DESIGN.md (arrays have N rows)::
+The JSON schema is documented in docs/outputs.md (arrays have N rows)::
 
     {"horizon": N, "lambda": l, "z0": [x, y], "u_des": [[x, y]...], "z_des": [[x, y]...],
      "sigma_des": [...], "u_min": [[x, y]...], "u_max": [[x, y]...], "z_min": [[x, y]...],
@@ -60,9 +60,10 @@ class ProblemInstance:
     z_min, z_max : (N, 2) arrays
         Viability bounds (17), m (may be +/-inf).
     sigma_min, sigma_max : float or (N,) array
-        Bounds (16) on sigma; a scalar applies to every step (the DESIGN.md schema), an
-        array gives per-step bounds (the planner tightens step 1 so that it cannot end
-        before the next planner call). ``sigma_min_k``/``sigma_max_k`` are always (N,).
+        Bounds (16) on sigma; a scalar applies to every step (the schema of
+        docs/outputs.md), an array gives per-step bounds (the planner tightens step 1 so
+        that it cannot end before the next planner call). ``sigma_min_k``/``sigma_max_k``
+        are always (N,).
     alpha : (N, 5) array
         Weights for (z_x, z_y, sigma, u_x, u_y).
     beta : (N,) array

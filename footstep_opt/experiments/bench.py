@@ -100,7 +100,8 @@ def _stats(v: list[float]) -> dict[str, float | None]:
 
 
 def summarize(results: dict[str, list[Solution]], ref: str = "ipopt") -> dict[str, Any]:
-    """Per-backend figures of :func:`solve_all` results (DESIGN.md ``bench.json`` fields)."""
+    """Per-backend figures of :func:`solve_all` results (the ``bench.json`` fields of
+    docs/outputs.md)."""
     base = results[ref]
     out: dict[str, Any] = {}
     ref_ms = float(np.median([s.solve_ms for s in base]))

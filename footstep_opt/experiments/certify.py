@@ -12,7 +12,8 @@ same instance:
   bound above ``bnb``'s optimum), which must both be zero.
 
 Instances are the random Profile II-like ones of :mod:`.instance_gen` or the planner calls
-of a ROM episode (:func:`episode_instances`). ``certify.json`` follows DESIGN.md.
+of a ROM episode (:func:`episode_instances`). The ``certify.json`` schema is documented in
+docs/outputs.md.
 """
 
 from __future__ import annotations
@@ -86,6 +87,87 @@ def _rel_gap(cost: float, ref: float) -> float:
     return (cost - ref) / max(abs(ref), 1e-9)
 
 
+def _solve_all(insts, bnb, backs, starts, progress) -> list[dict[str, Any]]:
+    """One row per instance: ``bnb``'s result, then every other backend's on it."""
+    rows: list[dict[str, Any]] = []
+    for i, inst in enumerate(_progress(insts, len(insts), "certify", progress)):
+        ws = starts[i] if starts is not None else None
+        bnb.reset()
+        g = bnb.solve(inst, warm_start=ws)
+        row: dict[str, Any] = {
+            "instance": i,
+            "bnb_status": g.status,
+            "bnb_cost": g.cost,
+            "bnb_lb": g.lower_bound,
+            "bnb_gap": g.gap,
+            "bnb_nodes": g.nodes,
+            "bnb_ms": g.solve_ms,
+            "certified": bool(g.ok and g.info.get("certified")),
+        }
+        for name, b in backs.items():
+            b.reset()
+            s = b.solve(inst, warm_start=ws)
+            row[f"{name}_status"] = s.status
+            row[f"{name}_cost"] = s.cost
+            row[f"{name}_ms"] = s.solve_ms
+            if b.relaxation:
+                row[f"{name}_lb"] = s.lower_bound
+        rows.append(row)
+    return rows
+
+
+def _local_summary(local, cert, rows) -> tuple[dict[str, Any], dict[str, list[int]]]:
+    """Per local backend: how often it found the certified optimum, and its gap histogram."""
+    out: dict[str, Any] = {}
+    hist: dict[str, list[int]] = {}
+    for name in local:
+        gaps, above_bnb, failed = [], 0, 0
+        for r in cert:
+            c = r[f"{name}_cost"]
+            if c is None:
+                failed += 1
+                continue
+            gap = _rel_gap(c, r["bnb_cost"])
+            gaps.append(max(gap, 0.0))
+            above_bnb += gap < -max(RTOL, ATOL / max(abs(r["bnb_cost"]), 1e-9))
+        gl = [g <= GLOBAL_REL for g in gaps]
+        out[name] = {
+            "global_fraction": float(np.sum(gl) / max(len(cert), 1)),
+            "worst_gap": _max(gaps),
+            "not_global": int(len(gaps) - np.sum(gl)),
+            "failed": failed,
+            "compared": len(cert),
+            "below_bnb_beyond_tolerance": int(above_bnb),
+            "median_ms": float(np.median([r[f"{name}_ms"] for r in rows])),
+        }
+        hist[name] = np.histogram(np.array(gaps), bins=np.array(HIST_EDGES))[0].tolist()
+    return out, hist
+
+
+def _relaxation_summary(relaxations, cert, rows) -> dict[str, Any]:
+    """Per relaxation: its lower bound against the certified optimum, and its time."""
+    out: dict[str, Any] = {}
+    for name in relaxations:
+        ratios = [
+            r[f"{name}_lb"] / r["bnb_cost"]
+            for r in cert
+            if r.get(f"{name}_lb") is not None and abs(r["bnb_cost"]) > 1e-9
+        ]
+        above = sum(
+            1
+            for r in cert
+            if r.get(f"{name}_lb") is not None
+            and r[f"{name}_lb"] > r["bnb_cost"] + max(ATOL, RTOL * abs(r["bnb_cost"]))
+        )
+        out[name] = {
+            "lb_ratio_median": _med(ratios),
+            "lb_ratio_min": _min(ratios),
+            "median_ms": float(np.median([r[f"{name}_ms"] for r in rows])),
+            "lb_above_global": int(above),
+        }
+    return out
+
+
 def run_certify(
     instances: int,
     seed: int,
@@ -115,34 +197,12 @@ def run_certify(
     n = len(insts)
     bnb = make_backend("bnb", horizon, z_bounds, stones, time_limit=time_limit)
     backs = {name: make_backend(name, horizon, z_bounds, stones) for name in local + relaxations}
-    rows: list[dict[str, Any]] = []
-    for i, inst in enumerate(_progress(insts, n, "certify", progress)):
-        ws = starts[i] if starts is not None else None
-        bnb.reset()
-        g = bnb.solve(inst, warm_start=ws)
-        row: dict[str, Any] = {
-            "instance": i,
-            "bnb_status": g.status,
-            "bnb_cost": g.cost,
-            "bnb_lb": g.lower_bound,
-            "bnb_gap": g.gap,
-            "bnb_nodes": g.nodes,
-            "bnb_ms": g.solve_ms,
-            "certified": bool(g.ok and g.info.get("certified")),
-        }
-        for name, b in backs.items():
-            b.reset()
-            s = b.solve(inst, warm_start=ws)
-            row[f"{name}_status"] = s.status
-            row[f"{name}_cost"] = s.cost
-            row[f"{name}_ms"] = s.solve_ms
-            if b.relaxation:
-                row[f"{name}_lb"] = s.lower_bound
-        rows.append(row)
+    rows = _solve_all(insts, bnb, backs, starts, progress)
 
     cert = [r for r in rows if r["certified"]]
     feasible = [r for r in rows if r["bnb_status"] == "optimal"]
     bnb_ms = [r["bnb_ms"] for r in rows]
+    local_doc, hist = _local_summary(local, cert, rows)
     doc: dict[str, Any] = {
         "instances": n,
         "seed": seed,
@@ -164,50 +224,10 @@ def run_certify(
             "gap_median": _med([r["bnb_gap"] for r in feasible]),
             "gap_max": _max([r["bnb_gap"] for r in feasible]),
         },
-        "local": {},
-        "relaxations": {},
+        "local": local_doc,
+        "relaxations": _relaxation_summary(relaxations, cert, rows),
     }
-    hist: dict[str, list[int]] = {}
-    for name in local:
-        gaps, above_bnb, failed = [], 0, 0
-        for r in cert:
-            c = r[f"{name}_cost"]
-            if c is None:
-                failed += 1
-                continue
-            gap = _rel_gap(c, r["bnb_cost"])
-            gaps.append(max(gap, 0.0))
-            above_bnb += gap < -max(RTOL, ATOL / max(abs(r["bnb_cost"]), 1e-9))
-        gl = [g <= GLOBAL_REL for g in gaps]
-        doc["local"][name] = {
-            "global_fraction": float(np.sum(gl) / max(len(cert), 1)),
-            "worst_gap": _max(gaps),
-            "not_global": int(len(gaps) - np.sum(gl)),
-            "failed": failed,
-            "compared": len(cert),
-            "below_bnb_beyond_tolerance": int(above_bnb),
-            "median_ms": float(np.median([r[f"{name}_ms"] for r in rows])),
-        }
-        hist[name] = np.histogram(np.array(gaps), bins=np.array(HIST_EDGES))[0].tolist()
     doc["gap_histogram"] = {"edges": [str(e) for e in HIST_EDGES], "counts": hist}
-    for name in relaxations:
-        ratios = [
-            r[f"{name}_lb"] / r["bnb_cost"]
-            for r in cert
-            if r.get(f"{name}_lb") is not None and abs(r["bnb_cost"]) > 1e-9
-        ]
-        above = sum(
-            1
-            for r in cert
-            if r.get(f"{name}_lb") is not None
-            and r[f"{name}_lb"] > r["bnb_cost"] + max(ATOL, RTOL * abs(r["bnb_cost"]))
-        )
-        doc["relaxations"][name] = {
-            "lb_ratio_median": _med(ratios),
-            "lb_ratio_min": _min(ratios),
-            "median_ms": float(np.median([r[f"{name}_ms"] for r in rows])),
-            "lb_above_global": int(above),
-        }
     scip = _scip_block(insts, rows, z_bounds, stones, scip_instances, scip_time_limit, progress)
     if scip is not None:
         doc["scip"] = scip

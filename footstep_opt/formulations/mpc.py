@@ -34,6 +34,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import lru_cache
+from types import SimpleNamespace
 from typing import Literal
 
 import casadi as ca
@@ -180,29 +181,43 @@ class MPCFormulation:
         self.z_bounds, self.stones = z_bounds, stones
         self.params = ParamLayout(N)
         self.vars = VarLayout(N, soft=(z_bounds == "soft"))
-        sl = self.params.slices()
+        self.p = ca.SX.sym("p", self.params.size)
+        self.x = ca.SX.sym("x", self.vars.size)
+        P = self._param_views()
+        self.scale = P.scale
+        V, x = self.vars, self.x
+        z = [ca.vertcat(x[V.z[k, 0]], x[V.z[k, 1]]) for k in range(N)]
+        sig = [x[V.sigma[k]] for k in range(N)]
+        u = [ca.vertcat(x[V.u[k, 0]], x[V.u[k, 1]]) for k in range(N)]
+        pos, pos_des = self._stone_positions(P, u)
+        self._build_cost(P, z, sig, pos, pos_des)
+        self._build_dynamics(P, z, sig, u)
+        self._build_linear_rows(P, z, u, pos, pos_des)
+        self._build_bounds(P)
+        self._cost_fn = FastFunction(ca.Function("cost", [x, self.p], [self.f_track, self.f]))
+        self._compile_rollouts(P)
 
-        p = self.p = ca.SX.sym("p", self.params.size)
-        x = self.x = ca.SX.sym("x", self.vars.size)
+    def _param_views(self) -> SimpleNamespace:
+        """The parameters as SX views: per-step rows ``(N, cols)`` and scalars."""
+        p, sl = self.p, self.params.slices()
 
         def pm(name: str, cols: int | None = None) -> ca.SX:
             v = p[sl[name]]
             return ca.reshape(v, cols, -1).T if cols else v  # row-major (N, cols)
 
-        z0 = pm("z0")
-        u_des, z_des, sigma_des = pm("u_des", 2), pm("z_des", 2), pm("sigma_des")
-        u_min, u_max, z_min, z_max = pm("u_min", 2), pm("u_max", 2), pm("z_min", 2), pm("z_max", 2)
-        alpha, beta = pm("alpha", 5), pm("beta")
-        rho, self.scale = p[sl["rho"]], p[sl["scale"]]
-        z_off, z_ug = pm("z_offset"), pm("z_u_gain")
+        P = SimpleNamespace(z0=pm("z0"))
+        P.u_des, P.z_des, P.sigma_des = pm("u_des", 2), pm("z_des", 2), pm("sigma_des")
+        P.u_min, P.u_max = pm("u_min", 2), pm("u_max", 2)
+        P.z_min, P.z_max = pm("z_min", 2), pm("z_max", 2)
+        P.alpha, P.beta = pm("alpha", 5), pm("beta")
+        P.rho, P.scale = p[sl["rho"]], p[sl["scale"]]
+        P.z_off, P.z_ug = pm("z_offset"), pm("z_u_gain")
+        return P
 
-        V = self.vars
-        z = [ca.vertcat(x[V.z[k, 0]], x[V.z[k, 1]]) for k in range(N)]
-        sig = [x[V.sigma[k]] for k in range(N)]
-        u = [ca.vertcat(x[V.u[k, 0]], x[V.u[k, 1]]) for k in range(N)]
-
-        # Position expressions the cost and stone constraints act on.
-        if stones == "paper":
+    def _stone_positions(self, P: SimpleNamespace, u: list) -> tuple[list, list]:
+        """Position expressions the cost and stone constraints act on, and their targets."""
+        N, u_des = self.N, P.u_des
+        if self.stones == "paper":
             pos = u
             pos_des = [u_des[k, :].T for k in range(N)]
         else:
@@ -212,8 +227,14 @@ class MPCFormulation:
                 acc, acc_des = acc + u[k], acc_des + u_des[k, :].T
                 pos.append(acc)
                 pos_des.append(acc_des)
+        return pos, pos_des
 
-        # Cost (13).
+    def _build_cost(
+        self, P: SimpleNamespace, z: list, sig: list, pos: list, pos_des: list
+    ) -> None:
+        """The cost (13) ``f_track`` and ``f`` (with the soft-bound penalty)."""
+        N, V, x = self.N, self.vars, self.x
+        alpha, beta, z_des, sigma_des, rho = P.alpha, P.beta, P.z_des, P.sigma_des, P.rho
         f = 0
         for k in range(N):
             a = alpha[k, :]
@@ -234,7 +255,11 @@ class MPCFormulation:
             f = f + rho * (ca.sum1(sv) + SOFT_QUADRATIC * ca.sumsqr(sv))
         self.f = f
 
-        # Dynamics (14), affine in (x, w) with w_k,d = sigma^k z^(k-1)_d for k >= 2.
+    def _build_dynamics(self, P: SimpleNamespace, z: list, sig: list, u: list) -> None:
+        """The dynamics (14) ``g_bil``, and ``g_bil_w`` affine in ``(x, w)`` with
+        ``w_k,d = sigma^k z^(k-1)_d`` for k >= 2."""
+        N, V = self.N, self.vars
+        z0, z_off, z_ug = P.z0, P.z_off, P.z_ug
         pairs: list[tuple[int, int]] = []
         for k in range(1, N):
             for d in range(2):
@@ -257,7 +282,12 @@ class MPCFormulation:
         self.g_bil = ca.vertcat(*rows)
         self.state_of_row = np.array(state_of_row)
 
-        # Linear constraints.
+    def _build_linear_rows(
+        self, P: SimpleNamespace, z: list, u: list, pos: list, pos_des: list
+    ) -> None:
+        """Linear rows ``lbg_lin <= g_lin <= ubg_lin``: exact stone boxes, soft z bounds."""
+        N, V, x, stones = self.N, self.vars, self.x, self.stones
+        u_des, u_min, u_max, z_min, z_max = P.u_des, P.u_min, P.u_max, P.z_min, P.z_max
         g_lin, lbg, ubg = [], [], []
         if stones == "exact":
             for k in range(N):
@@ -276,7 +306,11 @@ class MPCFormulation:
         self.lbg_lin = ca.vertcat(*lbg) if lbg else ca.SX(0, 1)
         self.ubg_lin = ca.vertcat(*ubg) if ubg else ca.SX(0, 1)
 
-        # Variable bounds.
+    def _build_bounds(self, P: SimpleNamespace) -> None:
+        """Variable bounds ``lbx <= x <= ubx``: sigma (16), hard z (17), paper stones (15)."""
+        N, V, p, sl = self.N, self.vars, self.p, self.params.slices()
+        z_bounds, stones = self.z_bounds, self.stones
+        u_min, u_max, z_min, z_max = P.u_min, P.u_max, P.z_min, P.z_max
         inf = ca.inf
         lbx = [None] * V.size
         ubx = [None] * V.size
@@ -296,9 +330,13 @@ class MPCFormulation:
         self.lbx = ca.vertcat(*[ca.SX(v) if not isinstance(v, ca.SX) else v for v in lbx])
         self.ubx = ca.vertcat(*[ca.SX(v) if not isinstance(v, ca.SX) else v for v in ubx])
 
-        self._cost_fn = FastFunction(ca.Function("cost", [x, p], [self.f_track, self.f]))
+    def _compile_rollouts(self, P: SimpleNamespace) -> None:
+        """Rollouts by the true dynamics (10) and the initial guess, compiled once (every
+        backend calls them)."""
+        N, V, p, sl = self.N, self.vars, self.p, self.params.slices()
+        z0, z_off, z_ug, z_min, z_max = P.z0, P.z_off, P.z_ug, P.z_min, P.z_max
+        sigma_des, stones = P.sigma_des, self.stones
 
-        # Rollouts by the true dynamics (10), compiled once (every backend calls them).
         def rollout(sg: ca.SX, uv: ca.SX) -> tuple[ca.SX, ca.SX]:
             zs, vs = [], []
             zx, zy = z0[0], z0[1]

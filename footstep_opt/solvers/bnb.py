@@ -41,7 +41,8 @@ from footstep_opt.solvers.qp_templates import lagrangian_qp
 from footstep_opt.solvers.sqp import SQPBackend
 
 RTOL = 1e-4
-"""Relative gap at which a solve counts as certified (DESIGN.md)."""
+"""Relative gap at which a solve counts as certified (the certification contract of
+docs/outputs.md)."""
 
 ATOL = 1e-6
 """Absolute gap at which a solve counts as certified (cost units of (13))."""
