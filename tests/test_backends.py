@@ -211,3 +211,100 @@ def test_bnb_on_another_qp_solver_says_so():
             from footstep_opt.solvers import on_qp_solver
 
             on_qp_solver(bad, "daqp")
+
+
+def _every_name() -> list[str]:
+    """One canonical name of every form the grammar accepts, on every installed QP solver."""
+    from footstep_opt.solvers.engines import qp_solver_names
+
+    names = ["ipopt", "bnb", "alip-qp", "scip", "shor", "shor-scs"]
+    for q in qp_solver_names():
+        names += [f"sqp-{q}", f"sqp-{q}-rti", f"mccormick-{q}", f"fixed-timing-{q}", f"bnb-{q}"]
+        names += [f"mccormick-polished-{q}", f"mccormick-obbt-{q}", f"lagrangian-{q}"]
+        names += [f"mccormick-pw2-{q}", f"mccormick-pw13-{q}"]
+    return names
+
+
+@pytest.mark.parametrize("name", _every_name())
+def test_backend_names_round_trip(name):
+    from footstep_opt.solvers import is_backend_name, parse_backend_name
+
+    parsed = parse_backend_name(name)
+    assert str(parsed) == name and is_backend_name(name)
+    assert parse_backend_name(str(parsed)) == parsed
+
+
+def test_parsed_backend_name_fields():
+    from footstep_opt.solvers import BackendName, parse_backend_name
+
+    assert parse_backend_name("sqp-daqp-rti") == BackendName("sqp", "daqp", True, None)
+    assert parse_backend_name("mccormick-pw3-osqp") == BackendName("mccormick-pw", "osqp", False, 3)
+    assert parse_backend_name("mccormick-polished-daqp").method == "mccormick-polished"
+    assert parse_backend_name("bnb") == BackendName("bnb")
+    assert parse_backend_name("shor-scs") == BackendName("shor", "scs")
+
+
+@pytest.mark.parametrize(
+    "bad",
+    ["gurobi", "", "sqp", "sqp-nosuch", "sqp-osqp-rti-rti", "mccormick-osqp-rti", "bnb-rti",
+     "ipopt-osqp", "alip-qp-rti", "shor-clarabel", "mccormick-pw-osqp", "mccormick-pw3",
+     "mccormick-pw3-osqp-rti", "SQP-OSQP", "sqp--osqp"],
+)  # fmt: skip
+def test_bad_backend_names_say_the_grammar(bad):
+    from footstep_opt.solvers import backend_patterns, is_backend_name, parse_backend_name
+
+    assert not is_backend_name(bad)
+    with pytest.raises(ValueError, match="unknown backend") as err:
+        parse_backend_name(bad)
+    for pattern in backend_patterns():
+        assert pattern in str(err.value)
+    assert "sqp-<qp>[-rti]" in backend_patterns() and "mccormick-pw<K>-<qp>" in backend_patterns()
+
+
+def test_register_backend_makes_a_new_name_usable():
+    from footstep_opt.solvers import (
+        backend_patterns,
+        is_backend_name,
+        on_qp_solver,
+        parse_backend_name,
+        register_backend,
+    )
+    from footstep_opt.solvers import names as N
+    from footstep_opt.solvers.sqp import SQPBackend
+
+    class MySQP(SQPBackend):
+        """A user's SQP variant: same solver, its own name."""
+
+        @property
+        def name(self) -> str:  # type: ignore[override]
+            return f"my-sqp-{self.engine_name}"
+
+    assert not is_backend_name("my-sqp-daqp")
+    try:
+        register_backend("my-sqp", MySQP, qp="required", rti=True)
+        assert is_backend_name("my-sqp-daqp") and is_backend_name("my-sqp-osqp-rti")
+        assert not is_backend_name("my-sqp")
+        assert "my-sqp-<qp>[-rti]" in backend_patterns()
+        assert str(parse_backend_name("my-sqp-daqp-rti")) == "my-sqp-daqp-rti"
+        assert on_qp_solver("my-sqp-osqp", "daqp") == "my-sqp-daqp"
+        b = make_backend("my-sqp-daqp-rti", 2)
+        assert isinstance(b, MySQP) and b.engine_name == "daqp" and b.mode == "rti"
+        assert b.name == "my-sqp-daqp"
+        with pytest.raises(ValueError, match="already registered"):
+            register_backend("my-sqp", MySQP)
+        with pytest.raises(ValueError, match="bad backend method"):
+            register_backend("My SQP", MySQP)
+    finally:
+        N.REGISTRY.pop("my-sqp", None)
+    assert not is_backend_name("my-sqp-daqp")
+
+
+def test_cli_solve_help_lists_every_backend_pattern(capsys):
+    from footstep_opt.cli import main
+    from footstep_opt.solvers import backend_patterns
+
+    with pytest.raises(SystemExit):
+        main(["solve", "--help"])
+    text = " ".join(capsys.readouterr().out.split()).replace("- ", "-")  # wrapped at hyphens
+    for pattern in backend_patterns():
+        assert pattern in text
