@@ -144,14 +144,6 @@ class ProblemInstance:
             raise InstanceError("'alpha' and 'beta' must be non-negative")
 
     # -- conversion ------------------------------------------------------------------
-    @property
-    def T_bounds(self) -> tuple[float, float]:
-        """Step-duration bounds (s) implied by the sigma bounds."""
-        return (
-            float(np.log(self.sigma_min_k.min())) / self.lam,
-            float(np.log(self.sigma_max_k.max())) / self.lam,
-        )
-
     def to_dict(self) -> dict[str, Any]:
         def lst(a: np.ndarray) -> Any:
             return a.tolist()

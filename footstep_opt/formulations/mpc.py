@@ -149,11 +149,6 @@ class VarLayout:
         self.s = (5 * N + np.arange(2 * N).reshape(N, 2)) if soft else np.zeros((0, 2), int)
         self.size = (7 if soft else 5) * N
 
-    def unpack(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Split a decision vector into ``(z (N,2), sigma (N,), u (N,2))``."""
-        x = np.asarray(x, dtype=float).ravel()
-        return x[self.z], x[self.sigma], x[self.u]
-
     def pack(self, z: np.ndarray, sigma: np.ndarray, u: np.ndarray, s=None) -> np.ndarray:
         x = np.zeros(self.size)
         x[self.z] = z

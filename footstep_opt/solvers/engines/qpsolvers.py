@@ -64,9 +64,5 @@ class QpsolversEngine:
         if sol.y is not None and len(beq):
             y[self._eq] = sol.y
         x = np.asarray(sol.x, dtype=float)
-        obj = (
-            float(0.5 * x @ (H @ x) + q @ x)
-            if not self._sparse
-            else float(0.5 * x @ (H @ x) + q @ x)
-        )
+        obj = float(0.5 * x @ (H @ x) + q @ x)
         return QPResult("optimal", x, y, obj, 0)
