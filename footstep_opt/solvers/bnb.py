@@ -34,13 +34,15 @@ import numpy as np
 
 from footstep_opt.instance import ProblemInstance
 from footstep_opt.solvers.base import Backend, RawResult
-from footstep_opt.solvers.fixed_timing import LinearQPBackend
+from footstep_opt.solvers.engines import make_engine
+from footstep_opt.solvers.linear_qp import LinearQPBackend
 from footstep_opt.solvers.mccormick import McCormickBackend
-from footstep_opt.solvers.qp import lagrangian_qp, make_engine
+from footstep_opt.solvers.qp_templates import lagrangian_qp
 from footstep_opt.solvers.sqp import SQPBackend
 
 RTOL = 1e-4
-"""Relative gap at which a solve counts as certified (DESIGN.md)."""
+"""Relative gap at which a solve counts as certified (the certification contract of
+docs/outputs.md)."""
 
 ATOL = 1e-6
 """Absolute gap at which a solve counts as certified (cost units of (13))."""
