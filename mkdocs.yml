@@ -39,3 +39,6 @@ nav:
   - Results: results.md
   - Reproducing: reproducing.md
   - API: api.md
+validation:
+  links:
+    anchors: warn
