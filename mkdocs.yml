@@ -3,6 +3,8 @@ site_description: N-step ALIP/DCM foot placement MPC with adaptive step duration
 repo_name: footstep_opt
 docs_dir: docs
 strict: true
+exclude_docs: |
+  *.py
 
 theme:
   name: material
