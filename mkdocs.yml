@@ -1,6 +1,5 @@
 site_name: footstep_opt
 site_description: N-step ALIP/DCM foot placement MPC with adaptive step duration
-repo_name: footstep_opt
 docs_dir: docs
 strict: true
 exclude_docs: |
