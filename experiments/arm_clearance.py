@@ -16,11 +16,13 @@ pair the least distance and the share of sampled ticks below 0.
 from __future__ import annotations
 
 import argparse
+from dataclasses import replace
 
 import mujoco
 import numpy as np
 
 import footstep_opt.sim.loop as loop
+import footstep_opt.sim.settings as settings
 from footstep_opt.alip import ALIPParams
 from footstep_opt.experiments.spec import EpisodeSpec, course_for
 from footstep_opt.experiments.sweep import parse_seeds
@@ -79,7 +81,7 @@ def clearance(
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--angmom", type=float, default=0.3, help="MUJOCO_ANGMOM_WEIGHT")
+    ap.add_argument("--angmom", type=float, default=0.3, help="LoopSettings.angmom_weight")
     ap.add_argument("--seeds", default="1000:1004", help="pushed Profile II tuning seeds A:B")
     ap.add_argument("--every", type=int, default=10, help="sample every N ticks (1 ms each)")
     a = ap.parse_args()
@@ -88,7 +90,8 @@ def main() -> None:
         ap.error("--seeds: tuning seeds only (at or above 1000)")
     if a.every < 1:
         ap.error("--every: a positive number of ticks")
-    loop.MUJOCO_ANGMOM_WEIGHT = a.angmom  # the gains read it; the arms are an option
+    # the gains read it; the arms are an option
+    settings.LOOP = replace(settings.LOOP, angmom_weight=a.angmom)
     model = load_model()
     cases = [("flat", 0, 0.5, None)] + [("II", s, None, "random:2:25:100") for s in seeds]
     overall: dict[tuple[str, str], float] = {}

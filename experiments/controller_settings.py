@@ -1,8 +1,8 @@
 """The MuJoCo loop's controller settings, chosen on flat ground and tuning courses.
 
-``MUJOCO_COM_HEIGHT`` (the CoM height the walker holds) and ``MUJOCO_SWING_FOLLOW`` (the
+``LoopSettings.com_height`` (the CoM height the walker holds) and ``LoopSettings.swing_follow`` (the
 swing foot's lift-off velocity as a fraction of the CoM velocity) are controller settings
-of ``footstep_opt/sim/loop.py``. This study makes their choice a declared procedure on
+of ``footstep_opt/sim/settings.py``. This study makes their choice a declared procedure on
 courses that are not scored (docs/mujoco.md, round 7):
 
 * for every candidate pair, calibrate the model with it (``footstep-opt calibrate``'s
@@ -13,7 +13,7 @@ courses that are not scored (docs/mujoco.md, round 7):
 * rule (fixed before running): the most completed episodes of those 14; ties go to the
   smaller median model residual (the larger axis of ``model_residual_rms_m``).
 
-``--study height`` chooses ``MUJOCO_HEIGHT_WEIGHT`` (the whole-body QP's pelvis-height
+``--study height`` chooses ``LoopSettings.height_weight`` (the whole-body QP's pelvis-height
 weight, :data:`HEIGHT_CANDIDATES`) the same way, at the shipped CoM height and follow, on
 the 14 episodes above plus the pushed tuning set, Profile II seeds 1000-1019 with
 ``random:2:25:100`` (the pushes of issue 9's push sweep, drawn from the tuning seeds):
@@ -22,25 +22,25 @@ the weight acts where a stance foot unloads, which unpushed courses rarely show
 ties go to the smaller median model residual of the unpushed episodes (a pushed step's
 residual holds the push).
 
-``--study load`` chooses ``MUJOCO_STANCE_LOAD`` (the stance foot's least normal force in
+``--study load`` chooses ``LoopSettings.stance_load`` (the stance foot's least normal force in
 single support, :data:`LOAD_CANDIDATES`) on the same 34 episodes and by the same rule, at
 the chosen height weight.
 
-``--study swing`` measures ``MUJOCO_SWING_WEIGHT`` (the swing-foot task's position weight,
+``--study swing`` measures ``LoopSettings.swing_weight`` (the swing-foot task's position weight,
 :data:`SWING_CANDIDATES`) on the same 34 episodes and by the same rule, at the chosen height
 weight and load.
 
-``--study frame`` measures ``MUJOCO_SWING_FRAME`` (the swing-foot position task in the world
+``--study frame`` measures ``LoopSettings.swing_frame`` (the swing-foot position task in the world
 or relative to the pelvis, :data:`FRAME_CANDIDATES`) on the same 34 episodes and by the same
 rule, at the shipped weights and load.
 
-``--study arms`` measures ``MUJOCO_ARMS`` (Digit's arms as fixed bodies or actuated, four
-joints each) together with ``MUJOCO_ANGMOM_WEIGHT``, whose task the actuated arms can serve
+``--study arms`` measures ``LoopSettings.arms`` (Digit's arms as fixed bodies or actuated, four
+joints each) together with ``LoopSettings.angmom_weight``, whose task the actuated arms can serve
 (:data:`ARMS_CANDIDATES`), the same way.
 
-``--study arrival`` measures ``MUJOCO_SWING_XY_END`` (the phase at which the swing foot's
+``--study arrival`` measures ``LoopSettings.swing_xy_end`` (the phase at which the swing foot's
 horizontal reference reaches its target, :data:`ARRIVAL_CANDIDATES`) the same way, and
-``--study angmom`` ``MUJOCO_ANGMOM_WEIGHT`` (a centroidal angular-momentum task in the
+``--study angmom`` ``LoopSettings.angmom_weight`` (a centroidal angular-momentum task in the
 whole-body QP, :data:`ANGMOM_CANDIDATES`).
 
 Usage: ``PYTHONPATH=. python experiments/controller_settings.py OUT.json [I,J,...]
@@ -60,6 +60,7 @@ from dataclasses import replace
 import numpy as np
 
 import footstep_opt.sim.loop as loop
+import footstep_opt.sim.settings as settings
 from footstep_opt.alip import ALIPParams
 from footstep_opt.experiments.calibrate import calibrate
 from footstep_opt.experiments.spec import EpisodeSpec, course_for
@@ -149,17 +150,18 @@ def _worst(residual) -> float:
 
 
 LOOP_ATTRS = {
-    "com_height": "MUJOCO_COM_HEIGHT",
-    "swing_follow": "MUJOCO_SWING_FOLLOW",
-    "height_w": "MUJOCO_HEIGHT_WEIGHT",
-    "stance_load": "MUJOCO_STANCE_LOAD",
-    "swing_w": "MUJOCO_SWING_WEIGHT",
-    "swing_frame": "MUJOCO_SWING_FRAME",
-    "swing_xy_end": "MUJOCO_SWING_XY_END",
-    "angmom_w": "MUJOCO_ANGMOM_WEIGHT",
-    "arms": "MUJOCO_ARMS",
+    "com_height": "com_height",
+    "swing_follow": "swing_follow",
+    "height_w": "height_weight",
+    "stance_load": "stance_load",
+    "swing_w": "swing_weight",
+    "swing_frame": "swing_frame",
+    "swing_xy_end": "swing_xy_end",
+    "angmom_w": "angmom_weight",
+    "arms": "arms",
 }
-"""The loop settings of a candidate: its key and the ``footstep_opt.sim.loop`` constant."""
+"""The loop settings of a candidate: its key and the field of
+:class:`footstep_opt.sim.settings.LoopSettings`."""
 
 KEYS = tuple(LOOP_ATTRS)
 """The order of a candidate tuple's entries."""
@@ -182,7 +184,7 @@ STUDIES = tuple(STUDY_SETTINGS)
 
 def shipped_settings() -> dict:
     """The loop's current settings, by :data:`KEYS`."""
-    return {k: getattr(loop, attr) for k, attr in LOOP_ATTRS.items()}
+    return {k: getattr(settings.LOOP, attr) for k, attr in LOOP_ATTRS.items()}
 
 
 def candidates(study: str) -> list[tuple]:
@@ -225,8 +227,9 @@ def main(
         if only is not None and i not in only:
             continue
         setting = dict(zip(KEYS, cand, strict=True))
-        for k, v in setting.items():
-            setattr(loop, LOOP_ATTRS[k], v)
+        settings.LOOP = replace(
+            settings.LOOP, **{LOOP_ATTRS[k]: v for k, v in setting.items()}
+        )
         try:
             model, stats = calibrate(seed=0, episodes=1, iterations=2, track_walks=0)
         except (RuntimeError, ValueError) as e:  # a candidate that cannot be calibrated

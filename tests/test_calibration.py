@@ -173,14 +173,14 @@ def test_shipped_model_is_calibrate_output():
     # the placement margin: fitted from the pushed tracking walks, a few millimetres
     assert f["placement_steps"] >= 60 and 0.0 < max(m.placement_margin) < 0.02
     # ... at the loop's own controller settings (the model depends on the gait)
-    from footstep_opt.sim.loop import SETTINGS_BEFORE_RECORDS, loop_settings, settings_mismatch
+    from footstep_opt.sim.settings import SETTINGS_BEFORE_RECORDS, loop_settings, settings_mismatch
 
     assert set(loop_settings()) - set(SETTINGS_BEFORE_RECORDS) <= set(f)
     assert settings_mismatch(m) == []
 
 
 def test_a_model_calibrated_at_other_loop_settings_warns(tmp_path, monkeypatch):
-    import footstep_opt.sim.loop as loop
+    import footstep_opt.sim.settings as settings
     from footstep_opt.experiments.spec import EpisodeSpec, loop_model
 
     path = write_model(tmp_path / "m.toml", load_model())
@@ -188,20 +188,20 @@ def test_a_model_calibrated_at_other_loop_settings_warns(tmp_path, monkeypatch):
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         loop_model(spec)  # the loop as calibrated: silent
-    monkeypatch.setattr(loop, "MUJOCO_HEIGHT_WEIGHT", loop.MUJOCO_HEIGHT_WEIGHT * 2)
+    monkeypatch.setattr(settings, "LOOP", replace(settings.LOOP, height_weight=600.0))
     with pytest.warns(UserWarning, match="loop_height_weight"):
         loop_model(spec)
     # an option added after the file was written counts at the value it was written with:
     # a file without the arms' record was calibrated with fixed arms
-    monkeypatch.setattr(loop, "MUJOCO_HEIGHT_WEIGHT", loop.MUJOCO_HEIGHT_WEIGHT / 2)
+    monkeypatch.setattr(settings, "LOOP", replace(settings.LOOP, height_weight=300.0))
     model = load_model()
     fit = {k: v for k, v in model.fit.items() if k != "loop_arms"}
     older = write_model(tmp_path / "older.toml", replace(model, fit=fit))
     spec = EpisodeSpec(sim="mujoco", profile="flat", model=str(older))
-    monkeypatch.setattr(loop, "MUJOCO_ARMS", "actuated")
+    monkeypatch.setattr(settings, "LOOP", replace(settings.LOOP, arms="actuated"))
     with pytest.warns(UserWarning, match="loop_arms = fixed in the model file, actuated"):
         loop_model(spec)
-    monkeypatch.setattr(loop, "MUJOCO_ARMS", "fixed")
+    monkeypatch.setattr(settings, "LOOP", replace(settings.LOOP, arms="fixed"))
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         loop_model(spec)  # the loop as calibrated again: silent
@@ -209,10 +209,10 @@ def test_a_model_calibrated_at_other_loop_settings_warns(tmp_path, monkeypatch):
     # and counts at the late options' first values (fixed arms, no momentum task)
     old = tmp_path / "old.toml"
     old.write_text("[model]\nalip_height_m = 0.9\ndcm_height_m = [0.9, 0.9]\n")
-    monkeypatch.setattr(loop, "MUJOCO_ANGMOM_WEIGHT", 0.0)
-    assert loop.settings_mismatch(load_model(old)) == []
-    monkeypatch.setattr(loop, "MUJOCO_ANGMOM_WEIGHT", 0.3)
-    assert loop.settings_mismatch(load_model(old)) == [
+    monkeypatch.setattr(settings, "LOOP", replace(settings.LOOP, angmom_weight=0.0))
+    assert settings.settings_mismatch(load_model(old)) == []
+    monkeypatch.setattr(settings, "LOOP", replace(settings.LOOP, angmom_weight=0.3))
+    assert settings.settings_mismatch(load_model(old)) == [
         "loop_angmom_weight = 0.0 in the model file, 0.3 in the loop"
     ]
 

@@ -3,11 +3,12 @@ bad input is one argparse error."""
 
 import subprocess
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
 
-import footstep_opt.sim.loop as loop
+import footstep_opt.sim.settings as settings
 
 ROOT = Path(__file__).resolve().parent.parent
 SCRIPT = ROOT / "experiments" / "controller_settings.py"
@@ -23,11 +24,11 @@ def _shipped(cs) -> tuple:
 
 
 def test_shipped_settings_read_the_loop(cs, monkeypatch) -> None:
-    monkeypatch.setattr(loop, "MUJOCO_SWING_FRAME", "pelvis")
-    monkeypatch.setattr(loop, "MUJOCO_HEIGHT_WEIGHT", 123.0)
+    new = replace(settings.LOOP, swing_frame="pelvis", height_weight=123.0)
+    monkeypatch.setattr(settings, "LOOP", new)
     got = cs.shipped_settings()
     assert got["swing_frame"] == "pelvis" and got["height_w"] == 123.0
-    assert got["com_height"] == loop.MUJOCO_COM_HEIGHT
+    assert got["com_height"] == settings.LOOP.com_height
     assert set(got) == set(cs.KEYS)
 
 

@@ -14,7 +14,7 @@ from footstep_opt.episode import StepRecord, model_residuals
 from footstep_opt.planner import make_planner
 from footstep_opt.rom import run_episode
 from footstep_opt.terrain import make_course
-from tests.test_rom import CapturePointPlanner
+from tests.helpers import CapturePointPlanner
 
 
 def recompute_from_csv(path, lam) -> list[tuple[int, np.ndarray, np.ndarray]]:

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from footstep_opt.alip import ALIPParams, alip_matrix, nominal_dcm_x, nominal_dcm_y
+from footstep_opt.alip import ALIPParams, alip_matrix, nominal_dcm_x
 from footstep_opt.episode import STEPS_COLUMNS, SUMMARY_FIELDS
 from footstep_opt.rom import (
     ROMOptions,
@@ -21,6 +21,7 @@ from footstep_opt.rom import (
 )
 from footstep_opt.terrain import Course, Push, build_course, make_course
 from footstep_opt.types import PlannerInput, StepPlan
+from tests.helpers import CapturePointPlanner
 
 P = ALIPParams()
 
@@ -28,45 +29,6 @@ P = ALIPParams()
 # ---------------------------------------------------------------------------------------
 # Test planners
 # ---------------------------------------------------------------------------------------
-
-
-class CapturePointPlanner:
-    """One-step capture-point rule with T = T_des.
-
-    Places the foot so that the next initial DCM equals the nominal (6), (7) of the next
-    step (its desired L, W and swing side), from the (12) estimate of the current one:
-    ``u = sigma_des z0 - z_nom``.
-    """
-
-    name = "capture-point"
-
-    def __init__(self, params: ALIPParams = P, offset: tuple[float, float] = (0.0, 0.0)):
-        self.p = params
-        self.offset = np.asarray(offset, dtype=float)
-        self.calls = 0
-
-    def reset(self, course: Course) -> None:
-        self.course = course
-        self.calls = 0
-
-    def plan(self, inp: PlannerInput) -> StepPlan:
-        self.calls += 1
-        p = self.p
-        sig = p.sigma_des
-        z0 = inp.xi * np.exp(-p.lam * inp.t)
-        nxt = inp.step + 1
-        if nxt < self.course.n_steps:
-            Ln, Wn = self.course.targets[nxt].L, self.course.targets[nxt].W
-        else:
-            Ln, Wn = 0.0, 0.0
-        z_nom = np.array(
-            [nominal_dcm_x(Ln, sig), nominal_dcm_y(-inp.swing_side, Wn, sig, p.step_width)]
-        )
-        u = sig * z0 - z_nom
-        td = inp.stance_world + u
-        if self.course.stone_index(inp.step) is not None:
-            td = td + self.offset
-        return StepPlan(td, p.T_des, u[None], np.array([p.T_des]), z_nom[None], solve_ms=0.01)
 
 
 class OpenLoopPlanner:

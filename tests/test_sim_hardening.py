@@ -5,19 +5,19 @@ import pytest
 
 import footstep_opt.sim.loop as loop
 from footstep_opt.planner import PlannerOptions
-from footstep_opt.sim.standin import CourseCapturePlanner
 from footstep_opt.terrain import build_course
+from tests.helpers import COURSE_T_RANGE, CapturePointPlanner
 
 
 def _short_flat():
     return build_course("flat", [0.3], [0.0], approach_steps=2, flat=True)
 
 
-class _Injector(CourseCapturePlanner):
+class _Injector(CapturePointPlanner):
     """On its ``at``-th call, writes ``value`` into the MuJoCo state (mid-episode)."""
 
     def __init__(self, box, at, value, field="qvel", index=7):
-        super().__init__()
+        super().__init__(T_range=COURSE_T_RANGE)
         self.box, self.at, self.value, self.field, self.index = box, at, value, field, index
         self.n = 0
         self.tick = None
@@ -150,7 +150,7 @@ def test_ankle_limit_moment_is_detected():
 
 
 def test_summary_reports_safe_and_ankle_limit_ticks():
-    res = loop.run_mujoco_episode(_short_flat(), CourseCapturePlanner())
+    res = loop.run_mujoco_episode(_short_flat(), CapturePointPlanner(T_range=COURSE_T_RANGE))
     s = res.summary
     assert s["completed"], s["failure"]
     assert s["wbc_safe_ticks"] == s["wbc_failures"] == 0
@@ -164,7 +164,7 @@ def test_summary_reports_safe_and_ankle_limit_ticks():
 # --------------------------------------------------------------------------------------
 
 
-class _Crossing(CourseCapturePlanner):
+class _Crossing(CapturePointPlanner):
     """Commands the swing foot of course step 2 to the far side of the stance foot."""
 
     def plan(self, inp):
@@ -182,7 +182,7 @@ def test_commanded_leg_crossing_is_a_self_collision_fall():
     assert s["failure"] == {"step": 0, "reason": "fell: self-collision"}
     assert len(res.steps) == 2  # it fell during the crossing step (course step 2)
     # the same course without the crossing completes: the pairs do not fire while walking
-    ok = loop.run_mujoco_episode(course, CourseCapturePlanner()).summary
+    ok = loop.run_mujoco_episode(course, CapturePointPlanner(T_range=COURSE_T_RANGE)).summary
     assert ok["completed"], ok["failure"]
 
 
@@ -237,7 +237,7 @@ def test_exit_strip_is_in_the_scene_and_the_robot_stands_after_it():
         min(t.center[0] - t.half_size[0] for t in course.exit_targets) - loop.FOOT_HALF[0]
     )
     assert g.pos[2] + g.size[2] == pytest.approx(h)
-    res = loop.run_mujoco_episode(course, CourseCapturePlanner())
+    res = loop.run_mujoco_episode(course, CapturePointPlanner(T_range=COURSE_T_RANGE))
     s = res.summary
     assert s["completed"], s["failure"]
     assert s["exit"] == {"steps": 2, "reached": 2, "stand_s": 1.0, "ok": True}
@@ -246,7 +246,7 @@ def test_exit_strip_is_in_the_scene_and_the_robot_stands_after_it():
     assert s["sim_s"] >= res.steps[-1].t_start + res.steps[-1].actual_T + 1.0 - 1e-6
 
 
-class _OffTheExit(CourseCapturePlanner):
+class _OffTheExit(CapturePointPlanner):
     """Walks the stones, then sends the first exit step 0.7 m sideways, off the strip."""
 
     def plan(self, inp):

@@ -10,15 +10,15 @@ import pytest
 from footstep_opt.episode import STEPS_COLUMNS, SUMMARY_FIELDS
 from footstep_opt.sim.loop import MujocoOptions, build_scene, run_mujoco_episode
 from footstep_opt.sim.model import FOOT_HALF
-from footstep_opt.sim.standin import CourseCapturePlanner
 from footstep_opt.terrain import Push, build_course, make_course
 from footstep_opt.types import StepPlan
+from tests.helpers import COURSE_T_RANGE, CapturePointPlanner
 
 
 @pytest.fixture(scope="module")
 def flat_episode():
     course = make_course("flat").truncated(2)
-    return course, run_mujoco_episode(course, CourseCapturePlanner())
+    return course, run_mujoco_episode(course, CapturePointPlanner(T_range=COURSE_T_RANGE))
 
 
 def test_flat_episode_completes_with_valid_summary(flat_episode, tmp_path):
@@ -26,7 +26,7 @@ def test_flat_episode_completes_with_valid_summary(flat_episode, tmp_path):
     s = res.summary
     assert list(s)[: len(SUMMARY_FIELDS)] == list(SUMMARY_FIELDS)
     assert s["sim"] == "mujoco"
-    assert s["planner"] == "capture-standin" and s["horizon"] == 1
+    assert s["planner"] == "capture-point" and s["horizon"] == 1
     assert s["completed"], s["failure"]
     assert s["failure"] is None
     assert s["steps_total"] == 2 and s["steps_completed"] == 2
@@ -60,7 +60,7 @@ def test_flat_episode_completes_with_valid_summary(flat_episode, tmp_path):
     assert len(lines) == 1 + 2
 
 
-class _Failing(CourseCapturePlanner):
+class _Failing(CapturePointPlanner):
     """Raises or returns ok=False on some calls: counted, never fatal."""
 
     def plan(self, inp):
@@ -93,8 +93,8 @@ def test_push_changes_pelvis_velocity(force):
     L, W = np.full(2, 0.2), np.zeros(2)
     base = build_course("p", L, W, approach_steps=1, flat=True)
     pushed = build_course("p", L, W, approach_steps=1, flat=True, pushes=[Push(1, force, 0.1, 0.2)])
-    r0 = run_mujoco_episode(base, CourseCapturePlanner())
-    r1 = run_mujoco_episode(pushed, CourseCapturePlanner())
+    r0 = run_mujoco_episode(base, CapturePointPlanner(T_range=COURSE_T_RANGE))
+    r1 = run_mujoco_episode(pushed, CapturePointPlanner(T_range=COURSE_T_RANGE))
     # identical until the push: stone 1 is course step 1
     t0 = r1.steps[1].t_start
     assert t0 == pytest.approx(r0.steps[1].t_start)
@@ -219,7 +219,7 @@ def test_planner_gets_the_measured_dcm_unchanged():
 def test_mujoco_episode_is_repeatable_bit_for_bit(flat_episode):
     """Same course, planner and options: the same touchdowns and durations to the last bit."""
     course, first = flat_episode
-    again = run_mujoco_episode(course, CourseCapturePlanner())
+    again = run_mujoco_episode(course, CapturePointPlanner(T_range=COURSE_T_RANGE))
     assert len(again.steps) == len(first.steps) > 0
     for a, b in zip(first.steps, again.steps, strict=True):
         assert (a.touchdown_x, a.touchdown_y, a.actual_T, a.z0_x) == (

@@ -7,13 +7,8 @@ import pytest
 
 from footstep_opt.planner import make_planner
 from footstep_opt.sim.calibration import load_model
-from footstep_opt.sim.loop import (
-    MUJOCO_COM_HEIGHT,
-    MujocoOptions,
-    mujoco_alip_params,
-    run_mujoco_episode,
-)
-from footstep_opt.sim.walker import WalkerConfig
+from footstep_opt.sim.loop import MujocoOptions, mujoco_alip_params, run_mujoco_episode
+from footstep_opt.sim.settings import LOOP, WalkerConfig
 from footstep_opt.terrain import make_course
 
 
@@ -53,7 +48,7 @@ def test_touchdowns_follow_the_last_plan_on_every_step(mpc_episode):
 def test_effective_height_and_options():
     p = mujoco_alip_params()
     assert p.height == load_model().alip_height
-    assert MujocoOptions().walker.com_height == MUJOCO_COM_HEIGHT
+    assert MujocoOptions().walker.com_height == LOOP.com_height
     assert WalkerConfig().plan_lock > 0
     o = MujocoOptions(alip=p, walker=replace(MujocoOptions().walker, plan_lock=0.0))
     assert o.walker.plan_lock == 0.0

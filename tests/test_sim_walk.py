@@ -5,8 +5,9 @@ import pytest
 
 from footstep_opt.alip import ALIPParams
 from footstep_opt.sim.model import DigitModel
-from footstep_opt.sim.walker import CapturePointPlanner, Walker
+from footstep_opt.sim.walker import Walker
 from footstep_opt.types import PlannerInput
+from tests.helpers import CapturePointPlanner
 
 
 @pytest.fixture(scope="module")

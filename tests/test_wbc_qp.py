@@ -6,7 +6,8 @@ import mujoco
 import numpy as np
 
 from footstep_opt.sim.model import SCENE_XML, SIDES, DigitModel, actuate_arms
-from footstep_opt.sim.wbc import WBCCommand, WBCGains, WholeBodyController
+from footstep_opt.sim.settings import WBCGains
+from footstep_opt.sim.wbc import WBCCommand, WholeBodyController
 
 
 def _moving_robot(arms: bool) -> DigitModel:

@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from footstep_opt.sim.model import SCENE_XML, DigitModel, actuate_arms
-from footstep_opt.sim.wbc import WBCCommand, WBCGains, WholeBodyController
+from footstep_opt.sim.settings import WBCGains
+from footstep_opt.sim.wbc import WBCCommand, WholeBodyController
 
 
 def _armed_model() -> DigitModel:

@@ -34,7 +34,8 @@ from footstep_opt.sim.calibration import (
     samples_from_ticks,
     write_model,
 )
-from footstep_opt.sim.loop import MujocoOptions, loop_settings, run_mujoco_episode
+from footstep_opt.sim.loop import MujocoOptions, run_mujoco_episode
+from footstep_opt.sim.settings import loop_settings
 
 PRIOR = LoopModel(alip_height=0.88, dcm_height=(0.87, 0.97))
 """Starting model of the iteration (no in-step offset): a first fit of the two DCM gains

@@ -11,9 +11,9 @@ from dataclasses import asdict, dataclass, field, replace
 from typing import Any
 
 from footstep_opt.alip import ALIPParams
+from footstep_opt.closed_loop import PlannerLike
 from footstep_opt.episode import EpisodeResult
 from footstep_opt.planner import make_planner
-from footstep_opt.rom.simulator import PlannerLike
 from footstep_opt.terrain import Course, make_course, with_random_pushes
 
 
@@ -173,7 +173,7 @@ def loop_model(spec: EpisodeSpec):
     if spec.sim != "mujoco":
         return None
     from footstep_opt.sim.calibration import load_model
-    from footstep_opt.sim.loop import settings_mismatch
+    from footstep_opt.sim.settings import settings_mismatch
 
     model = load_model(spec.model)
     diff = settings_mismatch(model)

@@ -1,7 +1,6 @@
 """Reduced-order closed loop: the exact ALIP (1) with resets (5), pushes and stone checks."""
 
 from footstep_opt.rom.simulator import (
-    PlannerLike,
     ROMOptions,
     ROMSimulator,
     force_matrix,
@@ -11,7 +10,6 @@ from footstep_opt.rom.simulator import (
 )
 
 __all__ = [
-    "PlannerLike",
     "ROMOptions",
     "ROMSimulator",
     "force_matrix",

@@ -50,7 +50,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 from scipy.linalg import expm
@@ -65,17 +65,17 @@ from footstep_opt.alip import (
     z_bounds_x,
     z_bounds_y,
 )
+from footstep_opt.closed_loop import (
+    BOX_TOL,
+    VIABILITY_FACTOR,
+    PlannerLike,
+    expand_bounds,
+    plan_is_finite,
+    push_windows,
+)
 from footstep_opt.episode import EpisodeResult, StepRecord, build_summary, planner_model
 from footstep_opt.terrain import Course
 from footstep_opt.types import PlannerInput, StepPlan
-
-
-class PlannerLike(Protocol):
-    """What the loop needs from a planner (optional: ``name``, ``backend_name``, ``horizon``)."""
-
-    def reset(self, course: Course) -> None: ...
-
-    def plan(self, inp: PlannerInput) -> StepPlan: ...
 
 
 @dataclass(frozen=True)
@@ -115,10 +115,10 @@ class ROMOptions:
     planner_period: float = 0.04
     touchdown_noise_std: float = 0.0
     trace_dt: float | None = 0.01
-    viability_factor: float = 3.0
+    viability_factor: float = VIABILITY_FACTOR
     max_com_distance: float = 1.0
     max_step_time: float = 3.0
-    box_tol: float = 1e-3
+    box_tol: float = BOX_TOL
     ankle_strategy: bool = False
     ankle_band: tuple[float, float] = ANKLE_BAND
     cop_limit: tuple[float, float] = COP_LIMIT
@@ -146,8 +146,8 @@ class ROMSimulator:
         p = self.params
         self._kdcm = 1.0 / (p.lam * p.mass * p.height)
         zx = z_bounds_x(p)
-        self._zx = _expand(zx, o.viability_factor)
-        self._zy = {s: _expand(z_bounds_y(p, s), o.viability_factor) for s in (1, -1)}
+        self._zx = expand_bounds(zx, o.viability_factor)
+        self._zy = {s: expand_bounds(z_bounds_y(p, s), o.viability_factor) for s in (1, -1)}
 
     # -----------------------------------------------------------------------------------
 
@@ -224,10 +224,7 @@ class ROMSimulator:
             if reason is not None:
                 failure = {"step": fail_step, "reason": reason}
                 break
-            windows = [
-                (round(q.t_start / dt), round(q.t_end / dt), np.asarray(q.force, dtype=float))
-                for q in course.pushes_at(step)
-            ]
+            windows = push_windows(course.pushes_at(step), dt)
             edges = sorted({e for w in windows for e in w[:2]})
             cop_force = None  # ankle strategy: equivalent CoM force of the CoP offset, N
             td_plan = np.array(target.center, dtype=float)  # fallback: nominal
@@ -247,7 +244,7 @@ class ROMSimulator:
                         plan = None
                         errors.append(f"step {step} t={j * dt:.3f}: {type(e).__name__}: {e}")
                     wall_ms = (time.perf_counter() - t0) * 1e3
-                    valid = plan is not None and _plan_finite(plan)
+                    valid = plan is not None and plan_is_finite(plan)
                     # Plans of a reference approach planner are not the tested planner's.
                     counted = not (valid and getattr(plan, "extra", {}).get("approach"))
                     if counted and (plan is None or not valid or not plan.ok):
@@ -481,24 +478,8 @@ def force_matrix(params: ALIPParams) -> np.ndarray:
     return B
 
 
-def _plan_finite(plan: StepPlan) -> bool:
-    try:
-        td = np.asarray(plan.touchdown_world, dtype=float)
-        return (
-            td.shape[0] >= 2 and bool(np.all(np.isfinite(td[0:2]))) and math.isfinite(float(plan.T))
-        )
-    except (TypeError, ValueError, AttributeError, IndexError):
-        return False
-
-
 def _ticks(t: float, dt: float, name: str, exact: bool = True) -> int:
     n = round(t / dt)
     if n < 1 or (exact and abs(n * dt - t) > 1e-9):
         raise ValueError(f"{name} = {t} s must be a positive multiple of dt = {dt} s")
     return int(n)
-
-
-def _expand(bounds: tuple[float, float], factor: float) -> tuple[float, float]:
-    c = 0.5 * (bounds[0] + bounds[1])
-    h = 0.5 * (bounds[1] - bounds[0]) * factor
-    return c - h, c + h

@@ -76,139 +76,21 @@ import mujoco
 import numpy as np
 
 from footstep_opt.alip import ALIPParams, z_bounds_x, z_bounds_y
+from footstep_opt.closed_loop import (
+    BOX_TOL,
+    VIABILITY_FACTOR,
+    expand_bounds,
+    plan_is_finite,
+    push_windows,
+)
 from footstep_opt.episode import EpisodeResult, StepRecord, build_summary, planner_model
 from footstep_opt.planner import PlannerOptions
+from footstep_opt.sim import settings
 from footstep_opt.sim.model import ARM_MODES, FOOT_HALF, SCENE_XML, DigitModel, actuate_arms
-from footstep_opt.sim.walker import StepRecord as WalkStep
-from footstep_opt.sim.walker import Walker, WalkerConfig
-from footstep_opt.sim.wbc import WBCGains
+from footstep_opt.sim.settings import WalkerConfig, WBCGains
+from footstep_opt.sim.walker import Walker, WalkStep
 from footstep_opt.terrain import EXIT_STAND_S, Course
 from footstep_opt.types import PlannerInput, StepPlan
-
-MUJOCO_COM_HEIGHT = 0.85
-"""CoM height held by the MuJoCo loop's walker (``WalkerConfig.com_height``), m. Lower than
-the 0.9 m standing default: at L = 0.5 m (1 m/s) the 0.9 m posture straightens the stance
-leg, the stance foot rolls and the swing foot lags (falls); 0.85 m walks L = 0.2-0.5.
-Re-derived on flat ground and tuning courses by ``experiments/controller_settings.py``
-(docs/mujoco.md, round 7: 0.80, 0.85, 0.90 m; 0.85 m completes the most)."""
-
-MUJOCO_SWING_FOLLOW = 1.0
-"""``WalkerConfig.swing_follow`` of the MuJoCo loop: the swing foot leaves with the CoM
-velocity. Starting the swing quintic at rest in the world left the trailing leg of a long
-or fast step behind a body moving at ~1 m/s: its knee reached the straight limit, the WBC
-(which does not model joint limits) saturated the knee in extension and lifted the pelvis
-7-10 cm, then the stance knee straightened and the swing foot could not reach the ground
-(I (0.55, +0.15) stone 2, the +150 N push). See docs/mujoco.md; re-derived on flat ground and
-tuning courses by ``experiments/controller_settings.py`` (round 7: 1.0 beats 0.5)."""
-
-MUJOCO_HEIGHT_WEIGHT = 300.0
-"""``WBCGains.height_w`` of the MuJoCo loop's whole-body QP: the weight of the pelvis-height
-task against the swing (100) and torso (100) tasks. Chosen on flat ground and tuning
-courses with pushes by ``experiments/controller_settings.py --study height``
-(docs/mujoco.md, round 8: 100, 300, 1000, 3000; 300 completes the most, 100 was shipped
-before)."""
-
-MUJOCO_SWING_WEIGHT = 100.0
-"""``WBCGains.swing_w`` of the MuJoCo loop's whole-body QP, position rows (the rotation rows
-stay 30): the swing-foot task's weight against the pelvis height (``MUJOCO_HEIGHT_WEIGHT``)
-and the torso; the controller default. ``experiments/controller_settings.py --study swing``
-measured 30, 50, 300 and 1000 on the tuning set (docs/mujoco.md, round 9): with the step
-weight base 0.5, 1000 led 100 by one pushed episode of twenty, and on the pushed tuning
-seeds 1000-1059 (``--pushed-seeds 1000:1060``) the two tie at 34 of 74, the rule keeping 100
-on its smaller residual. Not recorded in model files (the shipped one was calibrated at
-100)."""
-
-MUJOCO_SWING_FRAME = "world"
-"""``WBCGains.swing_frame`` of the MuJoCo loop's whole-body QP: the frame of the swing-foot
-position task (``"world"`` or ``"pelvis"``). Measured on the tuning set by
-``experiments/controller_settings.py --study frame`` (docs/mujoco.md, round 10)."""
-
-MUJOCO_ARMS = "actuated"
-"""The robot's arms in the MuJoCo loop (:data:`~footstep_opt.sim.model.ARM_MODES`):
-``"fixed"``, one rigid body each (the packaged model), or ``"actuated"``, Digit's four arm
-joints per arm with their motors, held by the whole-body QP's arm posture task and free for
-its angular-momentum task. Chosen on the tuning set by
-``experiments/controller_settings.py --study arms`` together with
-:data:`MUJOCO_ANGMOM_WEIGHT` (docs/mujoco.md, rounds 11-12; ``"fixed"`` until session 15)."""
-
-MUJOCO_ANGMOM_WEIGHT = 0.3
-"""``WBCGains.angmom_w`` of the MuJoCo loop's whole-body QP: the weight of the centroidal
-angular-momentum task (x, y; 0: off). Chosen with the actuated arms on the tuning set by
-``experiments/controller_settings.py --study arms`` (docs/mujoco.md, rounds 10-12; 0 until
-session 15: with fixed arms, ``--study angmom`` kept it off)."""
-
-MUJOCO_SWING_XY_END = 1.0
-"""``WalkerConfig.swing_xy_end`` of the MuJoCo loop: the phase at which the swing foot's
-horizontal reference reaches its target (1: at the planned touchdown). Measured on the
-tuning set by ``experiments/controller_settings.py --study arrival`` (docs/mujoco.md,
-round 10)."""
-
-MUJOCO_STANCE_LOAD = 0.0
-"""``WalkerConfig.stance_load`` of the MuJoCo loop: the stance foot's least normal force in
-single support, a fraction of the weight. Chosen by ``experiments/controller_settings.py
---study load`` (docs/mujoco.md, round 8)."""
-
-
-SETTINGS_BEFORE_RECORDS: dict[str, float | str] = {
-    "loop_swing_frame": "world",
-    "loop_swing_xy_end": 1.0,
-    "loop_angmom_weight": 0.0,
-    "loop_arms": "fixed",
-}
-"""Loop settings added after the first model files: a file without the record was
-calibrated before the option existed, so at the value that reproduces the loop as it was."""
-
-
-def loop_settings() -> dict[str, float | str]:
-    """The controller settings of the MuJoCo loop that its calibrated model depends on.
-
-    ``footstep-opt calibrate`` writes them into the model file's ``[fit]`` (``loop_*``
-    keys); :func:`settings_mismatch` compares a model file with the running loop.
-    """
-    return {
-        "loop_com_height_m": float(MUJOCO_COM_HEIGHT),
-        "loop_swing_follow": float(MUJOCO_SWING_FOLLOW),
-        "loop_height_weight": float(MUJOCO_HEIGHT_WEIGHT),
-        "loop_stance_load": float(MUJOCO_STANCE_LOAD),
-        "loop_swing_frame": str(MUJOCO_SWING_FRAME),
-        "loop_swing_xy_end": float(MUJOCO_SWING_XY_END),
-        "loop_angmom_weight": float(MUJOCO_ANGMOM_WEIGHT),
-        "loop_arms": str(MUJOCO_ARMS),
-    }
-
-
-def settings_mismatch(model: Any) -> list[str]:
-    """The loop settings that differ from those ``model`` was calibrated at.
-
-    ``model``: a :class:`~footstep_opt.sim.calibration.LoopModel`. A record missing from the
-    file counts as :data:`SETTINGS_BEFORE_RECORDS`' value, or, for the first four, is not
-    checked (a file written before any record existed gives an empty list for them).
-    """
-    fit = getattr(model, "fit", {}) or {}
-    out = []
-    for k, v in loop_settings().items():
-        was = fit.get(k, SETTINGS_BEFORE_RECORDS.get(k))
-        if was is None:
-            continue
-        if isinstance(v, str) or isinstance(was, str):
-            same = str(was) == str(v)
-        else:
-            same = math.isclose(float(was), v, rel_tol=1e-9, abs_tol=1e-12)
-        if not same:
-            out.append(f"{k} = {was} in the model file, {v} in the loop")
-    return out
-
-
-def _loop_gains() -> WBCGains:
-    """The whole-body QP's gains at the loop's settings: the controller defaults with the
-    pelvis-height weight, the swing task's position weights and frame of this module."""
-    g = WBCGains(
-        height_w=MUJOCO_HEIGHT_WEIGHT,
-        swing_frame=MUJOCO_SWING_FRAME,
-        angmom_w=MUJOCO_ANGMOM_WEIGHT,
-    )
-    g.swing_w[:3] = MUJOCO_SWING_WEIGHT
-    return g
 
 
 def mujoco_alip_params(model: Any = None, mass: float = 47.96) -> ALIPParams:
@@ -275,23 +157,16 @@ class MujocoOptions:
     """
 
     stone_height: float = 0.2
-    arms: str = field(default_factory=lambda: MUJOCO_ARMS)
+    arms: str = field(default_factory=lambda: settings.LOOP.arms)
     strip_back: float = 0.4
     strip_side: float = 0.25
-    box_tol: float = 1e-3
-    viability_factor: float = 3.0
+    box_tol: float = BOX_TOL
+    viability_factor: float = VIABILITY_FACTOR
     T_des: float = 0.5
     alip: ALIPParams | None = None
     dcm_height: tuple[float, float] | None = None
-    walker: WalkerConfig = field(
-        default_factory=lambda: WalkerConfig(
-            com_height=MUJOCO_COM_HEIGHT,
-            swing_follow=MUJOCO_SWING_FOLLOW,
-            stance_load=MUJOCO_STANCE_LOAD,
-            swing_xy_end=MUJOCO_SWING_XY_END,
-        )
-    )
-    gains: WBCGains | None = field(default_factory=_loop_gains)
+    walker: WalkerConfig = field(default_factory=lambda: settings.LOOP.walker_config())
+    gains: WBCGains | None = field(default_factory=lambda: settings.LOOP.wbc_gains())
     fps: float = 30.0
     width: int = 640
     height: int = 360
@@ -407,8 +282,8 @@ class _PlannerAdapter:
         self._last: StepPlan | None = None
         self.last_inp: PlannerInput | None = None
 
-    def reset(self) -> None:
-        self.planner.reset(self.course)
+    def reset(self, course: Course) -> None:
+        self.planner.reset(course)
 
     def plan(self, inp: PlannerInput) -> StepPlan:
         if inp.step != self._step:
@@ -422,7 +297,7 @@ class _PlannerAdapter:
             self.errors.append(f"step {inp.step} t={inp.t:.3f}: {type(e).__name__}: {e}")
         wall_ms = (time.perf_counter() - t0) * 1e3
         self.wall += wall_ms * 1e-3
-        valid = plan is not None and _plan_finite(plan)
+        valid = plan is not None and plan_is_finite(plan)
         # Plans of a reference approach planner are not the tested planner's (as in the ROM).
         counted = not (valid and getattr(plan, "extra", {}).get("approach"))
         if counted and (plan is None or not valid or not plan.ok):
@@ -446,19 +321,6 @@ class _PlannerAdapter:
             ok=False,
             status="fallback",
         )
-
-
-def _plan_finite(plan: StepPlan) -> bool:
-    try:
-        td = np.asarray(plan.touchdown_world, dtype=float)
-        return (
-            td.shape[0] >= 2
-            and bool(np.all(np.isfinite(td[0:2])))
-            and math.isfinite(float(plan.T))
-            and float(plan.T) > 0
-        )
-    except (TypeError, ValueError, AttributeError, IndexError):
-        return False
 
 
 # ---------------------------------------------------------------------------------------
@@ -626,19 +488,17 @@ def run_mujoco_episode(
     else:
         params = ALIPParams(mass=dm.mass, height=cfg.com_height)
     adapter = _PlannerAdapter(planner, course, o.T_des)
-    walker = Walker(dm, adapter, params=params, config=cfg, gains=o.gains, dcm_height=o.dcm_height)
+    walker = Walker(
+        dm, adapter, params=params, config=cfg, gains=o.gains, dcm_height=o.dcm_height,
+        course=course,
+    )  # fmt: skip
     dt = dm.dt
 
-    # push windows per course step: (tick_start, tick_end, force)
-    pushes: dict[int, list[tuple[int, int, np.ndarray]]] = {}
-    for q in course.pushes:
-        i = course.course_step(q.step)
-        pushes.setdefault(i, []).append(
-            (round(q.t_start / dt), round(q.t_end / dt), np.asarray(q.force, dtype=float))
-        )
+    # push windows per course step
+    pushes = {i: push_windows(course.pushes_at(i), dt) for i in range(course.n_steps)}
     pelvis = dm.pelvis_body
-    zx = _expand(z_bounds_x(params), o.viability_factor)
-    zy = {s: _expand(z_bounds_y(params, s), o.viability_factor) for s in (1, -1)}
+    zx = expand_bounds(z_bounds_x(params), o.viability_factor)
+    zy = {s: expand_bounds(z_bounds_y(params, s), o.viability_factor) for s in (1, -1)}
 
     records: list[StepRecord] = []
     state: dict[str, Any] = {"failure": None, "t_start": 0.0, "checked": -1, "walk_t0": None}
@@ -800,9 +660,3 @@ def run_mujoco_episode(
         "cop": np.asarray(tr_cop).reshape(-1, 2),
     }
     return EpisodeResult(summary=summary, steps=records, trace=trace, errors=adapter.errors)
-
-
-def _expand(bounds: tuple[float, float], factor: float) -> tuple[float, float]:
-    c = 0.5 * (bounds[0] + bounds[1])
-    h = 0.5 * (bounds[1] - bounds[0]) * factor
-    return c - h, c + h

@@ -1,15 +1,14 @@
 """Walking controller for the MuJoCo Digit: standing, weight shift, ALIP stepping.
 
 The walker composes the estimator, the phase variable (19), (20), the swing trajectory and
-the whole-body QP. Foot placement is delegated to a *planner-like* object with
+the whole-body QP. Foot placement is delegated to a planner
+(:class:`~footstep_opt.closed_loop.PlannerLike`, the protocol of both loops):
 
 * ``plan(inp: PlannerInput) -> StepPlan``: called at the start of every step and then every
   ``planner_period`` (40 ms) of step time; its ``touchdown_world`` and ``T`` (duration of the
   current step from its start) drive the swing foot and the phase;
-* ``reset()``: called once at the start of :meth:`Walker.run`.
-
-The receding-horizon MPC of :mod:`footstep_opt.planner` plugs in through the same interface;
-:class:`CapturePointPlanner` is a one-step stand-in for tests.
+* ``reset(course)``: called once at the start of :meth:`Walker.run` with the walker's
+  ``course``.
 
 While walking, the stance ankle pitch and roll torques are constrained to zero (the ALIP
 assumption: the contact wrench has no moment about the ankle), so the CoM moves freely as an
@@ -22,222 +21,27 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
-from typing import Protocol
 
 import mujoco
 import numpy as np
 
 from footstep_opt.alip import (
-    ANKLE_BAND,
-    COP_LIMIT,
     ALIPParams,
-    nominal_dcm_x,
-    nominal_dcm_y,
     plan_cop_offset,
 )
+from footstep_opt.closed_loop import PlannerLike
 from footstep_opt.sim.estimation import StateEstimator, TouchdownDetector
 from footstep_opt.sim.model import WARNING_NAMES, DigitModel, WarningReader, side_name
 from footstep_opt.sim.phase import PhaseVariable
+from footstep_opt.sim.settings import WalkerConfig, WBCGains
 from footstep_opt.sim.swing import SwingTrajectory
-from footstep_opt.sim.wbc import WBCCommand, WBCGains, WholeBodyController
+from footstep_opt.sim.wbc import WBCCommand, WholeBodyController
+from footstep_opt.terrain import Course
 from footstep_opt.types import PlannerInput, StepPlan
 
 
-class PlannerLike(Protocol):
-    """What :class:`Walker` needs from a foot placement planner."""
-
-    def plan(self, inp: PlannerInput) -> StepPlan: ...
-
-    def reset(self) -> None: ...
-
-
-class CapturePointPlanner:
-    """One-step ALIP stand-in: land where the next initial DCM becomes nominal.
-
-    With the measured DCM ``xi`` at step time ``t`` (stance frame), the DCM at touchdown is
-    ``xi e^(lambda (T - t))`` (4); the step ``u = xi(T) - z_nom`` makes the next initial DCM
-    equal to the nominal one (6), (7) of the next step (swing side ``-side``).
-
-    Parameters
-    ----------
-    params : ALIPParams
-        ALIP parameters (lambda, step width).
-    T : float
-        Fixed step duration, s.
-    L, W : float
-        Desired forward step and lateral deviation, m (0, 0: stepping in place).
-    u_x_max : float
-        Bound on ``|u_x|``, m.
-    u_y_range : (float, float)
-        Bounds of ``side * u_y`` (distance between the feet, towards the swing side), m.
-    """
-
-    def __init__(
-        self,
-        params: ALIPParams,
-        T: float = 0.5,
-        L: float = 0.0,
-        W: float = 0.0,
-        u_x_max: float = 0.5,
-        u_y_range: tuple[float, float] = (0.12, 0.5),
-    ) -> None:
-        self.params = params
-        self.T, self.L, self.W = float(T), float(L), float(W)
-        self.u_x_max = float(u_x_max)
-        self.u_y_range = u_y_range
-        self.calls = 0
-
-    def reset(self) -> None:
-        """Forget the call count."""
-        self.calls = 0
-
-    def plan(self, inp: PlannerInput) -> StepPlan:
-        """Touchdown (world, m) and duration (s) of the current step."""
-        t0 = time.perf_counter()
-        self.calls += 1
-        p = self.params
-        sigma = float(np.exp(p.lam * self.T))
-        remaining = max(self.T - inp.t, 0.0)
-        xi_T = np.asarray(inp.xi, dtype=float) * np.exp(p.lam * remaining)
-        nxt = -inp.swing_side
-        z_next = np.array(
-            [
-                nominal_dcm_x(self.L, sigma),
-                nominal_dcm_y(nxt, self.W, sigma, p.step_width),
-            ]
-        )
-        u = xi_T - z_next
-        u[0] = np.clip(u[0], -self.u_x_max, self.u_x_max)
-        lo, hi = self.u_y_range
-        u[1] = inp.swing_side * np.clip(inp.swing_side * u[1], lo, hi)
-        td = np.asarray(inp.stance_world, dtype=float)[:2] + u
-        return StepPlan(
-            touchdown_world=td,
-            T=self.T,
-            u=u[None, :],
-            durations=np.array([self.T]),
-            z=z_next[None, :],
-            solve_ms=1e3 * (time.perf_counter() - t0),
-        )
-
-
 @dataclass
-class WalkerConfig:
-    """Walker timing and thresholds.
-
-    Attributes
-    ----------
-    t_settle : float
-        Double-support settling time before the weight shift, s.
-    t_shift : float
-        Duration of the CoM shift towards the first stance foot, s.
-    t_unload : float
-        Hold after the shift during which the first swing foot is unloaded, s.
-    shift_offset : float
-        Final CoM offset from the first stance foot towards the other foot, m.
-    first_swing : int
-        Swing side of the first step (+1: left foot swings first).
-    stance_width : float
-        Standing distance between the foot centres, m.
-    com_height : float
-        Standing CoM height, m (sets the pelvis height target).
-    planner_period : float
-        Planner call period in step time, s.
-    apex : float
-        Swing apex height, m.
-    td_slope : float
-        ``dz/dtau`` of the swing foot at touchdown, m per unit phase (see
-        :class:`~footstep_opt.sim.swing.SwingTrajectory`); -0.15 is 0.3 m/s at T = 0.5 s;
-        the foot is then about 1 cm above the ground 30 ms before touchdown, so a late
-        extension of ``T`` slows the descent instead of landing early.
-    td_depth : float
-        The swing target ends this far below the ground, m.
-    late_descent_speed : float
-        When ``tau > 1`` without touchdown the swing foot target descends at this speed, m/s.
-    late_replan : float
-        No planner call between the planned touchdown time ``T`` and ``T + late_replan``
-        (s): a touchdown a few ms late must not meet a call that pushes ``T`` out (the MPC
-        keeps ``T >= t + 40 ms``); a foot still in the air after that is re-planned.
-    swing_follow : float
-        The swing foot's desired horizontal velocity at lift-off is ``swing_follow`` times
-        the CoM velocity (dimensionless; 0: the quintic starts at rest in the world). At
-        rest, the foot left behind by a fast body stretches the trailing leg to its
-        straight-knee limit; the QP, which does not know the limit, then lifts the pelvis.
-    long_step, long_step_drop, long_step_drop_max, long_step_tc : float
-        Pelvis lowering on long steps: while the current plan's forward step
-        ``|u_x| = |touchdown_x - stance_x|`` exceeds ``long_step`` (m), the pelvis height
-        target is lowered by ``long_step_drop * (|u_x| - long_step)`` (dimensionless factor),
-        at most ``long_step_drop_max`` (m), through a first-order filter of time constant
-        ``long_step_tc`` (s). More knee bend keeps the trailing swing leg away from full
-        extension at lift-off (there the foot can only be lifted by raising the pelvis, and
-        the stance knee then straightens before touchdown). 0 disables it.
-    plan_lock : float
-        Plan lock, s: no planner call when the step time is within ``plan_lock`` of the
-        latest planned touchdown time (``t > T - plan_lock``); the swing foot keeps the
-        last target and duration. Late re-plans (target moving ~0.1 m, T shortened in
-        the last 100 ms) cannot be followed by the swing foot. 0 disables the lock.
-    swing_xy_end : float
-        Phase at which the swing foot's horizontal reference reaches the touchdown target
-        (:class:`~footstep_opt.sim.swing.SwingTrajectory`'s ``xy_end``; 1: at the planned
-        touchdown, the paper's swing).
-    max_step_time : float
-        A step longer than this is a failure, s.
-    fall_height : float
-        Pelvis height above the walking surface (``DigitModel.ground_z``) below which the
-        robot has fallen, m.
-    fall_tilt : float
-        Pelvis tilt (angle between its z axis and the vertical) beyond which the robot has
-        fallen, rad.
-    log_every : int
-        Log one sample every ``log_every`` ticks.
-    ankle_strategy : bool
-        Use the stance ankle when stepping cannot keep the DCM near the planner's target
-        (:func:`footstep_opt.alip.ankle_cop_offset`): the stance foot's centre of pressure
-        is moved by up to ``cop_limit`` from the sole centre. False: zero stance-ankle
-        torque (the ALIP assumption, the paper's underactuated ankle).
-    stance_load : float
-        Lower bound on the stance foot's normal force in single support, as a fraction of
-        the robot's weight (0: only ``f_z >= 0``). Keeps the whole-body QP from trading the
-        stance contact for the swing task on fast long steps.
-    ankle_band : (float, float)
-        Dead band (x, y) of the ankle strategy on the predicted touchdown DCM error, m.
-    cop_limit : (float, float)
-        Largest CoP offset (x, y) from the sole centre, m (the sole half sizes are 0.1175 x
-        0.04 m; the WBC's support polygon is 0.9 of that).
-    """
-
-    t_settle: float = 0.3
-    t_shift: float = 1.5
-    t_unload: float = 0.3
-    shift_offset: float = 0.03
-    first_swing: int = 1
-    stance_width: float = 0.28
-    com_height: float = 0.9
-    planner_period: float = 0.04
-    apex: float = 0.1
-    td_slope: float = -0.15
-    td_depth: float = 0.0
-    late_descent_speed: float = 0.3
-    late_replan: float = 0.02
-    plan_lock: float = 0.08
-    swing_xy_end: float = 1.0
-    max_step_time: float = 1.5
-    fall_height: float = 0.55
-    fall_tilt: float = 0.6
-    log_every: int = 10
-    swing_follow: float = 0.0
-    long_step: float = 0.45
-    long_step_drop: float = 0.0
-    long_step_drop_max: float = 0.05
-    long_step_tc: float = 0.1
-    ankle_strategy: bool = False
-    stance_load: float = 0.0
-    ankle_band: tuple[float, float] = ANKLE_BAND
-    cop_limit: tuple[float, float] = COP_LIMIT
-
-
-@dataclass
-class StepRecord:
+class WalkStep:
     """One completed step (world frame, m, s)."""
 
     step: int
@@ -257,7 +61,7 @@ class WalkResult:
 
     Attributes
     ----------
-    steps : list[StepRecord]
+    steps : list[WalkStep]
         Completed steps in order.
     fell : bool
         True when a fall (or a non-foot contact or a too long step) ended the run.
@@ -283,7 +87,7 @@ class WalkResult:
         ``"simulation unstable: ..."``; None otherwise.
     """
 
-    steps: list[StepRecord]
+    steps: list[WalkStep]
     fell: bool
     failure: str | None
     sim_time: float
@@ -322,6 +126,9 @@ class Walker:
     dcm_height : (float, float), optional
         Per-axis heights of the estimator's DCM (:class:`StateEstimator`); None:
         ``params.height``.
+    course : Course, optional
+        Passed to ``planner.reset`` at the start of :meth:`run` (None: a walk without a
+        course, e.g. stepping in place with a planner that needs none).
     """
 
     def __init__(
@@ -332,9 +139,11 @@ class Walker:
         config: WalkerConfig | None = None,
         gains: WBCGains | None = None,
         dcm_height: tuple[float, float] | None = None,
+        course: Course | None = None,
     ) -> None:
         self.dm = dm
         self.planner = planner
+        self.course = course
         self.cfg = config if config is not None else WalkerConfig()
         self.params = (
             params if params is not None else ALIPParams(mass=dm.mass, height=self.cfg.com_height)
@@ -385,7 +194,7 @@ class Walker:
         self.cmd = None
         est = StateEstimator(dm, self.params, self.dcm_height)
         self.est = est
-        self.planner.reset()
+        self.planner.reset(self.course)
         h0 = float(d.qpos[2])
         drop = 0.0  # long-step pelvis lowering (m)
         torso_R = np.eye(3)
@@ -394,7 +203,7 @@ class Walker:
         detector = TouchdownDetector(dm.mass * dm.g)
 
         timing = dict.fromkeys(("sim", "estimator", "planner", "other"), 0.0)
-        steps: list[StepRecord] = []
+        steps: list[WalkStep] = []
         self.steps = steps
         self.walking, self.t_step, self.step_idx, self.side = False, 0.0, 0, cfg.first_swing
         self.final = False
@@ -660,7 +469,7 @@ class Walker:
             if detector.update(fsw, phase.tau(t_step)):
                 td = dm.foot_pos(swing).copy()
                 steps.append(
-                    StepRecord(
+                    WalkStep(
                         step=step_idx,
                         swing_side=side,
                         stance_world=stance_world[:2].copy(),

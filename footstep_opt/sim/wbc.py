@@ -35,6 +35,7 @@ import osqp
 import scipy.sparse as sp
 
 from footstep_opt.sim.model import FOOT_HALF, SIDES, DigitModel
+from footstep_opt.sim.settings import WBCGains
 
 _OK = ("solved", "solved inaccurate", "maximum iterations reached")
 
@@ -55,59 +56,6 @@ def orientation_error(R: np.ndarray, R_des: np.ndarray) -> np.ndarray:
     if ang < 1e-6:
         return v
     return v * (ang / np.sin(ang))
-
-
-def yaw_rotation(yaw: float) -> np.ndarray:
-    """Rotation about world z by ``yaw`` (rad)."""
-    c, s = np.cos(yaw), np.sin(yaw)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
-@dataclass
-class WBCGains:
-    """Task gains (Kp in 1/s^2, Kd in 1/s) and weights (dimensionless)."""
-
-    torso_kp: float = 400.0
-    torso_kd: float = 40.0
-    torso_w: np.ndarray = field(default_factory=lambda: np.array([100.0, 100.0, 30.0]))
-    height_kp: float = 400.0
-    height_kd: float = 40.0
-    height_w: float = 100.0
-    com_kp: float = 100.0
-    com_kd: float = 20.0
-    com_w: float = 100.0
-    swing_kp: float = 1000.0
-    swing_kd: float = 60.0
-    swing_w: np.ndarray = field(
-        default_factory=lambda: np.array([100.0, 100.0, 100.0, 30.0, 30.0, 30.0])
-    )
-    swing_rot_kp: float = 400.0
-    swing_rot_kd: float = 40.0
-    swing_frame: str = "world"
-    """Frame of the swing-foot position task: ``"world"`` (the foot's world acceleration)
-    or ``"pelvis"`` (the foot's acceleration relative to the pelvis origin, world axes:
-    the pelvis's own translational acceleration does not count towards the task, so the QP
-    cannot move the body to move the foot; the feedforward subtracts the previous tick's
-    planned pelvis acceleration). The feedback error is the same in both (world error)."""
-    angmom_w: float = 0.0
-    """Weight of the centroidal angular-momentum task on the x and y axes (0: off). The task
-    asks for ``k_dot = -angmom_kd k`` (``k``: the robot's angular momentum about its CoM,
-    ``mj_angmomMat``, kg m^2/s; ``k_dot`` from the matrix's change over the last tick), so
-    the QP damps the momentum that the ALIP leaves out, against the other tasks."""
-    angmom_kd: float = 10.0
-    """Damping rate of the angular-momentum task, 1/s (0.1 s time constant; set a priori,
-    not tuned: the task is off in the loop, docs/mujoco.md round 10)."""
-    posture_kp: float = 50.0
-    posture_kd: float = 10.0
-    posture_w: float = 0.05
-    arm_kp: float = 100.0
-    arm_kd: float = 20.0
-    arm_w: float = 1.0
-    """Posture task of actuated arms (``DigitModel.arm_dofs``; none with fixed arms): the
-    arms held at their nominal pose, 20 times the legs' posture weight so that they stay
-    there unless a task (the angular-momentum task) asks for them. Set a priori."""
-    reg_qdd: float = 1e-4
-    reg_f: float = 1e-6
 
 
 @dataclass
