@@ -6,6 +6,7 @@ episode rules and the conversion of a course's pushes to tick windows.
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Iterable
 from typing import Protocol
 
@@ -73,3 +74,49 @@ def push_windows(pushes: Iterable[Push], dt: float) -> list[PushWindow]:
         (round(q.t_start / dt), round(q.t_end / dt), np.asarray(q.force, dtype=float))
         for q in pushes
     ]
+
+
+class PlannerCalls:
+    """Planner calls with the loops' failure semantics, and their record.
+
+    A call that raises, returns a non-finite plan (:func:`plan_is_finite`) or ``ok = False``
+    is a solver failure: counted in ``n_fail``, never raised. Plans marked
+    ``extra["approach"]`` come from a reference approach planner, not from the tested one:
+    neither counted nor timed.
+
+    Attributes
+    ----------
+    solve_ms : list[float]
+        Per counted call: the plan's ``solve_ms`` when finite and positive, else the wall
+        time of the call (ms; also for failed calls).
+    errors : list[str]
+        The exceptions raised, as ``"step K t=T: Type: message"``.
+    n_fail : int
+        Solver failures.
+    """
+
+    def __init__(self) -> None:
+        self.solve_ms: list[float] = []
+        self.errors: list[str] = []
+        self.n_fail = 0
+
+    def call(self, planner: PlannerLike, inp: PlannerInput) -> StepPlan | None:
+        """``planner.plan(inp)``; None when it gave no usable (finite) plan."""
+        t0 = time.perf_counter()
+        try:
+            plan = planner.plan(inp)
+        except Exception as e:  # noqa: BLE001 - the loop never raises
+            plan = None
+            self.errors.append(f"step {inp.step} t={inp.t:.3f}: {type(e).__name__}: {e}")
+        wall_ms = (time.perf_counter() - t0) * 1e3
+        valid = plan is not None and plan_is_finite(plan)
+        counted = not (valid and getattr(plan, "extra", {}).get("approach"))
+        if counted and (plan is None or not valid or not plan.ok):
+            self.n_fail += 1
+        if not valid:
+            self.solve_ms.append(wall_ms)
+            return None
+        sm = float(plan.solve_ms)
+        if counted:
+            self.solve_ms.append(sm if math.isfinite(sm) and sm > 0 else wall_ms)
+        return plan

@@ -49,7 +49,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -68,9 +68,9 @@ from footstep_opt.alip import (
 from footstep_opt.closed_loop import (
     BOX_TOL,
     VIABILITY_FACTOR,
+    PlannerCalls,
     PlannerLike,
     expand_bounds,
-    plan_is_finite,
     push_windows,
 )
 from footstep_opt.episode import EpisodeResult, StepRecord, build_summary, planner_model
@@ -122,6 +122,29 @@ class ROMOptions:
     ankle_strategy: bool = False
     ankle_band: tuple[float, float] = ANKLE_BAND
     cop_limit: tuple[float, float] = COP_LIMIT
+
+
+@dataclass
+class _Episode:
+    """The mutable state of one ROM episode."""
+
+    state: np.ndarray
+    """ALIP state ``[x_c, y_c, L_x, L_y]`` about the stance foot (m, kg m^2/s)."""
+    stance: np.ndarray
+    """World position of the stance foot, m."""
+    side: int
+    """Swing side of the current step."""
+    rng: np.random.Generator | None
+    """Touchdown noise (None: no noise)."""
+    total_ticks: int = 0
+    records: list[StepRecord] = field(default_factory=list)
+    calls: PlannerCalls = field(default_factory=PlannerCalls)
+    failure: dict[str, Any] | None = None
+    tr_t: list[float] = field(default_factory=list)
+    tr_com: list[np.ndarray] = field(default_factory=list)
+    tr_dcm: list[np.ndarray] = field(default_factory=list)
+    tr_st: list[np.ndarray] = field(default_factory=list)
+    tr_step: list[int] = field(default_factory=list)
 
 
 class ROMSimulator:
@@ -177,173 +200,187 @@ class ROMSimulator:
         Returns
         -------
         EpisodeResult
-            Summary (DESIGN.md fields), step records (approach included), trace.
+            Summary (fields documented in docs/outputs.md), step records (approach
+            included), trace.
         """
         wall0 = time.perf_counter()
+        noise = self.options.touchdown_noise_std
+        planner.reset(course)
+        ep = _Episode(
+            state=self.initial_state(course),
+            stance=np.array(course.initial_stance, dtype=float),
+            side=int(course.first_swing_side),
+            rng=np.random.default_rng([int(seed), 0x524F4D]) if noise > 0 else None,
+        )
+        for step in range(course.n_steps):
+            if not self._step(ep, course, planner, step):
+                break
+        if ep.failure is None and course.exit_steps > 0:
+            # the exit: after the last exit step the DCM must still be inside its bounds
+            reason = self._check_initial(self.dcm(ep.state), ep.side)
+            if reason is not None:
+                ep.failure = {"step": course.failure_step(course.n_steps), "reason": reason}
+        if self._trace_ticks is not None and ep.failure is None:
+            self._trace(ep, course.n_steps)
+        return self._result(ep, course, planner, seed, wall0)
+
+    def _step(self, ep: _Episode, course: Course, planner: PlannerLike, step: int) -> bool:
+        """Course step ``step`` from its start to the touchdown; False when it failed."""
+        fail_step = course.failure_step(step)
+        z0 = self.dcm(ep.state)
+        t_start = ep.total_ticks * self.options.dt
+        if self._trace_ticks is not None:
+            self._trace(ep, step)
+        reason = self._check_initial(z0, ep.side)
+        if reason is not None:
+            ep.failure = {"step": fail_step, "reason": reason}
+            return False
+        swing = self._swing(ep, course, planner, step, fail_step)
+        if swing is None:
+            return False
+        td_plan, T_plan, j = swing
+        return self._touchdown(ep, course, step, td_plan, T_plan, j, z0, t_start)
+
+    def _swing(
+        self, ep: _Episode, course: Course, planner: PlannerLike, step: int, fail_step: int
+    ) -> tuple[np.ndarray, float, int] | None:
+        """Integrate the step until the latest plan's touchdown tick, calling the planner
+        every planner period; the plan's touchdown (world, m), duration (s) and the step's
+        ticks, or None after a failure (``ep.failure``)."""
         o, p = self.options, self.params
-        dt, P = o.dt, self._P
+        dt, P, kd = o.dt, self._P, self._kdcm
         Phi, Gam = self._Phi, self._Gam
         trace_ticks = self._trace_ticks
-        noise = o.touchdown_noise_std
-        rng = np.random.default_rng([int(seed), 0x524F4D]) if noise > 0 else None
-        kd = self._kdcm
-
-        planner.reset(course)
-        stance = np.array(course.initial_stance, dtype=float)
-        side = int(course.first_swing_side)
-        state = self.initial_state(course)
-        total_ticks = 0
-        records: list[StepRecord] = []
-        solve_ms: list[float] = []
-        errors: list[str] = []
-        n_fail = 0
-        failure: dict[str, Any] | None = None
-        tr_t: list[float] = []
-        tr_com: list[np.ndarray] = []
-        tr_dcm: list[np.ndarray] = []
-        tr_st: list[np.ndarray] = []
-        tr_step: list[int] = []
-
-        def trace(step: int) -> None:
-            xi = (state[0] + kd * state[3], state[1] - kd * state[2])
-            tr_t.append(total_ticks * dt)
-            tr_com.append(stance + state[0:2])
-            tr_dcm.append(stance + xi)
-            tr_st.append(stance.copy())
-            tr_step.append(step)
-
-        for step in range(course.n_steps):
-            target = course.targets[step]
-            stone = course.stone_index(step)
-            fail_step = course.failure_step(step)
-            z0 = self.dcm(state)
-            t_start = total_ticks * dt
+        windows = push_windows(course.pushes_at(step), dt)
+        edges = sorted({e for w in windows for e in w[:2]})
+        cop_force = None  # ankle strategy: equivalent CoM force of the CoP offset, N
+        td_plan = np.array(course.targets[step].center, dtype=float)  # fallback: nominal
+        T_plan = p.T_des
+        j = 0
+        n_td = max(round(T_plan / dt), 1)
+        while True:
+            if j > 0 and j >= n_td:
+                break  # the latest plan says: touch down now
+            if j % P == 0:
+                state = ep.state
+                xi = np.array([state[0] + kd * state[3], state[1] - kd * state[2]])
+                inp = PlannerInput(step, j * dt, ep.stance.copy(), xi, ep.side)
+                plan = ep.calls.call(planner, inp)
+                if plan is not None:
+                    td_plan = np.asarray(plan.touchdown_world, dtype=float)[0:2].copy()
+                    T_plan = float(plan.T)
+                    n_td = max(round(T_plan / dt), j, 1)
+                    if o.ankle_strategy:
+                        cop_force = self._cop_force(plan, T_plan - j * dt)
+            if j >= n_td:
+                break
+            if j >= self._max_ticks:
+                ep.failure = {"step": fail_step, "reason": "step too long"}
+                return None
+            nxt = min((j // P + 1) * P, n_td)
             if trace_ticks is not None:
-                trace(step)
-            reason = self._check_initial(z0, side)
+                nxt = min(nxt, (j // trace_ticks + 1) * trace_ticks)
+            for e in edges:
+                if j < e < nxt:
+                    nxt = e
+                    break
+            seg = nxt - j
+            F = None
+            for a, b, f in windows:
+                if a <= j < b:
+                    F = f if F is None else F + f
+            if cop_force is not None:
+                F = cop_force if F is None else F + cop_force
+            ep.state = Phi[seg] @ ep.state
+            if F is not None:
+                ep.state = ep.state + Gam[seg] @ F
+            j = nxt
+            ep.total_ticks += seg
+            reason = self._check_state(ep.state)
             if reason is not None:
-                failure = {"step": fail_step, "reason": reason}
-                break
-            windows = push_windows(course.pushes_at(step), dt)
-            edges = sorted({e for w in windows for e in w[:2]})
-            cop_force = None  # ankle strategy: equivalent CoM force of the CoP offset, N
-            td_plan = np.array(target.center, dtype=float)  # fallback: nominal
-            T_plan = p.T_des
-            j = 0
-            n_td = max(round(T_plan / dt), 1)
-            while True:
-                if j > 0 and j >= n_td:
-                    break  # the latest plan says: touch down now
-                if j % P == 0:
-                    xi = np.array([state[0] + kd * state[3], state[1] - kd * state[2]])
-                    inp = PlannerInput(step, j * dt, stance.copy(), xi, side)
-                    t0 = time.perf_counter()
-                    try:
-                        plan = planner.plan(inp)
-                    except Exception as e:  # noqa: BLE001 - the loop never raises
-                        plan = None
-                        errors.append(f"step {step} t={j * dt:.3f}: {type(e).__name__}: {e}")
-                    wall_ms = (time.perf_counter() - t0) * 1e3
-                    valid = plan is not None and plan_is_finite(plan)
-                    # Plans of a reference approach planner are not the tested planner's.
-                    counted = not (valid and getattr(plan, "extra", {}).get("approach"))
-                    if counted and (plan is None or not valid or not plan.ok):
-                        n_fail += 1
-                    if valid:
-                        sm = float(plan.solve_ms)
-                        if counted:
-                            solve_ms.append(sm if math.isfinite(sm) and sm > 0 else wall_ms)
-                        td_plan = np.asarray(plan.touchdown_world, dtype=float)[0:2].copy()
-                        T_plan = float(plan.T)
-                        n_td = max(round(T_plan / dt), j, 1)
-                        if o.ankle_strategy:
-                            cop_force = self._cop_force(plan, T_plan - j * dt)
-                    else:
-                        solve_ms.append(wall_ms)
-                if j >= n_td:
-                    break
-                if j >= self._max_ticks:
-                    failure = {"step": fail_step, "reason": "step too long"}
-                    break
-                nxt = min((j // P + 1) * P, n_td)
-                if trace_ticks is not None:
-                    nxt = min(nxt, (j // trace_ticks + 1) * trace_ticks)
-                for e in edges:
-                    if j < e < nxt:
-                        nxt = e
-                        break
-                seg = nxt - j
-                F = None
-                for a, b, f in windows:
-                    if a <= j < b:
-                        F = f if F is None else F + f
-                if cop_force is not None:
-                    F = cop_force if F is None else F + cop_force
-                state = Phi[seg] @ state
-                if F is not None:
-                    state = state + Gam[seg] @ F
-                j = nxt
-                total_ticks += seg
-                if not np.all(np.isfinite(state)):
-                    failure = {"step": fail_step, "reason": "non-finite state"}
-                    break
-                if math.hypot(state[0], state[1]) > o.max_com_distance:
-                    failure = {
-                        "step": fail_step,
-                        "reason": f"fell: CoM more than {o.max_com_distance:g} m from stance foot",
-                    }
-                    break
-                if trace_ticks is not None and j % trace_ticks == 0 and j < n_td:
-                    trace(step)
-            if failure is not None:
-                break
+                ep.failure = {"step": fail_step, "reason": reason}
+                return None
+            if trace_ticks is not None and j % trace_ticks == 0 and j < n_td:
+                self._trace(ep, step)
+        return td_plan, T_plan, j
 
-            # touchdown
-            td = td_plan.copy()
-            if rng is not None:
-                td = td + rng.normal(0.0, noise, 2)
-            err = float(np.hypot(*(td - target.center)))
-            failed = bool(
-                target.is_stone and not course.flat and not target.contains(td, o.box_tol)
-            )
-            records.append(
-                StepRecord(
-                    course_step=step,
-                    stone=stone,
-                    side=side,
-                    stone_x=float(target.center[0]),
-                    stone_y=float(target.center[1]),
-                    touchdown_x=float(td[0]),
-                    touchdown_y=float(td[1]),
-                    planned_x=float(td_plan[0]),
-                    planned_y=float(td_plan[1]),
-                    planned_T=T_plan,
-                    actual_T=j * dt,
-                    z0_x=float(z0[0]),
-                    z0_y=float(z0[1]),
-                    err_m=err,
-                    failed=failed,
-                    stance_x=float(stance[0]),
-                    stance_y=float(stance[1]),
-                    t_start=t_start,
-                )
-            )
-            if failed:
-                failure = {"step": fail_step, "reason": "outside stone"}
-                break
-            state = touchdown_reset(state, stance, td)
-            stance = td
-            side = -side
+    def _check_state(self, state: np.ndarray) -> str | None:
+        """The failure reason of an integrated state (non-finite, fallen), or None."""
+        if not np.all(np.isfinite(state)):
+            return "non-finite state"
+        d = self.options.max_com_distance
+        if math.hypot(state[0], state[1]) > d:
+            return f"fell: CoM more than {d:g} m from stance foot"
+        return None
 
+    def _touchdown(
+        self,
+        ep: _Episode,
+        course: Course,
+        step: int,
+        td_plan: np.ndarray,
+        T_plan: float,
+        j: int,
+        z0: np.ndarray,
+        t_start: float,
+    ) -> bool:
+        """Land the swing foot (plus tracking noise), record the step, check the stone and
+        reset the state (5) to the new stance foot; False when the foot missed its stone."""
+        o = self.options
+        target = course.targets[step]
+        td = td_plan.copy()
+        if ep.rng is not None:
+            td = td + ep.rng.normal(0.0, o.touchdown_noise_std, 2)
+        err = float(np.hypot(*(td - target.center)))
+        failed = bool(target.is_stone and not course.flat and not target.contains(td, o.box_tol))
+        stance = ep.stance
+        ep.records.append(
+            StepRecord(
+                course_step=step,
+                stone=course.stone_index(step),
+                side=ep.side,
+                stone_x=float(target.center[0]),
+                stone_y=float(target.center[1]),
+                touchdown_x=float(td[0]),
+                touchdown_y=float(td[1]),
+                planned_x=float(td_plan[0]),
+                planned_y=float(td_plan[1]),
+                planned_T=T_plan,
+                actual_T=j * o.dt,
+                z0_x=float(z0[0]),
+                z0_y=float(z0[1]),
+                err_m=err,
+                failed=failed,
+                stance_x=float(stance[0]),
+                stance_y=float(stance[1]),
+                t_start=t_start,
+            )
+        )
+        if failed:
+            ep.failure = {"step": course.failure_step(step), "reason": "outside stone"}
+            return False
+        ep.state = touchdown_reset(ep.state, stance, td)
+        ep.stance = td
+        ep.side = -ep.side
+        return True
+
+    def _trace(self, ep: _Episode, step: int) -> None:
+        """Append one trace sample (world CoM, DCM and stance, m) of course step ``step``."""
+        state, kd = ep.state, self._kdcm
+        xi = (state[0] + kd * state[3], state[1] - kd * state[2])
+        ep.tr_t.append(ep.total_ticks * self.options.dt)
+        ep.tr_com.append(ep.stance + state[0:2])
+        ep.tr_dcm.append(ep.stance + xi)
+        ep.tr_st.append(ep.stance.copy())
+        ep.tr_step.append(step)
+
+    def _result(
+        self, ep: _Episode, course: Course, planner: PlannerLike, seed: int, wall0: float
+    ) -> EpisodeResult:
+        """The episode's summary, records and trace."""
+        records, failure = ep.records, ep.failure
         n_exit = sum(1 for r in records if course.exit_index(r.course_step) is not None)
-        if failure is None and course.exit_steps > 0:
-            # the exit: after the last exit step the DCM must still be inside its bounds
-            reason = self._check_initial(self.dcm(state), side)
-            if reason is not None:
-                failure = {"step": course.failure_step(course.n_steps), "reason": reason}
-        if trace_ticks is not None and failure is None:
-            trace(course.n_steps)
-        sim_s = total_ticks * dt
+        sim_s = ep.total_ticks * self.options.dt
         wall_s = time.perf_counter() - wall0
         summary = build_summary(
             sim="rom",
@@ -353,11 +390,11 @@ class ROMSimulator:
             records=records,
             steps_total=course.n_stones,
             failure=failure,
-            solve_ms=solve_ms,
-            solver_failures=n_fail,
+            solve_ms=ep.calls.solve_ms,
+            solver_failures=ep.calls.n_fail,
             sim_s=sim_s,
             wall_s=wall_s,
-            model=planner_model(planner, p),
+            model=planner_model(planner, self.params),
             exit_info={
                 "steps": int(course.exit_steps),
                 "reached": int(n_exit),
@@ -365,15 +402,15 @@ class ROMSimulator:
             },
         )
         tr = None
-        if trace_ticks is not None:
+        if self._trace_ticks is not None:
             tr = {
-                "t": np.asarray(tr_t),
-                "com": np.asarray(tr_com).reshape(-1, 2),
-                "dcm": np.asarray(tr_dcm).reshape(-1, 2),
-                "stance": np.asarray(tr_st).reshape(-1, 2),
-                "step": np.asarray(tr_step, dtype=int),
+                "t": np.asarray(ep.tr_t),
+                "com": np.asarray(ep.tr_com).reshape(-1, 2),
+                "dcm": np.asarray(ep.tr_dcm).reshape(-1, 2),
+                "stance": np.asarray(ep.tr_st).reshape(-1, 2),
+                "step": np.asarray(ep.tr_step, dtype=int),
             }
-        return EpisodeResult(summary=summary, steps=records, trace=tr, errors=errors)
+        return EpisodeResult(summary=summary, steps=records, trace=tr, errors=ep.calls.errors)
 
     def _cop_force(self, plan: StepPlan, t_remaining: float) -> np.ndarray | None:
         """Equivalent CoM force (N) of the ankle strategy's CoP offset for ``plan``."""
