@@ -64,7 +64,6 @@ step's start) are applied at the pelvis origin through ``data.xfrc_applied``.
 
 from __future__ import annotations
 
-import math
 import os
 import sys
 import time
@@ -79,8 +78,8 @@ from footstep_opt.alip import ALIPParams, z_bounds_x, z_bounds_y
 from footstep_opt.closed_loop import (
     BOX_TOL,
     VIABILITY_FACTOR,
+    PlannerCalls,
     expand_bounds,
-    plan_is_finite,
     push_windows,
 )
 from footstep_opt.episode import EpisodeResult, StepRecord, build_summary, planner_model
@@ -88,7 +87,7 @@ from footstep_opt.planner import PlannerOptions
 from footstep_opt.sim import settings
 from footstep_opt.sim.model import ARM_MODES, FOOT_HALF, SCENE_XML, DigitModel, actuate_arms
 from footstep_opt.sim.settings import WalkerConfig, WBCGains
-from footstep_opt.sim.walker import Walker, WalkStep
+from footstep_opt.sim.walker import Walker, WalkResult, WalkStep
 from footstep_opt.terrain import EXIT_STAND_S, Course
 from footstep_opt.types import PlannerInput, StepPlan
 
@@ -270,17 +269,15 @@ def build_scene(
 
 
 class _PlannerAdapter:
-    """Calls the project planner with the ROM loop's failure semantics."""
+    """The planner as the walker calls it, with the ROM loop's failure semantics
+    (:class:`~footstep_opt.closed_loop.PlannerCalls`): a failed call gives the last valid
+    plan of the step, or the target centre and ``T_des`` when there is none yet."""
 
     def __init__(self, planner: Any, course: Course, T_des: float) -> None:
         self.planner, self.course, self.T_des = planner, course, float(T_des)
-        self.solve_ms: list[float] = []
-        self.errors: list[str] = []
-        self.n_fail = 0
-        self.wall = 0.0
+        self.calls = PlannerCalls()
         self._step = -1
         self._last: StepPlan | None = None
-        self.last_inp: PlannerInput | None = None
 
     def reset(self, course: Course) -> None:
         self.planner.reset(course)
@@ -288,27 +285,10 @@ class _PlannerAdapter:
     def plan(self, inp: PlannerInput) -> StepPlan:
         if inp.step != self._step:
             self._step, self._last = inp.step, None
-        self.last_inp = inp
-        t0 = time.perf_counter()
-        try:
-            plan = self.planner.plan(inp)
-        except Exception as e:  # noqa: BLE001 - the loop never raises
-            plan = None
-            self.errors.append(f"step {inp.step} t={inp.t:.3f}: {type(e).__name__}: {e}")
-        wall_ms = (time.perf_counter() - t0) * 1e3
-        self.wall += wall_ms * 1e-3
-        valid = plan is not None and plan_is_finite(plan)
-        # Plans of a reference approach planner are not the tested planner's (as in the ROM).
-        counted = not (valid and getattr(plan, "extra", {}).get("approach"))
-        if counted and (plan is None or not valid or not plan.ok):
-            self.n_fail += 1
-        if valid:
-            sm = float(plan.solve_ms)
-            if counted:
-                self.solve_ms.append(sm if math.isfinite(sm) and sm > 0 else wall_ms)
+        plan = self.calls.call(self.planner, inp)
+        if plan is not None:
             self._last = plan
             return plan
-        self.solve_ms.append(wall_ms)
         if self._last is not None:
             return self._last
         c = self.course.targets[min(inp.step, self.course.n_steps - 1)].center
@@ -482,9 +462,7 @@ def run_mujoco_episode(
     ):
         cfg = replace(cfg, first_swing=course.first_swing_side, stance_width=course.step_width)
     if o.alip is not None:
-        from dataclasses import replace as _replace
-
-        params = _replace(o.alip, mass=dm.mass)
+        params = replace(o.alip, mass=dm.mass)
     else:
         params = ALIPParams(mass=dm.mass, height=cfg.com_height)
     adapter = _PlannerAdapter(planner, course, o.T_des)
@@ -492,146 +470,49 @@ def run_mujoco_episode(
         dm, adapter, params=params, config=cfg, gains=o.gains, dcm_height=o.dcm_height,
         course=course,
     )  # fmt: skip
-    dt = dm.dt
-
-    # push windows per course step
-    pushes = {i: push_windows(course.pushes_at(i), dt) for i in range(course.n_steps)}
-    pelvis = dm.pelvis_body
-    zx = expand_bounds(z_bounds_x(params), o.viability_factor)
-    zy = {s: expand_bounds(z_bounds_y(params, s), o.viability_factor) for s in (1, -1)}
-
-    records: list[StepRecord] = []
-    state: dict[str, Any] = {"failure": None, "t_start": 0.0, "checked": -1, "walk_t0": None}
-    tr_t: list[float] = []
-    tr_p: list[np.ndarray] = []
-    tr_c: list[np.ndarray] = []
-    tr_cop: list[np.ndarray] = []
-    video = VideoRecorder(model, render, o.fps, o.width, o.height) if render else None
-    bar = None
-    if progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=course.n_steps, desc=f"mujoco {course.label}", unit="step",
-                   file=sys.stderr, leave=False)  # fmt: skip
-    ticks = [0]
-    d = dm.data
-
-    def callback(w: Walker, phase_id: int) -> bool:
-        if tick_hook is not None:
-            tick_hook(w)
-        ticks[0] += 1
-        n = ticks[0]
-        if w.walking:
-            if state["walk_t0"] is None:
-                state["walk_t0"] = (n - 1) * dt
-            k = w.step_idx
-            if w.t_step == 0.0 and state["checked"] != k:
-                state["checked"] = k
-                state["t_start"] = (n - 1) * dt
-                z0 = w.z0
-                lo, hi = zx
-                ylo, yhi = zy[w.side]
-                if not np.all(np.isfinite(z0)):
-                    state["failure"] = "non-finite state"
-                elif not (lo <= z0[0] <= hi and ylo <= z0[1] <= yhi):
-                    state["failure"] = "DCM outside viability bound"
-            # force for the next physics step (step time t_step + dt)
-            j = round(w.t_step / dt) + 1
-            f = d.xfrc_applied[pelvis]
-            f[:] = 0.0
-            for a, b, F in pushes.get(k, ()):
-                if a <= j < b:
-                    f[0:2] += F
-        if n % o.trace_every == 0:
-            tr_t.append(n * dt)
-            tr_p.append(d.qpos[0:3].copy())
-            tr_c.append(d.subtree_com[pelvis].copy())
-            tr_cop.append(np.array(w.cop, dtype=float) if w.walking else np.zeros(2))
-        if video is not None and n % video.every == 0:
-            video.frame(d)
-        return state["failure"] is not None
-
-    def on_touchdown(w: Walker, rec: WalkStep) -> str | None:
-        i = rec.step
-        tgt = course.targets[i]
-        td = np.asarray(rec.touchdown_world, dtype=float)[:2]
-        failed = bool(tgt.is_stone and not course.flat and not tgt.contains(td, o.box_tol))
-        records.append(
-            StepRecord(
-                course_step=i,
-                stone=course.stone_index(i),
-                side=int(rec.swing_side),
-                stone_x=float(tgt.center[0]),
-                stone_y=float(tgt.center[1]),
-                touchdown_x=float(td[0]),
-                touchdown_y=float(td[1]),
-                planned_x=float(rec.planned_world[0]),
-                planned_y=float(rec.planned_world[1]),
-                planned_T=float(rec.planned_T),
-                actual_T=float(rec.actual_T),
-                z0_x=float(rec.z0[0]),
-                z0_y=float(rec.z0[1]),
-                err_m=float(np.hypot(*(td - tgt.center))),
-                failed=failed,
-                stance_x=float(rec.stance_world[0]),
-                stance_y=float(rec.stance_world[1]),
-                t_start=float(state["t_start"]),
-            )
-        )
-        if bar is not None:
-            bar.update(1)
-        return "outside stone" if failed else None
-
+    mon = _EpisodeMonitor(course, o, dm, params, tick_hook)
+    mon.open(model, render, progress)
     try:
         stand = float(o.exit_stand) if course.exit_steps > 0 else 0.0
         res = walker.run(
-            course.n_steps, callback=callback, on_touchdown=on_touchdown, final_stand=stand
+            course.n_steps, callback=mon.tick, on_touchdown=mon.on_touchdown, final_stand=stand
         )
     finally:
-        if video is not None:
-            video.close()
-        if bar is not None:
-            bar.close()
-
-    failure: dict[str, Any] | None = None
-    if state["failure"] is not None:
-        reason = state["failure"]
-    else:
-        reason = res.failure
-    if reason is not None:
-        if reason == "outside stone":
-            k = course.failure_step(records[-1].course_step)
-        elif walker.walking:
-            k = course.failure_step(walker.step_idx)
-        elif walker.final:
-            k = course.failure_step(course.n_steps)  # standing after the exit
-        else:
-            k = 0  # standing start
-        failure = {"step": int(k), "reason": str(reason)}
+        mon.close()
+    failure = mon.failure_record(walker, res)
     wall_s = time.perf_counter() - wall0
-    sim_s = res.sim_time
     summary = build_summary(
         sim="mujoco",
         profile=course.name,
         planner=planner,
         seed=seed,
-        records=records,
+        records=mon.records,
         steps_total=course.n_stones,
         failure=failure,
-        solve_ms=adapter.solve_ms,
-        solver_failures=adapter.n_fail,
-        sim_s=sim_s,
+        solve_ms=adapter.calls.solve_ms,
+        solver_failures=adapter.calls.n_fail,
+        sim_s=res.sim_time,
         wall_s=wall_s,
         model=planner_model(planner, params),
         exit_info={
             "steps": int(course.exit_steps),
-            "reached": sum(1 for r in records if course.exit_index(r.course_step) is not None),
+            "reached": sum(1 for r in mon.records if course.exit_index(r.course_step) is not None),
             "stand_s": round(walker.final_stand_s, 3),
             "ok": bool(failure is None and course.exit_steps > 0),
         },
     )
     if o.dcm_height is not None:
         summary["planner_model"]["dcm_height_m"] = [float(h) for h in o.dcm_height]
+    _add_loop_fields(summary, walker, res, wall_s, ground_z)
+    return EpisodeResult(
+        summary=summary, steps=mon.records, trace=mon.trace(), errors=adapter.calls.errors
+    )
+
+
+def _add_loop_fields(
+    summary: dict[str, Any], walker: Walker, res: WalkResult, wall_s: float, ground_z: float
+) -> None:
+    """The MuJoCo loop's own summary fields: timing per tick, WBC counts, ankle figures."""
     n = max(res.ticks, 1)
     tm = res.timing
     per = {
@@ -651,12 +532,151 @@ def run_mujoco_episode(
     summary["wbc_relaxed"] = int(getattr(walker.wbc, "relaxed_count", 0))
     summary["ticks"] = int(res.ticks)
     summary["stone_height_m"] = float(ground_z)
-    summary["ankle_strategy"] = bool(cfg.ankle_strategy)
-    summary["ankle_active_s"] = round(walker.ankle_ticks * dt, 3)
-    trace = {
-        "t": np.asarray(tr_t),
-        "pelvis": np.asarray(tr_p).reshape(-1, 3),
-        "com": np.asarray(tr_c).reshape(-1, 3),
-        "cop": np.asarray(tr_cop).reshape(-1, 2),
-    }
-    return EpisodeResult(summary=summary, steps=records, trace=trace, errors=adapter.errors)
+    summary["ankle_strategy"] = bool(walker.cfg.ankle_strategy)
+    summary["ankle_active_s"] = round(walker.ankle_ticks * walker.dm.dt, 3)
+
+
+class _EpisodeMonitor:
+    """The episode around the walker: the per-tick initial-DCM check and pushes, the step
+    records, the trace, the video and the progress bar."""
+
+    def __init__(
+        self,
+        course: Course,
+        options: MujocoOptions,
+        dm: DigitModel,
+        params: ALIPParams,
+        tick_hook: Any,
+    ) -> None:
+        self.course, self.o, self.tick_hook = course, options, tick_hook
+        dt = self.dt = dm.dt
+        self.data = dm.data
+        self.pelvis = dm.pelvis_body
+        # push windows per course step
+        self.pushes = {i: push_windows(course.pushes_at(i), dt) for i in range(course.n_steps)}
+        self.zx = expand_bounds(z_bounds_x(params), options.viability_factor)
+        self.zy = {
+            s: expand_bounds(z_bounds_y(params, s), options.viability_factor) for s in (1, -1)
+        }
+        self.records: list[StepRecord] = []
+        self.failure: str | None = None
+        """A failure found here (initial DCM), which stops the walker."""
+        self.t_start = 0.0
+        self.checked = -1
+        self.ticks = 0
+        self.tr_t: list[float] = []
+        self.tr_p: list[np.ndarray] = []
+        self.tr_c: list[np.ndarray] = []
+        self.tr_cop: list[np.ndarray] = []
+        self.video: VideoRecorder | None = None
+        self.bar: Any = None
+
+    def open(self, model: mujoco.MjModel, render: str | Path | None, progress: bool) -> None:
+        """Start the video (``render``: its path) and the progress bar."""
+        o = self.o
+        self.video = VideoRecorder(model, render, o.fps, o.width, o.height) if render else None
+        if progress:
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=self.course.n_steps, desc=f"mujoco {self.course.label}",
+                            unit="step", file=sys.stderr, leave=False)  # fmt: skip
+
+    def close(self) -> None:
+        """Finish the video and the progress bar."""
+        if self.video is not None:
+            self.video.close()
+        if self.bar is not None:
+            self.bar.close()
+
+    def tick(self, w: Walker, phase_id: int) -> bool:
+        """The walker's callback, every tick after the physics step; True stops the walk."""
+        if self.tick_hook is not None:
+            self.tick_hook(w)
+        self.ticks += 1
+        n = self.ticks
+        dt, d = self.dt, self.data
+        if w.walking:
+            k = w.step_idx
+            if w.t_step == 0.0 and self.checked != k:
+                self.checked = k
+                self.t_start = (n - 1) * dt
+                z0 = w.z0
+                lo, hi = self.zx
+                ylo, yhi = self.zy[w.side]
+                if not np.all(np.isfinite(z0)):
+                    self.failure = "non-finite state"
+                elif not (lo <= z0[0] <= hi and ylo <= z0[1] <= yhi):
+                    self.failure = "DCM outside viability bound"
+            # force for the next physics step (step time t_step + dt)
+            j = round(w.t_step / dt) + 1
+            f = d.xfrc_applied[self.pelvis]
+            f[:] = 0.0
+            for a, b, F in self.pushes.get(k, ()):
+                if a <= j < b:
+                    f[0:2] += F
+        if n % self.o.trace_every == 0:
+            self.tr_t.append(n * dt)
+            self.tr_p.append(d.qpos[0:3].copy())
+            self.tr_c.append(d.subtree_com[self.pelvis].copy())
+            self.tr_cop.append(np.array(w.cop, dtype=float) if w.walking else np.zeros(2))
+        if self.video is not None and n % self.video.every == 0:
+            self.video.frame(d)
+        return self.failure is not None
+
+    def on_touchdown(self, w: Walker, rec: WalkStep) -> str | None:
+        """Record the step; ``"outside stone"`` when the foot missed its stone."""
+        course = self.course
+        i = rec.step
+        tgt = course.targets[i]
+        td = np.asarray(rec.touchdown_world, dtype=float)[:2]
+        failed = bool(tgt.is_stone and not course.flat and not tgt.contains(td, self.o.box_tol))
+        self.records.append(
+            StepRecord(
+                course_step=i,
+                stone=course.stone_index(i),
+                side=int(rec.swing_side),
+                stone_x=float(tgt.center[0]),
+                stone_y=float(tgt.center[1]),
+                touchdown_x=float(td[0]),
+                touchdown_y=float(td[1]),
+                planned_x=float(rec.planned_world[0]),
+                planned_y=float(rec.planned_world[1]),
+                planned_T=float(rec.planned_T),
+                actual_T=float(rec.actual_T),
+                z0_x=float(rec.z0[0]),
+                z0_y=float(rec.z0[1]),
+                err_m=float(np.hypot(*(td - tgt.center))),
+                failed=failed,
+                stance_x=float(rec.stance_world[0]),
+                stance_y=float(rec.stance_world[1]),
+                t_start=float(self.t_start),
+            )
+        )
+        if self.bar is not None:
+            self.bar.update(1)
+        return "outside stone" if failed else None
+
+    def failure_record(self, walker: Walker, res: WalkResult) -> dict[str, Any] | None:
+        """``summary["failure"]``: the reason and the stone number of the step in progress."""
+        course = self.course
+        reason = self.failure if self.failure is not None else res.failure
+        if reason is None:
+            return None
+        if reason == "outside stone":
+            k = course.failure_step(self.records[-1].course_step)
+        elif walker.walking:
+            k = course.failure_step(walker.step_idx)
+        elif walker.final:
+            k = course.failure_step(course.n_steps)  # standing after the exit
+        else:
+            k = 0  # standing start
+        return {"step": int(k), "reason": str(reason)}
+
+    def trace(self) -> dict[str, np.ndarray]:
+        """The trace: ``t`` (s), ``pelvis``, ``com`` (n, 3) and ``cop`` (n, 2), world, m."""
+        return {
+            "t": np.asarray(self.tr_t),
+            "pelvis": np.asarray(self.tr_p).reshape(-1, 3),
+            "com": np.asarray(self.tr_c).reshape(-1, 3),
+            "cop": np.asarray(self.tr_cop).reshape(-1, 2),
+        }
