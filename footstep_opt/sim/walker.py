@@ -184,9 +184,40 @@ class Walker:
             the middle of the feet at rest. ``final`` is True meanwhile and
             ``final_stand_s`` is the time stood (s).
         """
+        s = self._start(n_steps, stand_time)
+        while True:
+            self._command(s)
+            self._physics(s)
+            self.walking, self.t_step, self.step_idx, self.side = (
+                s.walking,
+                s.t_step,
+                s.step_idx,
+                s.side,
+            )
+            self.cop = s.cop
+            if callback is not None and callback(self, s.phase_id):
+                break
+            if s.fell:
+                break
+            if s.final:
+                self.final_stand_s = s.t - s.t_final0
+                if self.final_stand_s >= final_stand - 1e-9:
+                    break
+                continue
+            if not s.walking:
+                if s.t >= s.t_total - 1e-9:
+                    if n_steps == 0:
+                        break
+                    self._start_walking(s)
+                continue
+            if self._advance(s, n_steps, on_touchdown, final_stand):
+                break
+        return self._result(s)
+
+    def _start(self, n_steps: int, stand_time: float | None) -> _WalkState:
+        """Reset the robot to the standing pose and build the run's controller state."""
         cfg, dm = self.cfg, self.dm
-        m, d = dm.model, dm.data
-        dt = dm.dt
+        d = dm.data
         dm.reset_standing(com_height=cfg.com_height, stance_width=cfg.stance_width)
         q0 = d.qpos.copy()
         wbc = WholeBodyController(dm, gains=self.gains, q_nominal=q0)
@@ -195,332 +226,424 @@ class Walker:
         est = StateEstimator(dm, self.params, self.dcm_height)
         self.est = est
         self.planner.reset(self.course)
-        h0 = float(d.qpos[2])
-        drop = 0.0  # long-step pelvis lowering (m)
+        s = _WalkState()
+        s.wbc, s.est = wbc, est
+        s.h0 = float(d.qpos[2])
+        s.drop = 0.0  # long-step pelvis lowering (m)
         torso_R = np.eye(3)
-        flat_R = np.eye(3)
-        com0 = d.subtree_com[dm.pelvis_body][:2].copy()
-        detector = TouchdownDetector(dm.mass * dm.g)
+        s.flat_R = np.eye(3)
+        s.com0 = d.subtree_com[dm.pelvis_body][:2].copy()
+        s.detector = TouchdownDetector(dm.mass * dm.g)
 
-        timing = dict.fromkeys(("sim", "estimator", "planner", "other"), 0.0)
-        steps: list[WalkStep] = []
-        self.steps = steps
+        s.timing = dict.fromkeys(("sim", "estimator", "planner", "other"), 0.0)
+        s.steps = []
+        self.steps = s.steps
         self.walking, self.t_step, self.step_idx, self.side = False, 0.0, 0, cfg.first_swing
         self.final = False
         self.final_stand_s = 0.0
-        final, t_final0 = False, 0.0
+        s.final, s.t_final0 = False, 0.0
         self.z0 = np.zeros(2)
-        logs: dict[str, list] = {
-            k: [] for k in ("t", "pelvis", "tilt", "com", "xi", "phase", "cop")
-        }
-        cop = np.zeros(2)  # ankle-strategy CoP offset of the current step (world, m)
-        band = np.asarray(cfg.ankle_band, dtype=float)
-        cop_lim = np.asarray(cfg.cop_limit, dtype=float)
+        s.logs = {k: [] for k in ("t", "pelvis", "tilt", "com", "xi", "phase", "cop")}
+        s.cop = np.zeros(2)  # ankle-strategy CoP offset of the current step (world, m)
+        s.band = np.asarray(cfg.ankle_band, dtype=float)
+        s.cop_lim = np.asarray(cfg.cop_limit, dtype=float)
         self.ankle_ticks = 0
         """Single-support ticks with the ankle strategy's CoP offset active."""
         self.ankle_limit_ticks = 0
         """Single-support ticks on which the stance ankle's joint limit carried a moment
         (with zero ankle torque the only way the stance ankle pushes)."""
-        self.cop = cop
+        self.cop = s.cop
         """The current CoP offset of the ankle strategy (world x, y from the sole centre), m."""
-        fell, failure = False, None
-        unstable_tick: int | None = None
-        warnings = WarningReader(d)  # MuJoCo's warnings, read every tick (autoreset off)
-        warn0 = warnings.counts()
+        s.fell, s.failure = False, None
+        s.unstable_tick = None
+        s.warnings = WarningReader(d)  # MuJoCo's warnings, read every tick (autoreset off)
+        s.warn0 = s.warnings.counts()
 
         # first stance foot and the CoM target of the weight shift
         side = cfg.first_swing  # swing side
-        stance = side_name(-side)
-        swing = side_name(side)
-        p_st = dm.foot_pos(stance).copy()
-        p_sw = dm.foot_pos(swing).copy()
-        shift_target = p_st[:2] + np.array([0.0, side * cfg.shift_offset])
-        shift_target[0] = com0[0]
+        s.side = side
+        s.stance = side_name(-side)
+        s.swing = side_name(side)
+        p_st = dm.foot_pos(s.stance).copy()
+        s.p_sw = dm.foot_pos(s.swing).copy()
+        s.shift_target = p_st[:2] + np.array([0.0, side * cfg.shift_offset])
+        s.shift_target[0] = s.com0[0]
 
+        s.n_steps = n_steps
         if n_steps > 0:
-            t_total = cfg.t_settle + cfg.t_shift + cfg.t_unload
+            s.t_total = cfg.t_settle + cfg.t_shift + cfg.t_unload
         else:
-            t_total = float(stand_time or 0.0)
-        walking = False
-        t = 0.0
-        t_step = 0.0
-        next_plan = 0.0
-        step_idx = 0
-        phase = PhaseVariable(0.5)
-        traj: SwingTrajectory | None = None
-        plan: StepPlan | None = None
-        z0 = np.zeros(2)
-        v_lift = np.zeros(2)
-        stance_world = p_st.copy()
-        xi = np.zeros(2)
-        ticks = 0
-        wall0 = time.perf_counter()
-        f_load = cfg.stance_load * dm.mass * dm.g  # N, stance foot in single support
-        cmd = WBCCommand(
+            s.t_total = float(stand_time or 0.0)
+        s.walking = False
+        s.t = 0.0
+        s.t_step = 0.0
+        s.next_plan = 0.0
+        s.step_idx = 0
+        s.phase = PhaseVariable(0.5)
+        s.traj = None
+        s.plan = None
+        s.z0 = np.zeros(2)
+        s.v_lift = np.zeros(2)
+        s.stance_world = p_st.copy()
+        s.xi = np.zeros(2)
+        s.ticks = 0
+        s.phase_id = 0
+        s.wall0 = time.perf_counter()
+        s.f_load = cfg.stance_load * dm.mass * dm.g  # N, stance foot in single support
+        s.cmd = WBCCommand(
             contact=np.array([True, True]),
             zero_ankle=np.array([False, False]),
-            pelvis_height=h0,
+            pelvis_height=s.h0,
             torso_R=torso_R,
-            com_xy=com0.copy(),
+            com_xy=s.com0.copy(),
             com_xy_vel=np.zeros(2),
         )
-        while True:
-            ta = time.perf_counter()
-            mujoco.mj_step1(m, d)
-            tb = time.perf_counter()
-            timing["sim"] += tb - ta
-            phase_id = 2 if walking else (0 if t < cfg.t_settle else 1)
+        return s
 
-            if final:
-                # ---------------- standing after the last step ----------------
-                cmd.com_xy = 0.5 * (dm.foot_pos("left")[:2] + dm.foot_pos("right")[:2])
-                cmd.com_xy_vel = np.zeros(2)
-                cmd.f_max = np.array([2000.0, 2000.0])
-                cmd.f_min[:] = 0.0
-                cmd.contact[:] = True
-                cmd.zero_ankle[:] = False
-                cmd.cop_active[:] = False
-                cmd.swing_side = None
-            elif not walking:
-                # ---------------- double support ----------------
-                s, ds = _smooth((t - cfg.t_settle) / cfg.t_shift)
-                cmd.com_xy = com0 + s * (shift_target - com0) if n_steps > 0 else com0
-                cmd.com_xy_vel = (ds / cfg.t_shift) * (shift_target - com0) if n_steps else None
-                fmax = np.array([2000.0, 2000.0])
-                t_unl0 = cfg.t_settle + cfg.t_shift
-                if n_steps > 0 and t > t_unl0:
-                    r = min((t - t_unl0) / cfg.t_unload, 1.0)
-                    fmax[0 if swing == "left" else 1] = (1.0 - r) * dm.mass * dm.g + 1.0
-                cmd.f_max = fmax
-                cmd.f_min[:] = 0.0
-                cmd.contact[:] = True
-                cmd.zero_ankle[:] = False
-                cmd.cop_active[:] = False
-                cmd.swing_side = None
-            else:
-                # ---------------- single support (ALIP) ----------------
-                tc = time.perf_counter()
-                e = est.estimate(stance)
-                self.estimate = e
-                xi = e.xi
-                td_ = time.perf_counter()
-                timing["estimator"] += td_ - tc
-                if t_step == 0.0:
-                    z0 = xi.copy()
-                    self.z0 = z0
-                    v_lift = cfg.swing_follow * np.asarray(e.com_vel, dtype=float)[:2]
-                # plan lock: the planner is not called in the last ``plan_lock`` s before the
-                # planned touchdown time (the swing foot cannot follow late changes of target
-                # and T), nor once T is reached (as in the ROM loop, a touchdown due at a
-                # planner tick happens first); if the foot is still in the air
-                # ``late_replan`` after T, planning resumes
-                lock = max(cfg.plan_lock, 0.5 * dt)
-                due = plan is not None and plan.T - lock <= t_step < plan.T + cfg.late_replan
-                if t_step >= next_plan - 1e-9 and not due:
-                    # the swing foot's state, for a planner that bounds step 1 by its reach
-                    # (Jfoot of the last WBC tick: one tick old)
-                    inp = PlannerInput(
-                        step=step_idx,
-                        t=t_step,
-                        stance_world=stance_world[:2].copy(),
-                        xi=xi.copy(),
-                        swing_side=side,
-                        swing_world=dm.foot_pos(swing)[:2].copy(),
-                        swing_vel=wbc.Jfoot[swing][:2] @ d.qvel,
-                    )
-                    new_plan = self.planner.plan(inp)
-                    if new_plan is not None and np.all(np.isfinite(new_plan.touchdown_world)):
-                        plan = new_plan
-                    if plan is None:
-                        raise RuntimeError("planner gave no usable first plan")
-                    target = np.array(
-                        [plan.touchdown_world[0], plan.touchdown_world[1], dm.ground_z]
-                    )
-                    if traj is None:
-                        phase.reset(plan.T)
-                        traj = SwingTrajectory(
-                            p_sw,
-                            target,
-                            apex=cfg.apex,
-                            z_td_offset=-cfg.td_depth,
-                            td_slope=cfg.td_slope,
-                            v0_tau=v_lift * plan.T,
-                            xy_end=cfg.swing_xy_end,
-                        )
-                    else:
-                        # past tau = 1 (late foot) the phase keeps its last rate: an update
-                        # from tau > 1 would give a negative rate (19), (20) and a swing
-                        # target running back up (or to -inf in the late descent)
-                        if phase.tau(t_step) < 1.0:
-                            phase.update(t_step, plan.T)
-                        traj.retarget(phase.tau(t_step), target)
-                    if cfg.ankle_strategy:
-                        cop = plan_cop_offset(
-                            plan.extra, plan.T - t_step, self.params.lam, band, cop_lim
-                        )
-                    next_plan += cfg.planner_period
-                    timing["planner"] += time.perf_counter() - td_
-                tau = phase.tau(t_step)
-                taud = phase.rate()
-                pos, vel, acc = traj.evaluate(tau, taud)
-                if tau > 1.0:
-                    late = (tau - 1.0) / taud
-                    v_late = max(cfg.late_descent_speed, -cfg.td_slope * taud)
-                    pos[2] = traj.z_td - v_late * late
-                    vel[2] = -v_late
-                cmd.swing_side = swing
-                cmd.swing_pos, cmd.swing_vel, cmd.swing_acc = pos, vel, acc
-                cmd.swing_R = flat_R
-                cmd.com_xy = None
-                cmd.contact[0] = stance == "left"
-                cmd.contact[1] = stance == "right"
-                cmd.zero_ankle[:] = True
-                ist = 0 if stance == "left" else 1
-                cmd.cop_active[:] = False
-                if cfg.ankle_strategy and np.any(cop != 0.0):
-                    cmd.cop_active[ist] = True
-                    cmd.cop[ist] = cop
-                    self.ankle_ticks += 1
-                cmd.f_max = np.array([2000.0, 2000.0])
-                cmd.f_min[:] = 0.0
-                cmd.f_min[ist] = f_load
-                if cfg.long_step_drop > 0.0:
-                    ux = abs(float(plan.touchdown_world[0]) - float(stance_world[0]))
-                    want = min(
-                        cfg.long_step_drop * max(ux - cfg.long_step, 0.0), cfg.long_step_drop_max
-                    )
-                    rate = (want - drop) / cfg.long_step_tc
-                    drop += rate * dt
-                    cmd.pelvis_height = h0 - drop
-                    cmd.pelvis_height_vel = -rate
+    def _command(self, s: _WalkState) -> None:
+        """First half of the physics step, then the whole-body command of the phase."""
+        dm = self.dm
+        ta = time.perf_counter()
+        mujoco.mj_step1(dm.model, dm.data)
+        tb = time.perf_counter()
+        s.timing["sim"] += tb - ta
+        s.phase_id = 2 if s.walking else (0 if s.t < self.cfg.t_settle else 1)
+        if s.final:
+            self._final_command(s)
+        elif not s.walking:
+            self._double_support_command(s)
+        else:
+            self._single_support_command(s)
 
-            self.cmd = cmd
-            tau_cmd = wbc.compute(cmd)
-            d.ctrl[:] = tau_cmd
-            te = time.perf_counter()
-            mujoco.mj_step2(m, d)
-            est.read_contacts()
-            if walking and dm.ankle_limit_active(stance):
-                self.ankle_limit_ticks += 1
-            tf = time.perf_counter()
-            timing["sim"] += tf - te
-            ticks += 1
-            t += dt
+    def _final_command(self, s: _WalkState) -> None:
+        """Standing after the last step: the CoM to the middle of the feet, at rest."""
+        dm, cmd = self.dm, s.cmd
+        cmd.com_xy = 0.5 * (dm.foot_pos("left")[:2] + dm.foot_pos("right")[:2])
+        cmd.com_xy_vel = np.zeros(2)
+        cmd.f_max = np.array([2000.0, 2000.0])
+        cmd.f_min[:] = 0.0
+        cmd.contact[:] = True
+        cmd.zero_ankle[:] = False
+        cmd.cop_active[:] = False
+        cmd.swing_side = None
 
-            # torso tilt from the pelvis z axis (logged, and a fall criterion below)
-            tilt = float(np.arccos(min(max(float(d.xmat[dm.pelvis_body, 8]), -1.0), 1.0)))
-            if ticks % cfg.log_every == 0:
-                logs["t"].append(t)
-                logs["pelvis"].append(d.qpos[:3].copy())
-                logs["tilt"].append(tilt)
-                logs["com"].append(d.subtree_com[dm.pelvis_body].copy())
-                logs["xi"].append(xi.copy() if walking else np.zeros(2))
-                logs["phase"].append(phase_id)
-                logs["cop"].append(cop.copy() if walking else np.zeros(2))
+    def _double_support_command(self, s: _WalkState) -> None:
+        """Standing start: settle, shift the CoM over the first stance foot, unload the
+        first swing foot."""
+        cfg, dm, cmd = self.cfg, self.dm, s.cmd
+        t, n_steps, com0, shift_target = s.t, s.n_steps, s.com0, s.shift_target
+        sm, ds = _smooth((t - cfg.t_settle) / cfg.t_shift)
+        cmd.com_xy = com0 + sm * (shift_target - com0) if n_steps > 0 else com0
+        cmd.com_xy_vel = (ds / cfg.t_shift) * (shift_target - com0) if n_steps else None
+        fmax = np.array([2000.0, 2000.0])
+        t_unl0 = cfg.t_settle + cfg.t_shift
+        if n_steps > 0 and t > t_unl0:
+            r = min((t - t_unl0) / cfg.t_unload, 1.0)
+            fmax[0 if s.swing == "left" else 1] = (1.0 - r) * dm.mass * dm.g + 1.0
+        cmd.f_max = fmax
+        cmd.f_min[:] = 0.0
+        cmd.contact[:] = True
+        cmd.zero_ankle[:] = False
+        cmd.cop_active[:] = False
+        cmd.swing_side = None
 
-            # ---------------- events ----------------
-            hz = d.qpos[2] - dm.ground_z
-            # a sum is finite exactly when every term is (short of overflow at ~1e308)
-            if warnings.any_above(warn0) or not (
-                math.isfinite(d.qpos.sum()) and math.isfinite(d.qvel.sum())
-            ):
-                warn = warnings.counts()
-                names = [WARNING_NAMES[i] for i in np.flatnonzero(warn > warn0)]
-                fell, unstable_tick = True, ticks
-                failure = (
-                    f"simulation unstable: {', '.join(names) or 'non-finite state'} at tick "
-                    f"{ticks} (t = {t:.3f} s)"
-                )
-            elif hz < cfg.fall_height:
-                fell, failure = True, f"fell: pelvis height {hz:.3f} m < {cfg.fall_height} m"
-            elif tilt > cfg.fall_tilt:
-                fell, failure = True, f"fell: torso tilt {tilt:.3f} rad > {cfg.fall_tilt} rad"
-            elif est.self_contact:
-                fell, failure = True, "fell: self-collision"
-            elif est.other_contact:
-                fell, failure = True, "fell: non-foot contact"
-            self.walking, self.t_step, self.step_idx, self.side = walking, t_step, step_idx, side
-            self.cop = cop
-            if callback is not None and callback(self, phase_id):
-                break
-            if fell:
-                break
+    def _single_support_command(self, s: _WalkState) -> None:
+        """Single support (ALIP): estimate, re-plan when due, the swing-foot reference and
+        the stance foot's contact command."""
+        cfg, dm, cmd, t_step = self.cfg, self.dm, s.cmd, s.t_step
+        tc = time.perf_counter()
+        e = s.est.estimate(s.stance)
+        self.estimate = e
+        s.xi = e.xi
+        td_ = time.perf_counter()
+        s.timing["estimator"] += td_ - tc
+        if t_step == 0.0:
+            s.z0 = s.xi.copy()
+            self.z0 = s.z0
+            s.v_lift = cfg.swing_follow * np.asarray(e.com_vel, dtype=float)[:2]
+        # plan lock: the planner is not called in the last ``plan_lock`` s before the
+        # planned touchdown time (the swing foot cannot follow late changes of target
+        # and T), nor once T is reached (as in the ROM loop, a touchdown due at a
+        # planner tick happens first); if the foot is still in the air
+        # ``late_replan`` after T, planning resumes
+        lock = max(cfg.plan_lock, 0.5 * dm.dt)
+        plan = s.plan
+        due = plan is not None and plan.T - lock <= t_step < plan.T + cfg.late_replan
+        if t_step >= s.next_plan - 1e-9 and not due:
+            self._replan(s)
+            s.timing["planner"] += time.perf_counter() - td_
+        plan, phase, traj = s.plan, s.phase, s.traj
+        tau = phase.tau(t_step)
+        taud = phase.rate()
+        pos, vel, acc = traj.evaluate(tau, taud)
+        if tau > 1.0:
+            late = (tau - 1.0) / taud
+            v_late = max(cfg.late_descent_speed, -cfg.td_slope * taud)
+            pos[2] = traj.z_td - v_late * late
+            vel[2] = -v_late
+        stance = s.stance
+        cmd.swing_side = s.swing
+        cmd.swing_pos, cmd.swing_vel, cmd.swing_acc = pos, vel, acc
+        cmd.swing_R = s.flat_R
+        cmd.com_xy = None
+        cmd.contact[0] = stance == "left"
+        cmd.contact[1] = stance == "right"
+        cmd.zero_ankle[:] = True
+        ist = 0 if stance == "left" else 1
+        cmd.cop_active[:] = False
+        cop = s.cop
+        if cfg.ankle_strategy and np.any(cop != 0.0):
+            cmd.cop_active[ist] = True
+            cmd.cop[ist] = cop
+            self.ankle_ticks += 1
+        cmd.f_max = np.array([2000.0, 2000.0])
+        cmd.f_min[:] = 0.0
+        cmd.f_min[ist] = s.f_load
+        if cfg.long_step_drop > 0.0:
+            ux = abs(float(plan.touchdown_world[0]) - float(s.stance_world[0]))
+            want = min(cfg.long_step_drop * max(ux - cfg.long_step, 0.0), cfg.long_step_drop_max)
+            rate = (want - s.drop) / cfg.long_step_tc
+            s.drop += rate * dm.dt
+            cmd.pelvis_height = s.h0 - s.drop
+            cmd.pelvis_height_vel = -rate
 
-            if final:
-                self.final_stand_s = t - t_final0
-                if self.final_stand_s >= final_stand - 1e-9:
-                    break
-                continue
-            if not walking:
-                if t >= t_total - 1e-9:
-                    if n_steps == 0:
-                        break
-                    walking = True
-                    t_step = 0.0
-                    next_plan = 0.0
-                    traj = None
-                    p_sw = dm.foot_pos(swing).copy()
-                    stance_world = dm.foot_pos(stance).copy()
-                    detector.reset(in_contact=est.foot_force[0 if swing == "left" else 1] > 0)
-                continue
+    def _replan(self, s: _WalkState) -> None:
+        """Call the planner and follow its plan: retarget the swing foot, re-slope the
+        phase, update the ankle strategy's CoP offset."""
+        cfg, dm, t_step = self.cfg, self.dm, s.t_step
+        # the swing foot's state, for a planner that bounds step 1 by its reach
+        # (Jfoot of the last WBC tick: one tick old)
+        inp = PlannerInput(
+            step=s.step_idx,
+            t=t_step,
+            stance_world=s.stance_world[:2].copy(),
+            xi=s.xi.copy(),
+            swing_side=s.side,
+            swing_world=dm.foot_pos(s.swing)[:2].copy(),
+            swing_vel=s.wbc.Jfoot[s.swing][:2] @ dm.data.qvel,
+        )
+        new_plan = self.planner.plan(inp)
+        if new_plan is not None and np.all(np.isfinite(new_plan.touchdown_world)):
+            s.plan = new_plan
+        plan = s.plan
+        if plan is None:
+            raise RuntimeError("planner gave no usable first plan")
+        target = np.array([plan.touchdown_world[0], plan.touchdown_world[1], dm.ground_z])
+        phase = s.phase
+        if s.traj is None:
+            phase.reset(plan.T)
+            s.traj = SwingTrajectory(
+                s.p_sw,
+                target,
+                apex=cfg.apex,
+                z_td_offset=-cfg.td_depth,
+                td_slope=cfg.td_slope,
+                v0_tau=s.v_lift * plan.T,
+                xy_end=cfg.swing_xy_end,
+            )
+        else:
+            # past tau = 1 (late foot) the phase keeps its last rate: an update
+            # from tau > 1 would give a negative rate (19), (20) and a swing
+            # target running back up (or to -inf in the late descent)
+            if phase.tau(t_step) < 1.0:
+                phase.update(t_step, plan.T)
+            s.traj.retarget(phase.tau(t_step), target)
+        if cfg.ankle_strategy:
+            s.cop = plan_cop_offset(plan.extra, plan.T - t_step, self.params.lam, s.band, s.cop_lim)
+        s.next_plan += cfg.planner_period
 
-            t_step += dt
-            fsw = est.foot_force[0 if swing == "left" else 1]
-            if detector.update(fsw, phase.tau(t_step)):
-                td = dm.foot_pos(swing).copy()
-                steps.append(
-                    WalkStep(
-                        step=step_idx,
-                        swing_side=side,
-                        stance_world=stance_world[:2].copy(),
-                        touchdown_world=td[:2].copy(),
-                        planned_world=np.asarray(plan.touchdown_world, dtype=float)[:2].copy(),
-                        planned_T=float(plan.T),
-                        actual_T=t_step,
-                        z0=z0.copy(),
-                    )
-                )
-                step_idx += 1
-                if on_touchdown is not None:
-                    why = on_touchdown(self, steps[-1])
-                    if why:
-                        fell, failure = False, str(why)
-                        break
-                if step_idx >= n_steps:
-                    if final_stand <= 0.0:
-                        break
-                    walking, final, t_final0 = False, True, t
-                    self.walking, self.final = False, True
-                    continue
-                # new step: the old swing foot is the stance foot
-                side = -side
-                stance, swing = swing, stance
-                stance_world = td.copy()
-                p_sw = dm.foot_pos(swing).copy()
-                t_step = 0.0
-                next_plan = 0.0
-                traj = None
-                plan = None
-                cop = np.zeros(2)
-                detector.reset(in_contact=True)
-            elif t_step > cfg.max_step_time:
-                fell, failure = True, f"step too long: no touchdown after {t_step:.2f} s"
-                break
+    def _physics(self, s: _WalkState) -> None:
+        """The whole-body torques, the second half of the physics step, the log and the
+        fall checks."""
+        cfg, dm = self.cfg, self.dm
+        d = dm.data
+        self.cmd = s.cmd
+        tau_cmd = s.wbc.compute(s.cmd)
+        d.ctrl[:] = tau_cmd
+        te = time.perf_counter()
+        mujoco.mj_step2(dm.model, d)
+        s.est.read_contacts()
+        if s.walking and dm.ankle_limit_active(s.stance):
+            self.ankle_limit_ticks += 1
+        tf = time.perf_counter()
+        s.timing["sim"] += tf - te
+        s.ticks += 1
+        s.t += dm.dt
+        t, ticks, walking = s.t, s.ticks, s.walking
 
-        wall = time.perf_counter() - wall0
+        # torso tilt from the pelvis z axis (logged, and a fall criterion below)
+        tilt = float(np.arccos(min(max(float(d.xmat[dm.pelvis_body, 8]), -1.0), 1.0)))
+        if ticks % cfg.log_every == 0:
+            logs = s.logs
+            logs["t"].append(t)
+            logs["pelvis"].append(d.qpos[:3].copy())
+            logs["tilt"].append(tilt)
+            logs["com"].append(d.subtree_com[dm.pelvis_body].copy())
+            logs["xi"].append(s.xi.copy() if walking else np.zeros(2))
+            logs["phase"].append(s.phase_id)
+            logs["cop"].append(s.cop.copy() if walking else np.zeros(2))
+
+        # ---------------- events ----------------
+        hz = d.qpos[2] - dm.ground_z
+        warnings, warn0, est = s.warnings, s.warn0, s.est
+        # a sum is finite exactly when every term is (short of overflow at ~1e308)
+        if warnings.any_above(warn0) or not (
+            math.isfinite(d.qpos.sum()) and math.isfinite(d.qvel.sum())
+        ):
+            warn = warnings.counts()
+            names = [WARNING_NAMES[i] for i in np.flatnonzero(warn > warn0)]
+            s.fell, s.unstable_tick = True, ticks
+            s.failure = (
+                f"simulation unstable: {', '.join(names) or 'non-finite state'} at tick "
+                f"{ticks} (t = {t:.3f} s)"
+            )
+        elif hz < cfg.fall_height:
+            s.fell, s.failure = True, f"fell: pelvis height {hz:.3f} m < {cfg.fall_height} m"
+        elif tilt > cfg.fall_tilt:
+            s.fell, s.failure = True, f"fell: torso tilt {tilt:.3f} rad > {cfg.fall_tilt} rad"
+        elif est.self_contact:
+            s.fell, s.failure = True, "fell: self-collision"
+        elif est.other_contact:
+            s.fell, s.failure = True, "fell: non-foot contact"
+
+    def _start_walking(self, s: _WalkState) -> None:
+        """End of the standing start: the first step begins."""
+        dm = self.dm
+        s.walking = True
+        s.t_step = 0.0
+        s.next_plan = 0.0
+        s.traj = None
+        s.p_sw = dm.foot_pos(s.swing).copy()
+        s.stance_world = dm.foot_pos(s.stance).copy()
+        s.detector.reset(in_contact=s.est.foot_force[0 if s.swing == "left" else 1] > 0)
+
+    def _advance(self, s: _WalkState, n_steps: int, on_touchdown, final_stand: float) -> bool:
+        """One tick of step time: detect the touchdown and switch the stance foot, or the
+        final stand after the last step; True ends the run."""
+        dm = self.dm
+        s.t_step += dm.dt
+        t_step = s.t_step
+        fsw = s.est.foot_force[0 if s.swing == "left" else 1]
+        if not s.detector.update(fsw, s.phase.tau(t_step)):
+            if t_step > self.cfg.max_step_time:
+                s.fell = True
+                s.failure = f"step too long: no touchdown after {t_step:.2f} s"
+                return True
+            return False
+        td = dm.foot_pos(s.swing).copy()
+        plan = s.plan
+        s.steps.append(
+            WalkStep(
+                step=s.step_idx,
+                swing_side=s.side,
+                stance_world=s.stance_world[:2].copy(),
+                touchdown_world=td[:2].copy(),
+                planned_world=np.asarray(plan.touchdown_world, dtype=float)[:2].copy(),
+                planned_T=float(plan.T),
+                actual_T=t_step,
+                z0=s.z0.copy(),
+            )
+        )
+        s.step_idx += 1
+        if on_touchdown is not None:
+            why = on_touchdown(self, s.steps[-1])
+            if why:
+                s.fell, s.failure = False, str(why)
+                return True
+        if s.step_idx >= n_steps:
+            if final_stand <= 0.0:
+                return True
+            s.walking, s.final, s.t_final0 = False, True, s.t
+            self.walking, self.final = False, True
+            return False
+        # new step: the old swing foot is the stance foot
+        s.side = -s.side
+        s.stance, s.swing = s.swing, s.stance
+        s.stance_world = td.copy()
+        s.p_sw = dm.foot_pos(s.swing).copy()
+        s.t_step = 0.0
+        s.next_plan = 0.0
+        s.traj = None
+        s.plan = None
+        s.cop = np.zeros(2)
+        s.detector.reset(in_contact=True)
+        return False
+
+    def _result(self, s: _WalkState) -> WalkResult:
+        """The run's outcome, timing and log."""
+        wbc, timing = s.wbc, s.timing
+        wall = time.perf_counter() - s.wall0
         timing["wbc_build"] = wbc.timing["build"]
         timing["wbc_solve"] = wbc.timing["solve"]
         timing["other"] = wall - sum(timing.values())
-        log = {k: np.asarray(v) for k, v in logs.items()}
+        log = {k: np.asarray(v) for k, v in s.logs.items()}
         return WalkResult(
-            steps=steps,
-            fell=fell,
-            failure=failure,
-            sim_time=t,
+            steps=s.steps,
+            fell=s.fell,
+            failure=s.failure,
+            sim_time=s.t,
             wall_time=wall,
             timing=timing,
-            ticks=ticks,
+            ticks=s.ticks,
             log=log,
             wbc_failures=wbc.fail_count,
-            unstable_tick=unstable_tick,
+            unstable_tick=s.unstable_tick,
         )
+
+
+class _WalkState:
+    """The controller state of one :meth:`Walker.run` (set by ``Walker._start``)."""
+
+    wbc: WholeBodyController
+    est: StateEstimator
+    detector: TouchdownDetector
+    cmd: WBCCommand
+    timing: dict[str, float]
+    logs: dict[str, list]
+    steps: list[WalkStep]
+    phase: PhaseVariable
+    traj: SwingTrajectory | None
+    """Swing trajectory of the current step (None before its first plan)."""
+    plan: StepPlan | None
+    """The latest usable plan of the current step."""
+    n_steps: int
+    t: float
+    """Time since the start of the run, s."""
+    t_step: float
+    """Time since the start of the current step, s."""
+    t_total: float
+    """Length of the standing start, s."""
+    next_plan: float
+    """Step time of the next planner call, s."""
+    step_idx: int
+    side: int
+    """Swing side of the current step."""
+    stance: str
+    swing: str
+    stance_world: np.ndarray
+    """The stance foot at the start of the step, world, m."""
+    p_sw: np.ndarray
+    """The swing foot at the start of the step, world, m."""
+    z0: np.ndarray
+    xi: np.ndarray
+    v_lift: np.ndarray
+    cop: np.ndarray
+    band: np.ndarray
+    cop_lim: np.ndarray
+    h0: float
+    drop: float
+    flat_R: np.ndarray
+    com0: np.ndarray
+    shift_target: np.ndarray
+    f_load: float
+    walking: bool
+    final: bool
+    t_final0: float
+    fell: bool
+    failure: str | None
+    unstable_tick: int | None
+    warnings: WarningReader
+    warn0: np.ndarray
+    ticks: int
+    phase_id: int
+    wall0: float
