@@ -17,7 +17,11 @@ Constraints (rows of ``A``)::
 
 with ``h = qfrc_bias - qfrc_passive``. The cost is
 ``sum_i w_i |J_i qdd + Jdot_i qd - a_i|^2 + reg |qdd|^2 + reg_f |f|^2`` with task
-accelerations ``a_i = a_ff + Kp e + Kd e_dot``. The swing-foot position task is the foot's
+accelerations ``a_i = a_ff + Kp e + Kd e_dot``. The tasks: pelvis orientation and height,
+CoM x, y (double support), swing foot (position and orientation), centroidal angular
+momentum x, y (:attr:`WBCGains.angmom_w`: off by default; the MuJoCo loop runs it at
+:attr:`~footstep_opt.sim.settings.LoopSettings.angmom_weight`), joint posture (legs, and
+actuated arms). The swing-foot position task is the foot's
 world acceleration, or (``WBCGains.swing_frame = "pelvis"``) its acceleration relative to
 the pelvis origin, whose Jacobian has no pelvis-translation columns. The sparsity pattern
 is fixed (dense blocks); one persistent OSQP instance is updated and warm-started every tick.
@@ -229,6 +233,40 @@ class WholeBodyController:
             )
         self._swing_rel = self.gains.swing_frame == "pelvis"
 
+        self._init_rows()
+        A0, P0 = self._init_patterns()
+        self._init_scratch()
+        self.qp = PersistentOSQP(
+            P0,
+            self.q,
+            A0,
+            np.full(self.m_rows, -np.inf),
+            np.full(self.m_rows, np.inf),
+            verbose=False,
+            eps_abs=eps,
+            eps_rel=eps,
+            max_iter=400,
+            polishing=False,
+            warm_starting=True,
+            adaptive_rho=True,
+            check_termination=10,
+        )
+        self.x = np.zeros(self.n)
+        self.tau = np.zeros(dm.nu)
+        self.status = "unsolved"
+        self.fail_count = 0
+        self.safe_count = 0
+        """Ticks on which :meth:`safe_command` was returned (both QP solves failed)."""
+        self.safe_damping = float(safe_damping)
+        self.relaxed_count = 0
+        """Ticks whose QP needed the torque limits relaxed (second solve)."""
+        self.timing = {"build": 0.0, "solve": 0.0, "calls": 0}
+
+    def _init_rows(self) -> None:
+        """Index bookkeeping, the workspace and the constant rows of ``A`` (friction
+        pyramid, CoP rows)."""
+        dm = self.dm
+        nv = self.nv
         # ---- index bookkeeping (done once) ----
         if not np.array_equal(np.sort(dm.act_dof), np.arange(6, nv)):
             raise ValueError("expected one actuator per non-floating dof")
@@ -258,7 +296,7 @@ class WholeBodyController:
         self.Jrel = np.zeros((6, nv))
         self.Hk = np.zeros((3, nv))
         self.Hk_prev: np.ndarray | None = None
-        self.dt = float(m.opt.timestep)
+        self.dt = float(dm.model.opt.timestep)
         self.A = np.zeros((self.m_rows, self.n))
         self.l = np.zeros(self.m_rows)
         self.u = np.zeros(self.m_rows)
@@ -288,6 +326,10 @@ class WholeBodyController:
             s: nv + 12 * i + 3 * np.arange(self.N_CORNER) + 2 for i, s in enumerate(SIDES)
         }
 
+    def _init_patterns(self) -> tuple[sp.csc_matrix, sp.csc_matrix]:
+        """The fixed sparsity patterns of ``A`` and ``P`` (placeholder values) and the
+        index maps that fill their values from the dense blocks every tick."""
+        nv = self.nv
         # ---- sparsity pattern of A: dense dynamic blocks + friction entries ----
         mask = np.zeros((self.m_rows, self.n), dtype=bool)
         mask[:nv, :] = True
@@ -325,6 +367,12 @@ class WholeBodyController:
         self._check_order(P0, self.P_rows, self.P_cols)
         self.q = np.zeros(self.n)
 
+        return A0, P0
+
+    def _init_scratch(self) -> None:
+        """Per-tick scratch arrays and the constants derived from the gains."""
+        dm = self.dm
+        nv = self.nv
         # ---- per-tick scratch and constants (the gains are read here, once) ----
         g = self.gains
         self.h = np.zeros(nv)
@@ -384,32 +432,6 @@ class WholeBodyController:
                 "diag2": diag2,
             }
 
-        self.qp = PersistentOSQP(
-            P0,
-            self.q,
-            A0,
-            np.full(self.m_rows, -np.inf),
-            np.full(self.m_rows, np.inf),
-            verbose=False,
-            eps_abs=eps,
-            eps_rel=eps,
-            max_iter=400,
-            polishing=False,
-            warm_starting=True,
-            adaptive_rho=True,
-            check_termination=10,
-        )
-        self.x = np.zeros(self.n)
-        self.tau = np.zeros(dm.nu)
-        self.status = "unsolved"
-        self.fail_count = 0
-        self.safe_count = 0
-        """Ticks on which :meth:`safe_command` was returned (both QP solves failed)."""
-        self.safe_damping = float(safe_damping)
-        self.relaxed_count = 0
-        """Ticks whose QP needed the torque limits relaxed (second solve)."""
-        self.timing = {"build": 0.0, "solve": 0.0, "calls": 0}
-
     @staticmethod
     def _check_order(Mat: sp.csc_matrix, rows: np.ndarray, cols: np.ndarray) -> None:
         col_of = np.repeat(np.arange(Mat.shape[1]), np.diff(Mat.indptr))
@@ -458,9 +480,8 @@ class WholeBodyController:
         Requires current kinematics (call after ``mj_step1`` or ``mj_forward``).
         """
         t0 = time.perf_counter()
-        dm, g = self.dm, self.gains
+        dm = self.dm
         m, d = dm.model, dm.data
-        nv = self.nv
         qd = d.qvel
         mujoco.mj_fullM(m, d, self.M)
         h = self.h
@@ -469,9 +490,25 @@ class WholeBodyController:
         if not (math.isfinite(qd.sum()) and math.isfinite(h.sum())):
             self.fail_count += 1
             return self.safe_command(cmd)
-        A, lo, up = self.A, self.l, self.u
+        self._constraints(cmd, h)
+        self._cost(cmd)
+        t1 = time.perf_counter()
+        x, status, ok = self._solve(h)
+        t2 = time.perf_counter()
+        self.timing["build"] += t1 - t0
+        self.timing["solve"] += t2 - t1
+        self.timing["calls"] += 1
+        self.status = status
+        if not ok:
+            self.fail_count += 1
+            return self.safe_command(cmd)
+        return self._torques(cmd, x, h)
 
-        # ---- dynamics and torque rows ----
+    def _constraints(self, cmd: WBCCommand, h: np.ndarray) -> None:
+        """The dynamics, torque, contact, friction-bound and CoP rows of ``cmd`` into ``A``,
+        ``l``, ``u`` (``h``: bias minus passive forces, N or N m)."""
+        nv = self.nv
+        A, lo, up = self.A, self.l, self.u
         A[:nv, :nv] = self.M
         for i, s in enumerate(SIDES):
             self._foot_terms(s)
@@ -512,7 +549,13 @@ class WholeBodyController:
                 lo[fz] = 0.0
                 up[fz] = 0.0
 
-        # ---- cost: the qdd block Pqq (dense) and q; the force block is constant ----
+    def _cost(self, cmd: WBCCommand) -> None:
+        """The tasks of ``cmd`` into the qdd block ``Pqq`` of the Hessian and ``q`` (the
+        force block is constant): torso orientation, pelvis height, CoM (double support),
+        swing foot, angular momentum (if weighted), joint posture, regularization."""
+        dm, g = self.dm, self.gains
+        m, d = dm.model, dm.data
+        qd = d.qvel
         self.Pqq[:] = 0.0
         self.q[:] = 0.0
         pelvis = dm.pelvis_body
@@ -588,7 +631,11 @@ class WholeBodyController:
             self.q[pp["dofs"]] -= pp["w2"] * a_p
         self._Pqq_diag += self._reg_qdd2
 
-        t1 = time.perf_counter()
+    def _solve(self, h: np.ndarray) -> tuple[np.ndarray | None, str, bool]:
+        """Solve the QP (again with relaxed torque limits when the first solve fails): the
+        primal solution, OSQP's status and whether the solution is usable."""
+        nv = self.nv
+        A, lo, up = self.A, self.l, self.u
         Px = self._Px
         Px[: self._n_pqq] = self.Pqq.ravel()[self._Pqq_flat]
         self.qp.update(Px, A.ravel()[self.A_flat], self.q, lo, up)
@@ -606,14 +653,14 @@ class WholeBodyController:
             self.qp.warm_start(np.zeros(self.n), np.zeros(self.m_rows))
             x, status = self.qp.solve()
             ok = x is not None and status in _OK and math.isfinite(x.sum())
-        t2 = time.perf_counter()
-        self.timing["build"] += t1 - t0
-        self.timing["solve"] += t2 - t1
-        self.timing["calls"] += 1
-        self.status = status
-        if not ok:
-            self.fail_count += 1
-            return self.safe_command(cmd)
+        return x, status, ok
+
+    def _torques(self, cmd: WBCCommand, x: np.ndarray, h: np.ndarray) -> np.ndarray:
+        """Joint torques (N m, actuator order) of the solution ``x``, within the limits;
+        zero on the free stance ankle."""
+        dm = self.dm
+        nv = self.nv
+        A = self.A
         self.x[:] = x
         # A[:nv, nv:] holds -J_c', so S' tau = M qdd + h - J_c' f = M qdd + h + A[:nv, nv:] f
         tau_full = self.M @ x[:nv] + h + A[:nv, nv:] @ x[nv:]
