@@ -2,10 +2,11 @@
 
 Both closed loops (the reduced-order ALIP loop in :mod:`footstep_opt.rom` and the MuJoCo
 loop) fill :class:`StepRecord` objects, call :func:`build_summary` and return an
-:class:`EpisodeResult`; :meth:`EpisodeResult.write` produces the files DESIGN.md fixes.
+:class:`EpisodeResult`; :meth:`EpisodeResult.write` produces the files documented in
+docs/outputs.md.
 
-Definitions (DESIGN.md)
------------------------
+Definitions
+-----------
 * Step position error ``err_m``: distance between the touchdown foot centre and its stone
   centre (world frame, m). ``rmse_m`` and ``max_err_m`` are over the stones *reached*:
   the stone touchdowns that did not fail (a failed touchdown is not a reached stone).
@@ -299,7 +300,7 @@ def build_summary(
         ``records``).
     exit_info : dict, optional
         The exit after the last stone: ``steps`` (exit steps of the course), ``reached``
-        (exit touchdowns), ``ok`` (exit walked and stood, DESIGN.md), MuJoCo also
+        (exit touchdowns), ``ok`` (exit walked and stood), MuJoCo also
         ``stand_s`` (time stood in double support after it, s). A failed exit is a
         ``failure`` (step ``n_stones + j``), so ``completed`` needs it.
     """
@@ -396,7 +397,7 @@ def model_lambda(params: Any) -> np.ndarray:
 
 
 def model_residuals(records: Sequence[StepRecord], lam: Sequence[float]) -> np.ndarray:
-    """Model residual of every step (DESIGN.md), stance frame, m; fills the records.
+    """Model residual of every step (docs/outputs.md), stance frame, m; fills the records.
 
     For record k (consecutive course steps of one episode) the prediction of its initial
     DCM from step k-1 is ``exp(lambda_a actual_T[k-1]) z0[k-1] - u[k-1]`` per axis ``a``

@@ -113,14 +113,10 @@ def test_unknown_ankle_option_is_an_error() -> None:
     ("backend", "stones"),
     [
         ("ipopt", 13),
-        # sqp-osqp survives both pushes but, since session 13's library stack (the same code
-        # crossed all 13 in session 12), misses stone 13 by 36 mm from a plan on the box
-        # corner; on the full push test it lost stone 13 in session 12 too (docs/results.md).
-        # With the actuated arms (session 15) its DCM leaves the bounds at step 13 instead.
+        # sqp-osqp survives both pushes; with the actuated arms its DCM leaves the bounds at
+        # step 13 (docs/results.md)
         ("sqp-osqp", 12),
-        # the RTI: with the fixed arms it reached the 13 stones and lost the exit (step 15,
-        # DCM outside its bounds; an xfail until session 15), with the actuated arms it
-        # crosses
+        # the RTI crosses with the actuated arms (with the fixed arms it lost the exit)
         ("sqp-osqp-rti", 13),
     ],
 )
@@ -129,9 +125,9 @@ def test_mujoco_digit_survives_the_backward_push_with_the_ankle(backend: str, st
     at stone 10 (which the point-foot ALIP cannot recover) are both survived, upright, and
     the robot crosses at least ``stones`` stones (13: the whole course and its exit). On
     OSQP the SQP's post-push QPs stop at OSQP's iteration limit; their iterates must still
-    be used (no solver failure). (With the calibrated model of issue 9 and no placement
-    margin the +150 N push put the plan on the lateral box edge and the foot landed 2.5 mm
-    outside the stone; the model's ``placement_margin`` fixed it, docs/mujoco.md.)"""
+    be used (no solver failure). (Without the model's ``placement_margin`` the +150 N push
+    puts the plan on the lateral box edge and the foot lands 2.5 mm outside the stone,
+    docs/mujoco.md.)"""
     spec = EpisodeSpec(
         sim="mujoco", profile="push", planner="mpc", backend=backend, steps=13, ankle=True
     )

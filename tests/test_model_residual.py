@@ -1,4 +1,4 @@
-"""Model residual (DESIGN.md): per step in steps.csv, per episode in summary.json."""
+"""Model residual (docs/outputs.md): per step in steps.csv, per episode in summary.json."""
 
 from __future__ import annotations
 

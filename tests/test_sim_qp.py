@@ -39,12 +39,11 @@ def test_alip_qp_walks_mujoco_upright_onto_its_targets(qp_episode):
 def test_alip_qp_stops_on_the_exit_strip_after_a_long_sideways_course():
     """A 32-stone constant course that walks sideways to the right (L = 0.3, W = -0.18; a
     tuning-type course, not Profile I): the one-step QP must stop the sideways gait on the
-    exit steps. With the actuated arms the weights the tuning protocol chose before session
-    16 (1000:1000:0.01:30:30) drifted off this course at stone 19; those of its re-run with
-    sideways courses in the MuJoCo stage cross it (docs/backends.md). Before the exit strip
-    carried the planners' exit boxes and the QP kept its exit steps within the kinematic
-    limits (baad150), the first exit step was planned 0.56 m long and the robot fell on the
-    exit (self-collision, step 34)."""
+    exit steps. With the actuated arms the QP weights 1000:1000:0.01:30:30 drift off this
+    course at stone 19; those chosen with sideways courses in the MuJoCo stage cross it
+    (docs/backends.md). The exit strip carries the planners' exit boxes and the QP keeps its
+    exit steps within the kinematic limits: otherwise the first exit step is planned 0.56 m
+    long and the robot falls on the exit (self-collision, step 34)."""
     spec = EpisodeSpec(sim="mujoco", profile="I", L=0.3, W=-0.18, planner="qp")
     s = run_spec(spec).summary
     assert s["completed"], s["failure"]

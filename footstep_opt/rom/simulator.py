@@ -29,20 +29,21 @@ the right foot, the CoM shifted toward the swing (left) side by ``w / (sigma_des
 (the nominal in-place offset (7) a double-support weight shift would produce), zero
 angular momentum; it is the same for every planner.
 
-Exit (DESIGN.md): after the last stone the course's exit steps (two, onto wide boxes) are
+Exit: after the last stone the course's exit steps (two, onto wide boxes) are
 walked like the others; the episode is completed only if the initial DCM of each exit step
 and the DCM after the last exit touchdown are inside the (expanded) viability bounds; a
 failure there has ``step = n_stones + j`` (exit step ``j``). ``summary["exit"]`` records
 ``steps``, ``reached`` (exit touchdowns) and ``ok``.
 
-Failures (DESIGN.md): a stone touchdown outside its box beyond 1 mm (``"outside stone"``;
+Failures: a stone touchdown outside its box beyond 1 mm (``"outside stone"``;
 not checked on approach targets nor on continuous ground), a non-finite state
 (``"non-finite state"``), an initial DCM outside ``viability_factor`` times the viability
 bounds (24)-(26) expanded about their centre (``"DCM outside viability bound"``), the CoM
 farther than ``max_com_distance`` from the stance foot (``"fell: ..."``), or a step longer
 than ``max_step_time`` (``"step too long"``). A planner call returning ``ok = False``, a
-non-finite plan or raising is a solver failure: counted, the last valid plan of the step
-is kept (the nominal target centre and ``T_des`` if there is none yet), never fatal.
+non-finite plan (:func:`~footstep_opt.closed_loop.plan_is_finite`: finite touchdown and
+``T > 0``) or raising is a solver failure: counted, the last valid plan of the step is
+kept (the nominal target centre and ``T_des`` if there is none yet), never fatal.
 """
 
 from __future__ import annotations
@@ -95,13 +96,13 @@ class ROMOptions:
         Decimation of the time trace, s (None: no trace); a multiple of ``dt``.
     viability_factor : float
         Initial-DCM bounds (24)-(26) are expanded by this factor about their centre before
-        they count as a failure.
+        they count as a failure (:data:`~footstep_opt.closed_loop.VIABILITY_FACTOR`).
     max_com_distance : float
         Horizontal CoM distance from the stance foot counted as a fall, m.
     max_step_time : float
         Longest allowed step, s.
     box_tol : float
-        Tolerance of the stone-box check, m (1 mm).
+        Tolerance of the stone-box check, m (:data:`~footstep_opt.closed_loop.BOX_TOL`).
     ankle_strategy : bool
         Centre-of-pressure offsets from :func:`~footstep_opt.alip.ankle_cop_offset` at every
         planner call (the MuJoCo walker's ankle strategy, ``WalkerConfig.ankle_strategy``);

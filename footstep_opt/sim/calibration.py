@@ -452,7 +452,7 @@ def _terms(samples: list[StepSample], lam: float, starts_only: bool):
 
 def residuals(samples: list[StepSample], model: LoopModel, starts_only: bool = True) -> np.ndarray:
     """Prediction errors of the next initial DCM under ``model`` ((n, 2), m): from each
-    step's start (the model residual of DESIGN.md) or from every planner-call tick."""
+    step's start (the model residual of docs/outputs.md) or from every planner-call tick."""
     a, b, ph, side, u = _terms(samples, model.lam, starts_only)
     k = 1.0 / (MASS * np.sqrt(GRAVITY * np.asarray(model.dcm_height)))
     d = np.array([model.offset(pp, int(sd)) for pp, sd in zip(ph, side, strict=True)])

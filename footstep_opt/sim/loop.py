@@ -106,23 +106,26 @@ def mujoco_alip_params(model: Any = None, mass: float = 47.96) -> ALIPParams:
 
 @dataclass(frozen=True)
 class MujocoOptions:
-    """Options of the MuJoCo loop.
+    """Options of the MuJoCo loop: the scene, the episode rules, the controller and the
+    outputs. The controller defaults are those of the loop's tuned settings
+    (:data:`footstep_opt.sim.settings.LOOP`, read when the options are built).
 
     Attributes
     ----------
     stone_height : float
         Height of the stone tops and the approach strip above the floor, m.
     arms : str
-        ``"fixed"`` or ``"actuated"`` (default :data:`MUJOCO_ARMS`; :func:`build_scene`).
+        ``"fixed"`` or ``"actuated"`` (default ``LOOP.arms``; :func:`build_scene`).
     strip_back : float
         The approach strip extends this far behind the standing feet, m.
     strip_side : float
         ... and this far beyond the approach boxes (grown by the foot) on both sides, m
         (the approach is unconstrained: the strip must not be what the robot falls off).
     box_tol : float
-        Tolerance of the stone-box check, m (1 mm).
+        Tolerance of the stone-box check, m (:data:`~footstep_opt.closed_loop.BOX_TOL`).
     viability_factor : float
-        Initial-DCM bounds (24)-(26) expanded by this factor before they count as a failure.
+        Initial-DCM bounds (24)-(26) expanded by this factor before they count as a failure
+        (:data:`~footstep_opt.closed_loop.VIABILITY_FACTOR`).
     T_des : float
         Fallback step duration when the planner has not given a valid plan yet, s.
     alip : ALIPParams or None
@@ -135,10 +138,10 @@ class MujocoOptions:
         robot's step-to-step map is the planner's ALIP map (identified by ``footstep-opt
         calibrate``). None: the ALIP's own height on both axes.
     walker : WalkerConfig
-        Controller timing and fall thresholds.
+        Controller timing and fall thresholds (default: ``LOOP.walker_config()``).
     gains : WBCGains or None
-        Whole-body controller gains (default: :class:`WBCGains` with the loop's
-        :data:`MUJOCO_HEIGHT_WEIGHT`; None: the controller's own defaults).
+        Whole-body controller gains (default: ``LOOP.wbc_gains()``; None: the controller's
+        own defaults).
     fps : float
         Video frame rate, 1/s.
     width, height : int
@@ -147,7 +150,7 @@ class MujocoOptions:
         Trace decimation, ticks.
     exit_stand : float
         After the course's exit steps the robot must stand upright in double support this
-        long, s (DESIGN.md: 1 s); courses without exit steps end at the last touchdown.
+        long, s (1 s); courses without exit steps end at the last touchdown.
     exit_half_size : (float, float)
         Half sizes (m) of the box about each exit target that the ``exit_strip`` carries
         (grown by the foot): the planners' box of a non-stone target
@@ -439,7 +442,7 @@ def run_mujoco_episode(
     Returns
     -------
     EpisodeResult
-        ``summary`` with the DESIGN.md fields (``sim = "mujoco"``; ``sim_s`` includes the
+        ``summary`` with the fields of docs/outputs.md (``sim = "mujoco"``; ``sim_s`` includes the
         standing start) plus ``timing_us_per_tick`` (wall time per 1 ms tick and part: ``sim``,
         ``estimation``, ``qp_build``, ``qp_solve``, ``planner``, ``other``, ``total``),
         ``wbc_failures``, ``wbc_relaxed``, ``wbc_safe_ticks`` (ticks on which both QP
