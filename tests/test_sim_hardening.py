@@ -177,7 +177,7 @@ class _Crossing(CapturePointPlanner):
 
 def test_commanded_leg_crossing_is_a_self_collision_fall():
     course = build_course("flat", [0.3], [0.0], approach_steps=4, flat=True)
-    res = loop.run_mujoco_episode(course, _Crossing())
+    res = loop.run_mujoco_episode(course, _Crossing(T_range=COURSE_T_RANGE))
     s = res.summary
     assert s["failure"] == {"step": 0, "reason": "fell: self-collision"}
     assert len(res.steps) == 2  # it fell during the crossing step (course step 2)
@@ -261,7 +261,7 @@ def test_missing_the_exit_strip_is_not_completed():
     """Every stone is reached, then the robot steps off the exit strip and falls: the
     episode is not completed (before the exit it ended, completed, at the last stone)."""
     course = _stones()
-    s = loop.run_mujoco_episode(course, _OffTheExit()).summary
+    s = loop.run_mujoco_episode(course, _OffTheExit(T_range=COURSE_T_RANGE)).summary
     assert s["steps_completed"] == s["steps_total"] == 2
     assert not s["completed"]
     assert s["failure"]["step"] == course.n_stones + 1  # exit step 1

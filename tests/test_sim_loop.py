@@ -75,7 +75,7 @@ class _Failing(CapturePointPlanner):
 def test_solver_failures_are_counted_not_fatal():
     course = make_course("flat").truncated(1)
     course = build_course("flat", course.L, course.W, approach_steps=2, flat=True)
-    res = run_mujoco_episode(course, _Failing())
+    res = run_mujoco_episode(course, _Failing(T_range=COURSE_T_RANGE))
     s = res.summary
     assert s["completed"], s["failure"]
     assert s["solver_failures"] == 2 * course.n_steps
