@@ -352,8 +352,8 @@ def test_one_simulator_runs_many_episodes() -> None:
 
 def test_reaching_the_last_stone_in_a_doomed_state_is_not_completed() -> None:
     """The exit: a plan that lands on the last stone's centre with the longest duration
-    leaves a DCM the two exit steps cannot bring back into its bounds. Before the exit
-    existed this episode counted as completed (every stone reached)."""
+    leaves a DCM the two exit steps cannot bring back into its bounds: every stone is
+    reached, yet the episode is not completed."""
     from footstep_opt.experiments.spec import EpisodeSpec, course_for, planner_for
 
     spec = EpisodeSpec(profile="II", seed=0, steps=5)

@@ -259,7 +259,7 @@ class _OffTheExit(CapturePointPlanner):
 
 def test_missing_the_exit_strip_is_not_completed():
     """Every stone is reached, then the robot steps off the exit strip and falls: the
-    episode is not completed (before the exit it ended, completed, at the last stone)."""
+    episode is not completed: reaching the last stone is not enough."""
     course = _stones()
     s = loop.run_mujoco_episode(course, _OffTheExit(T_range=COURSE_T_RANGE)).summary
     assert s["steps_completed"] == s["steps_total"] == 2

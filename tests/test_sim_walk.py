@@ -102,8 +102,8 @@ def test_duration_update_mid_step_is_tracked(dm):
 
 
 def test_long_steps_T06_no_fall(dm):
-    """T = 0.6 s with 0.3 m steps used to fall after 7 steps with QP failures (touchdowns
-    8-10 ms early from the swing target below the ground)."""
+    """T = 0.6 s with 0.3 m steps: ten steps without a fall or a QP failure, touchdowns on
+    time (a swing target below the ground makes them 8-10 ms early and the walk fall)."""
     res = Walker(dm, CapturePointPlanner(ALIPParams(mass=dm.mass), T=0.6, L=0.3)).run(10)
     assert not res.fell, res.failure
     assert len(res.steps) == 10
