@@ -171,7 +171,8 @@ class Walker:
         stand_time : float, optional
             With ``n_steps == 0``: how long to stand, s.
         callback : callable, optional
-            ``callback(walker, phase_name)`` every tick after the physics step (for pushes:
+            ``callback(walker, phase_id)`` every tick after the physics step (``phase_id``
+            0: standing, 1: weight shift, 2: walking, as in the log; for pushes:
             set ``dm.data.xfrc_applied``; for recording). It may return True to stop. The
             walker's attributes ``walking``, ``t_step`` (s), ``step_idx``, ``side`` (swing
             side) and ``steps`` describe the current step.
@@ -188,13 +189,9 @@ class Walker:
         while True:
             self._command(s)
             self._physics(s)
-            self.walking, self.t_step, self.step_idx, self.side = (
-                s.walking,
-                s.t_step,
-                s.step_idx,
-                s.side,
-            )
-            self.cop = s.cop
+            # the current step as the callback sees it
+            self.walking, self.t_step, self.step_idx = s.walking, s.t_step, s.step_idx
+            self.side, self.cop = s.side, s.cop
             if callback is not None and callback(self, s.phase_id):
                 break
             if s.fell:
