@@ -64,7 +64,6 @@ step's start) are applied at the pelvis origin through ``data.xfrc_applied``.
 
 from __future__ import annotations
 
-import math
 import os
 import sys
 import time
@@ -76,139 +75,21 @@ import mujoco
 import numpy as np
 
 from footstep_opt.alip import ALIPParams, z_bounds_x, z_bounds_y
+from footstep_opt.closed_loop import (
+    BOX_TOL,
+    VIABILITY_FACTOR,
+    PlannerCalls,
+    expand_bounds,
+    push_windows,
+)
 from footstep_opt.episode import EpisodeResult, StepRecord, build_summary, planner_model
 from footstep_opt.planner import PlannerOptions
+from footstep_opt.sim import settings
 from footstep_opt.sim.model import ARM_MODES, FOOT_HALF, SCENE_XML, DigitModel, actuate_arms
-from footstep_opt.sim.walker import StepRecord as WalkStep
-from footstep_opt.sim.walker import Walker, WalkerConfig
-from footstep_opt.sim.wbc import WBCGains
+from footstep_opt.sim.settings import WalkerConfig, WBCGains
+from footstep_opt.sim.walker import Walker, WalkResult, WalkStep
 from footstep_opt.terrain import EXIT_STAND_S, Course
 from footstep_opt.types import PlannerInput, StepPlan
-
-MUJOCO_COM_HEIGHT = 0.85
-"""CoM height held by the MuJoCo loop's walker (``WalkerConfig.com_height``), m. Lower than
-the 0.9 m standing default: at L = 0.5 m (1 m/s) the 0.9 m posture straightens the stance
-leg, the stance foot rolls and the swing foot lags (falls); 0.85 m walks L = 0.2-0.5.
-Re-derived on flat ground and tuning courses by ``experiments/controller_settings.py``
-(docs/mujoco.md, round 7: 0.80, 0.85, 0.90 m; 0.85 m completes the most)."""
-
-MUJOCO_SWING_FOLLOW = 1.0
-"""``WalkerConfig.swing_follow`` of the MuJoCo loop: the swing foot leaves with the CoM
-velocity. Starting the swing quintic at rest in the world left the trailing leg of a long
-or fast step behind a body moving at ~1 m/s: its knee reached the straight limit, the WBC
-(which does not model joint limits) saturated the knee in extension and lifted the pelvis
-7-10 cm, then the stance knee straightened and the swing foot could not reach the ground
-(I (0.55, +0.15) stone 2, the +150 N push). See docs/mujoco.md; re-derived on flat ground and
-tuning courses by ``experiments/controller_settings.py`` (round 7: 1.0 beats 0.5)."""
-
-MUJOCO_HEIGHT_WEIGHT = 300.0
-"""``WBCGains.height_w`` of the MuJoCo loop's whole-body QP: the weight of the pelvis-height
-task against the swing (100) and torso (100) tasks. Chosen on flat ground and tuning
-courses with pushes by ``experiments/controller_settings.py --study height``
-(docs/mujoco.md, round 8: 100, 300, 1000, 3000; 300 completes the most, 100 was shipped
-before)."""
-
-MUJOCO_SWING_WEIGHT = 100.0
-"""``WBCGains.swing_w`` of the MuJoCo loop's whole-body QP, position rows (the rotation rows
-stay 30): the swing-foot task's weight against the pelvis height (``MUJOCO_HEIGHT_WEIGHT``)
-and the torso; the controller default. ``experiments/controller_settings.py --study swing``
-measured 30, 50, 300 and 1000 on the tuning set (docs/mujoco.md, round 9): with the step
-weight base 0.5, 1000 led 100 by one pushed episode of twenty, and on the pushed tuning
-seeds 1000-1059 (``--pushed-seeds 1000:1060``) the two tie at 34 of 74, the rule keeping 100
-on its smaller residual. Not recorded in model files (the shipped one was calibrated at
-100)."""
-
-MUJOCO_SWING_FRAME = "world"
-"""``WBCGains.swing_frame`` of the MuJoCo loop's whole-body QP: the frame of the swing-foot
-position task (``"world"`` or ``"pelvis"``). Measured on the tuning set by
-``experiments/controller_settings.py --study frame`` (docs/mujoco.md, round 10)."""
-
-MUJOCO_ARMS = "actuated"
-"""The robot's arms in the MuJoCo loop (:data:`~footstep_opt.sim.model.ARM_MODES`):
-``"fixed"``, one rigid body each (the packaged model), or ``"actuated"``, Digit's four arm
-joints per arm with their motors, held by the whole-body QP's arm posture task and free for
-its angular-momentum task. Chosen on the tuning set by
-``experiments/controller_settings.py --study arms`` together with
-:data:`MUJOCO_ANGMOM_WEIGHT` (docs/mujoco.md, rounds 11-12; ``"fixed"`` until session 15)."""
-
-MUJOCO_ANGMOM_WEIGHT = 0.3
-"""``WBCGains.angmom_w`` of the MuJoCo loop's whole-body QP: the weight of the centroidal
-angular-momentum task (x, y; 0: off). Chosen with the actuated arms on the tuning set by
-``experiments/controller_settings.py --study arms`` (docs/mujoco.md, rounds 10-12; 0 until
-session 15: with fixed arms, ``--study angmom`` kept it off)."""
-
-MUJOCO_SWING_XY_END = 1.0
-"""``WalkerConfig.swing_xy_end`` of the MuJoCo loop: the phase at which the swing foot's
-horizontal reference reaches its target (1: at the planned touchdown). Measured on the
-tuning set by ``experiments/controller_settings.py --study arrival`` (docs/mujoco.md,
-round 10)."""
-
-MUJOCO_STANCE_LOAD = 0.0
-"""``WalkerConfig.stance_load`` of the MuJoCo loop: the stance foot's least normal force in
-single support, a fraction of the weight. Chosen by ``experiments/controller_settings.py
---study load`` (docs/mujoco.md, round 8)."""
-
-
-SETTINGS_BEFORE_RECORDS: dict[str, float | str] = {
-    "loop_swing_frame": "world",
-    "loop_swing_xy_end": 1.0,
-    "loop_angmom_weight": 0.0,
-    "loop_arms": "fixed",
-}
-"""Loop settings added after the first model files: a file without the record was
-calibrated before the option existed, so at the value that reproduces the loop as it was."""
-
-
-def loop_settings() -> dict[str, float | str]:
-    """The controller settings of the MuJoCo loop that its calibrated model depends on.
-
-    ``footstep-opt calibrate`` writes them into the model file's ``[fit]`` (``loop_*``
-    keys); :func:`settings_mismatch` compares a model file with the running loop.
-    """
-    return {
-        "loop_com_height_m": float(MUJOCO_COM_HEIGHT),
-        "loop_swing_follow": float(MUJOCO_SWING_FOLLOW),
-        "loop_height_weight": float(MUJOCO_HEIGHT_WEIGHT),
-        "loop_stance_load": float(MUJOCO_STANCE_LOAD),
-        "loop_swing_frame": str(MUJOCO_SWING_FRAME),
-        "loop_swing_xy_end": float(MUJOCO_SWING_XY_END),
-        "loop_angmom_weight": float(MUJOCO_ANGMOM_WEIGHT),
-        "loop_arms": str(MUJOCO_ARMS),
-    }
-
-
-def settings_mismatch(model: Any) -> list[str]:
-    """The loop settings that differ from those ``model`` was calibrated at.
-
-    ``model``: a :class:`~footstep_opt.sim.calibration.LoopModel`. A record missing from the
-    file counts as :data:`SETTINGS_BEFORE_RECORDS`' value, or, for the first four, is not
-    checked (a file written before any record existed gives an empty list for them).
-    """
-    fit = getattr(model, "fit", {}) or {}
-    out = []
-    for k, v in loop_settings().items():
-        was = fit.get(k, SETTINGS_BEFORE_RECORDS.get(k))
-        if was is None:
-            continue
-        if isinstance(v, str) or isinstance(was, str):
-            same = str(was) == str(v)
-        else:
-            same = math.isclose(float(was), v, rel_tol=1e-9, abs_tol=1e-12)
-        if not same:
-            out.append(f"{k} = {was} in the model file, {v} in the loop")
-    return out
-
-
-def _loop_gains() -> WBCGains:
-    """The whole-body QP's gains at the loop's settings: the controller defaults with the
-    pelvis-height weight, the swing task's position weights and frame of this module."""
-    g = WBCGains(
-        height_w=MUJOCO_HEIGHT_WEIGHT,
-        swing_frame=MUJOCO_SWING_FRAME,
-        angmom_w=MUJOCO_ANGMOM_WEIGHT,
-    )
-    g.swing_w[:3] = MUJOCO_SWING_WEIGHT
-    return g
 
 
 def mujoco_alip_params(model: Any = None, mass: float = 47.96) -> ALIPParams:
@@ -225,23 +106,26 @@ def mujoco_alip_params(model: Any = None, mass: float = 47.96) -> ALIPParams:
 
 @dataclass(frozen=True)
 class MujocoOptions:
-    """Options of the MuJoCo loop.
+    """Options of the MuJoCo loop: the scene, the episode rules, the controller and the
+    outputs. The controller defaults are those of the loop's tuned settings
+    (:data:`footstep_opt.sim.settings.LOOP`, read when the options are built).
 
     Attributes
     ----------
     stone_height : float
         Height of the stone tops and the approach strip above the floor, m.
     arms : str
-        ``"fixed"`` or ``"actuated"`` (default :data:`MUJOCO_ARMS`; :func:`build_scene`).
+        ``"fixed"`` or ``"actuated"`` (default ``LOOP.arms``; :func:`build_scene`).
     strip_back : float
         The approach strip extends this far behind the standing feet, m.
     strip_side : float
         ... and this far beyond the approach boxes (grown by the foot) on both sides, m
         (the approach is unconstrained: the strip must not be what the robot falls off).
     box_tol : float
-        Tolerance of the stone-box check, m (1 mm).
+        Tolerance of the stone-box check, m (:data:`~footstep_opt.closed_loop.BOX_TOL`).
     viability_factor : float
-        Initial-DCM bounds (24)-(26) expanded by this factor before they count as a failure.
+        Initial-DCM bounds (24)-(26) expanded by this factor before they count as a failure
+        (:data:`~footstep_opt.closed_loop.VIABILITY_FACTOR`).
     T_des : float
         Fallback step duration when the planner has not given a valid plan yet, s.
     alip : ALIPParams or None
@@ -254,10 +138,10 @@ class MujocoOptions:
         robot's step-to-step map is the planner's ALIP map (identified by ``footstep-opt
         calibrate``). None: the ALIP's own height on both axes.
     walker : WalkerConfig
-        Controller timing and fall thresholds.
+        Controller timing and fall thresholds (default: ``LOOP.walker_config()``).
     gains : WBCGains or None
-        Whole-body controller gains (default: :class:`WBCGains` with the loop's
-        :data:`MUJOCO_HEIGHT_WEIGHT`; None: the controller's own defaults).
+        Whole-body controller gains (default: ``LOOP.wbc_gains()``; None: the controller's
+        own defaults).
     fps : float
         Video frame rate, 1/s.
     width, height : int
@@ -266,7 +150,7 @@ class MujocoOptions:
         Trace decimation, ticks.
     exit_stand : float
         After the course's exit steps the robot must stand upright in double support this
-        long, s (DESIGN.md: 1 s); courses without exit steps end at the last touchdown.
+        long, s (1 s); courses without exit steps end at the last touchdown.
     exit_half_size : (float, float)
         Half sizes (m) of the box about each exit target that the ``exit_strip`` carries
         (grown by the foot): the planners' box of a non-stone target
@@ -275,23 +159,16 @@ class MujocoOptions:
     """
 
     stone_height: float = 0.2
-    arms: str = field(default_factory=lambda: MUJOCO_ARMS)
+    arms: str = field(default_factory=lambda: settings.LOOP.arms)
     strip_back: float = 0.4
     strip_side: float = 0.25
-    box_tol: float = 1e-3
-    viability_factor: float = 3.0
+    box_tol: float = BOX_TOL
+    viability_factor: float = VIABILITY_FACTOR
     T_des: float = 0.5
     alip: ALIPParams | None = None
     dcm_height: tuple[float, float] | None = None
-    walker: WalkerConfig = field(
-        default_factory=lambda: WalkerConfig(
-            com_height=MUJOCO_COM_HEIGHT,
-            swing_follow=MUJOCO_SWING_FOLLOW,
-            stance_load=MUJOCO_STANCE_LOAD,
-            swing_xy_end=MUJOCO_SWING_XY_END,
-        )
-    )
-    gains: WBCGains | None = field(default_factory=_loop_gains)
+    walker: WalkerConfig = field(default_factory=lambda: settings.LOOP.walker_config())
+    gains: WBCGains | None = field(default_factory=lambda: settings.LOOP.wbc_gains())
     fps: float = 30.0
     width: int = 640
     height: int = 360
@@ -395,45 +272,26 @@ def build_scene(
 
 
 class _PlannerAdapter:
-    """Calls the project planner with the ROM loop's failure semantics."""
+    """The planner as the walker calls it, with the ROM loop's failure semantics
+    (:class:`~footstep_opt.closed_loop.PlannerCalls`): a failed call gives the last valid
+    plan of the step, or the target centre and ``T_des`` when there is none yet."""
 
     def __init__(self, planner: Any, course: Course, T_des: float) -> None:
         self.planner, self.course, self.T_des = planner, course, float(T_des)
-        self.solve_ms: list[float] = []
-        self.errors: list[str] = []
-        self.n_fail = 0
-        self.wall = 0.0
+        self.calls = PlannerCalls()
         self._step = -1
         self._last: StepPlan | None = None
-        self.last_inp: PlannerInput | None = None
 
-    def reset(self) -> None:
-        self.planner.reset(self.course)
+    def reset(self, course: Course) -> None:
+        self.planner.reset(course)
 
     def plan(self, inp: PlannerInput) -> StepPlan:
         if inp.step != self._step:
             self._step, self._last = inp.step, None
-        self.last_inp = inp
-        t0 = time.perf_counter()
-        try:
-            plan = self.planner.plan(inp)
-        except Exception as e:  # noqa: BLE001 - the loop never raises
-            plan = None
-            self.errors.append(f"step {inp.step} t={inp.t:.3f}: {type(e).__name__}: {e}")
-        wall_ms = (time.perf_counter() - t0) * 1e3
-        self.wall += wall_ms * 1e-3
-        valid = plan is not None and _plan_finite(plan)
-        # Plans of a reference approach planner are not the tested planner's (as in the ROM).
-        counted = not (valid and getattr(plan, "extra", {}).get("approach"))
-        if counted and (plan is None or not valid or not plan.ok):
-            self.n_fail += 1
-        if valid:
-            sm = float(plan.solve_ms)
-            if counted:
-                self.solve_ms.append(sm if math.isfinite(sm) and sm > 0 else wall_ms)
+        plan = self.calls.call(self.planner, inp)
+        if plan is not None:
             self._last = plan
             return plan
-        self.solve_ms.append(wall_ms)
         if self._last is not None:
             return self._last
         c = self.course.targets[min(inp.step, self.course.n_steps - 1)].center
@@ -446,19 +304,6 @@ class _PlannerAdapter:
             ok=False,
             status="fallback",
         )
-
-
-def _plan_finite(plan: StepPlan) -> bool:
-    try:
-        td = np.asarray(plan.touchdown_world, dtype=float)
-        return (
-            td.shape[0] >= 2
-            and bool(np.all(np.isfinite(td[0:2])))
-            and math.isfinite(float(plan.T))
-            and float(plan.T) > 0
-        )
-    except (TypeError, ValueError, AttributeError, IndexError):
-        return False
 
 
 # ---------------------------------------------------------------------------------------
@@ -597,7 +442,7 @@ def run_mujoco_episode(
     Returns
     -------
     EpisodeResult
-        ``summary`` with the DESIGN.md fields (``sim = "mujoco"``; ``sim_s`` includes the
+        ``summary`` with the fields of docs/outputs.md (``sim = "mujoco"``; ``sim_s`` includes the
         standing start) plus ``timing_us_per_tick`` (wall time per 1 ms tick and part: ``sim``,
         ``estimation``, ``qp_build``, ``qp_solve``, ``planner``, ``other``, ``total``),
         ``wbc_failures``, ``wbc_relaxed``, ``wbc_safe_ticks`` (ticks on which both QP
@@ -620,158 +465,57 @@ def run_mujoco_episode(
     ):
         cfg = replace(cfg, first_swing=course.first_swing_side, stance_width=course.step_width)
     if o.alip is not None:
-        from dataclasses import replace as _replace
-
-        params = _replace(o.alip, mass=dm.mass)
+        params = replace(o.alip, mass=dm.mass)
     else:
         params = ALIPParams(mass=dm.mass, height=cfg.com_height)
     adapter = _PlannerAdapter(planner, course, o.T_des)
-    walker = Walker(dm, adapter, params=params, config=cfg, gains=o.gains, dcm_height=o.dcm_height)
-    dt = dm.dt
-
-    # push windows per course step: (tick_start, tick_end, force)
-    pushes: dict[int, list[tuple[int, int, np.ndarray]]] = {}
-    for q in course.pushes:
-        i = course.course_step(q.step)
-        pushes.setdefault(i, []).append(
-            (round(q.t_start / dt), round(q.t_end / dt), np.asarray(q.force, dtype=float))
-        )
-    pelvis = dm.pelvis_body
-    zx = _expand(z_bounds_x(params), o.viability_factor)
-    zy = {s: _expand(z_bounds_y(params, s), o.viability_factor) for s in (1, -1)}
-
-    records: list[StepRecord] = []
-    state: dict[str, Any] = {"failure": None, "t_start": 0.0, "checked": -1, "walk_t0": None}
-    tr_t: list[float] = []
-    tr_p: list[np.ndarray] = []
-    tr_c: list[np.ndarray] = []
-    tr_cop: list[np.ndarray] = []
-    video = VideoRecorder(model, render, o.fps, o.width, o.height) if render else None
-    bar = None
-    if progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=course.n_steps, desc=f"mujoco {course.label}", unit="step",
-                   file=sys.stderr, leave=False)  # fmt: skip
-    ticks = [0]
-    d = dm.data
-
-    def callback(w: Walker, phase_id: int) -> bool:
-        if tick_hook is not None:
-            tick_hook(w)
-        ticks[0] += 1
-        n = ticks[0]
-        if w.walking:
-            if state["walk_t0"] is None:
-                state["walk_t0"] = (n - 1) * dt
-            k = w.step_idx
-            if w.t_step == 0.0 and state["checked"] != k:
-                state["checked"] = k
-                state["t_start"] = (n - 1) * dt
-                z0 = w.z0
-                lo, hi = zx
-                ylo, yhi = zy[w.side]
-                if not np.all(np.isfinite(z0)):
-                    state["failure"] = "non-finite state"
-                elif not (lo <= z0[0] <= hi and ylo <= z0[1] <= yhi):
-                    state["failure"] = "DCM outside viability bound"
-            # force for the next physics step (step time t_step + dt)
-            j = round(w.t_step / dt) + 1
-            f = d.xfrc_applied[pelvis]
-            f[:] = 0.0
-            for a, b, F in pushes.get(k, ()):
-                if a <= j < b:
-                    f[0:2] += F
-        if n % o.trace_every == 0:
-            tr_t.append(n * dt)
-            tr_p.append(d.qpos[0:3].copy())
-            tr_c.append(d.subtree_com[pelvis].copy())
-            tr_cop.append(np.array(w.cop, dtype=float) if w.walking else np.zeros(2))
-        if video is not None and n % video.every == 0:
-            video.frame(d)
-        return state["failure"] is not None
-
-    def on_touchdown(w: Walker, rec: WalkStep) -> str | None:
-        i = rec.step
-        tgt = course.targets[i]
-        td = np.asarray(rec.touchdown_world, dtype=float)[:2]
-        failed = bool(tgt.is_stone and not course.flat and not tgt.contains(td, o.box_tol))
-        records.append(
-            StepRecord(
-                course_step=i,
-                stone=course.stone_index(i),
-                side=int(rec.swing_side),
-                stone_x=float(tgt.center[0]),
-                stone_y=float(tgt.center[1]),
-                touchdown_x=float(td[0]),
-                touchdown_y=float(td[1]),
-                planned_x=float(rec.planned_world[0]),
-                planned_y=float(rec.planned_world[1]),
-                planned_T=float(rec.planned_T),
-                actual_T=float(rec.actual_T),
-                z0_x=float(rec.z0[0]),
-                z0_y=float(rec.z0[1]),
-                err_m=float(np.hypot(*(td - tgt.center))),
-                failed=failed,
-                stance_x=float(rec.stance_world[0]),
-                stance_y=float(rec.stance_world[1]),
-                t_start=float(state["t_start"]),
-            )
-        )
-        if bar is not None:
-            bar.update(1)
-        return "outside stone" if failed else None
-
+    walker = Walker(
+        dm, adapter, params=params, config=cfg, gains=o.gains, dcm_height=o.dcm_height,
+        course=course,
+    )  # fmt: skip
+    mon = _EpisodeMonitor(course, o, dm, params, tick_hook)
+    mon.open(model, render, progress)
     try:
         stand = float(o.exit_stand) if course.exit_steps > 0 else 0.0
         res = walker.run(
-            course.n_steps, callback=callback, on_touchdown=on_touchdown, final_stand=stand
+            course.n_steps, callback=mon.tick, on_touchdown=mon.on_touchdown, final_stand=stand
         )
     finally:
-        if video is not None:
-            video.close()
-        if bar is not None:
-            bar.close()
-
-    failure: dict[str, Any] | None = None
-    if state["failure"] is not None:
-        reason = state["failure"]
-    else:
-        reason = res.failure
-    if reason is not None:
-        if reason == "outside stone":
-            k = course.failure_step(records[-1].course_step)
-        elif walker.walking:
-            k = course.failure_step(walker.step_idx)
-        elif walker.final:
-            k = course.failure_step(course.n_steps)  # standing after the exit
-        else:
-            k = 0  # standing start
-        failure = {"step": int(k), "reason": str(reason)}
+        mon.close()
+    failure = mon.failure_record(walker, res)
     wall_s = time.perf_counter() - wall0
-    sim_s = res.sim_time
     summary = build_summary(
         sim="mujoco",
         profile=course.name,
         planner=planner,
         seed=seed,
-        records=records,
+        records=mon.records,
         steps_total=course.n_stones,
         failure=failure,
-        solve_ms=adapter.solve_ms,
-        solver_failures=adapter.n_fail,
-        sim_s=sim_s,
+        solve_ms=adapter.calls.solve_ms,
+        solver_failures=adapter.calls.n_fail,
+        sim_s=res.sim_time,
         wall_s=wall_s,
         model=planner_model(planner, params),
         exit_info={
             "steps": int(course.exit_steps),
-            "reached": sum(1 for r in records if course.exit_index(r.course_step) is not None),
+            "reached": sum(1 for r in mon.records if course.exit_index(r.course_step) is not None),
             "stand_s": round(walker.final_stand_s, 3),
             "ok": bool(failure is None and course.exit_steps > 0),
         },
     )
     if o.dcm_height is not None:
         summary["planner_model"]["dcm_height_m"] = [float(h) for h in o.dcm_height]
+    _add_loop_fields(summary, walker, res, wall_s, ground_z)
+    return EpisodeResult(
+        summary=summary, steps=mon.records, trace=mon.trace(), errors=adapter.calls.errors
+    )
+
+
+def _add_loop_fields(
+    summary: dict[str, Any], walker: Walker, res: WalkResult, wall_s: float, ground_z: float
+) -> None:
+    """The MuJoCo loop's own summary fields: timing per tick, WBC counts, ankle figures."""
     n = max(res.ticks, 1)
     tm = res.timing
     per = {
@@ -791,18 +535,151 @@ def run_mujoco_episode(
     summary["wbc_relaxed"] = int(getattr(walker.wbc, "relaxed_count", 0))
     summary["ticks"] = int(res.ticks)
     summary["stone_height_m"] = float(ground_z)
-    summary["ankle_strategy"] = bool(cfg.ankle_strategy)
-    summary["ankle_active_s"] = round(walker.ankle_ticks * dt, 3)
-    trace = {
-        "t": np.asarray(tr_t),
-        "pelvis": np.asarray(tr_p).reshape(-1, 3),
-        "com": np.asarray(tr_c).reshape(-1, 3),
-        "cop": np.asarray(tr_cop).reshape(-1, 2),
-    }
-    return EpisodeResult(summary=summary, steps=records, trace=trace, errors=adapter.errors)
+    summary["ankle_strategy"] = bool(walker.cfg.ankle_strategy)
+    summary["ankle_active_s"] = round(walker.ankle_ticks * walker.dm.dt, 3)
 
 
-def _expand(bounds: tuple[float, float], factor: float) -> tuple[float, float]:
-    c = 0.5 * (bounds[0] + bounds[1])
-    h = 0.5 * (bounds[1] - bounds[0]) * factor
-    return c - h, c + h
+class _EpisodeMonitor:
+    """The episode around the walker: the per-tick initial-DCM check and pushes, the step
+    records, the trace, the video and the progress bar."""
+
+    def __init__(
+        self,
+        course: Course,
+        options: MujocoOptions,
+        dm: DigitModel,
+        params: ALIPParams,
+        tick_hook: Any,
+    ) -> None:
+        self.course, self.o, self.tick_hook = course, options, tick_hook
+        dt = self.dt = dm.dt
+        self.data = dm.data
+        self.pelvis = dm.pelvis_body
+        # push windows per course step
+        self.pushes = {i: push_windows(course.pushes_at(i), dt) for i in range(course.n_steps)}
+        self.zx = expand_bounds(z_bounds_x(params), options.viability_factor)
+        self.zy = {
+            s: expand_bounds(z_bounds_y(params, s), options.viability_factor) for s in (1, -1)
+        }
+        self.records: list[StepRecord] = []
+        self.failure: str | None = None
+        """A failure found here (initial DCM), which stops the walker."""
+        self.t_start = 0.0
+        self.checked = -1
+        self.ticks = 0
+        self.tr_t: list[float] = []
+        self.tr_p: list[np.ndarray] = []
+        self.tr_c: list[np.ndarray] = []
+        self.tr_cop: list[np.ndarray] = []
+        self.video: VideoRecorder | None = None
+        self.bar: Any = None
+
+    def open(self, model: mujoco.MjModel, render: str | Path | None, progress: bool) -> None:
+        """Start the video (``render``: its path) and the progress bar."""
+        o = self.o
+        self.video = VideoRecorder(model, render, o.fps, o.width, o.height) if render else None
+        if progress:
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=self.course.n_steps, desc=f"mujoco {self.course.label}",
+                            unit="step", file=sys.stderr, leave=False)  # fmt: skip
+
+    def close(self) -> None:
+        """Finish the video and the progress bar."""
+        if self.video is not None:
+            self.video.close()
+        if self.bar is not None:
+            self.bar.close()
+
+    def tick(self, w: Walker, phase_id: int) -> bool:
+        """The walker's callback, every tick after the physics step; True stops the walk."""
+        if self.tick_hook is not None:
+            self.tick_hook(w)
+        self.ticks += 1
+        n = self.ticks
+        dt, d = self.dt, self.data
+        if w.walking:
+            k = w.step_idx
+            if w.t_step == 0.0 and self.checked != k:
+                self.checked = k
+                self.t_start = (n - 1) * dt
+                z0 = w.z0
+                lo, hi = self.zx
+                ylo, yhi = self.zy[w.side]
+                if not np.all(np.isfinite(z0)):
+                    self.failure = "non-finite state"
+                elif not (lo <= z0[0] <= hi and ylo <= z0[1] <= yhi):
+                    self.failure = "DCM outside viability bound"
+            # force for the next physics step (step time t_step + dt)
+            j = round(w.t_step / dt) + 1
+            f = d.xfrc_applied[self.pelvis]
+            f[:] = 0.0
+            for a, b, F in self.pushes.get(k, ()):
+                if a <= j < b:
+                    f[0:2] += F
+        if n % self.o.trace_every == 0:
+            self.tr_t.append(n * dt)
+            self.tr_p.append(d.qpos[0:3].copy())
+            self.tr_c.append(d.subtree_com[self.pelvis].copy())
+            self.tr_cop.append(np.array(w.cop, dtype=float) if w.walking else np.zeros(2))
+        if self.video is not None and n % self.video.every == 0:
+            self.video.frame(d)
+        return self.failure is not None
+
+    def on_touchdown(self, w: Walker, rec: WalkStep) -> str | None:
+        """Record the step; ``"outside stone"`` when the foot missed its stone."""
+        course = self.course
+        i = rec.step
+        tgt = course.targets[i]
+        td = np.asarray(rec.touchdown_world, dtype=float)[:2]
+        failed = bool(tgt.is_stone and not course.flat and not tgt.contains(td, self.o.box_tol))
+        self.records.append(
+            StepRecord(
+                course_step=i,
+                stone=course.stone_index(i),
+                side=int(rec.swing_side),
+                stone_x=float(tgt.center[0]),
+                stone_y=float(tgt.center[1]),
+                touchdown_x=float(td[0]),
+                touchdown_y=float(td[1]),
+                planned_x=float(rec.planned_world[0]),
+                planned_y=float(rec.planned_world[1]),
+                planned_T=float(rec.planned_T),
+                actual_T=float(rec.actual_T),
+                z0_x=float(rec.z0[0]),
+                z0_y=float(rec.z0[1]),
+                err_m=float(np.hypot(*(td - tgt.center))),
+                failed=failed,
+                stance_x=float(rec.stance_world[0]),
+                stance_y=float(rec.stance_world[1]),
+                t_start=float(self.t_start),
+            )
+        )
+        if self.bar is not None:
+            self.bar.update(1)
+        return "outside stone" if failed else None
+
+    def failure_record(self, walker: Walker, res: WalkResult) -> dict[str, Any] | None:
+        """``summary["failure"]``: the reason and the stone number of the step in progress."""
+        course = self.course
+        reason = self.failure if self.failure is not None else res.failure
+        if reason is None:
+            return None
+        if reason == "outside stone":
+            k = course.failure_step(self.records[-1].course_step)
+        elif walker.walking:
+            k = course.failure_step(walker.step_idx)
+        elif walker.final:
+            k = course.failure_step(course.n_steps)  # standing after the exit
+        else:
+            k = 0  # standing start
+        return {"step": int(k), "reason": str(reason)}
+
+    def trace(self) -> dict[str, np.ndarray]:
+        """The trace: ``t`` (s), ``pelvis``, ``com`` (n, 3) and ``cop`` (n, 2), world, m."""
+        return {
+            "t": np.asarray(self.tr_t),
+            "pelvis": np.asarray(self.tr_p).reshape(-1, 3),
+            "com": np.asarray(self.tr_c).reshape(-1, 3),
+            "cop": np.asarray(self.tr_cop).reshape(-1, 2),
+        }
