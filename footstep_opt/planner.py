@@ -668,10 +668,33 @@ def make_planner(
     planner, so that all meet the first stone from the same state; ``"self"`` lets the
     planner plan its own approach. ``step_model``: see :class:`MPCPlanner` (both planners).
     """
+    opts = planner_options(kind, horizon, preset, **options)
+    return build_planner(kind, backend, opts, params, approach, step_model, qp_weights)
+
+
+def planner_options(
+    kind: str, horizon: int, preset: str | None = None, **options
+) -> PlannerOptions:
+    """The validated :class:`PlannerOptions` of a planner ``kind`` (``"mpc"``, ``"qp"``):
+    ``preset`` (None: ``"best"``) with the ``options`` that are not None; the QP's
+    ``qp_target`` defaults to the tuned selection's. Raises ValueError for a bad value."""
     options = {k: v for k, v in options.items() if v is not None}
     if kind == "qp":
         options.setdefault("qp_target", default_qp_target())
-    opts = PlannerOptions.preset(preset or "best", horizon=horizon, **options)
+    return PlannerOptions.preset(preset or "best", horizon=horizon, **options)
+
+
+def build_planner(
+    kind: str,
+    backend: str,
+    opts: PlannerOptions,
+    params: alip.ALIPParams | None = None,
+    approach: str = "reference",
+    step_model=None,
+    qp_weights: str | tuple | None = None,
+) -> MPCPlanner | ReferenceApproach:
+    """A fresh planner from validated options (:func:`planner_options`); the arguments
+    are :func:`make_planner`'s."""
     if kind == "mpc":
         planner: MPCPlanner = MPCPlanner(backend, opts, params, step_model)
     elif kind == "qp":

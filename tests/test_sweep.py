@@ -5,7 +5,7 @@ import json
 
 import pytest
 
-from footstep_opt.experiments.spec import EpisodeSpec
+from footstep_opt.experiments.spec import EpisodeSpec, prepare_all
 from footstep_opt.experiments.sweep import (
     aggregate,
     expand,
@@ -53,11 +53,11 @@ def test_a_course_that_ignores_the_seed_is_named_when_swept_over_seeds():
     specs = expand(base, [0, 1, 2], profile=["flat", "II"])
     specs += expand(EpisodeSpec(sim="rom", L=0.3, W=0.05), [0, 1], profile=["I"])
     specs += expand(EpisodeSpec(sim="rom", pushes="random:2:25:100"), [0, 1], profile=["push"])
-    notes = seed_free_notes(specs)
+    notes = seed_free_notes(prepare_all(specs))
     assert len(notes) == 2
     assert any(n.startswith("note: flat ") and "3 seeds" in n for n in notes)
     assert any("I (L=0.3, W=0.05)" in n and "2 seeds" in n for n in notes)
-    assert seed_free_notes(expand(base, [0], profile=["flat"])) == []
+    assert seed_free_notes(prepare_all(expand(base, [0], profile=["flat"]))) == []
 
 
 def _small_specs():
@@ -67,9 +67,9 @@ def _small_specs():
 
 def test_sweep_resumes_without_redoing(tmp_path):
     specs = _small_specs()
-    doc = run_sweep(specs[:1], tmp_path, progress=False)
+    doc = run_sweep(prepare_all(specs[:1]), tmp_path, progress=False)
     assert doc["groups"][0]["episodes"] == 1
-    doc = run_sweep(specs, tmp_path, progress=False)
+    doc = run_sweep(prepare_all(specs), tmp_path, progress=False)
     rows = list(csv.DictReader((tmp_path / "episodes.csv").open()))
     assert len(rows) == 2  # the first episode was not run twice
     g = doc["groups"][0]
@@ -95,7 +95,12 @@ def test_sweep_resumes_without_redoing(tmp_path):
 def test_sweep_on_a_local_dask_cluster(tmp_path):
     pytest.importorskip("dask.distributed")
     doc = run_sweep(
-        _small_specs(), tmp_path, workers=2, engine="dask", address="local-cluster", progress=False
+        prepare_all(_small_specs()),
+        tmp_path,
+        workers=2,
+        engine="dask",
+        address="local-cluster",
+        progress=False,
     )
     assert doc["groups"][0]["episodes"] == 2
 
@@ -104,7 +109,7 @@ def test_sweep_resumes_a_file_written_before_the_ankle_column(tmp_path):
     """An ``episodes.csv`` without ``spec_ankle`` is upgraded; its rows still count as done,
     and an ankle variant of the same episode is a different episode."""
     specs = _small_specs()[:1]
-    run_sweep(specs, tmp_path, progress=False)
+    run_sweep(prepare_all(specs), tmp_path, progress=False)
     path = tmp_path / "episodes.csv"
     rows = list(csv.DictReader(path.open()))
     old_fields = [f for f in rows[0] if f != "spec_ankle"]
@@ -113,7 +118,7 @@ def test_sweep_resumes_a_file_written_before_the_ankle_column(tmp_path):
         w.writeheader()
         w.writerows(rows)
     on = [EpisodeSpec(**{**specs[0].__dict__, "ankle": True})]
-    doc = run_sweep(specs + on, tmp_path, progress=False)
+    doc = run_sweep(prepare_all(specs + on), tmp_path, progress=False)
     rows = list(csv.DictReader(path.open()))
     assert len(rows) == 2
     assert sorted(r["spec_ankle"] for r in rows) == ["", "True"]
@@ -124,7 +129,7 @@ def test_sweep_resumes_mpc_rows_written_before_the_qp_columns(tmp_path):
     """A file without ``spec_qp_weights``/``spec_qp_target``: its MPC rows still count as
     done; QP variants are distinct episodes with their weights in the group label."""
     specs = _small_specs()[:1]
-    run_sweep(specs, tmp_path, progress=False)
+    run_sweep(prepare_all(specs), tmp_path, progress=False)
     path = tmp_path / "episodes.csv"
     rows = list(csv.DictReader(path.open()))
     old_fields = [f for f in rows[0] if f not in ("spec_qp_weights", "spec_qp_target")]
@@ -141,7 +146,7 @@ def test_sweep_resumes_mpc_rows_written_before_the_qp_columns(tmp_path):
         qp_target=["stone"],
     )
     assert len(qp) == 3  # the MPC once, whatever the QP options
-    doc = run_sweep(specs + qp, tmp_path, progress=False)
+    doc = run_sweep(prepare_all(specs + qp), tmp_path, progress=False)
     rows = list(csv.DictReader(path.open()))
     assert len(rows) == 3
     labels = sorted(g["options"] for g in doc["groups"])

@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 from footstep_opt.episode import write_atomic
-from footstep_opt.experiments.spec import EpisodeSpec
+from footstep_opt.experiments.spec import EpisodeSpec, prepare_all
 from footstep_opt.experiments.sweep import (
     LOCK_NAME,
     ROW_FIELDS,
@@ -47,7 +47,7 @@ def _strip(doc):
 @pytest.fixture(scope="module")
 def reference(tmp_path_factory):
     d = tmp_path_factory.mktemp("ref")
-    doc = run_sweep(_specs(), d, progress=False)
+    doc = run_sweep(prepare_all(_specs()), d, progress=False)
     return d, doc
 
 
@@ -61,7 +61,7 @@ def test_torn_last_row_is_dropped_and_run_again(tmp_path, reference, capsys):
     assert len(lines) == 1 + len(specs)
     cut = "".join(lines[:3]) + lines[3][: len(lines[3]) // 2]  # header, 2 rows, half a row
     (tmp_path / "episodes.csv").write_text(cut)
-    doc = run_sweep(specs, tmp_path, progress=False)
+    doc = run_sweep(prepare_all(specs), tmp_path, progress=False)
     assert "torn last row" in capsys.readouterr().err
     assert _seeds(tmp_path) == [0, 1, 2, 3]  # every episode exactly once
     for r in _rows(tmp_path):
@@ -101,13 +101,13 @@ def test_a_live_sweep_holds_its_directory(tmp_path, capsys):
     try:
         (tmp_path / LOCK_NAME).write_text(f"{holder.pid}\n")
         with pytest.raises(SweepLocked, match=f"pid {holder.pid}"):
-            run_sweep(_specs(1), tmp_path, progress=False)
+            run_sweep(prepare_all(_specs(1)), tmp_path, progress=False)
         assert not (tmp_path / "episodes.csv").exists()
     finally:
         holder.kill()
         holder.wait()
     # the holder is gone: its lock is stale, taken over with a message, released at the end
-    run_sweep(_specs(1), tmp_path, progress=False)
+    run_sweep(prepare_all(_specs(1)), tmp_path, progress=False)
     assert "stale lock" in capsys.readouterr().err
     assert not (tmp_path / LOCK_NAME).exists()
     assert _seeds(tmp_path) == [0]
@@ -144,7 +144,7 @@ def test_sigkill_at_random_moments_then_resume(tmp_path):
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     kill_and_resume = mod.kill_and_resume
-    ref_doc = run_sweep(_specs(N_KILL_SEEDS), tmp_path / "ref", progress=False)
+    ref_doc = run_sweep(prepare_all(_specs(N_KILL_SEEDS)), tmp_path / "ref", progress=False)
     out = tmp_path / "killed"
     report = kill_and_resume(
         out, kills=3, seeds=N_KILL_SEEDS, seed=1, min_s=0.0, max_s=0.2, steps=2,

@@ -8,16 +8,14 @@ import sys
 from pathlib import Path
 
 from footstep_opt.cli.options import (
-    check_model,
-    check_pushes,
-    check_qp,
+    as_user_error,
+    episode_from,
     err,
     parse_ankle,
     planner_options,
     qp_solver_option,
     spec_from,
     split_list,
-    validate_backend,
     with_qp_solver,
 )
 
@@ -75,28 +73,21 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from footstep_opt.experiments.spec import course_for, planner_for, run_spec
-    from footstep_opt.terrain import ProfileError
+    from footstep_opt.experiments.spec import run_episode
 
     if args.planner == "mpc":
         args.backend = with_qp_solver(args.backend, args.qp_solver)
-        validate_backend(args.backend)
     elif args.qp_solver is not None:
         raise err("--qp-solver: applies to --planner mpc (the ALIP-QP planner runs on Clarabel)")
-    check_qp([args.qp_weights], [args.qp_target])
-    spec = spec_from(args)
-    try:
-        course = course_for(spec)
-        planner = planner_for(spec)  # option errors before any simulation
-    except (ProfileError, ValueError) as exc:
-        raise err(str(exc)) from None
+    episode = episode_from(spec_from(args))
+    with as_user_error():
+        planner = episode.planner()  # construction errors before any simulation
+    course = episode.course
     out = Path(args.out)
     render = str(out / "episode.mp4") if args.render else None
     if render and args.sim != "mujoco":
         raise err("--render needs --sim mujoco")
-    res = run_spec(
-        spec, render=render, progress=sys.stderr.isatty(), course=course, planner=planner
-    )
+    res = run_episode(episode, render=render, progress=sys.stderr.isatty(), planner=planner)
     res.write(out)
     s = res.summary
     fail = s["failure"]
@@ -122,21 +113,22 @@ def cmd_run(args: argparse.Namespace) -> int:
     return 0
 
 
-def seed_free_notes(specs: list) -> list[str]:
+def seed_free_notes(episodes: list) -> list[str]:
     """Notes for the courses swept over several seeds that do not depend on the seed (no
     random profile: ``Course.seed`` None; no ``--pushes``): each seed repeats the same
-    episode."""
-    from footstep_opt.experiments.spec import course_for
-
+    episode (``episodes``: :class:`~footstep_opt.experiments.spec.Episode` s)."""
     seeds: dict[tuple, set[int]] = {}
-    for x in specs:
-        seeds.setdefault((x.profile, x.L, x.W, x.pushes), set()).add(x.seed)
+    free: dict[tuple, bool] = {}
+    for e in episodes:
+        x = e.spec
+        k = (x.profile, x.L, x.W, x.pushes)
+        seeds.setdefault(k, set()).add(x.seed)
+        free.setdefault(k, e.course.seed is None)
     out = []
     for (profile, L, W, pushes), ss in sorted(seeds.items(), key=str):
         if len(ss) < 2 or pushes is not None:
             continue
-        probe = next(x for x in specs if (x.profile, x.L, x.W, x.pushes) == (profile, L, W, None))
-        if course_for(probe).seed is None:
+        if free[(profile, L, W, pushes)]:
             where = profile if L is None and W is None else f"{profile} (L={L}, W={W})"
             out.append(
                 f"note: {where} does not depend on the seed: its {len(ss)} seeds run the same "
@@ -145,10 +137,10 @@ def seed_free_notes(specs: list) -> list[str]:
     return out
 
 
-def cmd_sweep(args: argparse.Namespace) -> int:
-    from footstep_opt.experiments.spec import EpisodeSpec, course_for, planner_for
-    from footstep_opt.experiments.sweep import expand, format_aggregate, parse_seeds, run_sweep
-    from footstep_opt.terrain import ProfileError
+def sweep_specs(args: argparse.Namespace) -> list:
+    """The specs of ``sweep``'s parsed arguments: the product of its lists."""
+    from footstep_opt.experiments.spec import EpisodeSpec, check_qp_options
+    from footstep_opt.experiments.sweep import expand, parse_seeds
 
     try:
         seeds = parse_seeds(args.seeds)
@@ -163,8 +155,6 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         raise err("--qp-solver: applies to --planner mpc (the ALIP-QP planner runs on Clarabel)")
     if "mpc" in planners:
         backends = [with_qp_solver(b, args.qp_solver) for b in backends]
-        for b in backends:
-            validate_backend(b)
     lists = {
         "profile": split_list(args.profile, name="--profile"),
         "planner": planners,
@@ -178,9 +168,12 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         "qp_target": split_list(args.qp_target, name="--qp-target"),
         "beta_base": split_list(args.beta_base, float, name="--beta-base"),
     }
-    check_model(args.model)
-    check_pushes(args.pushes)
-    check_qp(lists["qp_weights"], lists["qp_target"])
+    if "qp" not in planners:  # the MPC specs drop the QP options: refuse bad ones here
+        with as_user_error():
+            for w in lists["qp_weights"]:
+                check_qp_options(w, None)
+            for t in lists["qp_target"]:
+                check_qp_options(None, t)
     base = EpisodeSpec(
         sim=args.sim,
         L=args.L,
@@ -191,29 +184,29 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         model=args.model,
         pushes=args.pushes,
     )
-    specs = expand(base, seeds, **lists)
-    try:  # validate every distinct course and option set once, before running anything
-        for s in {(x.profile, x.L, x.W, x.seed): x for x in specs}.values():
-            course_for(s)
-        for s in {
-            (
-                x.planner,
-                x.z_target,
-                x.z_bounds,
-                x.stones,
-                x.horizon,
-                x.qp_weights,
-                x.qp_target,
-                x.beta_base,
-            ): x
-            for x in specs
-        }.values():
-            planner_for(s)
-    except (ProfileError, ValueError) as exc:
-        raise err(str(exc)) from None
+    return expand(base, seeds, **lists)
+
+
+def cmd_sweep(args: argparse.Namespace) -> int:
+    from footstep_opt.experiments.sweep import format_aggregate, run_sweep
+
+    specs = sweep_specs(args)
+    models: dict = {}  # every episode is checked and built before anything runs
+    episodes = [episode_from(x, models) for x in specs]
+    planners = {}
+    for e in episodes:  # and a planner of every distinct option set is constructed once
+        x = e.spec
+        planners.setdefault(
+            (x.planner, x.z_target, x.z_bounds, x.stones, x.horizon)
+            + (x.qp_weights, x.qp_target, x.beta_base),
+            e,
+        )
+    with as_user_error():
+        for e in planners.values():
+            e.planner()
     if args.workers < 1:
         raise err("--workers: must be at least 1")
-    for note in seed_free_notes(specs):
+    for note in seed_free_notes(episodes):
         print(note, file=sys.stderr)
     from footstep_opt.episode import write_atomic
     from footstep_opt.experiments.sweep import SweepLocked
@@ -221,7 +214,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     print(f"{len(specs)} episodes -> {args.out}", file=sys.stderr)
     try:
         doc = run_sweep(
-            specs,
+            episodes,
             args.out,
             workers=args.workers,
             engine=args.engine,

@@ -1,16 +1,18 @@
 """Options shared by the episode commands (``run``, ``sweep``, ``compare``, ``paper``)
-and their parsing into an :class:`~footstep_opt.experiments.spec.EpisodeSpec`."""
+and their parsing into an :class:`~footstep_opt.experiments.spec.EpisodeSpec`, checked and
+built once into an :class:`~footstep_opt.experiments.spec.Episode` (:func:`episode_from`)."""
 
 from __future__ import annotations
 
 import argparse
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from typing import TYPE_CHECKING, Any
 
 from footstep_opt.cli.errors import UserError
 
 if TYPE_CHECKING:
-    from footstep_opt.experiments.spec import EpisodeSpec
+    from footstep_opt.experiments.spec import Episode, EpisodeSpec
 
 
 def planner_options(p: argparse.ArgumentParser, lists: bool) -> None:
@@ -65,30 +67,6 @@ def model_option(p: argparse.ArgumentParser) -> None:
     )
 
 
-def check_model(path: str | None) -> None:
-    """Refuse a model file that cannot be read (one-line error)."""
-    if path is None:
-        return
-    from footstep_opt.sim.calibration import ModelFileError, load_model
-
-    try:
-        load_model(path)
-    except ModelFileError as exc:
-        raise err(f"--model: {exc}") from None
-
-
-def check_pushes(text: str | None) -> None:
-    """Refuse a malformed ``--pushes`` spec (one-line error)."""
-    if text is None:
-        return
-    from footstep_opt.terrain import ProfileError, parse_pushes
-
-    try:
-        parse_pushes(text)
-    except ProfileError as exc:
-        raise err(str(exc)) from None
-
-
 def qp_options(p: argparse.ArgumentParser, lists: bool) -> None:
     """Add ``--qp-weights`` and ``--qp-target`` (the ALIP-QP's options)."""
     suffix = " (comma-separated list)" if lists else ""
@@ -106,21 +84,28 @@ def qp_options(p: argparse.ArgumentParser, lists: bool) -> None:
     )
 
 
-def check_qp(weights: list, targets: list) -> None:
-    """Refuse bad ``--qp-weights`` / ``--qp-target`` values (None: not given)."""
-    from footstep_opt.planner import qp_alpha
+@contextmanager
+def as_user_error() -> Iterator[None]:
+    """Turn the errors of checking a spec into one-line :class:`UserError` s: a
+    :class:`~footstep_opt.experiments.spec.SpecError` prefixed with its option, any other
+    ValueError (a bad profile, pushes, planner option) as it is."""
+    from footstep_opt.experiments.spec import SpecError
 
-    for w in weights:
-        if w is not None:
-            try:
-                qp_alpha(w)
-            except ValueError:
-                raise err(
-                    f"--qp-weights: expected tuned, khadiv or five weights A:B:C:D:E, got {w!r}"
-                ) from None
-    for t in targets:
-        if t not in (None, "stone", "gait"):
-            raise err(f"--qp-target: expected stone or gait, got {t!r}")
+    try:
+        yield
+    except SpecError as exc:
+        raise err(f"{exc.option}: {exc}" if exc.option else str(exc)) from None
+    except ValueError as exc:
+        raise err(str(exc)) from None
+
+
+def episode_from(spec: EpisodeSpec, models: dict | None = None) -> Episode:
+    """The checked :class:`~footstep_opt.experiments.spec.Episode` of ``spec`` (a one-line
+    error otherwise); ``models``: loaded model files shared across calls."""
+    from footstep_opt.experiments.spec import prepare
+
+    with as_user_error():
+        return prepare(spec, models)
 
 
 def err(msg: str) -> UserError:
@@ -129,11 +114,9 @@ def err(msg: str) -> UserError:
 
 
 def spec_from(args: argparse.Namespace) -> EpisodeSpec:
-    """The episode of ``run``'s parsed arguments."""
+    """The episode spec of ``run``'s parsed arguments (checked by :func:`episode_from`)."""
     from footstep_opt.experiments.spec import EpisodeSpec
 
-    check_model(args.model)
-    check_pushes(args.pushes)
     return EpisodeSpec(
         sim=args.sim,
         profile=args.profile,
@@ -163,17 +146,6 @@ def parse_ankle(v: str) -> bool:
     if v not in ("on", "off"):
         raise err(f"--ankle: expected on or off, got {v!r}")
     return v == "on"
-
-
-def validate_backend(name: str) -> None:
-    """Refuse an unknown MPC backend name, listing the valid ones."""
-    from footstep_opt.solvers import BACKENDS, is_backend_name
-
-    if not is_backend_name(name):
-        valid = ", ".join(
-            [*BACKENDS, "sqp-osqp-rti", "sqp-clarabel-rti", "<family>-<qp solver>", "scip"]
-        )
-        raise err(f"--backend: unknown backend {name!r}; valid names: {valid}")
 
 
 def qp_solver_option(p: argparse.ArgumentParser) -> None:

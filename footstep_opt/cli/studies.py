@@ -7,13 +7,12 @@ import sys
 from pathlib import Path
 
 from footstep_opt.cli.options import (
-    check_model,
-    check_qp,
+    as_user_error,
+    episode_from,
     err,
     model_option,
     parse_ankle,
     qp_options,
-    validate_backend,
 )
 
 
@@ -48,42 +47,35 @@ def cmd_compare(args: argparse.Namespace) -> int:
     """Both planners on the same course and start: table, footprints, timing, video."""
     from footstep_opt.analysis import figures
     from footstep_opt.episode import fmt_optional as fo
-    from footstep_opt.experiments.spec import EpisodeSpec, course_for, run_spec
+    from footstep_opt.experiments.spec import EpisodeSpec, run_episode
     from footstep_opt.planner import BEST_BETA_BASE
-    from footstep_opt.terrain import ProfileError
 
-    validate_backend(args.backend)
-    check_model(args.model)
-    check_qp([args.qp_weights], [args.qp_target])
     out = Path(args.out)
-    common = dict(
-        model=args.model,
-        sim=args.sim,
-        profile=args.profile,
-        seed=args.seed,
-        L=args.L,
-        W=args.W,
-        steps=args.steps,
-        ankle=parse_ankle(args.ankle),
+    mpc = episode_from(
+        EpisodeSpec(
+            planner="mpc",
+            backend=args.backend,
+            model=args.model,
+            sim=args.sim,
+            profile=args.profile,
+            seed=args.seed,
+            L=args.L,
+            W=args.W,
+            steps=args.steps,
+            ankle=parse_ankle(args.ankle),
+        )
     )
-    specs = {
-        "ALIP-MPC": EpisodeSpec(planner="mpc", backend=args.backend, **common),
-        "ALIP-QP": EpisodeSpec(
-            planner="qp", qp_weights=args.qp_weights, qp_target=args.qp_target, **common
-        ),
-    }
-    try:
-        course = course_for(specs["ALIP-MPC"])
-    except (ProfileError, ValueError) as exc:
-        raise err(str(exc)) from None
+    with as_user_error():  # both planners on the same course, built once
+        qp = mpc.with_planner(planner="qp", qp_weights=args.qp_weights, qp_target=args.qp_target)
+    course = mpc.course
     results = {}
-    for label, spec in specs.items():
+    for label, episode in {"ALIP-MPC": mpc, "ALIP-QP": qp}.items():
         sub_dir = out / ("mpc" if label == "ALIP-MPC" else "qp")
         video = None
         if args.sim == "mujoco" and not args.no_video and label == "ALIP-MPC":
             video = str(out / "mpc.mp4")
         print(f"{label}: running {args.sim} {course.label} ...", file=sys.stderr)
-        res = run_spec(spec, render=video, progress=sys.stderr.isatty(), course=course)
+        res = run_episode(episode, render=video, progress=sys.stderr.isatty())
         res.write(sub_dir)
         results[label] = res
     figures.plot_footprints(
@@ -128,9 +120,9 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
 def cmd_paper(args: argparse.Namespace) -> int:
     from footstep_opt.experiments.paper import ConfigError, run_paper
+    from footstep_opt.experiments.spec import SpecError
     from footstep_opt.terrain import ProfileError
 
-    check_model(args.model)
     try:
         rows = run_paper(
             args.out,
@@ -141,6 +133,8 @@ def cmd_paper(args: argparse.Namespace) -> int:
             videos=args.videos,
             progress=True,
         )
+    except SpecError as exc:  # raised before any episode runs, as the next two
+        raise err(f"{exc.option}: {exc}" if exc.option else str(exc)) from None
     except (ConfigError, ProfileError) as exc:
         raise err(str(exc)) from None
     print((Path(args.out) / "results.md").read_text())

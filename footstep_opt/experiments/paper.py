@@ -34,7 +34,7 @@ from pathlib import Path
 from typing import Any
 
 from footstep_opt.episode import fmt_optional as fo
-from footstep_opt.experiments.spec import EpisodeSpec, course_for, run_spec
+from footstep_opt.experiments.spec import Episode, EpisodeSpec, prepare_all, run_episode
 
 LABELS = {"mpc": "ALIP-MPC", "qp": "ALIP-QP"}
 
@@ -120,9 +120,11 @@ def _qp_keys(table: dict, where: str) -> dict[str, str]:
     return out
 
 
-def _run_one(job: tuple[Experiment, str, str | None]) -> tuple[str, str, dict[str, Any]]:
-    exp, out_dir, video = job
-    res = run_spec(exp.spec, render=video)
+def _run_one(
+    job: tuple[Experiment, Episode, str, str | None],
+) -> tuple[str, str, dict[str, Any]]:
+    exp, episode, out_dir, video = job
+    res = run_episode(episode, render=video)
     run_dir = Path(out_dir) / "runs" / f"{exp.name}_{exp.spec.planner}"
     res.write(run_dir)
     return exp.name, exp.spec.planner, res.summary
@@ -145,16 +147,16 @@ def run_paper(
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     exps = load_config(config, sim, model)
-    for e in exps:  # every course must build before anything runs
-        course_for(e.spec)
+    # every episode is checked and built (course, model) before anything runs
+    episodes = prepare_all([e.spec for e in exps])
     workers = workers or os.cpu_count() or 1
     jobs = []
-    for e in exps:
+    for e, episode in zip(exps, episodes, strict=True):
         video = None
         if videos and sim == "mujoco":
             (out / "videos").mkdir(exist_ok=True)
             video = str(out / "videos" / f"{e.name}_{e.spec.planner}.mp4")
-        jobs.append((e, str(out), video))
+        jobs.append((e, episode, str(out), video))
     summaries: dict[tuple[str, str], dict[str, Any]] = {}
     bar = None
     if progress:
@@ -171,7 +173,8 @@ def run_paper(
         bar.close()
     rows = _rows(exps, summaries)
     _write_tables(rows, out)
-    _figures(exps, out, figures)
+    courses = {(e.name, e.spec.planner): ep.course for e, ep in zip(exps, episodes, strict=True)}
+    _figures(exps, courses, out, figures)
     return rows
 
 
@@ -222,7 +225,12 @@ def _ankle_note(e: Experiment) -> str:
     return ", with the ankle strategy" if e.spec.ankle else ""
 
 
-def _figures(exps: list[Experiment], out: Path, figures) -> None:
+def _figures(
+    exps: list[Experiment], courses: dict[tuple[str, str], Any], out: Path, figures
+) -> None:
+    """The paper's figures from the runs in ``out``; ``courses``: each experiment's course
+    by (name, planner)."""
+
     def load(name: str, planner: str):
         return figures.load_episode(out / "runs" / f"{name}_{planner}")
 
@@ -251,7 +259,7 @@ def _figures(exps: list[Experiment], out: Path, figures) -> None:
             es = [e for e in e_list if e.name == name]
             res = [load(name, e.spec.planner) for e in es]
             labels = [_label(e.spec) for e in es]
-            course = course_for(es[0].spec)
+            course = courses[(es[0].name, es[0].spec.planner)]
             figures.plot_footprints(
                 res,
                 out / f"{tag}_footprints_{name}",
@@ -270,7 +278,7 @@ def _figures(exps: list[Experiment], out: Path, figures) -> None:
         figures.plot_footprints(
             [load(e.name, "mpc")],
             out / f"fig7_footprints_{e.name}",
-            course=course_for(e.spec),
+            course=courses[(e.name, e.spec.planner)],
             labels=["ALIP-MPC"],
             title=f"ALIP-MPC on Profile {e.spec.profile}{_ankle_note(e)} (Fig. 7)",
         )
@@ -280,6 +288,6 @@ def _figures(exps: list[Experiment], out: Path, figures) -> None:
         figures.plot_push(
             load(e.name, "mpc"),
             out / "fig8_push",
-            course=course_for(e.spec),
+            course=courses[(e.name, e.spec.planner)],
             title=f"ALIP-MPC under the Table II pushes{_ankle_note(e)} (Fig. 8)",
         )

@@ -1,7 +1,12 @@
-"""One episode, fully specified: :class:`EpisodeSpec` -> :func:`run_spec` -> EpisodeResult.
+"""One episode, fully specified: :class:`EpisodeSpec` -> :func:`prepare` -> :class:`Episode`
+-> :func:`run_episode` -> EpisodeResult.
 
-The ``run`` and ``sweep`` commands and the paper experiments all go through here, so an
-episode means the same thing everywhere (same course, same planner options, same loop).
+An :class:`EpisodeSpec` is what the user asked for (plain values: the identity of an episode,
+the ``spec_*`` columns of a sweep); :func:`prepare` checks it and builds, once, everything an
+episode runs on (the course with its pushes, the MuJoCo loop's model, the planner's ALIP and
+options) into an :class:`Episode`; the drivers (``run``, ``sweep``, ``compare``, ``paper``,
+``tune``) run Episodes and never parse a spec again. So an episode means the same thing
+everywhere (same course, same planner options, same loop).
 """
 
 from __future__ import annotations
@@ -12,9 +17,9 @@ from typing import Any
 
 from footstep_opt.alip import ALIPParams
 from footstep_opt.episode import EpisodeResult
-from footstep_opt.planner import make_planner
+from footstep_opt.planner import PlannerOptions, build_planner, make_planner, planner_options
 from footstep_opt.rom.simulator import PlannerLike
-from footstep_opt.terrain import Course, make_course, with_random_pushes
+from footstep_opt.terrain import Course, PushSpec, make_course, parse_pushes, with_random_pushes
 
 
 @dataclass(frozen=True)
@@ -155,21 +160,190 @@ def spec_key(values: dict[str, Any]) -> tuple:
     return tuple(key)
 
 
+class SpecError(ValueError):
+    """A spec value that is not valid; ``option`` is the command-line option that sets it
+    (``"--model"``, ``"--qp-weights"``, ...; None when the message names it already)."""
+
+    def __init__(self, message: str, option: str | None = None):
+        super().__init__(message)
+        self.option = option
+
+
+@dataclass(frozen=True)
+class Episode:
+    """A checked episode: its spec and everything built from it, once.
+
+    Attributes
+    ----------
+    spec : EpisodeSpec
+        The spec in canonical form (:meth:`EpisodeSpec.normalized`).
+    course : Course
+        The course: profile, ``steps`` truncation and ``pushes`` applied.
+    model : LoopModel or None
+        The MuJoCo loop's calibrated model (:func:`loop_model`); None for the ROM.
+    params : ALIPParams
+        The ALIP the planner plans with (:func:`planner_params`).
+    options : PlannerOptions
+        The planner's options (preset and overrides; :func:`footstep_opt.planner.planner_options`).
+    qp_alpha : tuple of 5 float or None
+        ALIP-QP only: the weights of ``spec.qp_weights`` for (z_x, z_y, sigma, u_x, u_y).
+    """
+
+    spec: EpisodeSpec
+    course: Course
+    model: Any
+    params: ALIPParams
+    options: PlannerOptions
+    qp_alpha: tuple[float, float, float, float, float] | None = None
+
+    def planner(self) -> PlannerLike:
+        """A fresh planner of the episode (planners keep state across one episode)."""
+        s = self.spec
+        return build_planner(
+            s.planner,
+            s.backend,
+            self.options,
+            self.params,
+            s.approach,
+            self.model,
+            self.qp_alpha,
+        )
+
+    def with_planner(self, **fields: Any) -> Episode:
+        """The same course and loop model with other planner fields (``planner``,
+        ``backend``, ``qp_weights``, ...), checked as :func:`prepare` checks them."""
+        spec = replace(self.spec, **fields)
+        _check_dropped(spec)
+        s = spec.normalized()
+        options, alpha = _planner_config(s)
+        return Episode(s, self.course, self.model, self.params, options, alpha)
+
+
+def check_backend(name: str) -> None:
+    """Refuse an unknown MPC backend name (a :class:`SpecError` listing the valid ones)."""
+    from footstep_opt.solvers import BACKENDS, is_backend_name
+
+    if not is_backend_name(name):
+        valid = ", ".join(
+            [*BACKENDS, "sqp-osqp-rti", "sqp-clarabel-rti", "<family>-<qp solver>", "scip"]
+        )
+        raise SpecError(f"unknown backend {name!r}; valid names: {valid}", "--backend")
+
+
+def check_qp_options(weights: str | None, target: str | None) -> tuple | None:
+    """Check ``qp_weights`` and ``qp_target`` (None: not given); returns the weights
+    (:func:`footstep_opt.planner.qp_alpha`), None when not given."""
+    from footstep_opt.planner import qp_alpha
+
+    alpha = None
+    if weights is not None:
+        try:
+            alpha = qp_alpha(weights)
+        except ValueError:
+            raise SpecError(
+                f"expected tuned, khadiv or five weights A:B:C:D:E, got {weights!r}",
+                "--qp-weights",
+            ) from None
+    if target not in (None, "stone", "gait"):
+        raise SpecError(f"expected stone or gait, got {target!r}", "--qp-target")
+    return alpha
+
+
+def prepare(spec: EpisodeSpec, models: dict[tuple, Any] | None = None) -> Episode:
+    """Check ``spec`` and build its :class:`Episode`.
+
+    In this order: the MPC backend name and the planner options (the QP options checked
+    even for an MPC spec, which then drops them), the model file (read once; for the ROM
+    only checked: it has no use for it), the pushes, the course. ``models``: loaded model
+    files by path, shared by the episodes of a sweep (filled here).
+
+    Raises
+    ------
+    SpecError
+        A bad backend, QP option or model file (``option`` says which).
+    ProfileError
+        A bad profile or ``pushes``.
+    ValueError
+        A bad planner option.
+    """
+    _check_dropped(spec)
+    s = spec.normalized()
+    options, alpha = _planner_config(s)
+    model = _model(s, models)
+    pushes = parse_pushes(s.pushes) if s.pushes else None
+    course = _course(s, pushes)
+    return Episode(s, course, model, planner_params(s.sim, model), options, alpha)
+
+
+def prepare_all(specs: list[EpisodeSpec]) -> list[Episode]:
+    """:func:`prepare` of every spec, each model file read once."""
+    models: dict[tuple, Any] = {}
+    return [prepare(s, models) for s in specs]
+
+
+def _check_dropped(spec: EpisodeSpec) -> None:
+    """Check the QP options of an MPC spec, which :meth:`EpisodeSpec.normalized` drops."""
+    if spec.planner != "qp":
+        check_qp_options(spec.qp_weights, spec.qp_target)
+
+
+def _planner_config(s: EpisodeSpec) -> tuple[PlannerOptions, tuple | None]:
+    """The checked planner options and ALIP-QP weights of a normalized spec."""
+    if s.planner == "mpc":
+        check_backend(s.backend)
+    alpha = check_qp_options(s.qp_weights, s.qp_target)
+    options = planner_options(
+        s.planner,
+        s.horizon,
+        s.preset,
+        z_target=s.z_target,
+        z_bounds=s.z_bounds,
+        stones=s.stones,
+        beta_base=s.beta_base,
+        qp_target=s.qp_target,
+    )
+    if s.planner not in ("mpc", "qp"):
+        raise ValueError(f"unknown planner {s.planner!r} (expected 'mpc' or 'qp')")
+    if s.approach not in ("reference", "self"):
+        raise ValueError(f"approach must be 'reference' or 'self', got {s.approach!r}")
+    return options, alpha
+
+
+def _model(spec: EpisodeSpec, models: dict[tuple, Any] | None) -> Any:
+    """The loop model of ``spec`` (None for the ROM, whose ``--model`` is only checked)."""
+    from footstep_opt.sim.calibration import ModelFileError, load_model
+
+    models = {} if models is None else models
+    if spec.sim != "mujoco" and spec.model is None:
+        return None
+    key = (spec.sim == "mujoco", spec.model)
+    try:
+        if key not in models:
+            models[key] = loop_model(spec) if key[0] else load_model(spec.model)
+    except ModelFileError as exc:
+        raise SpecError(str(exc), "--model") from None
+    return models[key] if key[0] else None
+
+
 def course_for(spec: EpisodeSpec) -> Course:
-    """The course of a spec (raises ProfileError for a bad profile)."""
+    """The course of a spec (raises ProfileError for a bad profile or ``pushes``)."""
+    return _course(spec, parse_pushes(spec.pushes) if spec.pushes else None)
+
+
+def _course(spec: EpisodeSpec, pushes: PushSpec | None) -> Course:
     course = make_course(spec.profile, spec.seed, spec.L, spec.W)
     if spec.steps is not None:
         course = course.truncated(min(spec.steps, course.n_stones))
-    if spec.pushes:
-        course = with_random_pushes(course, spec.pushes, spec.seed)
+    if pushes is not None:
+        course = with_random_pushes(course, pushes, spec.seed)
     return course
 
 
 def loop_model(spec: EpisodeSpec):
     """The MuJoCo loop's calibrated model of a spec (``spec.model`` or the shipped file;
     :class:`footstep_opt.sim.calibration.LoopModel`), None for the ROM; raises
-    ModelFileError. Read once per episode and handed to :func:`planner_params` and
-    :func:`planner_for`."""
+    ModelFileError. Read once per episode (:func:`prepare`) and handed to
+    :func:`planner_params` and :func:`planner_for`."""
     if spec.sim != "mujoco":
         return None
     from footstep_opt.sim.calibration import load_model
@@ -194,7 +368,7 @@ def planner_params(sim: str, model: Any = None) -> ALIPParams:
     the exact ALIP of the default parameters; the MuJoCo Digit is planned as the ALIP of
     its calibrated model (``model``, a loaded :func:`loop_model`; None: the shipped
     ``footstep_opt/sim/model.toml``; :func:`footstep_opt.sim.loop.mujoco_alip_params`,
-    ``docs/mujoco.md``).
+    ``docs/loops.md``).
     """
     if sim == "rom":
         return ALIPParams()
@@ -206,11 +380,10 @@ def planner_params(sim: str, model: Any = None) -> ALIPParams:
 
 
 def planner_for(spec: EpisodeSpec, model: Any = None) -> PlannerLike:
-    """The planner of an episode, built with its simulator's model (:func:`planner_params`;
-    ``model``: the spec's :func:`loop_model` when the caller has it already, else read here).
-
-    Raises ValueError for an unknown planner, backend, simulator or option value, so that
-    the command line can check a spec before it runs anything.
+    """The planner of a spec without its course, built with its simulator's model
+    (:func:`planner_params`; ``model``: the spec's :func:`loop_model` when the caller has
+    it already, else read here). Raises ValueError for an unknown planner, backend,
+    simulator or option value.
     """
     s = spec.normalized()
     if model is None:
@@ -236,54 +409,67 @@ def run_spec(
     spec: EpisodeSpec,
     render: str | None = None,
     progress: bool = False,
-    course: Course | None = None,
     ankle_options: dict[str, Any] | None = None,
     planner: PlannerLike | None = None,
 ) -> EpisodeResult:
-    """Run one episode in the ROM or MuJoCo loop.
+    """Check, build and run one episode: :func:`run_episode` of :func:`prepare`."""
+    return run_episode(
+        prepare(spec),
+        render=render,
+        progress=progress,
+        ankle_options=ankle_options,
+        planner=planner,
+    )
 
-    ``planner`` is the episode's planner when the caller has already built it with
-    :func:`planner_for` (as ``run`` does to check the options); otherwise it is built here.
-    ``ankle_options`` overrides the ankle strategy's ``ankle_band`` and ``cop_limit`` (m,
-    (x, y) each; ``WalkerConfig`` / ``ROMOptions``) for studies of those settings.
+
+def run_episode(
+    episode: Episode,
+    render: str | None = None,
+    progress: bool = False,
+    ankle_options: dict[str, Any] | None = None,
+    planner: PlannerLike | None = None,
+) -> EpisodeResult:
+    """Run one prepared episode in the ROM or MuJoCo loop.
+
+    ``planner`` is the episode's planner when the caller has already built it
+    (:meth:`Episode.planner`, as ``run`` does to check the options before any simulation);
+    otherwise a fresh one is built here. ``ankle_options`` overrides the ankle strategy's
+    ``ankle_band`` and ``cop_limit`` (m, (x, y) each; ``WalkerConfig`` / ``ROMOptions``) for
+    studies of those settings.
     """
     ankle_kw = dict(ankle_options or {})
     unknown = set(ankle_kw) - {"ankle_band", "cop_limit"}
     if unknown:
         raise ValueError(f"ankle_options: unknown keys {sorted(unknown)}")
-    course = course or course_for(spec)
-    model = loop_model(spec)
-    params = planner_params(spec.sim, model)
-    planner = planner or planner_for(spec, model)
-    if spec.sim == "rom":
-        from footstep_opt.rom import ROMOptions, run_episode
+    s = episode.spec
+    planner = planner or episode.planner()
+    if s.sim == "rom":
+        from footstep_opt.rom import ROMOptions
+        from footstep_opt.rom import run_episode as run_rom_episode
 
-        rom_opts = ROMOptions(ankle_strategy=True, **ankle_kw) if spec.ankle else None
-        result = run_episode(course, planner, spec.seed, options=rom_opts)
+        rom_opts = ROMOptions(ankle_strategy=True, **ankle_kw) if s.ankle else None
+        result = run_rom_episode(episode.course, planner, s.seed, options=rom_opts)
     else:
         from footstep_opt.sim.loop import MujocoOptions, run_mujoco_episode
 
-        # The calibrated model (footstep-opt calibrate, docs/mujoco.md): the estimator's DCM
+        # The calibrated model (footstep-opt calibrate, docs/loops.md): the estimator's DCM
         # coordinates in which the robot walks the planner's ALIP, and the planner's
-        # first-step offset (in planner_for). No correction of the measured DCM.
+        # first-step offset (in Episode.planner). No correction of the measured DCM.
         result = run_mujoco_episode(
-            course,
+            episode.course,
             planner,
-            spec.seed,
+            s.seed,
             options=MujocoOptions(
-                alip=params,
-                dcm_height=model.dcm_height,
-                walker=replace(MujocoOptions().walker, ankle_strategy=spec.ankle, **ankle_kw),
+                alip=episode.params,
+                dcm_height=episode.model.dcm_height,
+                walker=replace(MujocoOptions().walker, ankle_strategy=s.ankle, **ankle_kw),
             ),
             render=render,
             progress=progress,
         )
-    s = spec.normalized()
     result.summary["options"] = s.options_label()
     if s.planner == "qp":
-        from footstep_opt.planner import qp_alpha
-
         result.summary["qp_weights"] = s.qp_weights
         result.summary["qp_target"] = s.qp_target
-        result.summary["qp_alpha"] = list(qp_alpha(s.qp_weights))
+        result.summary["qp_alpha"] = list(episode.qp_alpha)
     return result

@@ -38,7 +38,7 @@ import numpy as np
 from footstep_opt.analysis.figures import wilson_interval
 from footstep_opt.episode import SUMMARY_FIELDS, write_atomic
 from footstep_opt.episode import fmt_optional as fo
-from footstep_opt.experiments.spec import EpisodeSpec, run_spec, spec_key
+from footstep_opt.experiments.spec import Episode, EpisodeSpec, run_episode, spec_key
 from footstep_opt.provenance import provenance
 from footstep_opt.terrain import profile_I_cases
 
@@ -210,12 +210,13 @@ def expand(base: EpisodeSpec, seeds: Iterable[int], **lists: list[Any]) -> list[
     return out
 
 
-def _run_row(spec: EpisodeSpec) -> dict[str, Any]:
+def _run_row(episode: Episode) -> dict[str, Any]:
     """Run one episode and flatten it into a CSV row (never raises)."""
+    spec = episode.spec
     row: dict[str, Any] = {f"spec_{k}": v for k, v in asdict(spec).items() if k != "extra"}
     row["options"] = spec.options_label()
     try:
-        res = run_spec(spec)
+        res = run_episode(episode)
         for k in SUMMARY_FIELDS:
             v = res.summary.get(k)
             row[k] = json.dumps(v) if isinstance(v, dict | list) else v
@@ -250,18 +251,18 @@ def _upgrade_header(csv_path: Path) -> None:
     write_atomic(csv_path, ",".join(ROW_FIELDS) + "\n" + "".join(format_row(r) for r in rows))
 
 
-def _iter_local(specs: list[EpisodeSpec], workers: int) -> Iterator[dict[str, Any]]:
+def _iter_local(episodes: list[Episode], workers: int) -> Iterator[dict[str, Any]]:
     if workers <= 1:
-        for s in specs:
-            yield _run_row(s)
+        for e in episodes:
+            yield _run_row(e)
         return
     with ProcessPoolExecutor(max_workers=workers) as pool:
-        futs = [pool.submit(_run_row, s) for s in specs]
+        futs = [pool.submit(_run_row, e) for e in episodes]
         for f in as_completed(futs):
             yield f.result()
 
 
-def _iter_dask(specs: list[EpisodeSpec], workers: int, address: str) -> Iterator[dict[str, Any]]:
+def _iter_dask(episodes: list[Episode], workers: int, address: str) -> Iterator[dict[str, Any]]:
     try:
         from dask.distributed import Client, LocalCluster
         from dask.distributed import as_completed as dask_completed
@@ -278,7 +279,7 @@ def _iter_dask(specs: list[EpisodeSpec], workers: int, address: str) -> Iterator
     else:
         client = Client(address)
     try:
-        futs = client.map(_run_row, specs, pure=False)
+        futs = client.map(_run_row, episodes, pure=False)
         for f in dask_completed(futs):
             yield f.result()
     finally:
@@ -288,25 +289,26 @@ def _iter_dask(specs: list[EpisodeSpec], workers: int, address: str) -> Iterator
 
 
 def run_sweep(
-    specs: list[EpisodeSpec],
+    episodes: list[Episode],
     out_dir: str | Path,
     workers: int = 1,
     engine: str = "local",
     address: str = "local-cluster",
     progress: bool = True,
 ) -> dict[str, Any]:
-    """Run (or resume) a sweep; returns the aggregate document."""
+    """Run (or resume) a sweep of prepared episodes
+    (:func:`~footstep_opt.experiments.spec.prepare_all`); returns the aggregate document."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     lock = acquire_lock(out)
     try:
-        return _run_locked(specs, out, workers, engine, address, progress)
+        return _run_locked(episodes, out, workers, engine, address, progress)
     finally:
         release_lock(lock)
 
 
 def _run_locked(
-    specs: list[EpisodeSpec],
+    episodes: list[Episode],
     out: Path,
     workers: int,
     engine: str,
@@ -319,10 +321,10 @@ def _run_locked(
     rows = read_rows(csv_path)
     done = {_row_key(r) for r in rows if not r.get("error")}
     # a row written after an error row of the same episode supersedes it: keep one each
-    todo = [s for s in specs if s.key() not in done]
+    todo = [e for e in episodes if e.spec.key() not in done]
     if done and progress:
         print(
-            f"resuming: {len(specs) - len(todo)} of {len(specs)} episodes already done",
+            f"resuming: {len(episodes) - len(todo)} of {len(episodes)} episodes already done",
             file=sys.stderr,
         )
     fd = os.open(csv_path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
@@ -343,7 +345,7 @@ def _run_locked(
             bar.close()
     finally:
         os.close(fd)
-    keys = {s.key() for s in specs}
+    keys = {e.spec.key() for e in episodes}
     rows = final_rows(read_rows(csv_path), keys)
     doc = aggregate(rows)
     # the stack of the process that aggregated the rows (episodes.csv has no such column)

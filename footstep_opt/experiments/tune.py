@@ -46,7 +46,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from footstep_opt.experiments.spec import EpisodeSpec
+from footstep_opt.experiments.spec import EpisodeSpec, prepare_all
 from footstep_opt.planner import QP_ALPHA
 
 OFFSET_WEIGHT = 1000.0
@@ -183,7 +183,7 @@ def _evaluate(
 
     per = {c["label"]: [_with(e, c) for e in episodes] for c in cands}
     specs = [s for ss in per.values() for s in ss]
-    run_sweep(specs, out_dir, workers=workers, progress=progress)
+    run_sweep(prepare_all(specs), out_dir, workers=workers, progress=progress)
     rows = {_row_key(r): r for r in read_rows(out_dir / "episodes.csv")}
     out = []
     for c in cands:
