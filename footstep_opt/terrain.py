@@ -367,20 +367,7 @@ def build_course(
     """
     L = _float_array(L, "L")
     W = _float_array(W, "W")
-    if len(L) != len(W):
-        raise ProfileError(f"L and W: unequal lengths ({len(L)} vs {len(W)})")
-    if len(L) == 0:
-        raise ProfileError("L: at least one stone is needed")
-    if isinstance(approach_steps, bool) or not isinstance(approach_steps, int | np.integer):
-        raise ProfileError(f"approach_steps: must be an integer, got {approach_steps!r}")
-    if approach_steps < 0:
-        raise ProfileError(f"approach_steps: must be >= 0, got {approach_steps}")
-    approach_steps = int(approach_steps)
-    if isinstance(exit_steps, bool) or not isinstance(exit_steps, int | np.integer):
-        raise ProfileError(f"exit_steps: must be an integer, got {exit_steps!r}")
-    if not 0 <= exit_steps <= 10:
-        raise ProfileError(f"exit_steps: must be in 0..10, got {exit_steps}")
-    exit_steps = int(exit_steps)
+    approach_steps, exit_steps = _check_layout(L, W, approach_steps, exit_steps)
     pushes = list(pushes or [])
     half_w = 0.5 * step_width
     stance = np.array([0.0, -half_w])
@@ -396,26 +383,7 @@ def build_course(
         prev, side = c, -side
     for k, (Lk, Wk) in enumerate(zip(L, W, strict=True)):
         lateral = side * step_width + Wk
-        if side * lateral < MIN_LATERAL - 1e-12:
-            raise ProfileError(
-                f"W[{k}]: W = {Wk:+.3f} m on stone {k + 1} ({'left' if side > 0 else 'right'}"
-                f" foot) gives a lateral step of {lateral:+.3f} m: the legs would cross"
-                f" (need side*(side*w + W) >= {MIN_LATERAL} m)"
-            )
-        hx, hy = STONE_HALF_SIZE
-        if reach_check and not REACH_L[0] - hx <= Lk <= REACH_L[1] + hx:
-            raise ProfileError(
-                f"L[{k}]: L = {Lk:g} m on stone {k + 1} is beyond the reach limit: a stone "
-                f"is reachable for L in [{REACH_L[0] - hx:g}, {REACH_L[1] + hx:g}] m (step "
-                f"limits L in [{REACH_L[0]:g}, {REACH_L[1]:g}] m (21) plus the {hx:g} m box "
-                "half length)"
-            )
-        if reach_check and side * Wk > REACH_W_OUT + hy + 1e-12:
-            raise ProfileError(
-                f"W[{k}]: W = {Wk:+g} m on stone {k + 1} is beyond the reach limit: the "
-                f"outward lateral deviation is at most {REACH_W_OUT + hy:g} m (W_l_max = "
-                f"{REACH_W_OUT:g} m (23) plus the {hy:g} m box half width)"
-            )
+        _check_stone(k, float(Lk), float(Wk), side, lateral, reach_check)
         c = prev + np.array([Lk, lateral])
         targets.append(
             Target(
@@ -449,6 +417,50 @@ def build_course(
         step_width=step_width,
         exit_steps=exit_steps,
     )
+
+
+def _check_layout(
+    L: np.ndarray, W: np.ndarray, approach_steps: Any, exit_steps: Any
+) -> tuple[int, int]:
+    """Refuse unequal or empty stone arrays and bad step counts; the counts as ints."""
+    if len(L) != len(W):
+        raise ProfileError(f"L and W: unequal lengths ({len(L)} vs {len(W)})")
+    if len(L) == 0:
+        raise ProfileError("L: at least one stone is needed")
+    if isinstance(approach_steps, bool) or not isinstance(approach_steps, int | np.integer):
+        raise ProfileError(f"approach_steps: must be an integer, got {approach_steps!r}")
+    if approach_steps < 0:
+        raise ProfileError(f"approach_steps: must be >= 0, got {approach_steps}")
+    if isinstance(exit_steps, bool) or not isinstance(exit_steps, int | np.integer):
+        raise ProfileError(f"exit_steps: must be an integer, got {exit_steps!r}")
+    if not 0 <= exit_steps <= 10:
+        raise ProfileError(f"exit_steps: must be in 0..10, got {exit_steps}")
+    return int(approach_steps), int(exit_steps)
+
+
+def _check_stone(k: int, Lk: float, Wk: float, side: int, lateral: float, reach: bool) -> None:
+    """Refuse stone ``k`` (0-based; ``Lk``, ``Wk`` m, on the ``side`` foot, lateral step
+    ``lateral`` m) when the legs would cross or, with ``reach``, beyond the reach limit."""
+    if side * lateral < MIN_LATERAL - 1e-12:
+        raise ProfileError(
+            f"W[{k}]: W = {Wk:+.3f} m on stone {k + 1} ({'left' if side > 0 else 'right'}"
+            f" foot) gives a lateral step of {lateral:+.3f} m: the legs would cross"
+            f" (need side*(side*w + W) >= {MIN_LATERAL} m)"
+        )
+    hx, hy = STONE_HALF_SIZE
+    if reach and not REACH_L[0] - hx <= Lk <= REACH_L[1] + hx:
+        raise ProfileError(
+            f"L[{k}]: L = {Lk:g} m on stone {k + 1} is beyond the reach limit: a stone "
+            f"is reachable for L in [{REACH_L[0] - hx:g}, {REACH_L[1] + hx:g}] m (step "
+            f"limits L in [{REACH_L[0]:g}, {REACH_L[1]:g}] m (21) plus the {hx:g} m box "
+            "half length)"
+        )
+    if reach and side * Wk > REACH_W_OUT + hy + 1e-12:
+        raise ProfileError(
+            f"W[{k}]: W = {Wk:+g} m on stone {k + 1} is beyond the reach limit: the "
+            f"outward lateral deviation is at most {REACH_W_OUT + hy:g} m (W_l_max = "
+            f"{REACH_W_OUT:g} m (23) plus the {hy:g} m box half width)"
+        )
 
 
 def profile_I_cases() -> list[tuple[float, float]]:
