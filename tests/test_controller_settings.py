@@ -1,4 +1,4 @@
-"""``experiments/controller_settings.py``: every study holds the shipped loop as a row, and
+"""``footstep_studies.controller_settings``: every study holds the shipped loop as a row, and
 bad input is one argparse error."""
 
 import subprocess
@@ -8,21 +8,16 @@ from pathlib import Path
 import pytest
 
 import footstep_opt.sim.loop as loop
+from footstep_studies import controller_settings as cs
 
 ROOT = Path(__file__).resolve().parent.parent
-SCRIPT = ROOT / "experiments" / "controller_settings.py"
-
-
-@pytest.fixture(scope="module")
-def cs(load_experiment):
-    return load_experiment("controller_settings")
 
 
 def _shipped(cs) -> tuple:
     return tuple(cs.shipped_settings()[k] for k in cs.KEYS)
 
 
-def test_shipped_settings_read_the_loop(cs, monkeypatch) -> None:
+def test_shipped_settings_read_the_loop(monkeypatch) -> None:
     monkeypatch.setattr(loop, "MUJOCO_SWING_FRAME", "pelvis")
     monkeypatch.setattr(loop, "MUJOCO_HEIGHT_WEIGHT", 123.0)
     got = cs.shipped_settings()
@@ -34,7 +29,7 @@ def test_shipped_settings_read_the_loop(cs, monkeypatch) -> None:
 @pytest.mark.parametrize(
     "study", ["gait", "arms", "height", "load", "swing", "frame", "arrival", "angmom"]
 )
-def test_every_study_has_the_shipped_loop_as_a_row(cs, study: str) -> None:
+def test_every_study_has_the_shipped_loop_as_a_row(study: str) -> None:
     """A study holds the loop as shipped, once (its first row, except where the docs cite
     the rows by index and the selection came later: ``height``, whose first row is the
     weight shipped before round 8, and ``arms`` and ``angmom``, whose first rows are the
@@ -63,11 +58,17 @@ def test_every_study_has_the_shipped_loop_as_a_row(cs, study: str) -> None:
 )
 def test_bad_arguments_are_one_error(tmp_path: Path, args: list[str]) -> None:
     r = subprocess.run(
-        [sys.executable, str(SCRIPT), str(tmp_path / "out.json"), *args],
+        [
+            sys.executable,
+            "-m",
+            "footstep_studies.controller_settings",
+            str(tmp_path / "out.json"),
+            *args,
+        ],
         capture_output=True,
         text=True,
         cwd=ROOT,
-        env={"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin"},
+        env={"PATH": "/usr/bin:/bin"},  # python -m from the root: no PYTHONPATH
         timeout=120,
     )
     assert r.returncode == 2

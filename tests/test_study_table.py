@@ -1,14 +1,11 @@
-"""``experiments/study_table.py``: episode-by-episode comparison of study rows."""
+"""``footstep_studies.study_table``: episode-by-episode comparison of study rows."""
 
 import json
 from pathlib import Path
 
 import pytest
 
-
-@pytest.fixture(scope="module")
-def st(load_experiment):
-    return load_experiment("study_table")
+from footstep_studies import study_table as st
 
 
 def _row(done: dict[int, bool], **setting) -> dict:
@@ -20,7 +17,7 @@ def _row(done: dict[int, bool], **setting) -> dict:
     return {**setting, "episodes_detail": eps}
 
 
-def test_won_lost_and_the_exact_sign_test(st) -> None:
+def test_won_lost_and_the_exact_sign_test() -> None:
     ref = _row({s: s < 1005 for s in range(1000, 1020)}, z_tube=0.0)
     # wins 1005-1010 (6), loses 1000 (1): p = 2 * P(X <= 1 | n = 7) = 2 * 8 / 128
     row = _row({s: 1001 <= s <= 1010 for s in range(1000, 1020)}, z_tube=1.0)
@@ -33,12 +30,12 @@ def test_won_lost_and_the_exact_sign_test(st) -> None:
     assert same["won"] == same["lost"] == [] and same["p"] == 1.0
 
 
-def test_different_episode_sets_are_refused(st) -> None:
+def test_different_episode_sets_are_refused() -> None:
     with pytest.raises(ValueError, match="different episodes"):
         st.paired(_row({1000: True}), _row({1001: True}))
 
 
-def test_table_names_settings_and_reference(st, tmp_path: Path) -> None:
+def test_table_names_settings_and_reference(tmp_path: Path) -> None:
     a, b = tmp_path / "a.json", tmp_path / "b.json"
     a.write_text(json.dumps([_row({1000: False, 1001: True}, z_tube=0.0)]))
     b.write_text(json.dumps([_row({1000: True, 1001: True}, z_tube=2.0)]))
@@ -50,7 +47,7 @@ def test_table_names_settings_and_reference(st, tmp_path: Path) -> None:
         st.table([a, b], ref_index=3)
 
 
-def test_a_field_the_reference_predates_counts_at_its_old_value(st) -> None:
+def test_a_field_the_reference_predates_counts_at_its_old_value() -> None:
     ref = _row({1000: True}, swing_w=100.0)  # written before "arms" existed
     same = _row({1000: True}, swing_w=100.0, arms="fixed", angmom_w=0.0)
     armed = _row({1000: True}, swing_w=100.0, arms="actuated", angmom_w=0.3)

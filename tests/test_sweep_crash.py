@@ -136,14 +136,9 @@ def test_lock_is_reentrant_for_its_own_process(tmp_path):
 
 @pytest.mark.slow
 def test_sigkill_at_random_moments_then_resume(tmp_path):
-    """Three SIGKILLs of a running sweep (the full 20 in experiments/kill_resume.py)."""
-    import importlib.util
+    """Three SIGKILLs of a running sweep (the full 20 in footstep_studies.kill_resume)."""
+    from footstep_studies.kill_resume import kill_and_resume
 
-    path = Path(__file__).resolve().parents[1] / "experiments" / "kill_resume.py"
-    spec = importlib.util.spec_from_file_location("kill_resume", path)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    kill_and_resume = mod.kill_and_resume
     ref_doc = run_sweep(prepare_all(_specs(N_KILL_SEEDS)), tmp_path / "ref", progress=False)
     out = tmp_path / "killed"
     report = kill_and_resume(

@@ -2,7 +2,7 @@
 # Every MuJoCo result of docs/results.md section 0 and the README, re-measured with the
 # shipped model and loop settings (scored courses: measurement only, nothing is chosen here).
 #
-#   bash experiments/mujoco_study.sh OUT [A|B|all]
+#   bash footstep_studies/mujoco_study.sh OUT [A|B|all]
 #
 # Two streams for a 2-core machine: A (the seed sweeps, both planners, about 1.5 h) and B (the single
 # courses, the paper command, every backend, the ALIP-QP's tuning protocol and the ankle
@@ -29,7 +29,7 @@ stream_b() {
   for L in 0.2 0.3 0.4 0.5; do
     footstep-opt run $MJ --profile flat --L $L --out "$OUT/flat$L"
   done
-  footstep-opt run $MJ --profile experiments/push_no150.toml --out "$OUT/no150"
+  footstep-opt run $MJ --profile footstep_studies/push_no150.toml --out "$OUT/no150"
   footstep-opt run $MJ --profile push --out "$OUT/push"
   footstep-opt run $MJ --profile push --ankle on --out "$OUT/push_ankle"
   footstep-opt compare --out "$OUT/compare"
@@ -38,7 +38,7 @@ stream_b() {
   footstep-opt tune --out "$OUT/tune" --workers 1
   footstep-opt paper --sim mujoco --workers 1 --out "$OUT/paper_mujoco"
   footstep-opt sweep --sim mujoco --profile II,push --planner mpc --backend $ALL --ankle off,on --seeds 0:1 --workers 1 --out "$OUT/mj_backends"
-  python experiments/ankle_band.py --seeds 10 --workers 1 --out "$OUT/ankle_band"
+  python -m footstep_studies.ankle_band --seeds 10 --workers 1 --out "$OUT/ankle_band"
 }
 
 case "$STREAM" in

@@ -2,11 +2,11 @@
 
 Usage::
 
-    python experiments/loop_speed.py --out DIR [--rounds 3] [--L 0.3]
+    python -m footstep_studies.loop_speed --out DIR [--rounds 3] [--L 0.3]
         [--tree NAME=PATH ...]
 
 Runs ``footstep-opt run --sim mujoco --profile flat --planner mpc --backend ipopt`` (the
-command of issue 9's real-time criterion) once per tree and round, the trees alternated
+command of the real-time criterion, docs/loops.md) once per tree and round, the trees alternated
 within each round so that a change in the machine's speed falls on all of them alike. A
 tree is a source checkout (a ``git worktree`` at the commit to measure) put first on
 ``PYTHONPATH``; without ``--tree`` the installed package is measured. Each episode runs in
@@ -17,7 +17,8 @@ Prints, per tree, the real-time factor (median, min, max over the rounds), the m
 time per 1 ms tick and its parts (``summary.json``'s ``timing_us_per_tick``), and the ratio
 of its median real-time factor to the first tree's: the figure that carries over to a
 machine of another speed. Writes ``DIR/loop_speed.json``. A machine shared with other work
-gives meaningless absolute figures: run it alone.
+gives meaningless absolute figures: run it alone. Feeds docs/loops.md (the loop's
+real-time factor and its per-tick parts).
 """
 
 from __future__ import annotations

@@ -2,14 +2,15 @@
 
 Usage::
 
-    python experiments/qp_candidates.py DIR_OR_CSV [...] [--by-course]
+    python -m footstep_studies.qp_candidates DIR_OR_CSV [...] [--by-course]
 
 Reads the ``episodes.csv`` of one or more ``footstep-opt sweep --planner qp --qp-weights
 A,B,...`` runs and scores each candidate (``--qp-weights`` / ``--qp-target``) as ``footstep-opt
 tune`` does (:func:`footstep_opt.experiments.tune.score`: episodes completed, mean fraction
 of stones reached, mean RMSE of the completed ones), best first by the protocol's rank.
 ``--by-course`` adds one line per candidate and course. Used to check the protocol's
-selection on tuning-type courses beyond its own confirmation set (``docs/backends.md``).
+selection on tuning-type courses beyond its own confirmation set: the check that led to
+the tuning set's sideways courses (docs/baseline.md, "Tuning protocol").
 """
 
 from __future__ import annotations

@@ -5,7 +5,7 @@ thousand times the last. After a push that makes the MPC myopic: in the ROM the 
 without its -150 N push is lost at stone 24 for every horizon 3-8 (docs/results.md),
 though the oracle recovers both lateral pushes from the nominal gait; the step times then
 alternate between the bounds while the errors grow. This study measures the base on
-courses that no result uses (docs/results.md, "The step weight base"):
+courses that no result uses (docs/decisions.md, "The step weight base"):
 
 * ``pushed``: Profile II, tuning seeds 1000-1039, ``random:2:25:100`` (the push sweep's
   pushes, drawn from the tuning seeds);
@@ -17,8 +17,11 @@ the ALIP-MPC on IPOPT in the ROM, every other option at its default. Rule (fixed
 running): the most completed of the 120 episodes; ties go to the smaller median RMSE of
 the unpushed episodes. The study fits nothing else and reads no scored course.
 
-Usage: ``PYTHONPATH=. python experiments/planner_beta.py OUT.json [--bases 10,5,3,2,1,0.5,0.25,0.1]
-[--workers 2]`` (about 1.5 min per base on 2 cores).
+Usage: ``python -m footstep_studies.planner_beta OUT.json [--bases 10,5,3,2,1,0.5,0.25,0.1]
+[--workers 2]`` (about 1.5 min per base on 2 cores). Its choice, 0.5, is the planner's
+default (``planner.BEST_BETA_BASE``); the script sets each candidate base explicitly, so it
+reproduces the study unchanged. Feeds docs/decisions.md, "The step weight base";
+:mod:`footstep_studies.plot_beta` draws it.
 """
 
 from __future__ import annotations

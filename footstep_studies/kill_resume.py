@@ -1,7 +1,7 @@
 """Kill a running sweep with SIGKILL at random moments, resume it each time, and compare
 with an uninterrupted sweep: every episode exactly once, the same aggregate.
 
-    python experiments/kill_resume.py --kills 20 --seeds 60 --out runs/kill_resume
+    python -m footstep_studies.kill_resume --kills 20 --seeds 60 --out runs/kill_resume
 
 A small fast reduced-order sweep (Profile II, ALIP-MPC on ``sqp-osqp``, the first 2 stones,
 seeds ``0..seeds-1``) runs as ``python -m footstep_opt.cli sweep ...`` in a subprocess; once
@@ -12,6 +12,8 @@ start-up, whatever the machine's speed), then started again on the same director
 uninterrupted reference sweep runs in ``OUT/reference``. The aggregates are compared
 without their wall-time fields (``solve_ms_median``, ``solve_ms_p99``: solve times differ
 between any two runs); every other field must be identical. Exit status 0 when they are.
+Feeds docs/results.md, "Sweeps under crashes"; ``tests/test_sweep_crash.py`` runs it with
+3 kills.
 """
 
 from __future__ import annotations

@@ -3,7 +3,7 @@
 ``MUJOCO_COM_HEIGHT`` (the CoM height the walker holds) and ``MUJOCO_SWING_FOLLOW`` (the
 swing foot's lift-off velocity as a fraction of the CoM velocity) are controller settings
 of ``footstep_opt/sim/loop.py``. This study makes their choice a declared procedure on
-courses that are not scored (docs/mujoco.md, round 7):
+courses that are not scored (docs/decisions.md, the MuJoCo controller settings):
 
 * for every candidate pair, calibrate the model with it (``footstep-opt calibrate``'s
   fit: the model depends on the gait; ``--walks 1 --rounds 2``, no tracking walks: the
@@ -16,9 +16,9 @@ courses that are not scored (docs/mujoco.md, round 7):
 ``--study height`` chooses ``MUJOCO_HEIGHT_WEIGHT`` (the whole-body QP's pelvis-height
 weight, :data:`HEIGHT_CANDIDATES`) the same way, at the shipped CoM height and follow, on
 the 14 episodes above plus the pushed tuning set, Profile II seeds 1000-1019 with
-``random:2:25:100`` (the pushes of issue 9's push sweep, drawn from the tuning seeds):
+``random:2:25:100`` (the pushes of the MuJoCo push sweep, drawn from the tuning seeds):
 the weight acts where a stance foot unloads, which unpushed courses rarely show
-(docs/mujoco.md, round 7). Rule (fixed before running): the most completed of the 34;
+(docs/decisions.md). Rule (fixed before running): the most completed of the 34;
 ties go to the smaller median model residual of the unpushed episodes (a pushed step's
 residual holds the push).
 
@@ -43,11 +43,15 @@ horizontal reference reaches its target, :data:`ARRIVAL_CANDIDATES`) the same wa
 ``--study angmom`` ``MUJOCO_ANGMOM_WEIGHT`` (a centroidal angular-momentum task in the
 whole-body QP, :data:`ANGMOM_CANDIDATES`).
 
-Usage: ``PYTHONPATH=. python experiments/controller_settings.py OUT.json [I,J,...]
+Usage: ``python -m footstep_studies.controller_settings OUT.json [I,J,...]
 [--study gait|arms|height|load|swing|frame|arrival|angmom] [--pushed-seeds 1000:1020]`` (the
 candidates' indices; default all; ``--pushed-seeds``: a larger pushed tuning set; about 7 min per
-candidate on the shared 2-core machine, 15 min with ``--study height``, ``load``,
+candidate on a 2-core machine, 15 min with ``--study height``, ``load``,
 ``swing``, ``frame``, ``arrival`` or ``angmom``).
+
+Feeds docs/decisions.md: the shipped CoM height and swing follow, height weight, stance
+load, swing weight and the actuated arms with the momentum task; the swing frame, the
+earlier arrival and the momentum task alone were measured and not kept.
 """
 
 from __future__ import annotations
@@ -78,7 +82,7 @@ LOAD_CANDIDATES = [0.0, 0.2, 0.4]
 
 ANGMOM_CANDIDATES = [0.0, 0.3, 1.0]
 """Weights of the whole-body QP's centroidal angular-momentum task (``--study angmom``); the
-second (0.3, with the actuated arms) is shipped since session 15, the first (off) before."""
+second (0.3, with the actuated arms) is shipped, the first (off) was before."""
 
 ARRIVAL_CANDIDATES = [1.0, 0.9, 0.8]
 """Phases at which the swing foot's horizontal reference reaches its target (``--study
@@ -86,16 +90,16 @@ arrival``); the first is shipped."""
 
 ARMS_CANDIDATES = [("fixed", 0.0), ("actuated", 0.0), ("actuated", 0.3), ("actuated", 1.0)]
 """(arms, angular-momentum weight) pairs (``--study arms``): Digit's actuated arms, alone and
-with the momentum task that can now swing them; the third is shipped (since session 15; the
-first before)."""
+with the momentum task that can now swing them; the third is shipped (the first was
+before)."""
 
 FRAME_CANDIDATES = ["world", "pelvis"]
 """Frames of the swing-foot position task (``--study frame``); the first is shipped."""
 
 SWING_CANDIDATES = [100.0, 300.0, 1000.0, 30.0, 50.0]
 """Swing-task position weights (``--study swing``); the first is shipped. 30 and 50 were
-added in session 12, after 300 and 1000 had lost to 100 (and the planner's default step
-weight base had become 0.5: the shipped 100 is re-run with it)."""
+added after 300 and 1000 had lost to 100 (and the planner's default step weight base had
+become 0.5: the shipped 100 is re-run with it)."""
 
 
 FLAT_L = (0.2, 0.3, 0.4, 0.5)

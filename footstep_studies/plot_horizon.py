@@ -1,6 +1,9 @@
 """Success rate against the horizon N on Profile II (ROM), with the oracle's viable band.
 
-Usage: python experiments/plot_horizon.py AGGREGATE.json VIABILITY.csv OUT_PREFIX
+Usage: python -m footstep_studies.plot_horizon AGGREGATE.json VIABILITY.csv OUT_PREFIX
+
+Reads the horizon sweep and the oracle of ``footstep_studies/rom_study.sh``; draws the
+success-against-horizon figure of docs/results.md.
 """
 
 import sys

@@ -8,9 +8,10 @@ unnoticed. This study walks tuning courses with the arms actuated and records, e
 between every arm geom and every leg geom and the torso, to decide whether arm contact
 pairs are needed.
 
-Usage: ``PYTHONPATH=. python experiments/arm_clearance.py [--angmom 0.3] [--seeds 1000:1004]
+Usage: ``python -m footstep_studies.arm_clearance [--angmom 0.3] [--seeds 1000:1004]
 [--every 10]``: flat L = 0.5 and Profile II tuning seeds with ``random:2:25:100``. Prints per
-pair the least distance and the share of sampled ticks below 0.
+pair the least distance and the share of sampled ticks below 0. Feeds docs/loops.md (the
+arm contact pairs of ``footstep_opt/sim/model.py``).
 """
 
 from __future__ import annotations

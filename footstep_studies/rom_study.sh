@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # The reduced-order study behind docs/results.md: every planner, backend and option set
 # on the ALIP closed loop. About 1.5 h on 2 cores; each sweep resumes if interrupted.
+# Run from the repository root: bash footstep_studies/rom_study.sh
 set -euo pipefail
 W=${WORKERS:-2}
 ALL=ipopt,sqp-osqp,sqp-clarabel,mccormick-osqp,mccormick-clarabel,fixed-timing-osqp
@@ -21,4 +22,4 @@ footstep-opt sweep --sim rom --profile II --planner mpc,qp --backend ipopt --hor
 footstep-opt sweep --sim rom --profile II --planner mpc --backend ipopt --z-target next,paper --z-bounds soft,hard --stones exact,paper --seeds 0:100 --workers $W --out runs/rom_II_options
 footstep-opt sweep --sim rom --profile II --planner mpc --backend sqp-osqp-rti --seeds 0:200 --workers $W --out runs/rom_II_rti
 for p in II III IV; do footstep-opt viability --profile $p --seeds 0:200 --workers $W --out runs/viab_$p; done
-python experiments/plot_horizon.py runs/rom_II_horizon/aggregate.json runs/viab_II/viability.csv runs/fig_success_vs_horizon
+python -m footstep_studies.plot_horizon runs/rom_II_horizon/aggregate.json runs/viab_II/viability.csv runs/fig_success_vs_horizon

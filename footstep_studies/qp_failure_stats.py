@@ -1,12 +1,13 @@
-"""Success and failing stone per planner variant from sweep CSVs (docs/results.md, ALIP-QP).
+"""Success and failing stone per planner variant from sweep CSVs (ALIP-QP against ALIP-MPC).
 
-Usage: python experiments/qp_failure_stats.py DIR/episodes.csv [...]
+Usage: python -m footstep_studies.qp_failure_stats DIR/episodes.csv [...]
 
 Per (profile, planner and horizon, QP weights, QP target, ankle strategy): episodes,
 completed, and the failing stone (``failure.step``, the 1-based stone of the failed step; a
 completed episode counts as n_stones + 1) as median and quartiles, and the fraction of
 episodes that reach stone 14 (fail there or later, or complete: at least as far as the
-paper's ALIP-QP on Profile II).
+paper's ALIP-QP on Profile II). Feeds the ALIP-QP tables of docs/baseline.md and
+docs/results.md.
 """
 
 import csv

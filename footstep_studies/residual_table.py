@@ -1,14 +1,15 @@
 """Success, step error and model residual per group of a MuJoCo sweep (docs/results.md).
 
-Usage: ``python experiments/residual_table.py DIR/episodes.csv [--against OTHER.csv]``
+Usage: ``python -m footstep_studies.residual_table DIR/episodes.csv [--against OTHER.csv]``
 
 Per (planner, profile, ankle strategy): completed episodes, the RMSE median of the completed
 ones, the median and max of ``model_residual_rms_m`` per axis (m) and the number of
-episodes at or below 0.01 m on both axes (issue 9's bound), and the residual RMS pooled over
-every step of the completed episodes (from their RMS and step counts: exact when, as on one
-profile, every completed episode has the same number of steps). ``--against``: also list the
+episodes at or below 0.01 m on both axes (the residual bound of docs/loops.md), and the
+residual RMS pooled over every step of the completed episodes (from their RMS and step
+counts: exact when, as on one profile, every completed episode has the same number of
+steps). ``--against``: also list the
 episodes (planner, profile, seed) whose outcome or RMSE differs between the two files, as
-for a sweep with and without ``--ankle on``.
+for a sweep with and without ``--ankle on``. Feeds the MuJoCo tables of docs/results.md.
 """
 
 from __future__ import annotations

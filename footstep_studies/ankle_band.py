@@ -5,9 +5,11 @@ Runs ALIP-MPC (IPOPT) with ``--ankle on`` on the push test (seed 0) and on Profi
 parallel, and prints one Markdown row per setting: push test outcome, Profile III success,
 RMSE median over completed episodes and the median time the ankle was active.
 
-    python experiments/ankle_band.py --seeds 10 --workers 2 --out runs/ankle_band
+    python -m footstep_studies.ankle_band --seeds 10 --workers 2 --out runs/ankle_band
 
-Writes ``DIR/ankle_band.csv`` (one row per episode) and ``DIR/ankle_band.md``.
+Writes ``DIR/ankle_band.csv`` (one row per episode) and ``DIR/ankle_band.md``. Feeds
+docs/decisions.md, "The ankle strategy's dead band and CoP limit" (the shipped band and
+limit).
 """
 
 from __future__ import annotations

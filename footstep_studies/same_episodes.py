@@ -2,7 +2,7 @@
 
 Usage::
 
-    python experiments/same_episodes.py REF NEW
+    python -m footstep_studies.same_episodes REF NEW
 
 ``REF`` and ``NEW`` are two ``run --out`` directories, two directories of them, or two
 sweep ``episodes.csv`` files (or sweep directories holding one).
@@ -18,7 +18,8 @@ Fields that measure the machine are left out (wall time, solve times, real-time 
 per-tick timing, provenance) and so is the model file's path. Used to check that a speed
 change (the whole-body controller's per-tick work, say) leaves the physics unchanged, so
 that the results measured before it still stand. Exit status 1 when any episode differs
-or the two share none.
+or the two share none. The check of docs/reproducing.md (the same inputs give the same
+episodes).
 """
 
 from __future__ import annotations

@@ -1,8 +1,10 @@
-"""Completed tuning episodes against the MPC's step weight base (ROM, experiments/planner_beta.py).
+"""Completed tuning episodes against the MPC's step weight base (ROM).
 
-Usage: ``python experiments/plot_beta.py STUDY.json [STUDY.json ...] OUT_PREFIX`` (writes
+The study's output comes from :mod:`footstep_studies.planner_beta`.
+
+Usage: ``python -m footstep_studies.plot_beta STUDY.json [STUDY.json ...] OUT_PREFIX`` (writes
 ``OUT_PREFIX.png`` and ``.pdf``; several study files are merged, a base measured twice keeps
-its last row).
+its last row). Draws the figure of docs/decisions.md, "The step weight base".
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """Paired comparison of tuning-study rows against a reference row.
 
-The studies (``experiments/controller_settings.py``, ``experiments/planner_settings.py``)
+The studies (:mod:`footstep_studies.controller_settings`, :mod:`footstep_studies.planner_settings`)
 walk every candidate over the same tuning episodes, so two candidates are compared episode
 by episode: the episodes one completes and the other does not (won / lost) decide, and the
 exact two-sided sign test on them says whether the difference is more than the courses'
@@ -8,9 +8,10 @@ noise (``p``: the chance of a split at least as uneven if either is equally like
 discordant episode). With 20 pushed seeds and five or so completed, a difference of one or
 two episodes has p = 1.0 or 0.5: such a row ties with its reference.
 
-Usage: ``PYTHONPATH=. python experiments/study_table.py REF.json [OTHER.json ...] [--ref I]``
+Usage: ``python -m footstep_studies.study_table REF.json [OTHER.json ...] [--ref I]``
 (result files of the studies; the reference is row ``I``, default 0, of the first file;
-every row of every file is compared with it). Prints a markdown table.
+every row of every file is compared with it). Prints a markdown table: the won / lost
+columns of the study tables in docs/decisions.md.
 """
 
 from __future__ import annotations
@@ -21,8 +22,8 @@ from pathlib import Path
 
 from scipy.stats import binomtest
 
-from experiments.controller_settings import KEYS
-from experiments.planner_settings import STUDIES as PLANNER_STUDIES
+from footstep_studies.controller_settings import KEYS
+from footstep_studies.planner_settings import STUDIES as PLANNER_STUDIES
 
 SETTING_KEYS = (*KEYS, *(option for option, _ in PLANNER_STUDIES.values()))
 """Row fields that name a candidate's setting: the studies' loop and planner settings."""

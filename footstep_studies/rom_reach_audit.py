@@ -1,4 +1,4 @@
-"""Would Digit's legs reach the ROM's footholds? (docs/mujoco.md, round 9)
+"""Would Digit's legs reach the ROM's footholds? (docs/results.md)
 
 Walks ROM episodes (the ALIP-MPC on IPOPT, Profile II, optional random pushes) and, at
 every touchdown, measures the horizontal distance from each hip to its foot: the landing
@@ -10,8 +10,9 @@ ROM as the ALIP of height H (m) and Digit's mass (the calibrated robot: 0.822 m)
 the ROM's default ALIP. Fits nothing; meant for tuning seeds, or for scored seeds as a
 measurement.
 
-Usage: ``python experiments/rom_reach_audit.py [--seeds 1000:1020] [--pushes
-random:2:25:100|none] [--height 0.822]``.
+Usage: ``python -m footstep_studies.rom_reach_audit [--seeds 1000:1020] [--pushes
+random:2:25:100|none] [--height 0.822]``. Feeds docs/results.md ("The ROM does not cross
+by steps Digit could not take", "The ROM as the robot's ALIP").
 """
 
 from __future__ import annotations
@@ -29,7 +30,7 @@ HIP_Y = 0.091
 """Lateral offset of Digit's hip-pitch joints from the pelvis centre, m (digit.xml)."""
 HIP_Z = 0.81
 """Height of the hips above the ground while walking, m (the MuJoCo loop on tuning seeds
-1000 and 1038 with pushes: 0.80-0.83 m; round 9)."""
+1000 and 1038 with pushes: 0.80-0.83 m)."""
 LEG = 0.90
 """Hip-pitch joint to sole with the knee at its straight limit (0.91 m) less 1 cm, m."""
 MASS = 47.96

@@ -2,7 +2,7 @@
 
 The MuJoCo robot's pushed failures land a few millimetres outside the stone on the fastest
 steps after a push, from plans on the box corner, where the ROM lands on every target
-(docs/mujoco.md, rounds 10 and 11). Each study varies one
+(docs/loops.md). Each study varies one
 :class:`~footstep_opt.planner.PlannerOptions` field (:data:`STUDIES`), the shipped model
 and loop otherwise:
 
@@ -15,16 +15,17 @@ and loop otherwise:
     step-to-step residual RMS (0: none, shipped), so that plans keep room for the robot's
     departure from the model.
 
-Every candidate walks the tuning episodes of ``experiments/controller_settings.py``: flat
+Every candidate walks the tuning episodes of :mod:`footstep_studies.controller_settings`: flat
 ground L = 0.2-0.5, Profile II seeds 1000-1009 unpushed, and seeds ``--pushed-seeds``
 (default 1000-1019) with ``random:2:25:100`` (``controller_settings.evaluate``). Rule
 (fixed before running): the most completed episodes; ties go to the shipped value (the
 first candidate), then to the smaller change from it. No scored course is used. Prints one
 line per episode; writes ``OUT.json``.
 
-Usage: ``PYTHONPATH=. python experiments/planner_settings.py OUT.json [I,J,...]
+Usage: ``python -m footstep_studies.planner_settings OUT.json [I,J,...]
 [--study reach|tube] [--pushed-seeds 1000:1020]`` (indices into the study's candidates;
-about 15 min per candidate on one core).
+about 15 min per candidate on one core). Feeds docs/decisions.md: neither option was kept
+(the shipped ``swing_reach_acc = inf``, ``z_tube = 0``).
 """
 
 from __future__ import annotations
@@ -34,12 +35,12 @@ import json
 import math
 from collections.abc import Iterable
 
-from experiments.controller_settings import (
+from footstep_opt.sim.calibration import load_model
+from footstep_studies.controller_settings import (
     evaluate,
     parse_pushed_seeds,
     pushed_seeds_arg,
 )
-from footstep_opt.sim.calibration import load_model
 
 STUDIES: dict[str, tuple[str, list[float]]] = {
     "reach": ("swing_reach_acc", [math.inf, 40.0, 20.0, 10.0]),

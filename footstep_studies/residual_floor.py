@@ -1,5 +1,5 @@
-"""What the MuJoCo loop's model residual is made of (issue 9: "if a floor remains, show
-what it is made of").
+"""What the MuJoCo loop's model residual is made of (the part of it that remains above the
+1 cm bound: bias, spread, and what the gait explains).
 
 For each ``steps.csv`` given (``footstep-opt run --sim mujoco ...``), per axis:
 
@@ -12,9 +12,10 @@ For each ``steps.csv`` given (``footstep-opt run --sim mujoco ...``), per axis:
 
 Descriptive only: nothing here is fitted into the shipped model.
 
-Usage: ``python experiments/residual_floor.py STEPS.csv [STEPS.csv ...] [--pool]
+Usage: ``python -m footstep_studies.residual_floor STEPS.csv [STEPS.csv ...] [--pool]
 [--cross]``; ``--pool`` also fits all steps together, ``--cross`` fits each file's
-regression on the other files' steps (out of sample).
+regression on the other files' steps (out of sample). Feeds docs/loops.md (the model
+residual).
 """
 
 from __future__ import annotations
