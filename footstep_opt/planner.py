@@ -6,7 +6,7 @@ a :class:`~footstep_opt.types.PlannerInput`. Each call builds one
 hands it to a backend compiled once (kept alive across calls and episodes, warm-started
 from the previous solution, shifted by one step after a touchdown).
 
-Options the paper leaves open (DESIGN.md, "Findings"), compared by the sweeps:
+Options the paper leaves open (docs/decisions.md), compared by the sweeps:
 
 ``z_target``
     ``"next"``: the target of ``z^k`` (the initial DCM of step k+1) is the nominal DCM
@@ -77,8 +77,8 @@ REFERENCE_BACKEND = "sqp-osqp"
 BEST_BETA_BASE = 0.5
 """The default step weight base, ``beta^k = 0.5^(4-k)``: chosen on ROM tuning courses
 (Profile II seeds 1000-1039 pushed and unpushed, a straight pushed course) by
-``experiments/planner_beta.py`` with a rule fixed before running (docs/results.md, "The
-step weight base"). The paper's 10 loses pushed courses in the ROM."""
+``footstep_studies.planner_beta`` with a rule fixed before running (docs/decisions.md,
+"The step weight base"). The paper's 10 loses pushed courses in the ROM."""
 
 MIN_REMAINING = 0.002
 """Shortest time left before a touchdown the planner may keep, s (two control ticks)."""

@@ -2,8 +2,8 @@
 carry it under ``"provenance"``.
 
 Outcomes of the MuJoCo loop are deterministic on one machine, but a pushed episode's can
-differ between machines (the same tuning-set command counted one pushed episode more in
-session 13 than in session 12, docs/mujoco.md round 10), so a number is reproducible only
+differ between machines (the same tuning-set command has counted one pushed episode more
+on one machine than on another, docs/reproducing.md), so a number is reproducible only
 together with the stack it was measured on.
 """
 

@@ -72,7 +72,7 @@ N_STONES = 32
 """Stones per random / constant profile (Table I)."""
 
 EXIT_STEPS = 2
-"""Exit steps after the last stone (DESIGN.md: two steps onto the exit strip)."""
+"""Exit steps after the last stone: two steps onto the exit strip (docs/courses.md)."""
 
 EXIT_LENGTHS = (0.2, 0.0)
 """Forward steps of the exit steps, m (a step beyond these has L = 0)."""

@@ -8,7 +8,7 @@ Usage::
 Runs ``footstep-opt run --sim mujoco --profile flat --planner mpc --backend ipopt`` (the
 command of the real-time criterion, docs/loops.md) once per tree and round, the trees alternated
 within each round so that a change in the machine's speed falls on all of them alike. A
-tree is a source checkout (a ``git worktree`` at the commit to measure) put first on
+tree is a source checkout (at the commit to measure) put first on
 ``PYTHONPATH``; without ``--tree`` the installed package is measured. Each episode runs in
 its own process from ``DIR`` (not from a source tree, whose package would shadow the
 path).

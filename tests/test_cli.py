@@ -1,4 +1,5 @@
-"""The footstep-opt command line: contracts of DESIGN.md and one-line errors."""
+"""The footstep-opt command line: its contracts (docs/cli.md, docs/outputs.md) and one-line
+errors."""
 
 import csv
 import json

@@ -32,8 +32,8 @@ def test_shipped_settings_read_the_loop(monkeypatch) -> None:
 def test_every_study_has_the_shipped_loop_as_a_row(study: str) -> None:
     """A study holds the loop as shipped, once (its first row, except where the docs cite
     the rows by index and the selection came later: ``height``, whose first row is the
-    weight shipped before round 8, and ``arms`` and ``angmom``, whose first rows are the
-    fixed arms and no momentum task shipped before session 15); every other row differs
+    weight shipped before it, and ``arms`` and ``angmom``, whose first rows are the fixed
+    arms and no momentum task shipped before them); every other row differs
     from it in the one setting the study is about."""
     cands = cs.candidates(study)
     shipped = _shipped(cs)

@@ -1,4 +1,5 @@
-"""The ``footstep-opt`` command line (contracts in DESIGN.md).
+"""The ``footstep-opt`` command line (its contracts are documented in docs/cli.md and
+docs/outputs.md).
 
 One module per group of sub-commands, each with a ``register(sub)``:
 :mod:`~footstep_opt.cli.solvers` (``solve``, ``bench``), :mod:`~footstep_opt.cli.episodes`

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 
@@ -19,6 +20,18 @@ def register(sub: argparse._SubParsersAction) -> None:
         p.add_argument(f"--grid-{name}", default=None, help="comma list (default: full grid)")
     p.add_argument("--grid-target", default=None, help="comma list of stone, gait")
     p.set_defaults(func=cmd_tune)
+
+
+def _relative_out(argv: list[str]) -> list[str]:
+    """``argv`` with the ``--out`` directory relative to the working directory: the command
+    recorded in ``alip_qp_tuned.json`` names no path of the machine it ran on."""
+    out = list(argv)
+    for i, a in enumerate(out):
+        if a == "--out" and i + 1 < len(out):
+            out[i + 1] = os.path.relpath(out[i + 1])
+        elif a.startswith("--out="):
+            out[i] = "--out=" + os.path.relpath(a[len("--out=") :])
+    return out
 
 
 def cmd_tune(args: argparse.Namespace) -> int:
@@ -43,7 +56,7 @@ def cmd_tune(args: argparse.Namespace) -> int:
             raise UserError(f"--grid-target: expected stone and/or gait, got {args.grid_target!r}")
     if args.workers < 1 or args.confirm < 1:
         raise UserError("--workers and --confirm must be at least 1")
-    command = "footstep-opt " + " ".join(sys.argv[1:]) if sys.argv[1:2] == ["tune"] else ""
+    argv = sys.argv[1:] if sys.argv[1:2] == ["tune"] else ["tune", "--out", args.out]
     doc = run_tune(
         args.out,
         grid=grid,
@@ -51,7 +64,7 @@ def cmd_tune(args: argparse.Namespace) -> int:
         mujoco=not args.no_mujoco,
         workers=args.workers,
         progress=True,
-        command=command or f"footstep-opt tune --out {args.out}",
+        command=" ".join(["footstep-opt", *_relative_out(argv)]),
     )
     table = format_scores(doc)
     out = Path(args.out)

@@ -385,7 +385,8 @@ def _f(v: Any) -> float | None:
 
 
 def aggregate(rows: list[dict[str, Any]]) -> dict[str, Any]:
-    """Group rows by (planner, backend, profile, horizon, options): DESIGN.md fields.
+    """Group rows by (planner, backend, profile, horizon, options); the fields are documented
+    in docs/outputs.md.
 
     ``profile`` is the base profile name (all seeds of Profile II together; the six
     Profile I cases separately). ``rmse_median_m`` is over completed episodes;

@@ -63,8 +63,8 @@ GRID: dict[str, list] = {
 CONSTANT_L = (0.25, 0.35, 0.45)
 CONSTANT_W = (0.0, 0.05, -0.05, 0.18, -0.18)
 """Lateral offsets per step (m) of the constant courses: straight and slightly slanted
-gaits, and sideways gaits beyond the scored Profile I's +-0.15 (since session 16: with
-W in {0, +-0.05} alone no tuning course walked sideways)."""
+gaits, and sideways gaits beyond the scored Profile I's +-0.15 (with W in {0, +-0.05}
+alone no tuning course walks sideways)."""
 RANDOM_SEEDS = range(1000, 1050)
 SCREEN_SEEDS = 10
 """Profile II seeds (the first of :data:`RANDOM_SEEDS`) of the ROM screening stage."""
@@ -80,9 +80,9 @@ CONFIRM_COURSES = (
 )
 """MuJoCo confirmation courses (profile, L, W): flat, a slanted course and the sideways
 courses of the tuning set that Digit can walk (at L = 0.25 a 0.18 m sideways step crosses
-the legs, for the ALIP-MPC too). Until session 16 only the first two: every ROM finalist
-completed both, and the selection then failed every sideways course on the robot
-(``docs/backends.md``)."""
+the legs, for the ALIP-MPC too). With the first two alone every ROM finalist completed
+both, and the selection then failed every sideways course on the robot
+(docs/baseline.md)."""
 
 
 def weights_label(alpha: tuple[float, ...]) -> str:
