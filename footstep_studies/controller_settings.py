@@ -6,7 +6,7 @@ of ``footstep_opt/sim/loop.py``. This study makes their choice a declared proced
 courses that are not scored (docs/decisions.md, the MuJoCo controller settings):
 
 * for every candidate pair, calibrate the model with it (``footstep-opt calibrate``'s
-  fit: the model depends on the gait; ``--walks 1 --rounds 2``, no tracking walks: the
+  fit: the model depends on the gait; one walk per round and two rounds, no tracking walks: the
   shipped placement margin is kept for all candidates), then walk with that model
   * flat ground, L = 0.2, 0.3, 0.4, 0.5 (20 steps each), and
   * Profile II seeds 1000-1009 (tuning seeds, no pushes);

@@ -2,7 +2,7 @@
 
 Usage::
 
-    python -m footstep_studies.loop_speed --out DIR [--rounds 3] [--L 0.3]
+    python -m footstep_studies.loop_speed --out DIR [--rounds R (3)] [--L 0.3]
         [--tree NAME=PATH ...]
 
 Runs ``footstep-opt run --sim mujoco --profile flat --planner mpc --backend ipopt`` (the
