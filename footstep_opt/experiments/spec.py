@@ -13,13 +13,16 @@ from __future__ import annotations
 
 import warnings
 from dataclasses import asdict, dataclass, field, replace
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from footstep_opt.alip import ALIPParams
 from footstep_opt.episode import EpisodeResult
 from footstep_opt.planner import PlannerOptions, build_planner, make_planner, planner_options
 from footstep_opt.rom.simulator import PlannerLike
 from footstep_opt.terrain import Course, PushSpec, make_course, parse_pushes, with_random_pushes
+
+if TYPE_CHECKING:
+    from footstep_opt.sim.calibration import LoopModel
 
 
 @dataclass(frozen=True)
@@ -191,7 +194,7 @@ class Episode:
 
     spec: EpisodeSpec
     course: Course
-    model: Any
+    model: LoopModel | None
     params: ALIPParams
     options: PlannerOptions
     qp_alpha: tuple[float, float, float, float, float] | None = None
@@ -254,8 +257,9 @@ def prepare(spec: EpisodeSpec, models: dict[tuple, Any] | None = None) -> Episod
 
     In this order: the MPC backend name and the planner options (the QP options checked
     even for an MPC spec, which then drops them), the model file (read once; for the ROM
-    only checked: it has no use for it), the pushes, the course. ``models``: loaded model
-    files by path, shared by the episodes of a sweep (filled here).
+    only checked: it has no use for it), the pushes, the course. ``models``: the loaded
+    model files by (MuJoCo loop or not, path), shared by the episodes of a sweep (filled
+    here).
 
     Raises
     ------
