@@ -111,7 +111,13 @@ def test_documented_public_names_import_from_their_paths():
     from footstep_opt.analysis.figures import plot_footprints  # noqa: F401
     from footstep_opt.analysis.viability import run_viability  # noqa: F401
     from footstep_opt.cli import UserError, main  # noqa: F401
-    from footstep_opt.experiments.spec import EpisodeSpec, run_spec  # noqa: F401
+    from footstep_opt.experiments.spec import (  # noqa: F401
+        Episode,
+        EpisodeSpec,
+        prepare,
+        run_episode,
+        run_spec,
+    )
     from footstep_opt.experiments.sweep import run_sweep  # noqa: F401
     from footstep_opt.planner import make_planner  # noqa: F401
     from footstep_opt.sim.loop import run_mujoco_episode  # noqa: F401
@@ -120,3 +126,21 @@ def test_documented_public_names_import_from_their_paths():
     for name in ("ipopt", "sqp-osqp", "mccormick-clarabel", "fixed-timing-osqp"):
         assert name in BACKENDS
         assert make_backend(name, 4, "soft", "exact") is not None
+
+
+DOCS_PAGES = ("decisions", "results", "loops", "baseline", "reproducing")
+
+
+def test_every_study_imports_and_names_the_docs_page_it_feeds():
+    """``footstep_studies`` is a package: each study imports as ``footstep_studies.NAME``
+    (``python -m`` runs it, no path set up), and its docstring says which docs page it feeds."""
+    import footstep_studies
+
+    root = Path(footstep_studies.__file__).parent
+    names = sorted(p.stem for p in root.glob("*.py") if p.stem != "__init__")
+    assert names
+    for name in names:
+        mod = importlib.import_module(f"footstep_studies.{name}")
+        doc = mod.__doc__ or ""
+        assert any(f"docs/{page}.md" in doc for page in DOCS_PAGES), name
+        assert f":mod:`~footstep_studies.{name}`" in footstep_studies.__doc__, name
