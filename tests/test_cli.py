@@ -254,3 +254,36 @@ def test_a_bad_step_weight_base_list_is_one_error(tmp_path, capsys, bad):
     assert main([*argv, "--beta-base", bad, "--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("error:") and "beta-base" in err[0]
+
+
+def test_run_and_sweep_read_the_model_file_and_the_pushes_once(tmp_path, monkeypatch):
+    """The command line checks and builds an episode once (``prepare``): ``run`` reads
+    ``--model`` and parses ``--pushes`` once, a sweep reads the model once for all its
+    episodes."""
+    import footstep_opt.experiments.spec as spec_mod
+    import footstep_opt.sim.calibration as calibration
+
+    calls = {"model": 0, "pushes": 0}
+    load_model, parse_pushes = calibration.load_model, spec_mod.parse_pushes
+
+    def counted_model(path=None):
+        calls["model"] += 1
+        return load_model(path)
+
+    def counted_pushes(text):
+        calls["pushes"] += 1
+        return parse_pushes(text)
+
+    monkeypatch.setattr(calibration, "load_model", counted_model)
+    monkeypatch.setattr(spec_mod, "parse_pushes", counted_pushes)
+    model = str(calibration.MODEL_TOML)
+    common = ["--sim", "rom", "--profile", "flat", "--steps", "2", "--model", model]
+    argv = ["run", *common, "--pushes", "random:1:10:10", "--out", str(tmp_path / "r")]
+    assert main(argv) == 0
+    assert calls == {"model": 1, "pushes": 1}
+    calls.update(model=0, pushes=0)
+    argv = ["sweep", *common, "--seeds", "0:2", "--backend", "sqp-osqp,ipopt"]
+    assert main([*argv, "--out", str(tmp_path / "s")]) == 0
+    assert calls["model"] == 1
+    with open(tmp_path / "s" / "episodes.csv", newline="") as fh:
+        assert len(list(csv.DictReader(fh))) == 4

@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING, Any
 
 from footstep_opt.alip import ALIPParams
 from footstep_opt.episode import EpisodeResult
-from footstep_opt.planner import PlannerOptions, build_planner, make_planner, planner_options
+from footstep_opt.planner import PlannerOptions, build_planner, planner_options
 from footstep_opt.rom.simulator import PlannerLike
 from footstep_opt.terrain import Course, PushSpec, make_course, parse_pushes, with_random_pushes
 
@@ -386,26 +386,15 @@ def planner_params(sim: str, model: Any = None) -> ALIPParams:
 def planner_for(spec: EpisodeSpec, model: Any = None) -> PlannerLike:
     """The planner of a spec without its course, built with its simulator's model
     (:func:`planner_params`; ``model``: the spec's :func:`loop_model` when the caller has
-    it already, else read here). Raises ValueError for an unknown planner, backend,
-    simulator or option value.
+    it already, else read here), with the options checked as :func:`prepare` checks them.
+    Raises ValueError for an unknown planner, backend, simulator or option value.
     """
     s = spec.normalized()
+    options, alpha = _planner_config(s)
     if model is None:
         model = loop_model(s)
-    return make_planner(
-        s.planner,
-        s.backend,
-        s.horizon,
-        preset=s.preset,
-        approach=s.approach,
-        params=planner_params(s.sim, model),
-        step_model=model,
-        z_target=s.z_target,
-        z_bounds=s.z_bounds,
-        stones=s.stones,
-        beta_base=s.beta_base,
-        qp_weights=s.qp_weights,
-        qp_target=s.qp_target,
+    return build_planner(
+        s.planner, s.backend, options, planner_params(s.sim, model), s.approach, model, alpha
     )
 
 
