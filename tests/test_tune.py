@@ -79,3 +79,24 @@ def test_tuned_weights_beat_khadiv_on_the_tuning_set_at_this_code(tmp_path):
     got = {c["label"]: c for c in tune._evaluate(cands, tune.tuning_set("rom"), tmp_path, 1, False)}
     assert tune.rank_key(got["tuned"]) < tune.rank_key(got["khadiv/stone"])
     assert got["tuned"]["completed"] >= got["khadiv/stone"]["completed"]
+
+
+def test_the_recorded_command_names_no_path_of_the_machine(tmp_path, monkeypatch):
+    """``tune`` records its command with the output directory relative to where it ran."""
+    import os
+
+    from footstep_opt.cli.tune import _relative_out
+
+    monkeypatch.chdir(tmp_path)
+    out = str(tmp_path / "runs" / "tune")
+    assert _relative_out(["tune", "--out", out, "--workers", "2"]) == [
+        "tune", "--out", os.path.join("runs", "tune"), "--workers", "2",
+    ]  # fmt: skip
+    assert _relative_out(["tune", f"--out={out}"]) == [
+        "tune",
+        "--out=" + os.path.join("runs", "tune"),
+    ]
+    shipped = json.loads(
+        (resources.files("footstep_opt") / "data" / "alip_qp_tuned.json").read_text()
+    )
+    assert not os.path.isabs(shipped["protocol"]["command"].split("--out ")[1].split()[0])
