@@ -6,7 +6,7 @@ a :class:`~footstep_opt.types.PlannerInput`. Each call builds one
 hands it to a backend compiled once (kept alive across calls and episodes, warm-started
 from the previous solution, shifted by one step after a touchdown).
 
-Options the paper leaves open (DESIGN.md, "Findings"), compared by the sweeps:
+Options the paper leaves open (docs/decisions.md), compared by the sweeps:
 
 ``z_target``
     ``"next"``: the target of ``z^k`` (the initial DCM of step k+1) is the nominal DCM
@@ -77,8 +77,8 @@ REFERENCE_BACKEND = "sqp-osqp"
 BEST_BETA_BASE = 0.5
 """The default step weight base, ``beta^k = 0.5^(4-k)``: chosen on ROM tuning courses
 (Profile II seeds 1000-1039 pushed and unpushed, a straight pushed course) by
-``experiments/planner_beta.py`` with a rule fixed before running (docs/results.md, "The
-step weight base"). The paper's 10 loses pushed courses in the ROM."""
+``footstep_studies.planner_beta`` with a rule fixed before running (docs/decisions.md,
+"The step weight base"). The paper's 10 loses pushed courses in the ROM."""
 
 MIN_REMAINING = 0.002
 """Shortest time left before a touchdown the planner may keep, s (two control ticks)."""
@@ -668,10 +668,33 @@ def make_planner(
     planner, so that all meet the first stone from the same state; ``"self"`` lets the
     planner plan its own approach. ``step_model``: see :class:`MPCPlanner` (both planners).
     """
+    opts = planner_options(kind, horizon, preset, **options)
+    return build_planner(kind, backend, opts, params, approach, step_model, qp_weights)
+
+
+def planner_options(
+    kind: str, horizon: int, preset: str | None = None, **options
+) -> PlannerOptions:
+    """The validated :class:`PlannerOptions` of a planner ``kind`` (``"mpc"``, ``"qp"``):
+    ``preset`` (None: ``"best"``) with the ``options`` that are not None; the QP's
+    ``qp_target`` defaults to the tuned selection's. Raises ValueError for a bad value."""
     options = {k: v for k, v in options.items() if v is not None}
     if kind == "qp":
         options.setdefault("qp_target", default_qp_target())
-    opts = PlannerOptions.preset(preset or "best", horizon=horizon, **options)
+    return PlannerOptions.preset(preset or "best", horizon=horizon, **options)
+
+
+def build_planner(
+    kind: str,
+    backend: str,
+    opts: PlannerOptions,
+    params: alip.ALIPParams | None = None,
+    approach: str = "reference",
+    step_model=None,
+    qp_weights: str | tuple | None = None,
+) -> MPCPlanner | ReferenceApproach:
+    """A fresh planner from validated options (:func:`planner_options`); the arguments
+    are :func:`make_planner`'s."""
     if kind == "mpc":
         planner: MPCPlanner = MPCPlanner(backend, opts, params, step_model)
     elif kind == "qp":

@@ -46,7 +46,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from footstep_opt.experiments.spec import EpisodeSpec
+from footstep_opt.experiments.spec import EpisodeSpec, prepare_all
 from footstep_opt.planner import QP_ALPHA
 
 OFFSET_WEIGHT = 1000.0
@@ -63,8 +63,8 @@ GRID: dict[str, list] = {
 CONSTANT_L = (0.25, 0.35, 0.45)
 CONSTANT_W = (0.0, 0.05, -0.05, 0.18, -0.18)
 """Lateral offsets per step (m) of the constant courses: straight and slightly slanted
-gaits, and sideways gaits beyond the scored Profile I's +-0.15 (since session 16: with
-W in {0, +-0.05} alone no tuning course walked sideways)."""
+gaits, and sideways gaits beyond the scored Profile I's +-0.15 (with W in {0, +-0.05}
+alone no tuning course walks sideways)."""
 RANDOM_SEEDS = range(1000, 1050)
 SCREEN_SEEDS = 10
 """Profile II seeds (the first of :data:`RANDOM_SEEDS`) of the ROM screening stage."""
@@ -80,9 +80,9 @@ CONFIRM_COURSES = (
 )
 """MuJoCo confirmation courses (profile, L, W): flat, a slanted course and the sideways
 courses of the tuning set that Digit can walk (at L = 0.25 a 0.18 m sideways step crosses
-the legs, for the ALIP-MPC too). Until session 16 only the first two: every ROM finalist
-completed both, and the selection then failed every sideways course on the robot
-(``docs/backends.md``)."""
+the legs, for the ALIP-MPC too). With the first two alone every ROM finalist completed
+both, and the selection then failed every sideways course on the robot
+(docs/baseline.md)."""
 
 
 def weights_label(alpha: tuple[float, ...]) -> str:
@@ -183,7 +183,7 @@ def _evaluate(
 
     per = {c["label"]: [_with(e, c) for e in episodes] for c in cands}
     specs = [s for ss in per.values() for s in ss]
-    run_sweep(specs, out_dir, workers=workers, progress=progress)
+    run_sweep(prepare_all(specs), out_dir, workers=workers, progress=progress)
     rows = {_row_key(r): r for r in read_rows(out_dir / "episodes.csv")}
     out = []
     for c in cands:

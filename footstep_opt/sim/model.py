@@ -97,9 +97,9 @@ def actuate_arms(spec: mujoco.MjSpec) -> None:
                 body.add_geom(name=f"{side}_forearm", fromto=[0, 0, 0, 0.18, -sgn * 0.01, -0.05],
                               size=[0.025, 0, 0], **geom)  # fmt: skip
     # The arms against the torso and the thighs (the geoms within 0.3 m of an arm while
-    # walking, experiments/arm_clearance.py): a forearm swung by the momentum task stops on
-    # the torso instead of passing through it. The upper arm meets the torso at its shoulder
-    # by construction and is left out. Arm contacts are not falls (``ARM_GEOMS``).
+    # walking, python -m footstep_studies.arm_clearance): a forearm swung by the momentum
+    # task stops on the torso instead of passing through it. The upper arm meets the torso
+    # at its shoulder by construction and is left out. Arm contacts are not falls (``ARM_GEOMS``).
     for side in SIDES:
         spec.add_pair(geomname1=f"{side}_forearm", geomname2="torso")
         for other in SIDES:
