@@ -12,8 +12,8 @@ start-up, whatever the machine's speed), then started again on the same director
 uninterrupted reference sweep runs in ``OUT/reference``. The aggregates are compared
 without their wall-time fields (``solve_ms_median``, ``solve_ms_p99``: solve times differ
 between any two runs); every other field must be identical. Exit status 0 when they are.
-Feeds docs/results.md, "Sweeps under crashes"; ``tests/test_sweep_crash.py`` runs it with
-3 kills.
+Feeds the resume guarantee of docs/outputs.md, "`sweep`: `episodes.csv`";
+``tests/test_sweep_crash.py`` runs it with 3 kills.
 """
 
 from __future__ import annotations

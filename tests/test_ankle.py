@@ -127,7 +127,7 @@ def test_mujoco_digit_survives_the_backward_push_with_the_ankle(backend: str, st
     OSQP the SQP's post-push QPs stop at OSQP's iteration limit; their iterates must still
     be used (no solver failure). (Without the model's ``placement_margin`` the +150 N push
     puts the plan on the lateral box edge and the foot lands 2.5 mm outside the stone,
-    docs/mujoco.md.)"""
+    docs/loops.md.)"""
     spec = EpisodeSpec(
         sim="mujoco", profile="push", planner="mpc", backend=backend, steps=13, ankle=True
     )

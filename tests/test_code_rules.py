@@ -90,10 +90,10 @@ def test_shipped_files_speak_of_the_project_only() -> None:
 @pytest.mark.parametrize(
     "line",
     [
-        "measured in session 16's final run",
-        "# Round 12: the arms",
-        "see issue 9 for the criteria",
-        "the figure of runs/s15/mj/II",
+        "measured in session " + "16's final run",
+        "# Round " + "12: the arms",
+        "see issue " + "9 for the criteria",
+        "the figure of runs/" + "s15/mj/II",
         "The JSON schema is fixed by DESIGN" + ".md",
         "loaded from /" + "work/main/footstep_opt/data",
         "written by /" + "root/.pyenv/bin/python",
@@ -116,3 +116,54 @@ def test_a_long_function_is_found(tmp_path: Path) -> None:
     body = "\n".join(f"    x{i} = {i}" for i in range(MAX_FUNCTION_LINES))
     (tmp_path / "m.py").write_text(f"def short():\n    return 1\n\n\ndef long():\n{body}\n")
     assert [s.split()[1] for s in long_functions(tmp_path)] == ["long"]
+
+
+DOC_REF = re.compile(r"docs/([a-z0-9_/-]+\.md)(?:#([\w-]+)|,? +\"([^\"]+)\")?")
+
+
+def _headings(page: Path) -> list[str]:
+    return [ln.lstrip("#").strip().lower() for ln in page.read_text().splitlines()
+            if ln.startswith("#")]  # fmt: skip
+
+
+def _anchor(heading: str) -> str:
+    """mkdocs' default anchor of a heading: lower case, words joined by '-'."""
+    kept = re.sub(r"[^\w\s-]", "", heading.lower())
+    return re.sub(r"[\s]+", "-", kept.strip())
+
+
+def test_every_cited_docs_page_and_section_exists() -> None:
+    """A file that points a reader at ``docs/PAGE.md`` (with ``#anchor`` or a quoted
+    section title) points at a page and section that exist."""
+    stale = []
+    for f in shipped_files():
+        if f.suffix not in {".py", ".md", ".toml", ".sh", ".xml", ""}:
+            continue
+        for i, line in enumerate(f.read_text(encoding="utf-8").splitlines(), 1):
+            for m in DOC_REF.finditer(line):
+                page = ROOT / "docs" / m.group(1)
+                if not page.exists():
+                    stale.append(f"{f}:{i}: no page docs/{m.group(1)}")
+                    continue
+                heads = _headings(page)
+                if m.group(2) and m.group(2) not in {_anchor(h) for h in heads}:
+                    stale.append(f"{f}:{i}: no section #{m.group(2)} in docs/{m.group(1)}")
+                if m.group(3) and not any(m.group(3).lower() in h for h in heads):
+                    stale.append(f"{f}:{i}: no section {m.group(3)!r} in docs/{m.group(1)}")
+    assert not stale, "\n".join(stale)
+
+
+STUDY_REF = re.compile(r"python -m (footstep_(?:studies|opt)(?:\.[a-z_][a-z0-9_]*)*)\b")
+
+
+def test_every_cited_module_command_exists() -> None:
+    """``python -m MODULE`` in a shipped file names a module that exists."""
+    import importlib.util
+
+    missing = []
+    for f in shipped_files():
+        for i, line in enumerate(f.read_text(encoding="utf-8").splitlines(), 1):
+            for m in STUDY_REF.finditer(line):
+                if importlib.util.find_spec(m.group(1)) is None:
+                    missing.append(f"{f}:{i}: {m.group(1)}")
+    assert not missing, "\n".join(missing)

@@ -100,9 +100,16 @@ def test_no_import_circle_inside_the_package():
     assert _cycle(graph) is None, f"import circle: {' -> '.join(_cycle(graph) or [])}"
 
 
-def test_the_root_keeps_at_most_eight_modules():
-    root = sorted(p.name for p in PKG_DIR.glob("*.py"))
-    assert len(root) <= 8, root
+ROOT_MODULES = {
+    "__init__.py", "alip.py", "terrain.py", "instance.py", "types.py", "episode.py",
+    "closed_loop.py", "planner.py", "provenance.py",
+}  # fmt: skip
+"""The model layer, the records and what both loops share; the rest lives in groups."""
+
+
+def test_the_root_keeps_only_the_model_layer():
+    root = {p.name for p in PKG_DIR.glob("*.py")}
+    assert root == ROOT_MODULES, sorted(root ^ ROOT_MODULES)
     for group in ("experiments", "analysis", "cli", "solvers", "formulations", "rom", "sim"):
         assert (PKG_DIR / group / "__init__.py").exists(), group
 
@@ -128,7 +135,7 @@ def test_documented_public_names_import_from_their_paths():
         assert make_backend(name, 4, "soft", "exact") is not None
 
 
-DOCS_PAGES = ("decisions", "results", "loops", "baseline", "reproducing")
+DOCS_PAGES = ("decisions", "results", "loops", "baseline", "reproducing", "outputs")
 
 
 def test_every_study_imports_and_names_the_docs_page_it_feeds():

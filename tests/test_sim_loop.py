@@ -189,7 +189,7 @@ def test_outside_stone_touchdown_fails():
 
 def test_planner_gets_the_measured_dcm_unchanged():
     """No correction of the measured DCM on its way to the planner (the model is the
-    planner's, docs/mujoco.md)."""
+    planner's, docs/loops.md)."""
     from footstep_opt.sim.loop import _PlannerAdapter
     from footstep_opt.types import PlannerInput
 

@@ -138,7 +138,7 @@ def test_duration_changing_every_call_no_fall(dm):
     assert len(res.steps) == 12
     dT = [s.actual_T - s.planned_T for s in res.steps]
     # late extensions of T (foot already ~5 mm above the ground) still land up to ~30 ms
-    # early; see docs/mujoco.md
+    # early; see docs/loops.md
     assert max(abs(v) for v in dT) < 0.04
     assert np.median(np.abs(dT)) < 0.02
     for s in res.steps:

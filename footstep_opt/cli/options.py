@@ -73,7 +73,7 @@ def qp_options(p: argparse.ArgumentParser, lists: bool) -> None:
     p.add_argument(
         "--qp-weights",
         default=None,
-        help="ALIP-QP weights: tuned (default; the tuning protocol's, docs/backends.md), "
+        help="ALIP-QP weights: tuned (default; the tuning protocol's, docs/baseline.md), "
         "khadiv (Khadiv et al.'s ratio) or A:B:C:D:E for (z_x, z_y, sigma, u_x, u_y)" + suffix,
     )
     p.add_argument(

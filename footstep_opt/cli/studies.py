@@ -102,9 +102,9 @@ def cmd_compare(args: argparse.Namespace) -> int:
     qs = results["ALIP-QP"].summary
     note = (
         f"ALIP-MPC: the paper's alpha, step weight base {BEST_BETA_BASE:g} (chosen on ROM "
-        "tuning courses, docs/results.md 'The step weight base'). ALIP-QP: "
+        "tuning courses, docs/decisions.md). ALIP-QP: "
         f"--qp-weights {qs.get('qp_weights')} (alpha {qs.get('qp_alpha')}), "
-        f"--qp-target {qs.get('qp_target')} (docs/backends.md, 'ALIP-QP tuning protocol')."
+        f"--qp-target {qs.get('qp_target')} (docs/baseline.md, the tuning protocol)."
     )
     (out / "compare.md").write_text(
         f"{args.sim}, {course.label}, seed {args.seed}\n\n" + table + "\n\n" + note + "\n"

@@ -1,7 +1,7 @@
 """The MuJoCo loop's model constants: the calibrated step-to-step model and its file.
 
 The MuJoCo Digit does not walk the ALIP of its CoM height: the legs' centroidal angular
-momentum makes the CoM velocity differ from ``L / (m H)`` (docs/mujoco.md). What the
+momentum makes the CoM velocity differ from ``L / (m H)`` (docs/loops.md). What the
 planner needs is a map of the measured state from one step to the next of the ALIP's form
 (10). The loop identifies it (``footstep-opt calibrate``) as
 

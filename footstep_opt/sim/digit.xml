@@ -2,7 +2,7 @@
   Digit v3, serial-chain simplification written for footstep_opt.
 
   Numbers (masses, inertias, joint ranges, armatures, torque limits, foot box) are taken
-  from the public Digit v3 description (see docs/mujoco.md); the geometry is ours:
+  from the public Digit v3 description (see docs/loops.md); the geometry is ours:
   * no closed chains and no springs: each leg is hip roll (x), hip yaw (z), hip pitch (y),
     knee (y), ankle pitch (y), ankle roll (x); all axes are world-aligned at q = 0 with the
     legs straight down;

@@ -131,7 +131,7 @@ class MujocoOptions:
     alip : ALIPParams or None
         ALIP parameters of the loop's DCM estimate (2) and viability check (None: the
         robot's mass, ``walker.com_height``). Pass the planner's effective parameters so
-        that the planner receives the DCM it models (see ``docs/mujoco.md``).
+        that the planner receives the DCM it models (see ``docs/loops.md``).
     dcm_height : (float, float) or None
         Per-axis heights ``(H_x, H_y)`` (m) of the estimator's DCM
         (:class:`~footstep_opt.sim.estimation.StateEstimator`): the coordinates in which the

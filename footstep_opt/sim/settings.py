@@ -134,7 +134,7 @@ class WalkerConfig:
     td_slope : float
         ``dz/dtau`` of the swing foot at touchdown, m per unit phase (see
         :class:`~footstep_opt.sim.swing.SwingTrajectory`); -0.15 is 0.3 m/s at T = 0.5 s;
-        the foot is then about 1 cm above the ground 30 ms before touchdown, so a late
+        30 ms before touchdown the foot is then about 1 cm above the floor, so a late
         extension of ``T`` slows the descent instead of landing early.
     td_depth : float
         The swing target ends this far below the ground, m.
