@@ -27,39 +27,48 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent
 VENV = Path(os.environ.get("FOOTSTEP_OPT_VENV", ROOT / ".venv"))
-EXTRAS = {"docs": "all,docs"}
-"""Extras installed per command (default: ``all``)."""
 STAMP = "footstep-opt-install.txt"
+"""Records the fingerprint of the install and its extras, inside the environment."""
 
 
 def _python() -> Path:
     return VENV / ("Scripts/python.exe" if os.name == "nt" else "bin/python")
 
 
-def _fingerprint(extras: str) -> str:
-    h = hashlib.sha256(extras.encode())
+def _fingerprint() -> str:
+    h = hashlib.sha256()
     for name in ("pyproject.toml", "constraints.txt"):
         h.update((ROOT / name).read_bytes())
     return h.hexdigest()
 
 
-def ensure_env(extras: str = "all") -> Path:
-    """The environment's Python, after creating or updating ``VENV`` if needed."""
+def ensure_env(*extras: str) -> Path:
+    """The environment's Python, after creating or updating ``VENV`` if needed.
+
+    ``extras`` are the pyproject extras the command needs (``all`` always); the install is
+    redone only when the project files changed or an extra is missing.
+    """
     if sys.version_info < (3, 11):  # noqa: UP036 (dev.py may be run by any python3)
         sys.exit(f"dev.py: footstep_opt needs Python 3.11 or newer, not {sys.version.split()[0]}")
     stamp = VENV / STAMP
-    want = _fingerprint(extras)
-    if stamp.exists() and stamp.read_text().strip() == want and _python().exists():
+    want = _fingerprint()
+    have = stamp.read_text().split() if stamp.exists() else []
+    need = {"all", *extras}
+    if have[:1] == [want] and need <= set(have[1:]) and _python().exists():
         return _python()
+    if have[:1] == [want]:
+        need |= set(have[1:])
+    extras_arg = ",".join(sorted(need))
     if not _python().exists():
         print(f"dev.py: creating the virtual environment {VENV}", file=sys.stderr)
         venv.EnvBuilder(with_pip=True).create(VENV)
-    print(f"dev.py: installing footstep_opt[{extras}] pinned by constraints.txt", file=sys.stderr)
+    print(f"dev.py: installing footstep_opt[{extras_arg}] pinned by constraints.txt",
+          file=sys.stderr)  # fmt: skip
     pip = [str(_python()), "-m", "pip", "install", "--quiet", "--disable-pip-version-check"]
     subprocess.run([*pip, "--upgrade", "pip"], check=True)
-    subprocess.run([*pip, "-c", str(ROOT / "constraints.txt"), "-e", f"{ROOT}[{extras}]"],
+    subprocess.run([*pip, "-c", str(ROOT / "constraints.txt"), "-e", f"{ROOT}[{extras_arg}]"],
                    check=True)  # fmt: skip
-    stamp.write_text(want + "\n")
+    stamp.write_text(" ".join([want, *sorted(need)]) + "\n")
     return _python()
 
 
@@ -79,7 +88,7 @@ def main(argv: list[str]) -> int:
         py = ensure_env()
         args = [str(py), "-m", "pytest", "-q", "-n", "auto", *rest]
     elif cmd == "docs":
-        py = ensure_env(EXTRAS["docs"])
+        py = ensure_env("docs")
         args = [str(py), "-m", "mkdocs", "build", "--strict", *rest]
     elif cmd == "run":
         py = ensure_env()

@@ -167,3 +167,27 @@ def test_every_cited_module_command_exists() -> None:
                 if importlib.util.find_spec(m.group(1)) is None:
                     missing.append(f"{f}:{i}: {m.group(1)}")
     assert not missing, "\n".join(missing)
+
+
+def test_every_name_the_docs_cite_exists() -> None:
+    """Each ``footstep_opt.x.y`` written in code style in the docs or README resolves to a
+    module or an attribute of one."""
+    import importlib
+
+    missing = []
+    pages = sorted((ROOT / "docs").glob("*.md")) + [ROOT / "README.md"]
+    for page in pages:
+        for m in re.finditer(r"`(footstep_opt(?:\.\w+)+)[(`]", page.read_text()):
+            parts = m.group(1).split(".")
+            for i in range(len(parts), 0, -1):
+                try:
+                    obj = importlib.import_module(".".join(parts[:i]))
+                except ImportError:
+                    continue
+                try:
+                    for attr in parts[i:]:
+                        obj = getattr(obj, attr)
+                except AttributeError:
+                    missing.append(f"{page.name}: {m.group(1)}")
+                break
+    assert not missing, "\n".join(missing)
