@@ -1,6 +1,7 @@
 """What the reduced-order loop (:mod:`footstep_opt.rom`) and the MuJoCo loop
 (:mod:`footstep_opt.sim.loop`) share: the planner protocol, the finite-plan check, the
-episode rules and the conversion of a course's pushes to tick windows.
+episode rules, the conversion of a course's pushes to tick windows and the seeded
+perturbation of an episode's initial state (:class:`Perturbation`, the trials).
 """
 
 from __future__ import annotations
@@ -8,6 +9,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Iterable
+from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
@@ -120,3 +122,100 @@ class PlannerCalls:
         if counted:
             self.solve_ms.append(sm if math.isfinite(sm) and sm > 0 else wall_ms)
         return plan
+
+
+MAX_TRIALS = 1000
+"""Largest number of trials per episode (``--trials``); trials are ``0 .. K - 1``."""
+
+ROM_POSITION_OFFSET_M = 1e-3
+"""ROM trials: size of the initial CoM offset from the stance foot, m (the DCM moves by the
+same amount plus the velocity term). About thirteen orders of magnitude above the rounding
+differences of one BLAS kernel against another, so a trial's outcome does not depend on
+the CPU's; and small against the task: 1/50 of a stone's 0.05 m half width, 1/20 of the
+planners' typical step position RMSE (~20 mm), and the closed loop forgets it within a few
+approach steps."""
+
+ROM_VELOCITY_OFFSET_MPS = 1e-3
+"""ROM trials: size of the initial CoM velocity, m/s (the ALIP starts at rest; this adds
+``1/lambda`` ~ 0.3 mm to the initial DCM)."""
+
+MUJOCO_PELVIS_OFFSET_M = 1e-3
+"""MuJoCo trials: horizontal offset of the whole standing robot (its pelvis, feet with it)
+from the course, m: of the order of the estimator's and the whole-body controller's own
+millimetre errors, far below the stones' size."""
+
+MUJOCO_PELVIS_VELOCITY_MPS = 5e-3
+"""MuJoCo trials: horizontal pelvis velocity of the initial standing state, m/s (the rest
+of the robot starts at rest). Over the 2.1 s standing start (settle, weight shift, unload)
+the controller damps it (5 mm/s for a time constant of ~0.1 s is a sway of ~0.5 mm), yet it
+changes every contact force of the start, so the rounding of the start no longer decides
+the outcome."""
+
+_TRIAL_STREAM = 0x545249
+"""Third word of a trial's random stream (``np.random.default_rng([seed, trial, it])``),
+so that it is independent of the ROM's touchdown-noise stream of the same seed."""
+
+
+@dataclass(frozen=True)
+class Perturbation:
+    """A trial's seeded offset of an episode's initial state (horizontal, world axes).
+
+    Trial 0 is the unperturbed episode (:meth:`from_trial` gives None and the loops run
+    exactly as without a trial); trial ``t > 0`` draws two independent directions,
+    uniform on the circle, from ``np.random.default_rng([seed mod 2^32, t, 0x545249])``
+    and has exactly the loop's magnitudes along them: the ROM offsets the CoM from the
+    stance foot by :data:`ROM_POSITION_OFFSET_M` and gives it the velocity
+    :data:`ROM_VELOCITY_OFFSET_MPS`; the MuJoCo loop shifts the standing robot by
+    :data:`MUJOCO_PELVIS_OFFSET_M` and gives the pelvis the velocity
+    :data:`MUJOCO_PELVIS_VELOCITY_MPS`. The pushes' timing is not perturbed: it is the
+    push test's definition (docs/loops.md#trials).
+
+    Attributes
+    ----------
+    trial : int
+        The trial number (> 0).
+    position : (float, float)
+        Initial position offset, m.
+    velocity : (float, float)
+        Initial velocity, m/s.
+    """
+
+    trial: int
+    position: tuple[float, float]
+    velocity: tuple[float, float]
+
+    @classmethod
+    def from_trial(cls, sim: str, seed: int, trial: int) -> Perturbation | None:
+        """The perturbation of trial ``trial`` of the episode with ``seed`` in loop ``sim``
+        (``"rom"`` or ``"mujoco"``); None for trial 0. Raises ValueError for a trial
+        outside ``0 .. MAX_TRIALS - 1`` or an unknown loop."""
+        trial = check_trial(trial)
+        if sim not in ("rom", "mujoco"):
+            raise ValueError(f"unknown simulator {sim!r} (expected 'rom' or 'mujoco')")
+        if trial == 0:
+            return None
+        if sim == "rom":
+            a_p, a_v = ROM_POSITION_OFFSET_M, ROM_VELOCITY_OFFSET_MPS
+        else:
+            a_p, a_v = MUJOCO_PELVIS_OFFSET_M, MUJOCO_PELVIS_VELOCITY_MPS
+        rng = np.random.default_rng([int(seed) % 2**32, trial, _TRIAL_STREAM])
+        th_p, th_v = rng.uniform(0.0, 2.0 * math.pi, 2)
+        return cls(
+            trial=trial,
+            position=(a_p * math.cos(th_p), a_p * math.sin(th_p)),
+            velocity=(a_v * math.cos(th_v), a_v * math.sin(th_v)),
+        )
+
+
+def check_trial(trial: object) -> int:
+    """``trial`` as an int in ``0 .. MAX_TRIALS - 1`` (ValueError otherwise)."""
+    if isinstance(trial, bool) or not isinstance(trial, int | np.integer):
+        raise ValueError(f"trial must be an integer, got {trial!r}")
+    if not 0 <= int(trial) < MAX_TRIALS:
+        raise ValueError(f"trial must be in 0..{MAX_TRIALS - 1}, got {trial}")
+    return int(trial)
+
+
+def trial_of(perturbation: Perturbation | None) -> int:
+    """The trial number of a loop's ``perturbation`` argument (0 for None)."""
+    return 0 if perturbation is None else int(perturbation.trial)

@@ -65,6 +65,7 @@ SUMMARY_FIELDS: tuple[str, ...] = (
     "backend",
     "horizon",
     "seed",
+    "trial",
     "completed",
     "steps_total",
     "steps_completed",
@@ -267,6 +268,7 @@ def build_summary(
     violations: int | None = None,
     model: dict[str, Any] | None = None,
     exit_info: dict[str, Any] | None = None,
+    trial: int = 0,
 ) -> dict[str, Any]:
     """Assemble the ``summary.json`` dict (field order of :data:`SUMMARY_FIELDS`).
 
@@ -303,6 +305,8 @@ def build_summary(
         (exit touchdowns), ``ok`` (exit walked and stood), MuJoCo also
         ``stand_s`` (time stood in double support after it, s). A failed exit is a
         ``failure`` (step ``n_stones + j``), so ``completed`` needs it.
+    trial : int
+        The episode's trial (0: unperturbed; :class:`footstep_opt.closed_loop.Perturbation`).
     """
     if model is None:
         model = planner_model(planner)
@@ -328,6 +332,7 @@ def build_summary(
         "backend": backend,
         "horizon": horizon,
         "seed": int(seed),
+        "trial": int(trial),
         "completed": bool(completed),
         "steps_total": int(steps_total),
         "steps_completed": len(reached),

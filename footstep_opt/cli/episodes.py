@@ -16,6 +16,8 @@ from footstep_opt.cli.options import (
     qp_solver_option,
     spec_from,
     split_list,
+    trial_option,
+    trials_option,
     with_qp_solver,
 )
 
@@ -32,6 +34,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     qp_solver_option(p)
     p.add_argument("--horizon", type=int, default=4)
     p.add_argument("--seed", type=int, default=0)
+    trial_option(p)
     p.add_argument("--steps", type=int, default=None, help="only the first K stones")
     p.add_argument("--render", action="store_true", help="write DIR/episode.mp4 (MuJoCo)")
     p.add_argument("--plots", action="store_true", help="also write the episode figures")
@@ -49,6 +52,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     qp_solver_option(p)
     p.add_argument("--horizon", default="4", help="comma list of N")
     p.add_argument("--seeds", default="0:20", help="A:B (B exclusive) or a comma list")
+    trials_option(p, "every episode (default 1: trial 0 only)")
     p.add_argument("--steps", type=int, default=None)
     planner_options(p, lists=True)
     p.add_argument("--workers", type=int, default=1)
@@ -93,7 +97,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     fail = s["failure"]
     print(
         f"{s['sim']} {s['profile']} {s['planner']}/{s['backend']} N={s['horizon']} "
-        f"seed {s['seed']}: {'completed' if s['completed'] else 'FAILED'} "
+        f"seed {s['seed']}" + (f" trial {s['trial']}" if s["trial"] else "")
+        + f": {'completed' if s['completed'] else 'FAILED'} "
         f"{s['steps_completed']}/{s['steps_total']} stones"
         + (f" (step {fail['step']}: {fail['reason']})" if fail else "")
         + (f", RMSE {s['rmse_m']:.4f} m" if s["rmse_m"] is not None else "")
@@ -184,7 +189,7 @@ def sweep_specs(args: argparse.Namespace) -> list:
         model=args.model,
         pushes=args.pushes,
     )
-    return expand(base, seeds, **lists)
+    return expand(base, seeds, trials=args.trials or 1, **lists)
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:

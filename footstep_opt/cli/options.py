@@ -138,6 +138,7 @@ def spec_from(args: argparse.Namespace) -> EpisodeSpec:
         pushes=args.pushes,
         qp_weights=args.qp_weights,
         qp_target=args.qp_target,
+        trial=getattr(args, "trial", 0),
     )
 
 
@@ -182,3 +183,60 @@ def split_list(v: str | None, cast: Callable[[str], Any] = str, name: str = "lis
     if not out:
         raise err(f"{name}: empty list {v!r}")
     return out
+
+
+def trial_count(text: str) -> int:
+    """``--trials K``: an integer in ``1 .. MAX_TRIALS`` (argparse type)."""
+    from footstep_opt.closed_loop import MAX_TRIALS
+
+    try:
+        k = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected an integer in 1..{MAX_TRIALS}, got {text!r}"
+        ) from None
+    if not 1 <= k <= MAX_TRIALS:
+        raise argparse.ArgumentTypeError(f"expected an integer in 1..{MAX_TRIALS}, got {k}")
+    return k
+
+
+def trial_number(text: str) -> int:
+    """``--trial T``: an integer in ``0 .. MAX_TRIALS - 1`` (argparse type)."""
+    from footstep_opt.closed_loop import MAX_TRIALS
+
+    try:
+        t = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected an integer in 0..{MAX_TRIALS - 1}, got {text!r}"
+        ) from None
+    if not 0 <= t < MAX_TRIALS:
+        raise argparse.ArgumentTypeError(f"expected an integer in 0..{MAX_TRIALS - 1}, got {t}")
+    return t
+
+
+TRIAL_HELP = (
+    "seeded perturbation of the initial state (ROM: CoM 1 mm, 1 mm/s; MuJoCo: pelvis 1 mm, "
+    "5 mm/s; docs/loops.md#trials)"
+)
+
+
+def trial_option(p: argparse.ArgumentParser) -> None:
+    """``--trial T`` of ``run`` and ``compare``."""
+    p.add_argument(
+        "--trial",
+        type=trial_number,
+        default=0,
+        help=f"trial T (0: the episode itself, default; 1..999: a {TRIAL_HELP})",
+    )
+
+
+def trials_option(p: argparse.ArgumentParser, what: str) -> None:
+    """``--trials K`` of ``sweep``, ``compare`` and ``paper``: trials 0..K-1 of ``what``."""
+    p.add_argument(
+        "--trials",
+        type=trial_count,
+        default=None,
+        help=f"run trials 0..K-1 of {what} (1..1000; trial t > 0: a {TRIAL_HELP}); "
+        "outcomes as k/K with a Wilson 95%% interval",
+    )

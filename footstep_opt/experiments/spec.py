@@ -16,7 +16,7 @@ from dataclasses import asdict, dataclass, field, replace
 from typing import TYPE_CHECKING, Any
 
 from footstep_opt.alip import ALIPParams
-from footstep_opt.closed_loop import PlannerLike
+from footstep_opt.closed_loop import Perturbation, PlannerLike, check_trial
 from footstep_opt.episode import EpisodeResult
 from footstep_opt.planner import PlannerOptions, build_planner, planner_options
 from footstep_opt.terrain import Course, PushSpec, make_course, parse_pushes, with_random_pushes
@@ -70,6 +70,11 @@ class EpisodeSpec:
         ALIP-QP only (``--qp-weights tuned|khadiv``, ``--qp-target stone|gait``; None: the
         tuned selection's). :meth:`normalized` fills them in for ``qp`` and clears them for
         ``mpc``.
+    trial : int
+        0: the episode itself; ``t`` in ``1 .. MAX_TRIALS - 1``: the episode from a seeded
+        perturbation of its initial state
+        (:meth:`footstep_opt.closed_loop.Perturbation.from_trial`, drawn from
+        ``(seed, trial)``), to judge an outcome as a rate over trials.
     """
 
     sim: str = "rom"
@@ -92,6 +97,7 @@ class EpisodeSpec:
     pushes: str | None = None
     qp_weights: str | None = None
     qp_target: str | None = None
+    trial: int = 0
     extra: dict[str, Any] = field(default_factory=dict, compare=False, hash=False)
 
     def normalized(self) -> EpisodeSpec:
@@ -147,17 +153,19 @@ def spec_key(values: dict[str, Any]) -> tuple:
     """Episode identity from field values (an :class:`EpisodeSpec`'s, or the ``spec_*``
     strings of a sweep CSV row; None, "None" and a missing column are all empty).
 
-    ``ankle`` is left out when off, ``model`` and ``pushes`` when unset, and ``qp_weights``,
-    ``qp_target`` when empty (every ``mpc`` episode), so that the keys of sweeps written
-    before those options existed stay valid. Old ``qp`` rows (no ``qp_weights``) do not
-    match a new ``qp`` spec, whose QP options are always explicit: they ran a different QP
-    (OSQP, Khadiv-ratio weights).
+    ``ankle`` is left out when off, ``model`` and ``pushes`` when unset, ``qp_weights``,
+    ``qp_target`` when empty (every ``mpc`` episode) and ``trial`` when 0 or empty, so that
+    the keys of sweeps written before those options existed stay valid. Old ``qp`` rows (no
+    ``qp_weights``) do not match a new ``qp`` spec, whose QP options are always explicit:
+    they ran a different QP (OSQP, Khadiv-ratio weights).
     """
     key = []
     for k, v in values.items():
         if k == "ankle" and v in (None, "", False, "False"):
             continue
         if k in ("model", "pushes", "qp_weights", "qp_target") and v in (None, "", "None"):
+            continue
+        if k == "trial" and v in (None, "", "None", 0, "0"):
             continue
         key.append((k, "" if v is None or v == "None" else str(v)))
     return tuple(key)
@@ -264,7 +272,7 @@ def prepare(spec: EpisodeSpec, models: dict[tuple, Any] | None = None) -> Episod
     Raises
     ------
     SpecError
-        A bad backend, QP option or model file (``option`` says which).
+        A bad backend, QP option, trial or model file (``option`` says which).
     ProfileError
         A bad profile or ``pushes``.
     ValueError
@@ -273,6 +281,10 @@ def prepare(spec: EpisodeSpec, models: dict[tuple, Any] | None = None) -> Episod
     _check_dropped(spec)
     s = spec.normalized()
     options, alpha = _planner_config(s)
+    try:
+        check_trial(s.trial)
+    except ValueError as exc:
+        raise SpecError(str(exc), "--trial") from None
     model = _model(s, models)
     pushes = parse_pushes(s.pushes) if s.pushes else None
     course = _course(s, pushes)
@@ -436,12 +448,15 @@ def run_episode(
         raise ValueError(f"ankle_options: unknown keys {sorted(unknown)}")
     s = episode.spec
     planner = planner or episode.planner()
+    perturbation = Perturbation.from_trial(s.sim, s.seed, s.trial)
     if s.sim == "rom":
         from footstep_opt.rom import ROMOptions
         from footstep_opt.rom import run_episode as run_rom_episode
 
         rom_opts = ROMOptions(ankle_strategy=True, **ankle_kw) if s.ankle else None
-        result = run_rom_episode(episode.course, planner, s.seed, options=rom_opts)
+        result = run_rom_episode(
+            episode.course, planner, s.seed, options=rom_opts, perturbation=perturbation
+        )
     else:
         from footstep_opt.sim.loop import MujocoOptions, run_mujoco_episode
 
@@ -459,6 +474,7 @@ def run_episode(
             ),
             render=render,
             progress=progress,
+            perturbation=perturbation,
         )
     result.summary["options"] = s.options_label()
     if s.planner == "qp":

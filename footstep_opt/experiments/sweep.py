@@ -36,13 +36,15 @@ from typing import Any
 import numpy as np
 
 from footstep_opt.analysis.figures import wilson_interval
+from footstep_opt.closed_loop import MAX_TRIALS
 from footstep_opt.episode import SUMMARY_FIELDS, write_atomic
 from footstep_opt.episode import fmt_optional as fo
 from footstep_opt.experiments.spec import Episode, EpisodeSpec, run_episode, spec_key
 from footstep_opt.provenance import provenance
 from footstep_opt.terrain import profile_I_cases
 
-SPEC_FIELDS = [f.name for f in fields(EpisodeSpec) if f.name != "extra"]
+SPEC_FIELDS = [f.name for f in fields(EpisodeSpec) if f.name not in ("extra", "trial")]
+"""The ``spec_*`` columns (the trial is the summary's ``trial`` column, not repeated)."""
 ROW_FIELDS = [*SUMMARY_FIELDS, *(f"spec_{n}" for n in SPEC_FIELDS), "options", "error"]
 GROUP_KEYS = ("planner", "backend", "profile", "horizon", "options")
 LOCK_NAME = ".sweep.lock"
@@ -183,13 +185,18 @@ def parse_seeds(text: str) -> list[int]:
     return seeds
 
 
-def expand(base: EpisodeSpec, seeds: Iterable[int], **lists: list[Any]) -> list[EpisodeSpec]:
-    """All specs of the product of ``lists`` (field -> values) and ``seeds``.
+def expand(
+    base: EpisodeSpec, seeds: Iterable[int], trials: int = 1, **lists: list[Any]
+) -> list[EpisodeSpec]:
+    """All specs of the product of ``lists`` (field -> values), ``seeds`` and the trials
+    ``0 .. trials - 1``.
 
     Profile I without ``L``/``W`` expands into its six constant cases (one episode each,
-    seed 0: the profile is deterministic). The QP planner is run once per (profile, seed,
-    options), whatever the backend and horizon lists.
+    seed 0: the profile is deterministic; with ``trials`` > 1, that many perturbed trials
+    each). The QP planner is run once per (profile, seed, options), whatever the backend
+    and horizon lists.
     """
+    trials = check_trials(trials)
     names = list(lists)
     out: list[EpisodeSpec] = []
     seen: set[tuple] = set()
@@ -202,18 +209,28 @@ def expand(base: EpisodeSpec, seeds: Iterable[int], **lists: list[Any]) -> list[
         else:
             cases, seed_list = [spec], seeds
         for case in cases:
-            for seed in seed_list:
-                s = replace(case, seed=seed).normalized()
+            for seed, trial in itertools.product(seed_list, range(trials)):
+                s = replace(case, seed=seed, trial=trial).normalized()
                 if s.key() not in seen:
                     seen.add(s.key())
                     out.append(s)
     return out
 
 
+def check_trials(trials: Any) -> int:
+    """A number of trials per episode: an integer in ``1 .. MAX_TRIALS`` (ValueError)."""
+    if isinstance(trials, bool) or not isinstance(trials, int | np.integer):
+        raise ValueError(f"trials must be an integer, got {trials!r}")
+    if not 1 <= int(trials) <= MAX_TRIALS:
+        raise ValueError(f"trials must be in 1..{MAX_TRIALS}, got {trials}")
+    return int(trials)
+
+
 def _run_row(episode: Episode) -> dict[str, Any]:
     """Run one episode and flatten it into a CSV row (never raises)."""
     spec = episode.spec
     row: dict[str, Any] = {f"spec_{k}": v for k, v in asdict(spec).items() if k != "extra"}
+    row["trial"] = spec.trial  # also for an errored episode (part of its key)
     row["options"] = spec.options_label()
     try:
         res = run_episode(episode)
@@ -235,8 +252,9 @@ def read_rows(path: Path) -> list[dict[str, str]]:
 
 
 def _row_key(row: dict[str, Any]) -> tuple:
-    """The :meth:`EpisodeSpec.key` of a CSV row."""
-    return spec_key({n: row.get(f"spec_{n}") for n in SPEC_FIELDS})
+    """The :meth:`EpisodeSpec.key` of a CSV row (``trial``: its ``trial`` column; empty in
+    rows written before trials existed, which are trial 0)."""
+    return spec_key({**{n: row.get(f"spec_{n}") for n in SPEC_FIELDS}, "trial": row.get("trial")})
 
 
 def _upgrade_header(csv_path: Path) -> None:
@@ -391,7 +409,8 @@ def aggregate(rows: list[dict[str, Any]]) -> dict[str, Any]:
     ``profile`` is the base profile name (all seeds of Profile II together; the six
     Profile I cases separately). ``rmse_median_m`` is over completed episodes;
     ``solve_ms_median`` / ``solve_ms_p99`` are the median of the episodes' medians and the
-    99th percentile of their p99s.
+    99th percentile of their p99s. A group holds every seed and every trial of its
+    episodes (:func:`group_stats`).
     """
     groups: dict[tuple, list[dict[str, Any]]] = {}
     for r in rows:
@@ -407,52 +426,100 @@ def aggregate(rows: list[dict[str, Any]]) -> dict[str, Any]:
             r.get("options"),
         )
         groups.setdefault(key, []).append(r)
-    out = []
-    for key, rs in sorted(groups.items(), key=lambda kv: tuple(map(str, kv[0]))):
-        n = len(rs)
-        ok = [r for r in rs if str(r.get("completed")) == "True"]
-        rmse = [v for v in (_f(r.get("rmse_m")) for r in ok) if v is not None]
-        meds, p99s = [], []
-        for r in rs:
-            try:
-                sm = json.loads(r.get("solve_ms") or "{}")
-            except (TypeError, json.JSONDecodeError):
-                sm = {}
-            if sm.get("median") is not None:
-                meds.append(sm["median"])
-                p99s.append(sm["p99"])
-        fails = [json.loads(r["failure"]) for r in rs if r.get("failure") not in (None, "", "null")]
-        lo, hi = wilson_interval(len(ok), n)
-        out.append(
-            {
-                **dict(zip(GROUP_KEYS, key, strict=True)),
-                "episodes": n,
-                "success_rate": len(ok) / n if n else None,
-                "success_ci95": [lo, hi],
-                "rmse_median_m": float(np.median(rmse)) if rmse else None,
-                "solve_ms_median": float(np.median(meds)) if meds else None,
-                "solve_ms_p99": float(np.percentile(p99s, 99)) if p99s else None,
-                "solver_failures": int(sum(int(float(r.get("solver_failures") or 0)) for r in rs)),
-                "failure_steps": sorted(int(f["step"]) for f in fails if f and "step" in f),
-                "errors": sum(1 for r in rs if r.get("error")),
-            }
-        )
+    out = [
+        {**dict(zip(GROUP_KEYS, key, strict=True)), **group_stats(rs)}
+        for key, rs in sorted(groups.items(), key=lambda kv: tuple(map(str, kv[0])))
+    ]
     return {"groups": out}
+
+
+def quartiles(values: list[float]) -> tuple[float, float, float] | None:
+    """(q25, median, q75) of ``values`` (numpy's linear interpolation); None when empty."""
+    if not values:
+        return None
+    q25, q50, q75 = np.percentile(np.asarray(values, dtype=float), [25, 50, 75])
+    return float(q25), float(q50), float(q75)
+
+
+def group_stats(rs: list[dict[str, Any]]) -> dict[str, Any]:
+    """The statistics of one aggregate group's rows (every seed and trial; docs/outputs.md)."""
+    n = len(rs)
+    ok = [r for r in rs if str(r.get("completed")) == "True"]
+    rmse = [v for v in (_f(r.get("rmse_m")) for r in ok) if v is not None]
+    meds, p99s = [], []
+    for r in rs:
+        try:
+            sm = json.loads(r.get("solve_ms") or "{}")
+        except (TypeError, json.JSONDecodeError):
+            sm = {}
+        if sm.get("median") is not None:
+            meds.append(sm["median"])
+            p99s.append(sm["p99"])
+    fails = [json.loads(r["failure"]) for r in rs if r.get("failure") not in (None, "", "null")]
+    steps = sorted(int(f["step"]) for f in fails if f and "step" in f)
+    lo, hi = wilson_interval(len(ok), n)
+    rq, sq = quartiles(rmse), quartiles([float(k) for k in steps])
+    trials = {int(float(r.get("trial") or 0)) for r in rs}
+    return {
+        "episodes": n,
+        "completed": len(ok),
+        "trials": len(trials),
+        "success_rate": len(ok) / n if n else None,
+        "success_ci95": [lo, hi],
+        "rmse_median_m": rq[1] if rq else None,
+        "rmse_iqr_m": [rq[0], rq[2]] if rq else None,
+        "solve_ms_median": float(np.median(meds)) if meds else None,
+        "solve_ms_p99": float(np.percentile(p99s, 99)) if p99s else None,
+        "solver_failures": int(sum(int(float(r.get("solver_failures") or 0)) for r in rs)),
+        "failure_steps": steps,
+        "failure_step": (
+            {"median": sq[1], "q25": sq[0], "q75": sq[2], "min": steps[0], "max": steps[-1]}
+            if sq
+            else None
+        ),
+        "errors": sum(1 for r in rs if r.get("error")),
+    }
 
 
 def format_aggregate(doc: dict[str, Any]) -> str:
     """The aggregate as a Markdown table."""
     lines = [
-        "| planner | backend | profile | N | options | episodes | success | 95% CI | "
-        "RMSE median (m) | solve median (ms) | solve p99 (ms) |",
+        "| planner | backend | profile | N | options | completed k/K [95% CI] | success | "
+        "RMSE median (IQR) (m) | failure step median [min, max] | solve median (ms) | "
+        "solve p99 (ms) |",
         "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for g in doc["groups"]:
         lines.append(
             f"| {g['planner']} | {g['backend']} | {g['profile']} | {g['horizon']} | "
-            f"{g['options']} | {g['episodes']} | {fo(g['success_rate'], '{:.2f}')} | "
-            f"[{g['success_ci95'][0]:.2f}, {g['success_ci95'][1]:.2f}] | "
-            f"{fo(g['rmse_median_m'], '{:.4f}')} | {fo(g['solve_ms_median'])} | "
-            f"{fo(g['solve_ms_p99'])} |"
+            f"{g['options']} | {rate_label(g)} | {fo(g['success_rate'], '{:.2f}')} | "
+            f"{rmse_label(g)} | {failure_label(g.get('failure_step'))} | "
+            f"{fo(g['solve_ms_median'])} | {fo(g['solve_ms_p99'])} |"
         )
     return "\n".join(lines)
+
+
+def rate_label(g: dict[str, Any]) -> str:
+    """``k/K [lo, hi]``: completed of episodes and the Wilson 95% interval of a group."""
+    k = g.get("completed")
+    if k is None:  # an aggregate written before the field existed
+        k = round((g.get("success_rate") or 0.0) * g["episodes"])
+    lo, hi = g["success_ci95"]
+    return f"{k}/{g['episodes']} [{fo(lo, '{:.2f}')}, {fo(hi, '{:.2f}')}]"
+
+
+def rmse_label(g: dict[str, Any]) -> str:
+    """``median (q25-q75)`` of a group's RMSE, m."""
+    med, iqr = g.get("rmse_median_m"), g.get("rmse_iqr_m")
+    if med is None:
+        return "-"
+    if not iqr:
+        return f"{med:.4f}"
+    return f"{med:.4f} ({iqr[0]:.4f}-{iqr[1]:.4f})"
+
+
+def failure_label(fs: dict[str, Any] | None) -> str:
+    """``median [min, max]`` of a group's failure steps; ``-`` when none failed."""
+    if not fs:
+        return "-"
+    return f"{fs['median']:g} [{fs['min']}, {fs['max']}]"

@@ -69,10 +69,12 @@ from footstep_opt.alip import (
 from footstep_opt.closed_loop import (
     BOX_TOL,
     VIABILITY_FACTOR,
+    Perturbation,
     PlannerCalls,
     PlannerLike,
     expand_bounds,
     push_windows,
+    trial_of,
 )
 from footstep_opt.episode import EpisodeResult, StepRecord, build_summary, planner_model
 from footstep_opt.terrain import Course
@@ -175,18 +177,34 @@ class ROMSimulator:
 
     # -----------------------------------------------------------------------------------
 
-    def initial_state(self, course: Course) -> np.ndarray:
-        """Initial ALIP state in the initial stance frame: at rest, weight shifted (m)."""
+    def initial_state(
+        self, course: Course, perturbation: Perturbation | None = None
+    ) -> np.ndarray:
+        """Initial ALIP state in the initial stance frame: at rest, weight shifted (m);
+        with a trial's ``perturbation``, the CoM moved by its ``position`` and moving at its
+        ``velocity`` (``L_x = -m H v_y``, ``L_y = m H v_x``)."""
         p = self.params
         side = course.first_swing_side
-        return np.array([0.0, side * course.step_width / (p.sigma_des + 1.0), 0.0, 0.0])
+        state = np.array([0.0, side * course.step_width / (p.sigma_des + 1.0), 0.0, 0.0])
+        if perturbation is not None:
+            dx, dy = perturbation.position
+            vx, vy = perturbation.velocity
+            mh = p.mass * p.height
+            state += np.array([dx, dy, -mh * vy, mh * vx])
+        return state
 
     def dcm(self, state: np.ndarray) -> np.ndarray:
         """DCM (2) of ``state`` in its contact frame, m."""
         k = self._kdcm
         return np.array([state[0] + k * state[3], state[1] - k * state[2]])
 
-    def run(self, course: Course, planner: PlannerLike, seed: int = 0) -> EpisodeResult:
+    def run(
+        self,
+        course: Course,
+        planner: PlannerLike,
+        seed: int = 0,
+        perturbation: Perturbation | None = None,
+    ) -> EpisodeResult:
         """Run one episode.
 
         Parameters
@@ -197,6 +215,8 @@ class ROMSimulator:
             Object with ``reset(course)`` and ``plan(PlannerInput) -> StepPlan``.
         seed : int
             Episode seed (tracking noise); recorded in the summary.
+        perturbation : Perturbation, optional
+            A trial's offset of the initial state (:meth:`initial_state`); None: trial 0.
 
         Returns
         -------
@@ -208,7 +228,7 @@ class ROMSimulator:
         noise = self.options.touchdown_noise_std
         planner.reset(course)
         ep = _Episode(
-            state=self.initial_state(course),
+            state=self.initial_state(course, perturbation),
             stance=np.array(course.initial_stance, dtype=float),
             side=int(course.first_swing_side),
             rng=np.random.default_rng([int(seed), 0x524F4D]) if noise > 0 else None,
@@ -223,7 +243,7 @@ class ROMSimulator:
                 ep.failure = {"step": course.failure_step(course.n_steps), "reason": reason}
         if self._trace_ticks is not None and ep.failure is None:
             self._trace(ep, course.n_steps)
-        return self._result(ep, course, planner, seed, wall0)
+        return self._result(ep, course, planner, seed, wall0, trial_of(perturbation))
 
     def _step(self, ep: _Episode, course: Course, planner: PlannerLike, step: int) -> bool:
         """Course step ``step`` from its start to the touchdown; False when it failed."""
@@ -376,7 +396,13 @@ class ROMSimulator:
         ep.tr_step.append(step)
 
     def _result(
-        self, ep: _Episode, course: Course, planner: PlannerLike, seed: int, wall0: float
+        self,
+        ep: _Episode,
+        course: Course,
+        planner: PlannerLike,
+        seed: int,
+        wall0: float,
+        trial: int = 0,
     ) -> EpisodeResult:
         """The episode's summary, records and trace."""
         records, failure = ep.records, ep.failure
@@ -388,6 +414,7 @@ class ROMSimulator:
             profile=course.name,
             planner=planner,
             seed=seed,
+            trial=trial,
             records=records,
             steps_total=course.n_stones,
             failure=failure,
@@ -443,13 +470,14 @@ def run_episode(
     seed: int = 0,
     params: ALIPParams | None = None,
     options: ROMOptions | None = None,
+    perturbation: Perturbation | None = None,
 ) -> EpisodeResult:
     """Run one ROM episode (see :meth:`ROMSimulator.run`); caches the precomputation."""
     key = (params or ALIPParams(), options or ROMOptions())
     sim = _CACHE.get(key)
     if sim is None:
         sim = _CACHE[key] = ROMSimulator(*key)
-    return sim.run(course, planner, seed)
+    return sim.run(course, planner, seed, perturbation)
 
 
 _CACHE: dict[tuple[ALIPParams, ROMOptions], ROMSimulator] = {}

@@ -78,9 +78,11 @@ from footstep_opt.alip import ALIPParams, z_bounds_x, z_bounds_y
 from footstep_opt.closed_loop import (
     BOX_TOL,
     VIABILITY_FACTOR,
+    Perturbation,
     PlannerCalls,
     expand_bounds,
     push_windows,
+    trial_of,
 )
 from footstep_opt.episode import EpisodeResult, StepRecord, build_summary, planner_model
 from footstep_opt.planner import PlannerOptions
@@ -418,6 +420,7 @@ def run_mujoco_episode(
     render: str | Path | None = None,
     progress: bool = False,
     tick_hook: Any = None,
+    perturbation: Perturbation | None = None,
 ) -> EpisodeResult:
     """Run one MuJoCo episode on ``course``.
 
@@ -438,6 +441,9 @@ def run_mujoco_episode(
     tick_hook : callable, optional
         ``tick_hook(walker)`` every tick after the physics step (recording: the walker's
         ``estimate``, ``t_step``, ``step_idx``, ``walking``), e.g. for calibration.
+    perturbation : Perturbation, optional
+        A trial's offset of the standing state (the ``perturbation`` of
+        :class:`~footstep_opt.sim.walker.Walker`); None: trial 0, the unperturbed start.
 
     Returns
     -------
@@ -471,7 +477,7 @@ def run_mujoco_episode(
     adapter = _PlannerAdapter(planner, course, o.T_des)
     walker = Walker(
         dm, adapter, params=params, config=cfg, gains=o.gains, dcm_height=o.dcm_height,
-        course=course,
+        course=course, perturbation=perturbation,
     )  # fmt: skip
     mon = _EpisodeMonitor(course, o, dm, params, tick_hook)
     mon.open(model, render, progress)
@@ -489,6 +495,7 @@ def run_mujoco_episode(
         profile=course.name,
         planner=planner,
         seed=seed,
+        trial=trial_of(perturbation),
         records=mon.records,
         steps_total=course.n_stones,
         failure=failure,

@@ -29,7 +29,7 @@ from footstep_opt.alip import (
     ALIPParams,
     plan_cop_offset,
 )
-from footstep_opt.closed_loop import PlannerLike
+from footstep_opt.closed_loop import Perturbation, PlannerLike
 from footstep_opt.sim.estimation import StateEstimator, TouchdownDetector
 from footstep_opt.sim.model import WARNING_NAMES, DigitModel, WarningReader, side_name
 from footstep_opt.sim.phase import PhaseVariable
@@ -129,6 +129,10 @@ class Walker:
     course : Course, optional
         Passed to ``planner.reset`` at the start of :meth:`run` (None: a walk without a
         course, e.g. stepping in place with a planner that needs none).
+    perturbation : Perturbation, optional
+        A trial's offset of the standing state (:class:`footstep_opt.closed_loop.Perturbation`):
+        :meth:`run` shifts the standing robot horizontally by its ``position`` and gives the
+        pelvis its ``velocity``; None: the unperturbed start (trial 0).
     """
 
     def __init__(
@@ -140,8 +144,10 @@ class Walker:
         gains: WBCGains | None = None,
         dcm_height: tuple[float, float] | None = None,
         course: Course | None = None,
+        perturbation: Perturbation | None = None,
     ) -> None:
         self.dm = dm
+        self.perturbation = perturbation
         self.planner = planner
         self.course = course
         self.cfg = config if config is not None else WalkerConfig()
@@ -216,6 +222,10 @@ class Walker:
         cfg, dm = self.cfg, self.dm
         d = dm.data
         dm.reset_standing(com_height=cfg.com_height, stance_width=cfg.stance_width)
+        if self.perturbation is not None:  # a trial: the whole robot moved, pelvis moving
+            d.qpos[0:2] += self.perturbation.position
+            d.qvel[0:2] += self.perturbation.velocity
+            mujoco.mj_forward(dm.model, d)
         q0 = d.qpos.copy()
         wbc = WholeBodyController(dm, gains=self.gains, q_nominal=q0)
         self.wbc = wbc
