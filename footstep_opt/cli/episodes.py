@@ -97,7 +97,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     fail = s["failure"]
     print(
         f"{s['sim']} {s['profile']} {s['planner']}/{s['backend']} N={s['horizon']} "
-        f"seed {s['seed']}" + (f" trial {s['trial']}" if s["trial"] else "")
+        f"seed {s['seed']}"
+        + (f" trial {s['trial']}" if s["trial"] else "")
         + f": {'completed' if s['completed'] else 'FAILED'} "
         f"{s['steps_completed']}/{s['steps_total']} stones"
         + (f" (step {fail['step']}: {fail['reason']})" if fail else "")

@@ -177,9 +177,7 @@ class ROMSimulator:
 
     # -----------------------------------------------------------------------------------
 
-    def initial_state(
-        self, course: Course, perturbation: Perturbation | None = None
-    ) -> np.ndarray:
+    def initial_state(self, course: Course, perturbation: Perturbation | None = None) -> np.ndarray:
         """Initial ALIP state in the initial stance frame: at rest, weight shifted (m);
         with a trial's ``perturbation``, the CoM moved by its ``position`` and moving at its
         ``velocity`` (``L_x = -m H v_y``, ``L_y = m H v_x``)."""
