@@ -13,6 +13,8 @@ from footstep_opt.cli.options import (
     model_option,
     parse_ankle,
     qp_options,
+    trial_option,
+    trials_option,
 )
 
 
@@ -22,6 +24,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--sim", choices=("rom", "mujoco"), default="mujoco")
     p.add_argument("--profile", default="II")
     p.add_argument("--seed", type=int, default=0)
+    trial_option(p)
+    trials_option(p, "both planners (trial 0 is the recorded episode; not with --trial)")
     p.add_argument("--L", type=float, default=None)
     p.add_argument("--W", type=float, default=None)
     p.add_argument("--backend", default="ipopt", help="backend of the MPC")
@@ -38,6 +42,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--config", default=None, help="experiment TOML (default: packaged)")
     p.add_argument("--workers", type=int, default=None, help="default: all cores")
     p.add_argument("--videos", action="store_true", help="MP4 of every MuJoCo episode")
+    trials_option(p, "the Profile I and push experiments (default: the config's trials, 1)")
     model_option(p)
     p.add_argument("--out", default="runs/paper", help="output directory (default: runs/paper)")
     p.set_defaults(func=cmd_paper)
@@ -51,6 +56,8 @@ def cmd_compare(args: argparse.Namespace) -> int:
     from footstep_opt.planner import BEST_BETA_BASE
 
     out = Path(args.out)
+    if args.trials is not None and args.trial != 0:
+        raise err("--trials: runs trials 0..K-1; not with --trial")
     mpc = episode_from(
         EpisodeSpec(
             planner="mpc",
@@ -63,6 +70,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
             W=args.W,
             steps=args.steps,
             ankle=parse_ankle(args.ankle),
+            trial=args.trial,
         )
     )
     with as_user_error():  # both planners on the same course, built once
@@ -99,6 +107,10 @@ def cmd_compare(args: argparse.Namespace) -> int:
             f"{fo(s['realtime_factor'], '{:.2f}')} |"
         )
     table = "\n".join(rows)
+    if args.trials is not None and args.trials > 1:
+        table += "\n\n" + _compare_trials(
+            {"ALIP-MPC": mpc, "ALIP-QP": qp}, results, args.trials, out
+        )
     qs = results["ALIP-QP"].summary
     note = (
         f"ALIP-MPC: the paper's alpha, step weight base {BEST_BETA_BASE:g} (chosen on ROM "
@@ -106,16 +118,71 @@ def cmd_compare(args: argparse.Namespace) -> int:
         f"--qp-weights {qs.get('qp_weights')} (alpha {qs.get('qp_alpha')}), "
         f"--qp-target {qs.get('qp_target')} (docs/baseline.md, the tuning protocol)."
     )
+    trial = f", trial {args.trial}" if args.trial else ""
     (out / "compare.md").write_text(
-        f"{args.sim}, {course.label}, seed {args.seed}\n\n" + table + "\n\n" + note + "\n"
+        f"{args.sim}, {course.label}, seed {args.seed}{trial}\n\n" + table + "\n\n" + note + "\n"
     )
     print(table)
     print(note)
     print(
         f"-> {out}/compare.md, footprints.png, timing.png"
         + (", mpc.mp4" if args.sim == "mujoco" and not args.no_video else "")
+        + (", trials.csv" if args.trials is not None and args.trials > 1 else "")
     )
     return 0
+
+
+def _compare_trials(episodes: dict, results: dict, trials: int, out: Path) -> str:
+    """Trials 1..K-1 of both planners (trial 0: ``results``); writes ``out/trials.csv`` (one
+    row per planner and trial) and returns the k/K table."""
+    import csv
+    from dataclasses import replace
+
+    from footstep_opt.analysis.figures import wilson_interval
+    from footstep_opt.experiments.spec import run_episode
+
+    rows = []
+    for label, episode in episodes.items():
+        for t in range(trials):
+            if t == 0:
+                s = results[label].summary
+            else:
+                print(f"{label}: trial {t} of {trials - 1} ...", file=sys.stderr)
+                s = run_episode(replace(episode, spec=replace(episode.spec, trial=t))).summary
+            f = s["failure"]
+            rows.append(
+                {
+                    "planner": label,
+                    "trial": t,
+                    "completed": bool(s["completed"]),
+                    "steps_completed": s["steps_completed"],
+                    "failure_step": f["step"] if f else "",
+                    "failure": f["reason"] if f else "",
+                    "rmse_m": s["rmse_m"],
+                }
+            )
+    with (out / "trials.csv").open("w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    lines = [
+        f"Trials 0..{trials - 1} (trial t > 0: a seeded perturbation of the initial state, "
+        "docs/loops.md#trials):",
+        "",
+        "| planner | completed k/K | 95% CI (Wilson) | failure steps |",
+        "|---|---|---|---|",
+    ]
+    for label in episodes:
+        rs = [r for r in rows if r["planner"] == label]
+        k = sum(r["completed"] for r in rs)
+        lo, hi = wilson_interval(k, len(rs))
+        steps = sorted(int(r["failure_step"]) for r in rs if r["failure_step"] != "")
+        lines.append(
+            f"| {label} | {k}/{len(rs)} | [{lo:.2f}, {hi:.2f}] | "
+            + (", ".join(map(str, steps)) or "-")
+            + " |"
+        )
+    return "\n".join(lines)
 
 
 def cmd_paper(args: argparse.Namespace) -> int:
@@ -132,6 +199,7 @@ def cmd_paper(args: argparse.Namespace) -> int:
             workers=args.workers,
             videos=args.videos,
             progress=True,
+            trials=args.trials,
         )
     except SpecError as exc:  # raised before any episode runs, as the next two
         raise err(f"{exc.option}: {exc}" if exc.option else str(exc)) from None

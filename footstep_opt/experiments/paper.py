@@ -18,6 +18,13 @@ machine's cores, and writes:
 * ``results.md`` / ``results.csv``: our outcome beside the paper's, per experiment;
 * optionally ``videos/`` (MuJoCo, ``--videos``).
 
+Trials: the courses that one episode judges (the Profile I cases and the push test) run
+``trials`` trials each (config key ``trials``, default 1, or ``--trials``; an experiment may
+set its own ``trials``): trial 0 is the episode itself (``runs/<experiment>_<planner>/``,
+the figures and videos), trials ``t > 0`` start from a seeded perturbation of the initial
+state (:class:`footstep_opt.closed_loop.Perturbation`; ``runs/<experiment>_<planner>_t<t>/``)
+and the tables report the completed trials as k/K with a Wilson 95% interval.
+
 Figures are PNG and PDF.
 """
 
@@ -28,15 +35,20 @@ import os
 import sys
 import tomllib
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from footstep_opt.closed_loop import MAX_TRIALS
 from footstep_opt.episode import fmt_optional as fo
 from footstep_opt.experiments.spec import Episode, EpisodeSpec, prepare_all, run_episode
 
 LABELS = {"mpc": "ALIP-MPC", "qp": "ALIP-QP"}
+
+TRIAL_PROFILES = ("I", "push")
+"""The profiles whose experiments run the config's ``trials`` (deterministic courses judged
+by one episode); the others run trial 0 unless they set ``trials`` themselves."""
 
 
 class ConfigError(ValueError):
@@ -49,15 +61,20 @@ class Experiment:
     spec: EpisodeSpec
     figure: str
     paper: dict[str, str]
+    trials: int = 1
+    """Trials ``0 .. trials - 1`` of the episode (``spec`` is trial 0)."""
 
 
 def default_config() -> Path:
     return Path(str(resources.files("footstep_opt") / "experiments" / "paper.toml"))
 
 
-def load_config(path: str | Path | None, sim: str, model: str | None = None) -> list[Experiment]:
+def load_config(
+    path: str | Path | None, sim: str, model: str | None = None, trials: int | None = None
+) -> list[Experiment]:
     """Experiments of a config file, one per (course, planner); ``model``: the MuJoCo
-    loop's model file (None: the shipped one)."""
+    loop's model file (None: the shipped one); ``trials``: overrides the config's
+    top-level ``trials`` (the Profile I and push experiments' trials)."""
     path = Path(path) if path else default_config()
     try:
         data = tomllib.loads(path.read_text())
@@ -70,6 +87,7 @@ def load_config(path: str | Path | None, sim: str, model: str | None = None) -> 
     if not isinstance(planners, list) or not set(planners) <= set(LABELS):
         raise ConfigError(f"{path}: 'planners' must be a list of 'mpc', 'qp'")
     qp_top = _qp_keys(data, str(path))
+    top_trials = _trials_key(data, str(path)) if trials is None else trials
     out = []
     for i, e in enumerate(data.get("experiment", [])):
         if "name" not in e or "profile" not in e:
@@ -79,6 +97,11 @@ def load_config(path: str | Path | None, sim: str, model: str | None = None) -> 
             raise ConfigError(f"{path}: experiment {e['name']!r}: 'ankle' must be true or false")
         where = f"{path}: experiment {e['name']!r}"
         qp = {**qp_top, **_qp_keys(e, where)}
+        if "trials" in e:
+            e_trials = _trials_key(e, where)
+        else:
+            judged_once = str(e["profile"]).upper() in {p.upper() for p in TRIAL_PROFILES}
+            e_trials = top_trials if judged_once else 1
         e_planners = e.get("planners", planners)
         if not isinstance(e_planners, list) or not set(e_planners) <= set(LABELS):
             raise ConfigError(f"{where}: 'planners' must be a list of 'mpc', 'qp'")
@@ -96,7 +119,9 @@ def load_config(path: str | Path | None, sim: str, model: str | None = None) -> 
                 model=model,
                 **(qp if pl == "qp" else {}),
             )
-            out.append(Experiment(e["name"], spec, e.get("figure", ""), dict(e.get("paper", {}))))
+            out.append(
+                Experiment(e["name"], spec, e.get("figure", ""), dict(e.get("paper", {})), e_trials)
+            )
     if not out:
         raise ConfigError(f"{path}: no [[experiment]] tables")
     return out
@@ -107,6 +132,14 @@ def _label(spec: EpisodeSpec) -> str:
     if spec.planner == "qp":
         return f"{LABELS['qp']} ({spec.qp_weights or 'tuned'})"
     return LABELS[spec.planner]
+
+
+def _trials_key(table: dict, where: str) -> int:
+    """``trials`` of a config table (1 when absent): an integer in 1..MAX_TRIALS."""
+    v = table.get("trials", 1)
+    if isinstance(v, bool) or not isinstance(v, int) or not 1 <= v <= MAX_TRIALS:
+        raise ConfigError(f"{where}: 'trials' must be an integer in 1..{MAX_TRIALS}, got {v!r}")
+    return v
 
 
 def _qp_keys(table: dict, where: str) -> dict[str, str]:
@@ -122,12 +155,17 @@ def _qp_keys(table: dict, where: str) -> dict[str, str]:
 
 def _run_one(
     job: tuple[Experiment, Episode, str, str | None],
-) -> tuple[str, str, dict[str, Any]]:
+) -> tuple[str, str, int, dict[str, Any]]:
     exp, episode, out_dir, video = job
     res = run_episode(episode, render=video)
-    run_dir = Path(out_dir) / "runs" / f"{exp.name}_{exp.spec.planner}"
-    res.write(run_dir)
-    return exp.name, exp.spec.planner, res.summary
+    res.write(Path(out_dir) / "runs" / run_name(exp, episode.spec.trial))
+    return exp.name, exp.spec.planner, episode.spec.trial, res.summary
+
+
+def run_name(exp: Experiment, trial: int = 0) -> str:
+    """The run directory's name of trial ``trial`` of ``exp`` under ``runs/``."""
+    base = f"{exp.name}_{exp.spec.planner}"
+    return base if trial == 0 else f"{base}_t{trial}"
 
 
 def run_paper(
@@ -138,15 +176,17 @@ def run_paper(
     videos: bool = False,
     progress: bool = True,
     model: str | None = None,
+    trials: int | None = None,
 ) -> list[dict[str, Any]]:
     """Run every experiment and write the figures and tables; returns the result rows.
 
-    ``model``: the MuJoCo loop's model file (``footstep-opt calibrate``; None: shipped)."""
+    ``model``: the MuJoCo loop's model file (``footstep-opt calibrate``; None: shipped);
+    ``trials``: the Profile I and push experiments' trials (None: the config's)."""
     from footstep_opt.analysis import figures
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    exps = load_config(config, sim, model)
+    exps = load_config(config, sim, model, trials)
     # every episode is checked and built (course, model) before anything runs
     episodes = prepare_all([e.spec for e in exps])
     workers = workers or os.cpu_count() or 1
@@ -157,7 +197,9 @@ def run_paper(
             (out / "videos").mkdir(exist_ok=True)
             video = str(out / "videos" / f"{e.name}_{e.spec.planner}.mp4")
         jobs.append((e, episode, str(out), video))
-    summaries: dict[tuple[str, str], dict[str, Any]] = {}
+        for t in range(1, e.trials):  # the same course and model, a perturbed start
+            jobs.append((e, replace(episode, spec=replace(episode.spec, trial=t)), str(out), None))
+    summaries: dict[tuple[str, str, int], dict[str, Any]] = {}
     bar = None
     if progress:
         from tqdm import tqdm
@@ -165,8 +207,8 @@ def run_paper(
         bar = tqdm(total=len(jobs), desc=f"paper ({sim})", file=sys.stderr)
     with ProcessPoolExecutor(max_workers=workers) as pool:
         for fut in as_completed([pool.submit(_run_one, j) for j in jobs]):
-            name, planner, summary = fut.result()
-            summaries[(name, planner)] = summary
+            name, planner, trial, summary = fut.result()
+            summaries[(name, planner, trial)] = summary
             if bar is not None:
                 bar.update(1)
     if bar is not None:
@@ -179,10 +221,15 @@ def run_paper(
 
 
 def _rows(exps: list[Experiment], summaries) -> list[dict[str, Any]]:
+    """One row per experiment: trial 0's outcome and figures, and the trials' k/K."""
+    from footstep_opt.analysis.figures import wilson_interval
+
     rows = []
     for e in exps:
-        s = summaries[(e.name, e.spec.planner)]
+        s = summaries[(e.name, e.spec.planner, 0)]
         f = s.get("failure")
+        k = sum(bool(summaries[(e.name, e.spec.planner, t)]["completed"]) for t in range(e.trials))
+        lo, hi = wilson_interval(k, e.trials)
         rows.append(
             {
                 "experiment": e.name,
@@ -195,6 +242,10 @@ def _rows(exps: list[Experiment], summaries) -> list[dict[str, Any]]:
                 "solve_ms_median": s["solve_ms"]["median"],
                 "realtime_factor": s["realtime_factor"],
                 "paper": e.paper.get(e.spec.planner, ""),
+                "trials": e.trials,
+                "trials_completed": k,
+                "success_ci95_lo": lo,
+                "success_ci95_hi": hi,
             }
         )
     return rows
@@ -213,11 +264,23 @@ def _write_tables(rows: list[dict[str, Any]], out: Path) -> None:
     ]
     for r in rows:
         ours = "completed" if r["completed"] else f"failed ({r['failure']})"
+        if r["trials"] > 1:  # trial 0's outcome, then the rate over the trials
+            ours += (
+                f"; trials {r['trials_completed']}/{r['trials']} completed "
+                f"[{r['success_ci95_lo']:.2f}, {r['success_ci95_hi']:.2f}]"
+            )
         lines.append(
             f"| {r['experiment']} | {r['planner']} | {ours} | {r['stones']} | "
             f"{fo(r['rmse_m'])} | {fo(r['max_err_m'])} | "
             f"{fo(r['solve_ms_median'], '{:.2f}')} | {r['paper']} |"
         )
+    if any(r["trials"] > 1 for r in rows):
+        lines += [
+            "",
+            "Trials: k/K completed over trials 0..K-1 with the Wilson 95% interval; trial 0 is "
+            "the episode of the other columns and the figures, trial t > 0 starts from a "
+            "seeded perturbation of the initial state (docs/loops.md#trials).",
+        ]
     (out / "results.md").write_text("\n".join(lines) + "\n")
 
 
