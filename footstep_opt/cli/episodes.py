@@ -52,7 +52,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     qp_solver_option(p)
     p.add_argument("--horizon", default="4", help="comma list of N")
     p.add_argument("--seeds", default="0:20", help="A:B (B exclusive) or a comma list")
-    trials_option(p, "every episode (default 1: trial 0 only)")
+    trials_option(p, "every episode")
     p.add_argument("--steps", type=int, default=None)
     planner_options(p, lists=True)
     p.add_argument("--workers", type=int, default=1)

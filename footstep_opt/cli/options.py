@@ -227,7 +227,7 @@ def trial_option(p: argparse.ArgumentParser) -> None:
         "--trial",
         type=trial_number,
         default=0,
-        help=f"trial T (0: the episode itself, default; 1..999: a {TRIAL_HELP})",
+        help=f"trial T: 0 the episode itself, 1..999 a {TRIAL_HELP}",
     )
 
 
@@ -237,6 +237,6 @@ def trials_option(p: argparse.ArgumentParser, what: str) -> None:
         "--trials",
         type=trial_count,
         default=None,
-        help=f"run trials 0..K-1 of {what} (1..1000; trial t > 0: a {TRIAL_HELP}); "
-        "outcomes as k/K with a Wilson 95%% interval",
+        help=f"trials 0..K-1 of {what}, K in 1..1000; trial t > 0: a {TRIAL_HELP}; "
+        "outcomes as k/K completed with the Wilson interval",
     )
