@@ -131,9 +131,10 @@ ROM_POSITION_OFFSET_M = 1e-3
 """ROM trials: size of the initial CoM offset from the stance foot, m (the DCM moves by the
 same amount plus the velocity term). About thirteen orders of magnitude above the rounding
 differences of one BLAS kernel against another, so a trial's outcome does not depend on
-the CPU's; and small against the task: 1/50 of a stone's 0.05 m half width, 1/20 of the
-planners' typical step position RMSE (~20 mm), and the closed loop forgets it within a few
-approach steps."""
+the CPU's; and small against the task: 1/50 of a stone's 0.05 m half width. It does not
+die out (each step's duration is rounded to a 1 ms tick, about 0.5 mm of DCM travel): on
+Profile II a trial's initial DCMs and touchdowns stay a few millimetres from trial 0's,
+well inside the stones."""
 
 ROM_VELOCITY_OFFSET_MPS = 1e-3
 """ROM trials: size of the initial CoM velocity, m/s (the ALIP starts at rest; this adds
