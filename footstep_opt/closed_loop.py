@@ -147,10 +147,11 @@ millimetre errors, far below the stones' size."""
 
 MUJOCO_PELVIS_VELOCITY_MPS = 5e-3
 """MuJoCo trials: horizontal pelvis velocity of the initial standing state, m/s (the rest
-of the robot starts at rest). Over the 2.1 s standing start (settle, weight shift, unload)
-the controller damps it (5 mm/s for a time constant of ~0.1 s is a sway of ~0.5 mm), yet it
-changes every contact force of the start, so the rounding of the start no longer decides
-the outcome."""
+of the robot starts at rest). The standing controller absorbs it within the 2.1 s standing
+start (settle, weight shift, unload) after about 1 mm more of travel (measured 1.06-1.08
+mm), so a trial starts its first step 0.7-2 mm from trial 0's pelvis position; on the way
+it changes every contact force of the start, so the rounding of the start no longer
+decides the outcome."""
 
 _TRIAL_STREAM = 0x545249
 """Third word of a trial's random stream (``np.random.default_rng([seed, trial, it])``),
