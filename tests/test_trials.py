@@ -8,6 +8,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from footstep_opt.analysis.figures import wilson_interval
 from footstep_opt.cli import main
 from footstep_opt.closed_loop import (
     MAX_TRIALS,
@@ -302,3 +303,43 @@ def test_paper_config_trials(tmp_path):
         cfg.write_text(f"trials = {bad}\n[[experiment]]\nname = 'a'\nprofile = 'II'\n")
         with pytest.raises(ConfigError, match="trials"):
             load_config(cfg, "rom")
+
+
+@pytest.mark.closed_loop
+def test_paper_and_compare_report_trials_as_rates(tmp_path):
+    cfg = tmp_path / "small.toml"
+    cfg.write_text(
+        'planners = ["qp"]\ntrials = 3\n'
+        "[[experiment]]\nname = 'I'\nprofile = 'I'\nL = 0.2\nW = -0.15\nsteps = 2\n"
+        "[[experiment]]\nname = 'II'\nprofile = 'II'\nsteps = 2\n"
+    )
+    out = tmp_path / "paper"
+    assert (
+        main(["paper", "--sim", "rom", "--config", str(cfg), "--workers", "1", "--out", str(out)])
+        == 0
+    )
+    rows = {r["experiment"]: r for r in csv.DictReader((out / "results.csv").open())}
+    assert rows["I"]["trials"] == "3" and rows["II"]["trials"] == "1"
+    k = int(rows["I"]["trials_completed"])
+    assert 0 <= k <= 3
+    ci = [float(rows["I"]["success_ci95_lo"]), float(rows["I"]["success_ci95_hi"])]
+    assert ci == pytest.approx(list(wilson_interval(k, 3)))
+    assert f"trials {k}/3 completed" in (out / "results.md").read_text()
+    assert {p.name for p in (out / "runs").iterdir()} == {"I_qp", "I_qp_t1", "I_qp_t2", "II_qp"}
+    cmp = tmp_path / "cmp"
+    args = ["compare", "--sim", "rom", "--profile", "II", "--steps", "2", "--backend", "sqp-osqp"]
+    assert main([*args, "--trials", "2", "--out", str(cmp)]) == 0
+    trials = list(csv.DictReader((cmp / "trials.csv").open()))
+    assert [(r["planner"], r["trial"]) for r in trials] == [
+        ("ALIP-MPC", "0"),
+        ("ALIP-MPC", "1"),
+        ("ALIP-QP", "0"),
+        ("ALIP-QP", "1"),
+    ]
+    text = (cmp / "compare.md").read_text()
+    assert "| ALIP-MPC | " in text and "/2 | [" in text
+    # trial 0 of compare is the recorded episode: the same as compare without --trials
+    assert main([*args, "--out", str(tmp_path / "cmp0")]) == 0
+    for sub in ("mpc", "qp"):
+        a = (cmp / sub / "steps.csv").read_text()
+        assert a == (tmp_path / "cmp0" / sub / "steps.csv").read_text()
