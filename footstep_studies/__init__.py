@@ -21,7 +21,8 @@ Results (docs/results.md)
 The loops (docs/loops.md)
     :mod:`~footstep_studies.loop_speed` (real-time factor),
     :mod:`~footstep_studies.arm_clearance` (the arms' contact pairs),
-    :mod:`~footstep_studies.residual_floor` (the model residual).
+    :mod:`~footstep_studies.residual_floor` (the model residual),
+    :mod:`~footstep_studies.trial_agreement` (do perturbed trials keep trial 0's outcome?).
 Reproducing (docs/reproducing.md)
     :mod:`~footstep_studies.same_episodes` (two sets of outputs: the same simulation?).
 """

@@ -10,7 +10,8 @@ sweep ``episodes.csv`` files (or sweep directories holding one).
 - ``run`` outputs: for every episode directory present in both, ``steps.csv`` must be
   byte-identical, every array of ``trace.npz`` equal (``np.array_equal``) and every
   ``summary.json`` field equal;
-- sweep outputs: the episodes are matched by their ``spec_*`` columns; every episode of
+- sweep outputs: the episodes are matched by their ``spec_*`` columns and ``trial``
+  (docs/loops.md#trials; empty or 0: trial 0); every episode of
   ``NEW`` must be in ``REF`` (``NEW`` may be a subset: a few seeds re-run) with every
   column equal.
 
@@ -109,6 +110,8 @@ def _rows(p: Path) -> dict[tuple, dict]:
     out = {}
     for r in rows:
         key = tuple((k, v) for k, v in r.items() if k.startswith("spec_"))
+        if r.get("trial") not in (None, "", "0"):  # trials of one spec are other episodes
+            key += (("spec_trial", r["trial"]),)
         out[key] = r
     return out
 

@@ -1,0 +1,92 @@
+"""Do a sweep's perturbed trials keep the outcome of trial 0? The check that the trials'
+initial-state offsets (docs/loops.md#trials) do not change the task.
+
+Usage::
+
+    footstep-opt sweep --sim rom --profile II --planner mpc,qp --seeds 1000:1020 \\
+        --trials 5 --out runs/trials_II
+    python -m footstep_studies.trial_agreement runs/trials_II
+
+For every (planner, backend, profile case, options, seed) of the sweep's ``episodes.csv``
+with trial 0 and trials ``t > 0``: how many trials have trial 0's outcome (completed or
+not), the same failure step (or none), a failure step within one stone of it, and how
+many seeds have every trial agree. Feeds docs/results.md (Trials) and docs/loops.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+from collections import defaultdict
+from pathlib import Path
+
+
+def _outcome(r: dict[str, str]) -> tuple[bool, int | None]:
+    f = r.get("failure") or ""
+    step = json.loads(f).get("step") if f not in ("", "null") else None
+    return r.get("completed") == "True", step
+
+
+def agreement(rows: list[dict[str, str]]) -> dict[str, dict[str, int]]:
+    """Per planner label: ``trials`` (t > 0), ``same_outcome``, ``same_step``, ``step_within_1``,
+    ``seeds``, ``seeds_all_agree``."""
+    by: dict[tuple, dict[int, tuple]] = defaultdict(dict)
+    for r in rows:
+        if r.get("error"):
+            continue
+        case = (r.get("spec_L"), r.get("spec_W"), r.get("spec_seed"))
+        label = f"{r['planner']}/{r['backend']} {r.get('spec_profile')} {r.get('options')}"
+        by[(label, case)][int(r.get("trial") or 0)] = _outcome(r)
+    out: dict[str, dict[str, int]] = {}
+    for (label, _), trials in sorted(by.items(), key=str):
+        if 0 not in trials or len(trials) < 2:
+            continue
+        c = out.setdefault(
+            label,
+            dict.fromkeys(("trials", "same_outcome", "same_step", "step_within_1", "seeds"), 0)
+            | {"seeds_all_agree": 0},
+        )
+        ok0, step0 = trials[0]
+        agree_all = True
+        for t, (ok, step) in trials.items():
+            if t == 0:
+                continue
+            c["trials"] += 1
+            c["same_outcome"] += ok == ok0
+            c["same_step"] += step == step0
+            near = step == step0 or (
+                step is not None and step0 is not None and abs(step - step0) <= 1
+            )
+            c["step_within_1"] += near
+            agree_all &= ok == ok0
+        c["seeds"] += 1
+        c["seeds_all_agree"] += agree_all
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("sweep", help="a sweep directory (or its episodes.csv)")
+    args = ap.parse_args(argv)
+    p = Path(args.sweep)
+    p = p / "episodes.csv" if p.is_dir() else p
+    with p.open(newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    res = agreement(rows)
+    if not res:
+        print(f"{p}: no episode with trial 0 and further trials")
+        return 1
+    for label, c in res.items():
+        n = c["trials"]
+        print(
+            f"{label}: {n} trials t > 0 of {c['seeds']} episodes: outcome of trial 0 "
+            f"{c['same_outcome']}/{n} ({c['same_outcome'] / n:.0%}), same failure step "
+            f"{c['same_step']}/{n}, failure step within 1 {c['step_within_1']}/{n}; "
+            f"episodes whose trials all agree {c['seeds_all_agree']}/{c['seeds']}"
+        )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
