@@ -78,8 +78,8 @@ def blas() -> dict[str, Any]:
     except ImportError:
         return out
     libs = [i for i in threadpool_info() if i.get("user_api") == "blas"]
-    if libs:
-        first = libs[0]
+    if libs:  # numpy's own when scipy brings a second one
+        first = next((i for i in libs if "numpy" in str(i.get("filepath"))), libs[0])
         out.update(
             library=first.get("internal_api"),
             version=first.get("version"),
