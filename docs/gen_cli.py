@@ -47,6 +47,8 @@ EFFECTIVE = {
     ("paper", "--model"): "the shipped model",
     ("calibrate", "--prior"): "the built-in prior",
     ("calibrate", "--beta-base"): "10",
+    ("report", "--studies"): "the shipped studies.toml",
+    ("compare-runs", "--out"): "stdout only",
     ("tune", "--grid-sigma"): "the full grid",
     ("tune", "--grid-position"): "the full grid",
     ("tune", "--grid-lateral"): "the full grid",

@@ -33,11 +33,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--root", default=".", help="where docs/results.md and README.md are (--write-docs)"
     )
-    p.add_argument("--out", required=True, help="one sweep folder per study: OUT/<name>")
+    p.add_argument("--out", required=True, help="one sweep folder per study: OUT/NAME")
     p.set_defaults(func=cmd_report)
 
     p = sub.add_parser(
-        "compare-runs", help="do two report or sweep folders agree, group by group?"
+        "compare-runs",
+        help="compare two report or sweep folders group by group (exit 1 when they differ)",
     )
     p.add_argument("dir_a", metavar="DIR_A", help="report or sweep folder")
     p.add_argument("dir_b", metavar="DIR_B", help="report or sweep folder")
