@@ -77,14 +77,15 @@ def cmd_report(args: argparse.Namespace) -> int:
     try:
         studies = load_studies(args.studies)
         chosen = select(studies, args.only, args.quick)
-        run_report(chosen, args.out, args.quick, args.workers)
+        stats = run_report(chosen, args.out, args.quick, args.workers)
     except StudyError as exc:
         raise err(str(exc)) from None
     wall = time.perf_counter() - t0
     ran = {s.name for s in chosen}
     command = _report_command(args)
-    results = render(studies, ran, args.out, args.quick, command, wall)
-    headline = render([s for s in studies if s.headline], ran, args.out, args.quick, command, wall)
+    results = render(studies, ran, args.out, args.quick, command, wall, stats)
+    top = [s for s in studies if s.headline]
+    headline = render(top, ran, args.out, args.quick, command, wall, stats)
     out = Path(args.out)
     write_atomic(out / "results.md", results)
     write_atomic(out / "headline.md", headline)
