@@ -12,15 +12,8 @@ from pathlib import Path
 import pytest
 
 from footstep_opt.cli import main
-from footstep_opt.experiments.report import (
-    MARKERS,
-    Study,
-    StudyError,
-    dry_run,
-    load_studies,
-    section,
-    sweep_flags,
-)
+from footstep_opt.cli.report import dry_run, sweep_flags
+from footstep_opt.experiments.report import MARKERS, Study, StudyError, load_studies, section
 from footstep_opt.experiments.sweep import aggregate, read_rows
 
 ROOT = Path(__file__).resolve().parent.parent

@@ -4,12 +4,21 @@
 from __future__ import annotations
 
 import argparse
+import json
 import shlex
 import sys
 import time
+from contextlib import redirect_stdout
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
-from footstep_opt.cli.options import err
+from footstep_opt.cli.episodes import register as register_episodes
+from footstep_opt.cli.episodes import sweep_specs
+from footstep_opt.cli.errors import UserError
+from footstep_opt.cli.options import episode_from, err
+
+if TYPE_CHECKING:
+    from footstep_opt.experiments.report import Study
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -46,6 +55,96 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=cmd_compare_runs)
 
 
+class _SweepParser(argparse.ArgumentParser):
+    """The sweep command's parser, with the command line's one-line errors."""
+
+    def error(self, message: str):  # type: ignore[override]
+        raise UserError(f"{self.prog}: {message}")
+
+
+def sweep_parser() -> argparse.ArgumentParser:
+    """A parser of the episode commands (``footstep-opt sweep ...`` among them)."""
+    parser = _SweepParser(prog="footstep-opt")
+    register_episodes(parser.add_subparsers(dest="command", required=True))
+    return parser
+
+
+def sweep_flags() -> dict[str, bool]:
+    """``footstep-opt sweep``'s options: ``{option: is a flag (takes no value)}``."""
+    sub = next(a for a in sweep_parser()._actions if isinstance(a, argparse._SubParsersAction))
+    return {o: a.nargs == 0 for a in sub.choices["sweep"]._actions for o in a.option_strings}
+
+
+def parse_sweep(study: Study, out: str | Path, quick: bool, workers: int | None = None):
+    """The parsed ``footstep-opt sweep`` arguments of ``study`` (a :class:`StudyError` when
+    the sweep command refuses them)."""
+    from footstep_opt.experiments.report import StudyError
+
+    argv = study.argv(out, quick, flags=sweep_flags())
+    if workers is not None:
+        argv += ["--workers", str(workers)]
+    try:
+        return sweep_parser().parse_args(["sweep", *argv])
+    except UserError as exc:
+        raise StudyError(f"{study.source}: study {study.name}: {exc}") from None
+
+
+def dry_run(study: Study, out: str | Path, quick: bool = False) -> list:
+    """The checked episodes of ``study``'s sweep, built but not run."""
+    from footstep_opt.experiments.report import StudyError
+
+    args = parse_sweep(study, out, quick)
+    try:
+        specs = sweep_specs(args)
+        models: dict = {}
+        return [episode_from(x, models) for x in specs]
+    except UserError as exc:
+        raise StudyError(f"{study.source}: study {study.name}: {exc}") from None
+
+
+def run_study(study: Study, out: str | Path, quick: bool, workers: int) -> dict[str, Any]:
+    """Run or resume ``study``'s sweep (the sweep command in this process, its output on
+    stderr); returns ``OUT/<name>/aggregate.json``."""
+    from footstep_opt.experiments.report import StudyError
+
+    args = parse_sweep(study, out, quick, workers)
+    with redirect_stdout(sys.stderr):
+        rc = args.func(args)
+    if rc:
+        raise StudyError(f"study {study.name}: the sweep exited with status {rc}")
+    return json.loads((Path(out) / study.name / "aggregate.json").read_text())
+
+
+def run_report(
+    studies: list[Study], out: str | Path, quick: bool, workers: int, log=None
+) -> dict[str, dict[str, Any]]:
+    """Check every study's sweep, then run each (progress on ``log``, default stderr);
+    returns per study ``wall_s``, ``episodes`` and ``run`` (the episodes this call ran, not
+    resumed from the folder)."""
+    from footstep_opt.experiments.sweep import read_rows
+
+    log = log or sys.stderr
+    for s in studies:  # every selected study is checked before anything runs
+        dry_run(s, out, quick)
+    stats: dict[str, dict[str, Any]] = {}
+    for i, s in enumerate(studies, 1):
+        print(f"[{i}/{len(studies)}] {s.name}: {s.command(out, quick)}", file=log, flush=True)
+        csv_path = Path(out) / s.name / "episodes.csv"
+        before = len(read_rows(csv_path))
+        t0 = time.perf_counter()
+        doc = run_study(s, out, quick, workers)
+        n = sum(g["episodes"] for g in doc["groups"])
+        ran = len(read_rows(csv_path)) - before
+        stats[s.name] = {"wall_s": time.perf_counter() - t0, "episodes": n, "run": ran}
+        print(
+            f"[{i}/{len(studies)}] {s.name}: {n} episodes ({ran} run, the rest resumed), "
+            f"{len(doc['groups'])} groups, {stats[s.name]['wall_s']:.1f} s",
+            file=log,
+            flush=True,
+        )
+    return stats
+
+
 def _report_command(args: argparse.Namespace) -> str:
     parts = ["footstep-opt", "report"]
     if args.studies:
@@ -66,7 +165,6 @@ def cmd_report(args: argparse.Namespace) -> int:
         StudyError,
         load_studies,
         render,
-        run_report,
         select,
         write_docs,
     )

@@ -2,12 +2,12 @@
 
 A study list (TOML, the shipped one is ``footstep_opt/experiments/studies.toml``) holds
 ``[[study]]`` tables, each one ``footstep-opt sweep`` (:func:`load_studies`). A report
-runs or resumes every selected study as a sweep into ``OUT/<name>`` through the sweep
-command's own code path, then renders one Markdown table per study (:func:`render`): the
-study's exact sweep command, per group completed k/K with its Wilson 95% interval, the
-RMSE median and interquartile range, and the machine (CPU model, BLAS kernel, versions,
-from the aggregate's provenance). :func:`write_docs` puts the tables between the marker
-comments of ``docs/results.md`` and ``README.md``.
+(:mod:`footstep_opt.cli.report`) runs or resumes every selected study as a sweep into
+``OUT/<name>`` through the sweep command's own code path, then renders one Markdown table
+per study (:func:`render`): the study's exact sweep command, per group completed k/K with
+its Wilson 95% interval, the RMSE median and interquartile range, and the machine (CPU
+model, BLAS kernel, versions, from the aggregate's provenance). :func:`write_docs` puts the
+tables between the marker comments of ``docs/results.md`` and ``README.md``.
 """
 
 from __future__ import annotations
@@ -15,18 +15,14 @@ from __future__ import annotations
 import json
 import re
 import shlex
-import sys
 import time
 import tomllib
-from contextlib import redirect_stdout
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-
-from footstep_opt.analysis.figures import wilson_interval
 
 REQUIRED = ("name", "title", "sim", "profile", "planner", "backend", "seeds")
 """The keys every study has; they lead its sweep command in this order (without name,
@@ -67,19 +63,21 @@ class Study:
         lead = [k for k in REQUIRED if k in opts]
         return {k: opts[k] for k in lead + [k for k in opts if k not in lead]}
 
-    def argv(self, out: str | Path, quick: bool = False, check: bool = True) -> list[str]:
-        """The ``footstep-opt sweep`` arguments (without ``sweep``) into ``out/<name>``;
-        ``check``: refuse a key that is no sweep option (else pass it on as ``--key value``)."""
-        flags = sweep_flags()
+    def argv(
+        self, out: str | Path, quick: bool = False, flags: dict[str, bool] | None = None
+    ) -> list[str]:
+        """The ``footstep-opt sweep`` arguments (without ``sweep``) into ``out/<name>``.
+        ``flags``: the sweep's options (``{option: takes no value}``); a key that is none
+        of them is refused. Without ``flags`` every key is passed on as ``--key value``."""
         args: list[str] = []
         for key, value in self.sweep_options(quick).items():
             opt = "--" + key.replace("_", "-")
-            if opt not in flags and check:
+            if flags is not None and opt not in flags:
                 raise StudyError(
                     f"{self.source}: study {self.name}: {key}: footstep-opt sweep has no "
                     f"option {opt}"
                 )
-            if flags.get(opt):  # a flag option: set or omitted
+            if flags is not None and flags[opt]:  # a flag option: set or omitted
                 if value is True:
                     args.append(opt)
                 continue
@@ -88,7 +86,7 @@ class Study:
 
     def command(self, out: str | Path, quick: bool = False) -> str:
         """The equivalent ``footstep-opt sweep ...`` line."""
-        argv = self.argv(out, quick, check=False)
+        argv = self.argv(out, quick)
         return " ".join(["footstep-opt", "sweep", *map(shlex.quote, argv)])
 
 
@@ -98,21 +96,6 @@ def _arg(value: Any) -> str:
     if isinstance(value, bool):
         return "on" if value else "off"
     return str(value)
-
-
-def sweep_flags() -> dict[str, bool]:
-    """``footstep-opt sweep``'s options: ``{option: is a flag (takes no value)}``."""
-    import argparse
-
-    from footstep_opt.cli import build_parser
-
-    parser = build_parser()
-    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
-    out = {}
-    for a in sub.choices["sweep"]._actions:
-        for o in a.option_strings:
-            out[o] = a.nargs == 0
-    return out
 
 
 def default_studies() -> Path:
@@ -239,76 +222,6 @@ def select(studies: list[Study], only: str | None, quick: bool) -> list[Study]:
     return chosen
 
 
-def parse_sweep(study: Study, out: str | Path, quick: bool, workers: int | None = None):
-    """The parsed ``footstep-opt sweep`` arguments of ``study`` (a :class:`StudyError` when
-    the sweep command refuses them)."""
-    from footstep_opt.cli import UserError, build_parser
-
-    argv = study.argv(out, quick)
-    if workers is not None:
-        argv += ["--workers", str(workers)]
-    try:
-        return build_parser().parse_args(["sweep", *argv])
-    except UserError as exc:
-        raise StudyError(f"{study.source}: study {study.name}: {exc}") from None
-
-
-def dry_run(study: Study, out: str | Path, quick: bool = False) -> list:
-    """The checked episodes of ``study``'s sweep, built but not run."""
-    from footstep_opt.cli import UserError
-    from footstep_opt.cli.episodes import sweep_specs
-    from footstep_opt.cli.options import episode_from
-
-    args = parse_sweep(study, out, quick)
-    try:
-        specs = sweep_specs(args)
-        models: dict = {}
-        return [episode_from(x, models) for x in specs]
-    except UserError as exc:
-        raise StudyError(f"{study.source}: study {study.name}: {exc}") from None
-
-
-def run_study(study: Study, out: str | Path, quick: bool, workers: int) -> dict[str, Any]:
-    """Run or resume ``study``'s sweep (the sweep command in this process, its output on
-    stderr); returns ``OUT/<name>/aggregate.json``."""
-    args = parse_sweep(study, out, quick, workers)
-    with redirect_stdout(sys.stderr):
-        rc = args.func(args)
-    if rc:
-        raise RuntimeError(f"study {study.name}: the sweep exited with status {rc}")
-    return json.loads((Path(out) / study.name / "aggregate.json").read_text())
-
-
-def run_report(
-    studies: list[Study], out: str | Path, quick: bool, workers: int, log=None
-) -> dict[str, dict[str, Any]]:
-    """Check every study's sweep, then run each (progress on ``log``, default stderr);
-    returns per study ``wall_s``, ``episodes`` and ``run`` (the episodes this call ran, not
-    resumed from the folder)."""
-    from footstep_opt.experiments.sweep import read_rows
-
-    log = log or sys.stderr
-    for s in studies:  # every selected study is checked before anything runs
-        dry_run(s, out, quick)
-    stats: dict[str, dict[str, Any]] = {}
-    for i, s in enumerate(studies, 1):
-        print(f"[{i}/{len(studies)}] {s.name}: {s.command(out, quick)}", file=log, flush=True)
-        csv_path = Path(out) / s.name / "episodes.csv"
-        before = len(read_rows(csv_path))
-        t0 = time.perf_counter()
-        doc = run_study(s, out, quick, workers)
-        n = sum(g["episodes"] for g in doc["groups"])
-        ran = len(read_rows(csv_path)) - before
-        stats[s.name] = {"wall_s": time.perf_counter() - t0, "episodes": n, "run": ran}
-        print(
-            f"[{i}/{len(studies)}] {s.name}: {n} episodes ({ran} run, the rest resumed), "
-            f"{len(doc['groups'])} groups, {stats[s.name]['wall_s']:.1f} s",
-            file=log,
-            flush=True,
-        )
-    return stats
-
-
 # ---------------------------------------------------------------------------------------
 # Tables
 # ---------------------------------------------------------------------------------------
@@ -318,6 +231,8 @@ def group_stats(group: dict[str, Any], rmse_values: list[float] | None = None) -
     """``k``, ``n``, ``ci`` (Wilson 95%), ``rmse`` (median), ``iqr`` and ``fail_step`` (the
     median failing stone) of an aggregate group; the IQR is the aggregate's
     ``rmse_iqr_m`` when it has one, else computed from ``rmse_values``."""
+    from footstep_opt.analysis.figures import wilson_interval
+
     n = int(group.get("episodes") or 0)
     k = group.get("completed")
     if not isinstance(k, int) or isinstance(k, bool):
