@@ -115,6 +115,19 @@ def test_write_docs_keeps_the_text_outside_the_markers(tiny_report: Path) -> Non
     assert "ROM, not quick" not in section((tiny_report / "README.md").read_text(), "headline")
 
 
+def test_write_docs_without_markers_is_refused_before_running(tmp_path: Path, capsys) -> None:
+    (tmp_path / "docs").mkdir()
+    (tmp_path / "docs" / "results.md").write_text("# Results\n")
+    (tmp_path / "README.md").write_text("# x\n")
+    (tmp_path / "studies.toml").write_text(TINY)
+    argv = ["report", "--studies", str(tmp_path / "studies.toml"), "--quick", "--write-docs"]
+    assert main(argv + ["--root", str(tmp_path), "--out", str(tmp_path / "out")]) == 2
+    assert "no <!-- report:results --> ... <!-- /report:results --> section" in (
+        capsys.readouterr().err
+    )
+    assert not (tmp_path / "out").exists()
+
+
 def test_a_resumed_report_runs_nothing_again(tiny_report: Path, capsys) -> None:
     rc = main(
         ["report", "--studies", str(tiny_report / "studies.toml"), "--only", "rom_tiny"]

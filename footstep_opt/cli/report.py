@@ -175,6 +175,8 @@ def cmd_report(args: argparse.Namespace) -> int:
     try:
         studies = load_studies(args.studies)
         chosen = select(studies, args.only, args.quick)
+        if args.write_docs:  # the markers are there before hours of episodes
+            write_docs(args.root, dry=True)
         stats = run_report(chosen, args.out, args.quick, args.workers)
     except StudyError as exc:
         raise err(str(exc)) from None

@@ -384,8 +384,11 @@ def section(text: str, tag: str) -> str | None:
     return text[i + len(start) : j]
 
 
-def write_docs(root: str | Path, results: str, headline: str) -> list[Path]:
-    """Rewrite the generated sections of ``root/docs/results.md`` and ``root/README.md``."""
+def write_docs(
+    root: str | Path, results: str = "", headline: str = "", dry: bool = False
+) -> list[Path]:
+    """Rewrite the generated sections of ``root/docs/results.md`` and ``root/README.md``
+    (``dry``: only check that both files have their markers)."""
     from footstep_opt.episode import write_atomic
 
     targets = [(Path(root) / "docs" / "results.md", "results", results)]
@@ -395,6 +398,8 @@ def write_docs(root: str | Path, results: str, headline: str) -> list[Path]:
         if not path.exists():
             raise StudyError(f"--write-docs: {path}: no such file")
         new.append((path, replace_section(path.read_text(), tag, body, str(path))))
+    if dry:
+        return []
     for path, text in new:
         write_atomic(path, text)
     return [p for p, _ in new]
