@@ -51,3 +51,14 @@ def test_run_and_sweep_files_carry_it(tmp_path: Path) -> None:
     main(["sweep", "--sim", "rom", "--profile", "II", "--seeds", "0:1", "--out", str(sweep)])
     agg = json.loads((sweep / "aggregate.json").read_text())
     assert agg["provenance"]["packages"] == provenance()["packages"]
+
+
+def test_provenance_names_the_cpu_and_the_blas_kernel(monkeypatch) -> None:
+    from footstep_opt.provenance import blas, cpu_model
+
+    p = provenance()
+    assert p["cpu_model"] == cpu_model() and p["cpu_model"]
+    assert p["blas"]["library"]  # numpy's BLAS, found by threadpoolctl
+    assert p["blas"]["openblas_coretype"] is None or isinstance(p["blas"]["openblas_coretype"], str)
+    monkeypatch.setenv("OPENBLAS_CORETYPE", "Haswell")
+    assert blas()["openblas_coretype"] == "Haswell"
