@@ -85,6 +85,7 @@ def test_wbc_puts_the_centre_of_pressure_where_commanded() -> None:
     assert np.linalg.norm((fz0 @ r[:, :2]) / fz0.sum()) < 0.015
 
 
+@pytest.mark.closed_loop
 def test_rom_push_test_needs_the_ankle() -> None:
     """The Table II pushes on the stones: lost with a point foot (the -150 N push cannot be
     recovered by stepping, docs/results.md), crossed with the ankle strategy."""
@@ -109,6 +110,7 @@ def test_unknown_ankle_option_is_an_error() -> None:
         run_spec(EpisodeSpec(sim="rom", profile="flat", steps=1), ankle_options={"gain": 2.0})
 
 
+@pytest.mark.closed_loop
 @pytest.mark.parametrize(
     ("backend", "stones"),
     [

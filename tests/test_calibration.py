@@ -217,6 +217,7 @@ def test_a_model_calibrated_at_other_loop_settings_warns(tmp_path, monkeypatch):
     ]
 
 
+@pytest.mark.closed_loop
 @pytest.mark.slow
 def test_a_short_recalibration_lands_on_the_shipped_model():
     """Another seed, one walk of 24 steps, one round from the shipped model: within the

@@ -75,6 +75,7 @@ def test_scip_brackets_bnb():
         assert s.lower_bound <= s.cost * (1 + 1e-9)
 
 
+@pytest.mark.closed_loop
 def test_episode_instances_are_the_planner_calls_with_their_warm_starts():
     from footstep_opt.experiments.certify import episode_instances
 

@@ -133,6 +133,7 @@ def test_bench_lists_all_six_backends(tmp_path):
     assert ft["solved"] > 0 and ft["cost_gap_vs_ipopt"]["median"] >= -1e-6
 
 
+@pytest.mark.closed_loop
 def test_run_rom_writes_summary_and_steps(tmp_path):
     out = tmp_path / "run"
     assert (
@@ -179,6 +180,7 @@ def test_run_bad_option_is_a_user_error(tmp_path, capsys):
     assert capsys.readouterr().err.startswith("error: z-target: ")
 
 
+@pytest.mark.closed_loop
 def test_compare_on_the_rom(tmp_path):
     out = tmp_path / "cmp"
     assert (
@@ -213,6 +215,7 @@ def test_run_bad_ankle_value_is_a_user_error(tmp_path, capsys):
     assert len(err) == 1 and "--ankle" in err[0]
 
 
+@pytest.mark.closed_loop
 def test_run_qp_solver_puts_the_backend_on_that_solver(tmp_path):
     """``--backend sqp-osqp --qp-solver daqp`` runs (and records) ``sqp-daqp``."""
     out = tmp_path / "run"
@@ -236,6 +239,7 @@ def test_qp_solver_errors_are_one_line(tmp_path, capsys, argv, needle):
     assert len(err) == 1 and err[0].startswith("error: --qp-solver: ") and needle in err[0]
 
 
+@pytest.mark.closed_loop
 def test_sweep_takes_a_list_of_step_weight_bases(tmp_path):
     """``--beta-base 0.5,10`` on ``sweep``: one group per base, each recorded in the rows."""
     out = tmp_path / "sw"

@@ -147,6 +147,7 @@ def _check(paths: list[Path]) -> None:
     assert pdf.read_bytes()[:5] == b"%PDF-"
 
 
+@pytest.mark.closed_loop
 def test_episodes_are_what_the_figures_need(episodes: dict[str, EpisodeResult]) -> None:
     assert episodes["flat"].completed and episodes["oracle"].completed
     assert episodes["push"].completed
@@ -154,6 +155,7 @@ def test_episodes_are_what_the_figures_need(episodes: dict[str, EpisodeResult]) 
     assert not f.completed and f.summary["violations"] == 1 and f.stone_steps[-1].failed
 
 
+@pytest.mark.closed_loop
 def test_footprints_single_compare_and_failed(
     episodes: dict[str, EpisodeResult], tmp_path: Path, drawn: list
 ) -> None:
@@ -182,6 +184,7 @@ def test_footprints_single_compare_and_failed(
     assert len(_points(ax, "red")) == 1
 
 
+@pytest.mark.closed_loop
 def test_figures_from_disk(episodes: dict[str, EpisodeResult], tmp_path: Path) -> None:
     d_ok, d_bad = tmp_path / "ok", tmp_path / "bad"
     episodes["oracle"].write(d_ok)
@@ -206,6 +209,7 @@ def _series(ax, label: str) -> tuple[np.ndarray, np.ndarray]:
     return np.asarray(ln.get_xdata(), float), np.asarray(ln.get_ydata(), float)
 
 
+@pytest.mark.closed_loop
 def test_timing_one_and_two(
     episodes: dict[str, EpisodeResult], tmp_path: Path, drawn: list
 ) -> None:
@@ -231,6 +235,7 @@ def test_timing_one_and_two(
     )
 
 
+@pytest.mark.closed_loop
 def test_push(episodes: dict[str, EpisodeResult], tmp_path: Path, drawn: list) -> None:
     _check(F.plot_push(episodes["push"], tmp_path / "push", course=_flat_push()))
     spans = {p.get_label() for ax in drawn[-1].axes for p in ax.patches}
@@ -239,6 +244,7 @@ def test_push(episodes: dict[str, EpisodeResult], tmp_path: Path, drawn: list) -
     _check(F.plot_push(episodes["failed"], tmp_path / "push_failed", push_steps=[1]))
 
 
+@pytest.mark.closed_loop
 def test_rmse_bars(episodes: dict[str, EpisodeResult], tmp_path: Path, drawn: list) -> None:
     rows = [
         {"case": "L=0.20 W=-0.15", "planner": "ALIP-MPC", "rmse_m": 0.004, "completed": True},
@@ -317,6 +323,7 @@ def test_wilson_interval() -> None:
     assert F.wilson_interval(0, 10)[0] == 0.0 and F.wilson_interval(10, 10)[1] == 1.0
 
 
+@pytest.mark.closed_loop
 def test_tracking(episodes: dict[str, EpisodeResult], tmp_path: Path, drawn: list) -> None:
     _check(F.plot_tracking(episodes["failed"], tmp_path / "trk_f"))
     f = episodes["failed"]
@@ -328,6 +335,7 @@ def test_tracking(episodes: dict[str, EpisodeResult], tmp_path: Path, drawn: lis
     _check(F.plot_tracking(episodes["failed"], tmp_path / "trk_failed"))
 
 
+@pytest.mark.closed_loop
 def test_push_episode_from_disk_keeps_step_start_times(
     episodes: dict[str, EpisodeResult], tmp_path: Path
 ) -> None:

@@ -38,6 +38,7 @@ def recompute_from_csv(path, lam) -> list[tuple[int, np.ndarray, np.ndarray]]:
     return out
 
 
+@pytest.mark.closed_loop
 def test_rom_residual_is_zero_and_recomputable(tmp_path) -> None:
     # the ROM *is* the planner's ALIP: the residual is rounding error
     course = make_course("II", seed=3)
@@ -57,6 +58,7 @@ def test_rom_residual_is_zero_and_recomputable(tmp_path) -> None:
         np.testing.assert_allclose(stored, again, atol=1e-12)
 
 
+@pytest.mark.closed_loop
 def test_rom_residual_sees_a_model_mismatch(tmp_path) -> None:
     # a planner model of another height: the residual is the known growth error
     course = make_course("flat")

@@ -35,6 +35,7 @@ def test_ankle_key_must_be_a_boolean(tmp_path):
         load_config(cfg, "rom")
 
 
+@pytest.mark.closed_loop
 def test_paper_command_on_a_small_config(tmp_path):
     cfg = tmp_path / "small.toml"
     cfg.write_text(

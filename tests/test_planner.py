@@ -11,6 +11,7 @@ from footstep_opt.terrain import make_course
 from footstep_opt.types import PlannerInput
 
 
+@pytest.mark.closed_loop
 def test_mpc_crosses_constant_stones_precisely():
     course = make_course("I", 0, 0.55, 0.15)
     res = run_episode(course, make_planner("mpc", "ipopt"), 0)
@@ -19,12 +20,14 @@ def test_mpc_crosses_constant_stones_precisely():
     assert s["rmse_m"] < 0.02 and s["violations"] == 0 and s["solver_failures"] == 0
 
 
+@pytest.mark.closed_loop
 def test_qp_baseline_walks_the_easy_constant_profile():
     """A fair ALIP-QP must walk Profile I at L = 0.2 (the paper's QP does)."""
     res = run_episode(make_course("I", 0, 0.2, -0.15), make_planner("qp"), 0)
     assert res.summary["completed"]
 
 
+@pytest.mark.closed_loop
 def test_same_seed_same_result_bit_for_bit():
     a = run_episode(make_course("II", 5).truncated(8), make_planner("mpc", "sqp-osqp"), 5)
     b = run_episode(make_course("II", 5).truncated(8), make_planner("mpc", "sqp-osqp"), 5)
@@ -167,6 +170,7 @@ def test_qp_exit_steps_keep_the_kinematic_limits_inside_their_wide_box():
     np.testing.assert_allclose(inst.u_max[0] - inst.u_min[0], 2 * course.targets[s].half_size)
 
 
+@pytest.mark.closed_loop
 def test_qp_solver_answers_every_call_on_random_stones():
     """Clarabel: no solver failure on Profile II seed 0, where OSQP failed 9 of ~60 calls
     (the only seed of 0-49 with OSQP failures, khadiv weights; docs/backends.md)."""

@@ -8,6 +8,8 @@ import subprocess
 from importlib import metadata
 from pathlib import Path
 
+import pytest
+
 import footstep_opt
 from footstep_opt.provenance import PACKAGES, provenance
 
@@ -40,6 +42,7 @@ def test_provenance_gives_the_checkout_commit() -> None:
     assert isinstance(p["git_dirty"], bool)
 
 
+@pytest.mark.closed_loop
 def test_run_and_sweep_files_carry_it(tmp_path: Path) -> None:
     from footstep_opt.cli import main
 

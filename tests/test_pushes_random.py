@@ -57,6 +57,7 @@ def test_too_many_pushes_for_the_course():
         random_pushes("random:5:1:2", 4, 0)
 
 
+@pytest.mark.closed_loop
 def test_rom_episode_meets_its_pushes():
     from footstep_opt.experiments.spec import run_spec
 

@@ -131,6 +131,7 @@ def test_free_dcm_grows_exponentially() -> None:
         np.testing.assert_allclose(xi, xi0 * np.exp(P.lam * k * 1e-3), rtol=1e-12)
 
 
+@pytest.mark.closed_loop
 def test_dcm_grows_exponentially_within_episode_steps() -> None:
     """Trace samples of a push-free step follow xi(t) = xi0 exp(lambda t) (4)."""
     res = run_episode(make_course("flat"), CapturePointPlanner())
@@ -161,6 +162,7 @@ def test_touchdown_reset_keeps_angular_momentum_and_shifts_dcm() -> None:
         np.testing.assert_allclose(m * np.cross(rel, v)[:2], st[2:], rtol=1e-12)
 
 
+@pytest.mark.closed_loop
 def test_reset_map_between_recorded_steps() -> None:
     """z0 of step k+1 = z0 of step k * exp(lambda T) - u (5) in an episode."""
     res = run_episode(make_course("flat"), CapturePointPlanner())
@@ -188,6 +190,7 @@ def test_push_changes_angular_momentum_by_impulse_times_height() -> None:
     np.testing.assert_allclose(d[2], -P.height * F[1] * k, rtol=1e-10)
 
 
+@pytest.mark.closed_loop
 @pytest.mark.parametrize("force", [(150.0, 0.0), (0.0, -75.0)])
 def test_push_in_episode_shifts_next_initial_dcm(force: tuple[float, float]) -> None:
     """With F on [t1, t2], xi_dot = lambda xi + F / (lambda m): the end-of-step DCM moves by
@@ -216,6 +219,7 @@ def test_push_in_episode_shifts_next_initial_dcm(force: tuple[float, float]) -> 
 # ---------------------------------------------------------------------------------------
 
 
+@pytest.mark.closed_loop
 def test_initial_state_is_weight_shifted_rest() -> None:
     res = run_episode(make_course("flat"), CapturePointPlanner())
     r0 = res.steps[0]
@@ -224,6 +228,7 @@ def test_initial_state_is_weight_shifted_rest() -> None:
     assert (r0.stance_x, r0.stance_y) == (0.0, -0.14)
 
 
+@pytest.mark.closed_loop
 def test_capture_point_planner_walks_flat() -> None:
     planner = CapturePointPlanner()
     res = run_episode(make_course("flat"), planner)
@@ -246,6 +251,7 @@ def test_capture_point_planner_walks_flat() -> None:
     assert s["violations"] == 0 and s["rmse_m"] > 0
 
 
+@pytest.mark.closed_loop
 def test_off_stone_planner_fails_at_first_stone(tmp_path: Path) -> None:
     res = run_episode(make_course("I", L=0.4, W=0.0), CapturePointPlanner(offset=(0.0, 0.3)))
     s = res.summary
@@ -259,6 +265,7 @@ def test_off_stone_planner_fails_at_first_stone(tmp_path: Path) -> None:
     assert len(rows) == 1 and rows[0]["failed"] == "1" and rows[0]["step"] == "1"
 
 
+@pytest.mark.closed_loop
 def test_box_tolerance_is_one_millimetre() -> None:
     course = build_course("t", [0.3] * 3, [0.0] * 3, approach_steps=0, exit_steps=0)
 
@@ -279,6 +286,7 @@ def test_box_tolerance_is_one_millimetre() -> None:
     assert bad.summary["failure"] == {"step": 1, "reason": "outside stone"}
 
 
+@pytest.mark.closed_loop
 def test_touchdown_time_rounds_to_tick_and_follows_latest_plan() -> None:
     class Timed(OpenLoopPlanner):
         def plan(self, inp: PlannerInput) -> StepPlan:
@@ -294,6 +302,7 @@ def test_touchdown_time_rounds_to_tick_and_follows_latest_plan() -> None:
     assert res.summary["duration_err_max_s"] == pytest.approx(0.0001, abs=1e-9)
 
 
+@pytest.mark.closed_loop
 def test_solver_failures_are_counted_not_fatal() -> None:
     class Flaky(CapturePointPlanner):
         def plan(self, inp: PlannerInput) -> StepPlan:
@@ -315,6 +324,7 @@ def test_solver_failures_are_counted_not_fatal() -> None:
     assert res.errors and "solver crashed" in res.errors[0]
 
 
+@pytest.mark.closed_loop
 @pytest.mark.parametrize(
     ("dx", "reason"),
     [(-0.9, "DCM outside viability bound"), (-0.6, "fell: CoM more than 1 m from stance foot")],
@@ -336,6 +346,7 @@ def test_viability_failure(dx: float, reason: str) -> None:
     assert res.steps[0].touchdown_x == pytest.approx(dx)
 
 
+@pytest.mark.closed_loop
 def test_determinism_and_noise() -> None:
     opts = ROMOptions(touchdown_noise_std=0.004)
     course = make_course("push")
@@ -349,6 +360,7 @@ def test_determinism_and_noise() -> None:
     assert a.summary["tracking_rmse_m"] > 0
 
 
+@pytest.mark.closed_loop
 def test_files_follow_the_contract(tmp_path: Path) -> None:
     res = run_episode(make_course("flat"), CapturePointPlanner(), seed=4)
     sp, cp = res.write(tmp_path / "out")
@@ -367,6 +379,7 @@ def test_files_follow_the_contract(tmp_path: Path) -> None:
     assert float(rows[1][3]) == first.touchdown_x  # full precision
 
 
+@pytest.mark.closed_loop
 def test_planner_identity_attributes() -> None:
     class Named(CapturePointPlanner):
         name = "mpc"
@@ -377,6 +390,7 @@ def test_planner_identity_attributes() -> None:
     assert (s["planner"], s["backend"], s["horizon"]) == ("mpc", "ipopt", 4)
 
 
+@pytest.mark.closed_loop
 def test_one_simulator_runs_many_episodes() -> None:
     """One simulator (precomputation reused) runs 50 long episodes without a trace.
 
@@ -388,6 +402,7 @@ def test_one_simulator_runs_many_episodes() -> None:
         assert res.summary["completed"] and not res.trace
 
 
+@pytest.mark.closed_loop
 def test_reaching_the_last_stone_in_a_doomed_state_is_not_completed() -> None:
     """The exit: a plan that lands on the last stone's centre with the longest duration
     leaves a DCM the two exit steps cannot bring back into its bounds. Before the exit

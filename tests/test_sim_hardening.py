@@ -44,6 +44,7 @@ def capture_dm(monkeypatch):
     return box
 
 
+@pytest.mark.closed_loop
 @pytest.mark.parametrize("value", [np.nan, 1e12])
 def test_injected_blowup_is_simulation_unstable_at_that_tick(capture_dm, value):
     """A NaN or a huge joint velocity mid-episode ends it as 'simulation unstable' at the
@@ -149,6 +150,7 @@ def test_ankle_limit_moment_is_detected():
     assert not dm.ankle_limit_active("left")
 
 
+@pytest.mark.closed_loop
 def test_summary_reports_safe_and_ankle_limit_ticks():
     res = loop.run_mujoco_episode(_short_flat(), CourseCapturePlanner())
     s = res.summary
@@ -175,6 +177,7 @@ class _Crossing(CourseCapturePlanner):
         return p
 
 
+@pytest.mark.closed_loop
 def test_commanded_leg_crossing_is_a_self_collision_fall():
     course = build_course("flat", [0.3], [0.0], approach_steps=4, flat=True)
     res = loop.run_mujoco_episode(course, _Crossing())
@@ -219,6 +222,7 @@ def _stones():
     return build_course("t", [0.3, 0.3], [0.0, 0.0], approach_steps=2)
 
 
+@pytest.mark.closed_loop
 def test_exit_strip_is_in_the_scene_and_the_robot_stands_after_it():
     course = _stones()
     model, h = loop.build_scene(course)
@@ -257,6 +261,7 @@ class _OffTheExit(CourseCapturePlanner):
         return p
 
 
+@pytest.mark.closed_loop
 def test_missing_the_exit_strip_is_not_completed():
     """Every stone is reached, then the robot steps off the exit strip and falls: the
     episode is not completed (before the exit it ended, completed, at the last stone)."""
@@ -274,6 +279,7 @@ def test_missing_the_exit_strip_is_not_completed():
 # --------------------------------------------------------------------------------------
 
 
+@pytest.mark.closed_loop
 @pytest.mark.slow
 def test_zero_stance_ankle_torque_through_run_spec_and_fallbacks(monkeypatch):
     """ALIP-MPC through ``run_spec`` on stones: every tick with a stance foot whose ankle is

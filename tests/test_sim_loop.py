@@ -21,6 +21,7 @@ def flat_episode():
     return course, run_mujoco_episode(course, CourseCapturePlanner())
 
 
+@pytest.mark.closed_loop
 def test_flat_episode_completes_with_valid_summary(flat_episode, tmp_path):
     course, res = flat_episode
     s = res.summary
@@ -72,6 +73,7 @@ class _Failing(CourseCapturePlanner):
         return p
 
 
+@pytest.mark.closed_loop
 def test_solver_failures_are_counted_not_fatal():
     course = make_course("flat").truncated(1)
     course = build_course("flat", course.L, course.W, approach_steps=2, flat=True)
@@ -88,6 +90,7 @@ def _vel_at(res, t):
     return (p[i + 1] - p[i - 1]) / (tt[i + 1] - tt[i - 1])
 
 
+@pytest.mark.closed_loop
 @pytest.mark.parametrize("force", [(150.0, 0.0), (0.0, -75.0)])
 def test_push_changes_pelvis_velocity(force):
     L, W = np.full(2, 0.2), np.zeros(2)
@@ -155,6 +158,7 @@ class _Offset:
         return StepPlan(td, 0.5, td[None, :], np.array([0.5]), np.zeros((1, 2)))
 
 
+@pytest.mark.closed_loop
 def test_foot_off_the_stone_falls():
     """The same step that lands on flat ground misses the stone and falls into the gap."""
     # stone 1 is 0.15 m to the left of the in-place width; the planner lands the nominal
@@ -176,6 +180,7 @@ def test_foot_off_the_stone_falls():
     assert all(rec.failed for rec in r.steps)
 
 
+@pytest.mark.closed_loop
 def test_outside_stone_touchdown_fails():
     """A touchdown on the stone top but 4 cm short of the bound box is 'outside stone'."""
     course = build_course("t", np.full(2, 0.2), np.zeros(2), approach_steps=0)
@@ -216,6 +221,7 @@ def test_planner_gets_the_measured_dcm_unchanged():
     assert all(np.array_equal(v, xi) for v in seen)
 
 
+@pytest.mark.closed_loop
 def test_mujoco_episode_is_repeatable_bit_for_bit(flat_episode):
     """Same course, planner and options: the same touchdowns and durations to the last bit."""
     course, first = flat_episode

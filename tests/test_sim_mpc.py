@@ -27,6 +27,7 @@ def mpc_episode():
     return course, run_mujoco_episode(course, planner, options=opts)
 
 
+@pytest.mark.closed_loop
 def test_mpc_walks_flat_upright_and_tracks_its_plan(mpc_episode):
     course, res = mpc_episode
     s = res.summary
@@ -42,6 +43,7 @@ def test_mpc_walks_flat_upright_and_tracks_its_plan(mpc_episode):
     assert max(s["model_residual_rms_m"]) < 0.02
 
 
+@pytest.mark.closed_loop
 def test_touchdowns_follow_the_last_plan_on_every_step(mpc_episode):
     _, res = mpc_episode
     for r in res.steps:

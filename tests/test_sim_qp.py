@@ -5,6 +5,8 @@ import pytest
 
 from footstep_opt.experiments.spec import EpisodeSpec, course_for, run_spec
 
+pytestmark = pytest.mark.closed_loop
+
 
 @pytest.fixture(scope="module", params=[("flat", None, None), ("I", 0.35, 0.05)], ids=str)
 def qp_episode(request):

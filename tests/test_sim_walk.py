@@ -8,6 +8,8 @@ from footstep_opt.sim.model import DigitModel
 from footstep_opt.sim.walker import CapturePointPlanner, Walker
 from footstep_opt.types import PlannerInput
 
+pytestmark = pytest.mark.closed_loop
+
 
 @pytest.fixture(scope="module")
 def dm():

@@ -31,6 +31,7 @@ def test_a_base_that_is_not_a_positive_number_is_refused(bad):
         PlannerOptions(beta_base=bad)
 
 
+@pytest.mark.closed_loop
 def test_a_lower_base_survives_a_push_that_the_papers_base_loses():
     """Tuning course of experiments/planner_beta.py ("straight", seed 1000: Profile I at
     L = 0.4, W = 0 with two random 50-100 N pushes). With the paper's base the MPC lets the

@@ -65,6 +65,7 @@ def _small_specs():
     return expand(base, [0, 1], planner=["mpc"], backend=["sqp-osqp"], profile=["II"])
 
 
+@pytest.mark.closed_loop
 def test_sweep_resumes_without_redoing(tmp_path):
     specs = _small_specs()
     doc = run_sweep(specs[:1], tmp_path, progress=False)
@@ -92,6 +93,7 @@ def test_sweep_resumes_without_redoing(tmp_path):
     assert {**aggregate(rows), "provenance": provenance()} == doc
 
 
+@pytest.mark.closed_loop
 def test_sweep_on_a_local_dask_cluster(tmp_path):
     pytest.importorskip("dask.distributed")
     doc = run_sweep(
@@ -100,6 +102,7 @@ def test_sweep_on_a_local_dask_cluster(tmp_path):
     assert doc["groups"][0]["episodes"] == 2
 
 
+@pytest.mark.closed_loop
 def test_sweep_resumes_a_file_written_before_the_ankle_column(tmp_path):
     """An ``episodes.csv`` without ``spec_ankle`` is upgraded; its rows still count as done,
     and an ankle variant of the same episode is a different episode."""
@@ -120,6 +123,7 @@ def test_sweep_resumes_a_file_written_before_the_ankle_column(tmp_path):
     assert sorted(g["options"] for g in doc["groups"]) == ["ankle", "default"]
 
 
+@pytest.mark.closed_loop
 def test_sweep_resumes_mpc_rows_written_before_the_qp_columns(tmp_path):
     """A file without ``spec_qp_weights``/``spec_qp_target``: its MPC rows still count as
     done; QP variants are distinct episodes with their weights in the group label."""

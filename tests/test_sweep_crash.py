@@ -51,6 +51,7 @@ def reference(tmp_path_factory):
     return d, doc
 
 
+@pytest.mark.closed_loop
 def test_torn_last_row_is_dropped_and_run_again(tmp_path, reference, capsys):
     """A file cut in the middle of its last row: before, the next appended row was glued
     to the torn one (one seed lost, another written twice)."""
@@ -96,6 +97,7 @@ def test_write_atomic_never_leaves_half_a_file(tmp_path, monkeypatch):
     assert json.loads(f.read_text()) == {"old": 1}
 
 
+@pytest.mark.closed_loop
 def test_a_live_sweep_holds_its_directory(tmp_path, capsys):
     holder = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
     try:
@@ -134,6 +136,7 @@ def test_lock_is_reentrant_for_its_own_process(tmp_path):
     assert p.read_text().strip() == str(os.getpid())
 
 
+@pytest.mark.closed_loop
 @pytest.mark.slow
 def test_sigkill_at_random_moments_then_resume(tmp_path):
     """Three SIGKILLs of a running sweep (the full 20 in experiments/kill_resume.py)."""

@@ -51,6 +51,7 @@ def test_candidates_span_the_declared_grid():
         qp_alpha("1:2:3")
 
 
+@pytest.mark.closed_loop
 @pytest.mark.slow
 def test_protocol_selects_the_shipped_weights_on_a_reduced_grid(tmp_path):
     """The protocol (ROM stages) on a reduced grid, the shipped selection and the same with
@@ -68,6 +69,7 @@ def test_protocol_selects_the_shipped_weights_on_a_reduced_grid(tmp_path):
     assert got["selected"]["qp_target"] == sel["qp_target"]
 
 
+@pytest.mark.closed_loop
 @pytest.mark.slow
 def test_tuned_weights_beat_khadiv_on_the_tuning_set_at_this_code(tmp_path):
     """Live: the packaged weights against the Khadiv-ratio ones on the ROM tuning set."""

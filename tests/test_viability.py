@@ -92,6 +92,7 @@ class _Replay:
         return self.cache[k]
 
 
+@pytest.mark.closed_loop
 @pytest.mark.parametrize(
     "course",
     [make_course("II", seed=3), make_course("IV", seed=11), make_course("I", L=0.55, W=0.15)],
