@@ -9,6 +9,8 @@ from footstep_opt.sim.walker import Walker
 from footstep_opt.types import PlannerInput
 from tests.helpers import CapturePointPlanner
 
+pytestmark = pytest.mark.closed_loop
+
 
 @pytest.fixture(scope="module")
 def dm():
