@@ -8,6 +8,8 @@ import subprocess
 from importlib import metadata
 from pathlib import Path
 
+import pytest
+
 import footstep_opt
 from footstep_opt.provenance import PACKAGES, provenance
 
@@ -40,6 +42,7 @@ def test_provenance_gives_the_checkout_commit() -> None:
     assert isinstance(p["git_dirty"], bool)
 
 
+@pytest.mark.closed_loop
 def test_run_and_sweep_files_carry_it(tmp_path: Path) -> None:
     from footstep_opt.cli import main
 
@@ -51,3 +54,14 @@ def test_run_and_sweep_files_carry_it(tmp_path: Path) -> None:
     main(["sweep", "--sim", "rom", "--profile", "II", "--seeds", "0:1", "--out", str(sweep)])
     agg = json.loads((sweep / "aggregate.json").read_text())
     assert agg["provenance"]["packages"] == provenance()["packages"]
+
+
+def test_provenance_names_the_cpu_and_the_blas_kernel(monkeypatch) -> None:
+    from footstep_opt.provenance import blas, cpu_model
+
+    p = provenance()
+    assert p["cpu_model"] == cpu_model() and p["cpu_model"]
+    assert p["blas"]["library"]  # numpy's BLAS, found by threadpoolctl
+    assert p["blas"]["openblas_coretype"] is None or isinstance(p["blas"]["openblas_coretype"], str)
+    monkeypatch.setenv("OPENBLAS_CORETYPE", "Haswell")
+    assert blas()["openblas_coretype"] == "Haswell"
