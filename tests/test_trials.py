@@ -343,3 +343,13 @@ def test_paper_and_compare_report_trials_as_rates(tmp_path):
     for sub in ("mpc", "qp"):
         a = (cmp / sub / "steps.csv").read_text()
         assert a == (tmp_path / "cmp0" / sub / "steps.csv").read_text()
+
+
+def test_report_reads_the_aggregate_iqr_as_its_width():
+    from footstep_opt.experiments.report import group_stats
+
+    rows = [_row(True, 0.01 * (i + 1)) for i in range(7)]
+    (g,) = aggregate(rows)["groups"]
+    st = group_stats(g)
+    assert st["k"] == 7 and st["n"] == 7
+    assert st["iqr"] == pytest.approx(0.055 - 0.025)

@@ -47,7 +47,9 @@ def _sweeps(folder: Path) -> dict[str, Path]:
 
 
 def _episode_key(row: dict[str, Any]) -> tuple:
-    return tuple((k, v) for k, v in sorted(row.items()) if k.startswith("spec_") or k == "trial")
+    """The episode's spec and trial (empty, in files written before trials: trial 0)."""
+    key = tuple((k, v) for k, v in sorted(row.items()) if k.startswith("spec_"))
+    return (*key, ("trial", row.get("trial") or "0"))
 
 
 def _failure_step(row: dict[str, Any]) -> Any:
@@ -109,7 +111,7 @@ def _describe(row: dict[str, Any]) -> str:
         text += f" L={row.get('spec_L')} W={row.get('spec_W')}"
     if row.get("spec_ankle") == "True":
         text += " ankle on"
-    if row.get("trial") not in (None, ""):
+    if row.get("trial") not in (None, "", "0"):  # trial 0 is the episode itself
         text += f" trial {row.get('trial')}"
     return text
 

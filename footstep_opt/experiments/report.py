@@ -230,7 +230,8 @@ def select(studies: list[Study], only: str | None, quick: bool) -> list[Study]:
 def group_stats(group: dict[str, Any], rmse_values: list[float] | None = None) -> dict[str, Any]:
     """``k``, ``n``, ``ci`` (Wilson 95%), ``rmse`` (median), ``iqr`` and ``fail_step`` (the
     median failing stone) of an aggregate group; the IQR is the aggregate's
-    ``rmse_iqr_m`` when it has one, else computed from ``rmse_values``."""
+    ``rmse_iqr_m`` (``[q25, q75]``, as its width q75 - q25) when it has one, else computed
+    from ``rmse_values``."""
     from footstep_opt.analysis.figures import wilson_interval
 
     n = int(group.get("episodes") or 0)
@@ -238,6 +239,8 @@ def group_stats(group: dict[str, Any], rmse_values: list[float] | None = None) -
     if not isinstance(k, int) or isinstance(k, bool):
         k = round((group.get("success_rate") or 0.0) * n)
     iqr = group.get("rmse_iqr_m")
+    if isinstance(iqr, list | tuple):  # the aggregate's [q25, q75]: the range's width
+        iqr = float(iqr[1] - iqr[0]) if len(iqr) == 2 and None not in iqr else None
     if iqr is None and rmse_values:
         q1, q3 = np.percentile(rmse_values, [25, 75])
         iqr = float(q3 - q1)
