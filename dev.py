@@ -4,7 +4,7 @@
 Usage::
 
     python3 dev.py compare [OPTIONS]   # the main job: footstep-opt compare (MuJoCo, MPC vs QP)
-    python3 dev.py test [PYTEST ARGS]  # the test suite: python -m pytest -q -n auto
+    python3 dev.py test [PYTEST ARGS]  # the tests: python -m pytest -q -n auto --dist loadgroup
     python3 dev.py docs                # build the docs site: mkdocs build --strict
     python3 dev.py shell               # print the environment's activate command
     python3 dev.py run ARGS...         # any footstep-opt command in the environment
@@ -86,7 +86,7 @@ def main(argv: list[str]) -> int:
         args = [str(py), "-m", "footstep_opt.cli", "compare", *rest]
     elif cmd == "test":
         py = ensure_env()
-        args = [str(py), "-m", "pytest", "-q", "-n", "auto", *rest]
+        args = [str(py), "-m", "pytest", "-q", "-n", "auto", "--dist", "loadgroup", *rest]
     elif cmd == "docs":
         py = ensure_env("docs")
         args = [str(py), "-m", "mkdocs", "build", "--strict", *rest]

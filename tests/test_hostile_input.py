@@ -14,12 +14,17 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
+import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from footstep_opt.cli import main
 from footstep_opt.experiments.instance_gen import random_instance
 from footstep_opt.solvers import BACKENDS
+
+# One worker runs the whole module (``--dist loadgroup``), so that the count of inputs
+# tried, summed over its tests, is seen by the last test.
+pytestmark = pytest.mark.xdist_group("hostile_input")
 
 LINE = re.compile(r"^error: [^\n]+?: [^\n]+$")
 COUNT = {"instance": 0, "profile": 0, "argv": 0}
