@@ -78,6 +78,7 @@ from footstep_opt.alip import (
     z_bounds_x,
     z_bounds_y,
 )
+from footstep_opt.closed_loop import expand_bounds
 from footstep_opt.terrain import Course, make_course
 
 VIABILITY_COLUMNS: tuple[str, ...] = (
@@ -292,16 +293,9 @@ def _solver(n: int) -> _Solver:
 
 
 def _z_box(params: ALIPParams, side: int, factor: float) -> tuple[np.ndarray, np.ndarray]:
-    bx = _expand(z_bounds_x(params), factor)
-    by = _expand(z_bounds_y(params, side), factor)
+    bx = expand_bounds(z_bounds_x(params), factor)
+    by = expand_bounds(z_bounds_y(params, side), factor)
     return np.array([bx[0], by[0]]), np.array([bx[1], by[1]])
-
-
-def _expand(b: tuple[float, float], factor: float) -> tuple[float, float]:
-    # same formula as footstep_opt.rom.simulator._expand
-    c = 0.5 * (b[0] + b[1])
-    h = 0.5 * (b[1] - b[0]) * factor
-    return c - h, c + h
 
 
 def initial_dcm(course: Course, params: ALIPParams | None = None) -> np.ndarray:
