@@ -43,6 +43,10 @@ MACHINE_FIELDS = {
 """Fields (``summary.json`` keys, ``episodes.csv`` columns) that depend on the machine's
 speed, not on the simulation."""
 
+DEFAULTED_FIELDS = {"trial": (None, "", 0, "0")}
+"""Fields added with a default: outputs written before them, which lack the field, hold
+the default (trial 0 is the unperturbed episode)."""
+
 PATH_FIELDS = {("planner_model", "model_file")}
 """Nested fields that hold a path (the code tree's model file)."""
 
@@ -58,12 +62,18 @@ def _strip_paths(record: dict) -> dict:
     return out
 
 
+def _differ(k: str, x: object, y: object) -> bool:
+    if k in DEFAULTED_FIELDS and x in DEFAULTED_FIELDS[k] and y in DEFAULTED_FIELDS[k]:
+        return False
+    return x != y
+
+
 def _field_diffs(a: dict, b: dict, prefix: str) -> list[str]:
     a, b = _strip_paths(a), _strip_paths(b)
     return [
         f"{prefix}{k}: {str(a.get(k))[:80]} != {str(b.get(k))[:80]}"
         for k in sorted(set(a) | set(b))
-        if k not in MACHINE_FIELDS and a.get(k) != b.get(k)
+        if k not in MACHINE_FIELDS and _differ(k, a.get(k), b.get(k))
     ]
 
 
