@@ -185,34 +185,30 @@ def split_list(v: str | None, cast: Callable[[str], Any] = str, name: str = "lis
     return out
 
 
+def _int_in(text: str, lo: int, hi: int) -> int:
+    """``text`` as an integer in ``lo .. hi`` (inclusive), else argparse's type error."""
+    try:
+        k = int(text)
+    except ValueError:
+        msg = f"expected an integer in {lo}..{hi}, got {text!r}"
+        raise argparse.ArgumentTypeError(msg) from None
+    if not lo <= k <= hi:
+        raise argparse.ArgumentTypeError(f"expected an integer in {lo}..{hi}, got {k}")
+    return k
+
+
 def trial_count(text: str) -> int:
     """``--trials K``: an integer in ``1 .. MAX_TRIALS`` (argparse type)."""
     from footstep_opt.closed_loop import MAX_TRIALS
 
-    try:
-        k = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(
-            f"expected an integer in 1..{MAX_TRIALS}, got {text!r}"
-        ) from None
-    if not 1 <= k <= MAX_TRIALS:
-        raise argparse.ArgumentTypeError(f"expected an integer in 1..{MAX_TRIALS}, got {k}")
-    return k
+    return _int_in(text, 1, MAX_TRIALS)
 
 
 def trial_number(text: str) -> int:
     """``--trial T``: an integer in ``0 .. MAX_TRIALS - 1`` (argparse type)."""
     from footstep_opt.closed_loop import MAX_TRIALS
 
-    try:
-        t = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(
-            f"expected an integer in 0..{MAX_TRIALS - 1}, got {text!r}"
-        ) from None
-    if not 0 <= t < MAX_TRIALS:
-        raise argparse.ArgumentTypeError(f"expected an integer in 0..{MAX_TRIALS - 1}, got {t}")
-    return t
+    return _int_in(text, 0, MAX_TRIALS - 1)
 
 
 TRIAL_HELP = (
