@@ -14,6 +14,7 @@ import mujoco
 import numpy as np
 
 from footstep_opt.alip import ALIPParams
+from footstep_opt.sim.contact_kernels import classify_contacts, contact_dcm
 from footstep_opt.sim.model import SIDES, DigitModel
 
 
@@ -139,7 +140,10 @@ class StateEstimator:
         self._k = 1.0 / (p.mass * np.sqrt(p.g * np.asarray(H, dtype=float)))
         self.root = dm.pelvis_body
         self._foot_geoms = tuple(int(dm.legs[s].foot_geom) for s in SIDES)
-        self._f6 = np.zeros(6)
+        self._contact_out = np.zeros(4)
+        self._env = np.ascontiguousarray(dm.env_geom, dtype=np.bool_)
+        self._arm = np.ascontiguousarray(dm.arm_geom, dtype=np.bool_)
+        self._pyramidal = dm.model.opt.cone == mujoco.mjtCone.mjCONE_PYRAMIDAL
         self.foot_force = np.zeros(2)
         self.other_contact = False
         """True when a non-foot geom touched the floor in the last step."""
@@ -154,33 +158,20 @@ class StateEstimator:
         :attr:`self_contact` when two robot geoms touch (the leg-leg pairs of the model; an
         arm against the torso or a thigh is not one).
         """
-        m, d = self.dm.model, self.dm.data
-        self.foot_force[:] = 0.0
-        self.other_contact = False
-        self.self_contact = False
+        d = self.dm.data
         n = d.ncon
+        out = self._contact_out
         if n:
-            geoms = d.contact.geom[:n].tolist()
-            lg, rg = self._foot_geoms
-            env = self.dm.env_geom
-            arm = self.dm.arm_geom
-            for i in range(n):
-                g1, g2 = geoms[i]
-                if not (env[g1] or env[g2]):
-                    # an arm on the torso or a thigh is contact, not a fall
-                    if not (arm[g1] or arm[g2]):
-                        self.self_contact = True
-                    continue
-                other = g2 if env[g1] else g1
-                if other == lg:
-                    k = 0
-                elif other == rg:
-                    k = 1
-                else:
-                    self.other_contact = True
-                    continue
-                mujoco.mj_contactForce(m, d, i, self._f6)
-                self.foot_force[k] += self._f6[0]
+            c = d.contact
+            classify_contacts(
+                c.geom[:n], c.efc_address[:n], c.dim[:n], d.efc_force, self._pyramidal,
+                self._env, self._arm, self._foot_geoms[0], self._foot_geoms[1], out,
+            )  # fmt: skip
+        else:
+            out[:] = 0.0
+        self.foot_force[:] = out[:2]
+        self.other_contact = bool(out[2])
+        self.self_contact = bool(out[3])
         return self.foot_force
 
     def estimate(self, stance: str) -> Estimate:
@@ -191,10 +182,6 @@ class StateEstimator:
         cd = d.subtree_linvel[self.root].copy()
         L = d.subtree_angmom[self.root].copy()
         p = d.site_xpos[self.dm.legs[stance].foot_site].copy()
-        # (c - p) x cd written out: np.cross costs ~0.1 ms on 3-vectors, same products
-        rx, ry, rz = (c - p).tolist()
-        vx, vy, vz = cd.tolist()
-        Lp = L + self.dm.mass * np.array([ry * vz - rz * vy, rz * vx - rx * vz, rx * vy - ry * vx])
-        k = self._k
-        xi = np.array([c[0] - p[0] + k[0] * Lp[1], c[1] - p[1] - k[1] * Lp[0]])
+        Lp, xi = np.empty(3), np.empty(2)
+        contact_dcm(c, cd, L, p, self.dm.mass, self._k, Lp, xi)
         return Estimate(c, cd, L, p, Lp, xi, self.foot_force.copy())

@@ -89,7 +89,7 @@ from footstep_opt.planner import PlannerOptions
 from footstep_opt.sim import settings
 from footstep_opt.sim.model import ARM_MODES, FOOT_HALF, SCENE_XML, DigitModel, actuate_arms
 from footstep_opt.sim.settings import WalkerConfig, WBCGains
-from footstep_opt.sim.walker import Walker, WalkResult, WalkStep
+from footstep_opt.sim.walker import Walker, WalkResult, WalkStep, load_kernels
 from footstep_opt.terrain import EXIT_STAND_S, Course
 from footstep_opt.types import PlannerInput, StepPlan
 
@@ -461,6 +461,7 @@ def run_mujoco_episode(
         ``trace_every`` ticks); ``errors`` (planner exceptions).
     """
     o = options or MujocoOptions()
+    load_kernels()  # once per process, before the episode's clock
     wall0 = time.perf_counter()
     model, ground_z = build_scene(course, o)
     dm = DigitModel(model=model, ground_z=ground_z)

@@ -18,6 +18,8 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from footstep_opt.sim.contact_kernels import limit_force_on
+
 SIM_DIR = Path(__file__).resolve().parent
 SCENE_XML = SIM_DIR / "scene.xml"
 ROBOT_XML = SIM_DIR / "digit.xml"
@@ -255,6 +257,7 @@ class DigitModel:
             for s in SIDES
         }
         """Joint ids of the ankle pitch and roll of each leg."""
+        self._ankle_ids = {s: (int(a), int(b)) for s, (a, b) in self.ankle_joints.items()}
         arm_ids = [
             m.joint(f"{s}_{j}").id
             for s in SIDES
@@ -281,14 +284,10 @@ class DigitModel:
         n = d.nefc
         if n == 0:
             return False
-        typ = d.efc_type[:n]
-        rows = np.flatnonzero(typ == _LIMIT_JOINT)
-        if rows.size == 0:
-            return False
-        pitch, roll = self.ankle_joints[side]
-        ids = d.efc_id[rows]
-        mine = (ids == pitch) | (ids == roll)  # np.isin costs ~10x on this per-tick path
-        return bool(np.any(np.abs(d.efc_force[rows[mine]]) > 1e-9))
+        pitch, roll = self._ankle_ids[side]
+        return limit_force_on(
+            d.efc_type[:n], d.efc_id[:n], d.efc_force[:n], _LIMIT_JOINT, pitch, roll
+        )
 
     def foot_pos(self, side: str) -> np.ndarray:
         """World position of the sole centre of ``side`` (m), from the current kinematics."""

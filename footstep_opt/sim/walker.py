@@ -36,6 +36,7 @@ from footstep_opt.sim.phase import PhaseVariable
 from footstep_opt.sim.settings import WalkerConfig, WBCGains
 from footstep_opt.sim.swing import SwingTrajectory
 from footstep_opt.sim.wbc import WBCCommand, WholeBodyController
+from footstep_opt.sim.wbc_kernels import all_finite, mark_equalities
 from footstep_opt.terrain import Course
 from footstep_opt.types import PlannerInput, StepPlan
 
@@ -479,7 +480,7 @@ class Walker:
         t, ticks, walking = s.t, s.ticks, s.walking
 
         # torso tilt from the pelvis z axis (logged, and a fall criterion below)
-        tilt = float(np.arccos(min(max(float(d.xmat[dm.pelvis_body, 8]), -1.0), 1.0)))
+        tilt = math.acos(min(max(float(d.xmat[dm.pelvis_body, 8]), -1.0), 1.0))
         if ticks % cfg.log_every == 0:
             logs = s.logs
             logs["t"].append(t)
@@ -494,9 +495,7 @@ class Walker:
         hz = d.qpos[2] - dm.ground_z
         warnings, warn0, est = s.warnings, s.warn0, s.est
         # a sum is finite exactly when every term is (short of overflow at ~1e308)
-        if warnings.any_above(warn0) or not (
-            math.isfinite(d.qpos.sum()) and math.isfinite(d.qvel.sum())
-        ):
+        if warnings.any_above(warn0) or not all_finite(d.qpos, d.qvel):
             warn = warnings.counts()
             names = [WARNING_NAMES[i] for i in np.flatnonzero(warn > warn0)]
             s.fell, s.unstable_tick = True, ticks
@@ -654,3 +653,47 @@ class _WalkState:
     ticks: int
     phase_id: int
     wall0: float
+
+
+_KERNELS_LOADED = False
+
+
+def load_kernels() -> None:
+    """Load the loop's compiled kernels once per process (numba's on-disk cache; about
+    0.5 s, several seconds the first time they are compiled), by running one tick of each
+    on a standing robot. The MuJoCo loop calls it before an episode's clock starts, so that
+    an episode's real-time factor measures the loop, not the process's start."""
+    global _KERNELS_LOADED
+    if _KERNELS_LOADED:
+        return
+    dm = DigitModel()
+    dm.reset_standing()
+    mujoco.mj_forward(dm.model, dm.data)
+    wbc = WholeBodyController(dm, gains=WBCGains(angmom_w=1.0), q_nominal=dm.data.qpos.copy())
+    p = dm.foot_pos("right").copy()
+    for swing in (None, "right"):
+        wbc.compute(
+            WBCCommand(
+                contact=np.array([True, swing is None]),
+                zero_ankle=np.array([True, True]),
+                pelvis_height=float(dm.data.qpos[2]),
+                torso_R=np.eye(3),
+                com_xy=None if swing else dm.data.subtree_com[dm.pelvis_body][:2].copy(),
+                swing_side=swing,
+                swing_pos=p,
+                swing_vel=np.zeros(3),
+                swing_acc=np.zeros(3),
+                swing_R=np.eye(3),
+                cop_active=np.array([swing is not None, False]),
+            )
+        )
+    for _ in range(20):  # onto the ground: contacts and limit rows to read
+        mujoco.mj_step(dm.model, dm.data)
+    est = StateEstimator(dm)
+    est.read_contacts()
+    est.estimate("left")
+    dm.ankle_limit_active("left")
+    all_finite(dm.data.qpos, dm.data.qvel)
+    qp = wbc.qps[(True, True)]
+    mark_equalities(qp.bl, qp.bu, qp.sense)  # the relaxed re-solve's
+    _KERNELS_LOADED = True

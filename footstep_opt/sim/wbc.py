@@ -38,7 +38,6 @@ quadprog on QPs logged from the loop (docs/loops.md#the-whole-body-qp).
 
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import dataclass, field
 
@@ -51,12 +50,14 @@ from footstep_opt.sim.settings import WBCGains
 from footstep_opt.sim.wbc_kernels import (
     FREE,
     GAIN_NAMES,
+    all_finite,
     fill_constraints,
     fill_cost,
     joint_torques,
     mark_equalities,
     orientation_error,  # noqa: F401 - part of this module's interface
     posture_accelerations,
+    scatter_solution,
     task_accelerations,
 )
 
@@ -286,11 +287,10 @@ class WholeBodyController:
 
         self.M = np.zeros((nv, nv))
         self.jacp = np.zeros((3, nv))
-        self.jdp = np.zeros((3, nv))
-        self.jdr = np.zeros((3, nv))
         self.jcom = np.zeros((3, nv))
         self._Jfoot = np.zeros((2, 6, nv))
         self._Jdqd = np.zeros((2, 6))
+        self._Jdot = np.zeros((2, 6, nv))
         self.Jfoot = {s: self._Jfoot[i] for i, s in enumerate(SIDES)}
         """Sole-centre site Jacobians (translation, rotation rows; world axes)."""
         self.Jdqd = {s: self._Jdqd[i] for i, s in enumerate(SIDES)}
@@ -299,6 +299,8 @@ class WholeBodyController:
         self._act_dof = np.asarray(dm.act_dof, dtype=np.intp)
         self._torque_limit = np.asarray(dm.torque_limit, dtype=float)
         self._zero_act = np.zeros(dm.nu, dtype=bool)
+        self._ankle_act = {s: dm.legs[s].act[4:6] for s in SIDES}
+        self._empty = np.zeros(0)
         self.Jrel = np.zeros((6, nv))
         self.Hk = np.zeros((3, nv))
         self.dt = float(dm.model.opt.timestep)
@@ -372,8 +374,8 @@ class WholeBodyController:
         diag2 = np.zeros(self.nv)
         diag2[dofs] = np.concatenate([np.full(p[0].size, 2.0 * p[4]) for p in parts])
         return {
-            "dofs": dofs,
-            "qpos": np.concatenate([p[1] for p in parts]),
+            "dofs": dofs.astype(np.intp),
+            "qpos": np.concatenate([p[1] for p in parts]).astype(np.intp),
             "q_nom": np.concatenate([self.q_nominal[p[1]] for p in parts]),
             "kp": np.concatenate([np.full(p[0].size, float(p[2])) for p in parts]),
             "kd": np.concatenate([np.full(p[0].size, float(p[3])) for p in parts]),
@@ -383,17 +385,14 @@ class WholeBodyController:
 
     # ---------------------------------------------------------------------------------
     def _foot_terms(self) -> None:
-        """6D Jacobians of both sole-centre sites and their Jdot qd (world axes)."""
+        """6D Jacobians of both sole-centre sites and their time derivatives (world axes);
+        ``fill_constraints`` forms ``Jdot qd``."""
         m, d = self.dm.model, self.dm.data
-        qd = d.qvel
         for i, s in enumerate(SIDES):
             leg = self.dm.legs[s]
-            J = self.Jfoot[s]
+            J, Jd = self._Jfoot[i], self._Jdot[i]
             mujoco.mj_jacSite(m, d, J[:3], J[3:], leg.foot_site)
-            mujoco.mj_jacDot(m, d, self.jdp, self.jdr, d.site_xpos[leg.foot_site], leg.foot_body)
-            jd = self._Jdqd[i]
-            np.matmul(self.jdp, qd, out=jd[:3])
-            np.matmul(self.jdr, qd, out=jd[3:])
+            mujoco.mj_jacDot(m, d, Jd[:3], Jd[3:], d.site_xpos[leg.foot_site], leg.foot_body)
 
     def compute(self, cmd: WBCCommand) -> np.ndarray:
         """Torques (N m, actuator order) for the current MuJoCo state and ``cmd``.
@@ -407,7 +406,7 @@ class WholeBodyController:
         h = self.h
         np.subtract(d.qfrc_bias, d.qfrc_passive, out=h)
         # a sum is finite exactly when every term is (short of overflow at ~1e308)
-        if not (math.isfinite(qd.sum()) and math.isfinite(h.sum())):
+        if not all_finite(qd, h):
             self.fail_count += 1
             return self.safe_command(cmd)
         qp = self.qps[(bool(cmd.contact[0]), bool(cmd.contact[1]))]
@@ -416,7 +415,7 @@ class WholeBodyController:
         self._Rfoot = d.site_xmat[self._foot_sites]
         fill_constraints(
             qp.A, qp.bl, qp.bu, qp.sense, qp.nf, qp.feet_idx, self.M, h, self.tau_max_dof,
-            self._Jfoot, self._Jdqd, self._Rfoot, self.corners,
+            self._Jfoot, self._Jdot, d.qvel, self._Jdqd, self._Rfoot, self.corners,
             cmd.f_min, cmd.f_max, cmd.cop_active, cmd.cop, cmd.zero_ankle, self._ankle_dofs,
         )  # fmt: skip
         self._cost(cmd, qp)
@@ -487,7 +486,7 @@ class WholeBodyController:
         """Solve the QP (again with relaxed torque limits when the first solve fails): the
         primal solution (the QP's layout), DAQP's status and whether it is usable."""
         x, flag = self._daqp(qp)
-        ok = flag >= 1 and math.isfinite(x.sum())
+        ok = flag >= 1 and all_finite(x, self._empty)
         if not ok:
             # Usually the torque limits cannot be met together with the contact and
             # zero-ankle equalities: re-solve with the limits relaxed (the torques are
@@ -499,7 +498,7 @@ class WholeBodyController:
             np.maximum(up, big - h[6:], out=up)
             mark_equalities(qp.bl, qp.bu, qp.sense)
             x, flag = self._daqp(qp)
-            ok = flag >= 1 and math.isfinite(x.sum())
+            ok = flag >= 1 and all_finite(x, self._empty)
         return x, DAQP_STATUS.get(flag, f"exit flag {flag}"), ok
 
     def _daqp(self, qp: _ContactQP) -> tuple[np.ndarray, int]:
@@ -519,16 +518,12 @@ class WholeBodyController:
         """Joint torques (N m, actuator order) of the solution ``x``, within the limits;
         zero on the free stance ankle."""
         dm = self.dm
-        nv, nf = self.nv, qp.nf
-        self.x[:nv] = x[nf:]
-        self.x[nv:] = 0.0
-        for s in qp.feet:
-            self.x[self.fcol[s]] = x[qp.fcol[s]]
+        scatter_solution(x, qp.nf, qp.feet_idx, self.nv, self.x)
         zero = self._zero_act
         zero[:] = False
         for i, s in enumerate(SIDES):
             if cmd.contact[i] and cmd.zero_ankle[i] and not cmd.cop_active[i]:
-                zero[dm.legs[s].act[4:6]] = True
+                zero[self._ankle_act[s]] = True
         tau = np.empty(dm.nu)
         joint_torques(qp.A_dyn, x, h, self._act_dof, self._torque_limit, zero, tau)
         self.tau = tau

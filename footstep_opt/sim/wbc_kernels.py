@@ -42,7 +42,7 @@ def orientation_error(R: np.ndarray, R_des: np.ndarray) -> np.ndarray:  # pragma
 
 @njit(cache=True)
 def fill_constraints(
-    A, bl, bu, sense, nf, feet, M, h, tau_max, Jfoot, Jdqd, Rfoot, corners,
+    A, bl, bu, sense, nf, feet, M, h, tau_max, Jfoot, Jdot, qd, Jdqd, Rfoot, corners,
     f_min, f_max, cop_active, cop, zero_ankle, ankle_dofs,
 ):  # fmt: skip  # pragma: no cover
     """The rows and bounds of one contact set's QP (DAQP's form), in place.
@@ -68,8 +68,12 @@ def fill_constraints(
         Torque limit per dof (0 on the floating base), N m.
     Jfoot : (2, 6, nv)
         Sole-centre site Jacobians (translation, rotation; world axes).
+    Jdot : (2, 6, nv)
+        Their time derivatives.
+    qd : (nv,)
+        Generalized velocities.
     Jdqd : (2, 6)
-        Their ``Jdot qd`` (m/s^2, rad/s^2).
+        Written: ``Jdot qd`` of each foot (m/s^2, rad/s^2).
     Rfoot : (2, 9)
         Sole-site rotations (body-to-world, row-major).
     corners : (4, 3)
@@ -88,6 +92,12 @@ def fill_constraints(
     nv = M.shape[0]
     nfeet = feet.shape[0]
     n_corner = corners.shape[0]
+    for s in range(2):
+        for r in range(6):
+            acc = 0.0
+            for v in range(nv):
+                acc += Jdot[s, r, v] * qd[v]
+            Jdqd[s, r] = acc
     r_cop0 = nv + 6 * nfeet + 4 * n_corner * nfeet
     for i in range(nv):
         for j in range(nv):
@@ -329,3 +339,28 @@ def posture_accelerations(a_post, kp, kd, q_nom, qpos, qidx, qd, dofs):  # pragm
     """Joint posture task accelerations ``kp (q_nom - q) - kd qd`` (rad/s^2), in place."""
     for i in range(a_post.shape[0]):
         a_post[i] = kp[i] * (q_nom[i] - qpos[qidx[i]]) - kd[i] * qd[dofs[i]]
+
+
+@njit(cache=True)
+def all_finite(a, b):  # pragma: no cover
+    """True when every entry of ``a`` and of ``b`` is finite (1-D arrays)."""
+    for i in range(a.shape[0]):
+        if not math.isfinite(a[i]):
+            return False
+    for i in range(b.shape[0]):
+        if not math.isfinite(b[i]):
+            return False
+    return True
+
+
+@njit(cache=True)
+def scatter_solution(x, nf, feet, nv, out):  # pragma: no cover
+    """The QP solution ``x = [f (12 per foot in ``feet``), qdd]`` into the fixed layout
+    ``out = [qdd (nv), f_L (12), f_R (12)]`` (zero forces for a foot out of contact)."""
+    for v in range(nv):
+        out[v] = x[nf + v]
+    for i in range(24):
+        out[nv + i] = 0.0
+    for j in range(feet.shape[0]):
+        for i in range(12):
+            out[nv + 12 * feet[j] + i] = x[12 * j + i]
