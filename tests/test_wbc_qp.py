@@ -62,7 +62,7 @@ def test_contact_columns_are_minus_mujoco_corner_jacobians(arms: str) -> None:
             point = d.site_xpos[leg.foot_site] + R @ corner
             mujoco.mj_jac(m, d, jacp, jacr, point, leg.foot_body)
             cols = qp.fcol[s].start + 3 * k + np.arange(3)
-            np.testing.assert_allclose(qp.A[: m.nv, cols], -jacp.T, atol=1e-12)
+            np.testing.assert_allclose(qp.A[qp.dof_row][:, cols], -jacp.T, atol=1e-12)
         np.testing.assert_allclose(qp.A[qp.crow[s], qp.nf :], wbc.Jfoot[s], atol=0)
 
 
@@ -95,13 +95,18 @@ def test_orientation_error_is_the_rotation_vector() -> None:
     np.testing.assert_allclose(orientation_error(R_des, R_des), 0.0, atol=1e-12)
 
 
-@pytest.mark.parametrize("cop", [False, True])
-def test_the_solution_meets_the_dynamics_and_contact_rows(cop: bool) -> None:
+@pytest.mark.parametrize(("cop", "mu"), [(False, 0.6), (True, 0.6), (False, 0.02)])
+def test_the_solution_meets_the_dynamics_and_contact_rows(cop: bool, mu: float) -> None:
+    """Also with a friction coefficient so low that the core QP's forces break the
+    pyramid: then the whole QP is solved, and its forces meet it."""
     dm = _state(seed=1)
-    wbc = WholeBodyController(dm, q_nominal=dm.data.qpos.copy(), gains=WBCGains(angmom_w=0.3))
+    gains = WBCGains(angmom_w=0.3)
+    wbc = WholeBodyController(dm, mu=mu, q_nominal=dm.data.qpos.copy(), gains=gains)
     cmd = _single_support(dm, cop)
     tau = wbc.compute(cmd)
     assert wbc.status == "optimal" and wbc.fail_count == 0
+    if mu < 0.1:
+        assert wbc.full_solves == 1
     m, d = dm.model, dm.data
     qdd, f = wbc.x[: m.nv], wbc.x[m.nv :].reshape(2, 4, 3)
     # the rigid-body equation with the contact forces: M qdd + h = S' tau + J_c' f

@@ -57,6 +57,7 @@ from footstep_opt.sim.wbc_kernels import (
     mark_equalities,
     orientation_error,  # noqa: F401 - part of this module's interface
     posture_accelerations,
+    rows_violated,
     scatter_solution,
     task_accelerations,
 )
@@ -133,36 +134,54 @@ class _ContactQP:
     """The dense QP of one contact set: its layout and buffers (DAQP's form).
 
     ``feet``: the sides in contact, in :data:`SIDES` order; each has 12 force variables
-    (4 corners x world xyz) at the front of ``x``, then the ``nv`` accelerations. Rows of
-    ``A``: the dynamics (``nv``), then per foot its contact rows (6), friction rows (16)
-    and CoP rows (2). ``bu``/``bl`` hold the simple bounds of the force variables first,
-    then the rows' bounds (DAQP's convention); ``sense`` marks the equalities.
+    (4 corners x world xyz) at the front of ``x``, then the ``nv`` accelerations. The rows
+    of ``A`` come in two parts. The core: the dynamics rows of the floating base and the
+    four ankle joints, then per foot its contact rows (6) and CoP rows (2). Then the rows
+    that are rarely active: the dynamics rows of the other joints (their torque limits)
+    and per foot its friction rows (16). ``dof_row`` maps a dof to its dynamics row.
+    ``bu``/``bl`` hold the simple bounds of the force variables first, then the rows'
+    bounds (DAQP's convention); ``sense`` marks the equalities.
     """
 
-    def __init__(self, feet: tuple[str, ...], nv: int, n_corner: int, mu: float, reg_f: float):
+    def __init__(
+        self,
+        feet: tuple[str, ...],
+        nv: int,
+        n_corner: int,
+        mu: float,
+        reg_f: float,
+        ankle_dofs: np.ndarray,
+    ) -> None:
         self.feet = feet
         self.feet_idx = np.array([SIDES.index(s) for s in feet], dtype=np.intp)
         nf = self.nf = 3 * n_corner * len(feet)
         n = self.n = nf + nv
         self.fcol = {s: slice(12 * i, 12 * i + 12) for i, s in enumerate(feet)}
         nfeet = len(feet)
-        r_c0, r_fr0 = nv, nv + 6 * nfeet
-        r_cop0 = r_fr0 + 4 * n_corner * nfeet
-        m = r_cop0 + 2 * nfeet
+        core = [*range(6), *ankle_dofs.ravel().tolist()]
+        others = [v for v in range(6, nv) if v not in core]
+        n_core = len(core)
+        r_c0 = n_core
+        r_cop0 = r_c0 + 6 * nfeet
+        self.m_core = r_cop0 + 2 * nfeet
+        """Rows of the core QP (solved first)."""
+        self.dof_row = np.empty(nv, dtype=np.intp)
+        self.dof_row[core] = np.arange(n_core)
+        self.dof_row[others] = self.m_core + np.arange(len(others))
+        r_fr0 = self.m_core + nv - n_core
+        m = self.m = r_fr0 + 4 * n_corner * nfeet
         self.crow = {s: slice(r_c0 + 6 * i, r_c0 + 6 * i + 6) for i, s in enumerate(feet)}
         self.cop_rows = {s: r_cop0 + 2 * i + np.arange(2) for i, s in enumerate(feet)}
         self.fz_cols = {s: 12 * i + 3 * np.arange(n_corner) + 2 for i, s in enumerate(feet)}
+        self.act_rows = nf + self.dof_row[6:]
+        """Entries of ``bl``/``bu`` of the joints' torque rows."""
         self.H = np.zeros((n, n))
         self.H.ravel()[: nf * (n + 1) : n + 1] = 2.0 * reg_f
-        self.Hqq = self.H[nf:, nf:]
-        """The acceleration block of ``H`` (a view), where the tasks accumulate."""
-        self.Hqq_diag = self.H.ravel()[nf * (n + 1) :: n + 1]
         self.f = np.zeros(n)
         self.A = np.zeros((m, n))
         self.bu = np.full(nf + m, FREE)
         self.bl = np.full(nf + m, -FREE)
         self.sense = np.zeros(nf + m, dtype=np.intc)
-        self.eq = np.zeros(nf + m, dtype=bool)
         A, bu, bl = self.A, self.bu, self.bl
         r = r_fr0
         for k in range(n_corner * nfeet):  # |f_x|, |f_y| <= mu f_z, constant rows
@@ -173,14 +192,6 @@ class _ContactQP:
                 A[r + 1, c + axis], A[r + 1, c + 2] = 1.0, mu  # f + mu fz >= 0
                 bl[nf + r + 1] = 0.0
                 r += 2
-        self.A_dyn = A[:nv]
-        self.A_contact = {s: A[:nv, self.fcol[s]].reshape(nv, n_corner, 3) for s in feet}
-        """Views of the dynamics rows' force columns, (nv, corner, xyz)."""
-        if not all(np.shares_memory(v, A) for v in self.A_contact.values()):
-            raise RuntimeError("internal: the contact-map views must be views of A")
-        self.A_qdd = A[:, nf:]
-        self.dyn_lo, self.dyn_up = bl[nf : nf + nv], bu[nf : nf + nv]
-        self.log_row0 = nf
 
 
 class WholeBodyController:
@@ -254,6 +265,7 @@ class WholeBodyController:
                 self.N_CORNER,
                 self.mu,
                 self.gains.reg_f,
+                self._ankle_dofs,
             )  # fmt: skip
             for key in ((True, True), (True, False), (False, True), (False, False))
         }
@@ -266,7 +278,10 @@ class WholeBodyController:
         """Ticks on which :meth:`safe_command` was returned (both QP solves failed)."""
         self.safe_damping = float(safe_damping)
         self.relaxed_count = 0
-        """Ticks whose QP needed the torque limits relaxed (second solve)."""
+        """Ticks whose QP needed the torque limits relaxed (third solve)."""
+        self.full_solves = 0
+        """Ticks whose core QP's solution broke a torque-limit or friction row, so that the
+        whole QP was solved (see :meth:`_solve`)."""
         self.timing = {"build": 0.0, "solve": 0.0, "calls": 0}
         self.qp_log: list[dict] | None = None
 
@@ -414,7 +429,8 @@ class WholeBodyController:
         self._foot_terms()
         self._Rfoot = d.site_xmat[self._foot_sites]
         fill_constraints(
-            qp.A, qp.bl, qp.bu, qp.sense, qp.nf, qp.feet_idx, self.M, h, self.tau_max_dof,
+            qp.A, qp.bl, qp.bu, qp.sense, qp.nf, qp.feet_idx, qp.dof_row, qp.m_core,
+            self.M, h, self.tau_max_dof,
             self._Jfoot, self._Jdot, d.qvel, self._Jdqd, self._Rfoot, self.corners,
             cmd.f_min, cmd.f_max, cmd.cop_active, cmd.cop, cmd.zero_ankle, self._ankle_dofs,
         )  # fmt: skip
@@ -483,9 +499,22 @@ class WholeBodyController:
         )  # fmt: skip
 
     def _solve(self, h: np.ndarray, qp: _ContactQP) -> tuple[np.ndarray | None, str, bool]:
-        """Solve the QP (again with relaxed torque limits when the first solve fails): the
-        primal solution (the QP's layout), DAQP's status and whether it is usable."""
-        x, flag = self._daqp(qp)
+        """Solve the QP: the primal solution (the QP's layout), DAQP's status and whether it
+        is usable.
+
+        The core QP (without the other joints' torque-limit rows and the friction rows) is
+        solved first. When its solution meets those rows too (within ``primal_tol``), it
+        is the whole QP's solution: the whole QP has a smaller feasible set that contains
+        it. Otherwise the whole QP is solved; when that fails as well, again with relaxed
+        torque limits.
+        """
+        x, flag = self._daqp(qp, qp.m_core)
+        if flag >= 1 and all_finite(x, self._empty):
+            if not rows_violated(qp.A, x, qp.bl, qp.bu, qp.nf, qp.m_core, qp.m, self.primal_tol):
+                self._log(qp, x, flag, "core")
+                return x, DAQP_STATUS[flag], True
+        self.full_solves += 1
+        x, flag = self._daqp(qp, qp.m)
         ok = flag >= 1 and all_finite(x, self._empty)
         if not ok:
             # Usually the torque limits cannot be met together with the contact and
@@ -493,26 +522,33 @@ class WholeBodyController:
             # clipped below), instead of replaying a stale torque.
             self.relaxed_count += 1
             big = 10.0 * self.tau_max_dof[6:]
-            lo, up = qp.dyn_lo[6:], qp.dyn_up[6:]
-            np.minimum(lo, -big - h[6:], out=lo)
-            np.maximum(up, big - h[6:], out=up)
+            r = qp.act_rows
+            qp.bl[r] = np.minimum(qp.bl[r], -big - h[6:])
+            qp.bu[r] = np.maximum(qp.bu[r], big - h[6:])
             mark_equalities(qp.bl, qp.bu, qp.sense)
-            x, flag = self._daqp(qp)
+            x, flag = self._daqp(qp, qp.m)
             ok = flag >= 1 and all_finite(x, self._empty)
+        self._log(qp, x, flag, "whole")
         return x, DAQP_STATUS.get(flag, f"exit flag {flag}"), ok
 
-    def _daqp(self, qp: _ContactQP) -> tuple[np.ndarray, int]:
-        """One DAQP solve of ``qp``: the primal solution and DAQP's exit flag."""
+    def _daqp(self, qp: _ContactQP, rows: int) -> tuple[np.ndarray, int]:
+        """One DAQP solve of ``qp`` with its first ``rows`` rows: the primal solution and
+        DAQP's exit flag."""
+        k = qp.nf + rows
         x, _, flag, _ = daqp.solve(
-            qp.H, qp.f, qp.A, qp.bu, qp.bl, qp.sense, primal_tol=self.primal_tol
-        )
+            qp.H, qp.f, qp.A[:rows], qp.bu[:k], qp.bl[:k], qp.sense[:k],
+            primal_tol=self.primal_tol,
+        )  # fmt: skip
+        return x, int(flag)
+
+    def _log(self, qp: _ContactQP, x: np.ndarray, flag: int, stage: str) -> None:
+        """Append this tick's whole QP and its solution to :attr:`qp_log` (if a list)."""
         if self.qp_log is not None:
             self.qp_log.append(
                 {"H": qp.H.copy(), "f": qp.f.copy(), "A": qp.A.copy(), "bu": qp.bu.copy(),
-                 "bl": qp.bl.copy(), "sense": qp.sense.copy(), "nf": qp.nf, "x": x.copy(),
-                 "flag": int(flag)}
+                 "bl": qp.bl.copy(), "sense": qp.sense.copy(), "nf": qp.nf,
+                 "m_core": qp.m_core, "x": x.copy(), "flag": int(flag), "stage": stage}
             )  # fmt: skip
-        return x, int(flag)
 
     def _torques(self, cmd: WBCCommand, x: np.ndarray, h: np.ndarray, qp: _ContactQP) -> np.ndarray:
         """Joint torques (N m, actuator order) of the solution ``x``, within the limits;
@@ -525,7 +561,7 @@ class WholeBodyController:
             if cmd.contact[i] and cmd.zero_ankle[i] and not cmd.cop_active[i]:
                 zero[self._ankle_act[s]] = True
         tau = np.empty(dm.nu)
-        joint_torques(qp.A_dyn, x, h, self._act_dof, self._torque_limit, zero, tau)
+        joint_torques(qp.A, qp.dof_row, x, h, self._act_dof, self._torque_limit, zero, tau)
         self.tau = tau
         return tau
 

@@ -42,7 +42,8 @@ def orientation_error(R: np.ndarray, R_des: np.ndarray) -> np.ndarray:  # pragma
 
 @njit(cache=True)
 def fill_constraints(
-    A, bl, bu, sense, nf, feet, M, h, tau_max, Jfoot, Jdot, qd, Jdqd, Rfoot, corners,
+    A, bl, bu, sense, nf, feet, dof_row, m_core, M, h, tau_max, Jfoot, Jdot, qd, Jdqd,
+    Rfoot, corners,
     f_min, f_max, cop_active, cop, zero_ankle, ankle_dofs,
 ):  # fmt: skip  # pragma: no cover
     """The rows and bounds of one contact set's QP (DAQP's form), in place.
@@ -50,14 +51,20 @@ def fill_constraints(
     Parameters
     ----------
     A : (m, nf + nv)
-        Rows: dynamics (nv), then per foot in ``feet`` its contact (6), friction (16,
-        constant, left alone) and CoP (2) rows. Columns: the feet's corner forces (12
-        each), then the accelerations.
+        Rows: the dynamics row of dof ``v`` is ``dof_row[v]``; rows ``n_core`` on, where
+        ``n_core = m_core - 8 * len(feet)`` (the floating base and the ankles), hold per
+        foot in ``feet`` its contact (6) and then CoP (2) rows; the friction rows
+        (constant) are left alone. Columns: the feet's corner forces (12 each), then the
+        accelerations.
     bl, bu, sense : (nf + m,)
         Simple bounds of the forces first, then the rows' (DAQP's convention); ``sense``
         marks the equalities.
     nf : int
         Number of force variables (12 per foot in contact).
+    dof_row : (nv,) int
+        The dynamics row of each dof.
+    m_core : int
+        Rows of the core QP (``_ContactQP``).
     feet : (k,) int
         The sides in contact (0 left, 1 right), in column order.
     M : (nv, nv)
@@ -98,12 +105,14 @@ def fill_constraints(
             for v in range(nv):
                 acc += Jdot[s, r, v] * qd[v]
             Jdqd[s, r] = acc
-    r_cop0 = nv + 6 * nfeet + 4 * n_corner * nfeet
+    r_c0 = m_core - 8 * nfeet
+    r_cop0 = r_c0 + 6 * nfeet
     for i in range(nv):
+        ri = dof_row[i]
         for j in range(nv):
-            A[i, nf + j] = M[i, j]
-        bl[nf + i] = -tau_max[i] - h[i]
-        bu[nf + i] = tau_max[i] - h[i]
+            A[ri, nf + j] = M[i, j]
+        bl[nf + ri] = -tau_max[i] - h[i]
+        bu[nf + ri] = tau_max[i] - h[i]
     for jf in range(nfeet):
         s = feet[jf]
         c0 = 12 * jf
@@ -118,9 +127,10 @@ def fill_constraints(
             c = c0 + 3 * k
             for v in range(nv):
                 # r x e_x = (0, rz, -ry), r x e_y = (-rz, 0, rx), r x e_z = (ry, -rx, 0)
-                A[v, c] = -(J[0, v] + rz * J[4, v] - ry * J[5, v])
-                A[v, c + 1] = -(J[1, v] - rz * J[3, v] + rx * J[5, v])
-                A[v, c + 2] = -(J[2, v] + ry * J[3, v] - rx * J[4, v])
+                rv = dof_row[v]
+                A[rv, c] = -(J[0, v] + rz * J[4, v] - ry * J[5, v])
+                A[rv, c + 1] = -(J[1, v] - rz * J[3, v] + rx * J[5, v])
+                A[rv, c + 2] = -(J[2, v] + ry * J[3, v] - rx * J[4, v])
             fz = c + 2
             bu[fz] = f_max[s] / n_corner
             bl[fz] = min(f_min[s], f_max[s]) / n_corner
@@ -128,7 +138,7 @@ def fill_constraints(
             if cop_active[s]:
                 A[rc, fz] = rx - cop[s, 0]
                 A[rc + 1, fz] = ry - cop[s, 1]
-        r0 = nv + 6 * jf
+        r0 = r_c0 + 6 * jf
         for r in range(6):
             for v in range(nv):
                 A[r0 + r, nf + v] = J[r, v]
@@ -146,8 +156,8 @@ def fill_constraints(
             if zero_ankle[s]:
                 for a in range(2):
                     dof = ankle_dofs[s, a]
-                    bl[nf + dof] = -h[dof]
-                    bu[nf + dof] = -h[dof]
+                    bl[nf + dof_row[dof]] = -h[dof]
+                    bu[nf + dof_row[dof]] = -h[dof]
     mark_equalities(bl, bu, sense)
 
 
@@ -188,18 +198,19 @@ def fill_cost(H, f, nf, J, a, w2, diag2, post_dofs, post_w2, a_post):  # pragma:
 
 
 @njit(cache=True)
-def joint_torques(A, x, h, act_dof, torque_limit, zero_act, tau):  # pragma: no cover
+def joint_torques(A, dof_row, x, h, act_dof, torque_limit, zero_act, tau):  # pragma: no cover
     """Actuator torques of the QP solution ``x``, within the limits, in place (N m).
 
-    The dynamics rows ``A[:nv]`` hold ``[-J_c', M]``, so ``S' tau = A[:nv] x + h``;
+    The dynamics rows ``A[dof_row]`` hold ``[-J_c', M]``, so ``S' tau = A[dof_row] x + h``;
     ``zero_act`` marks actuators held at zero torque (a free stance ankle).
     """
     n = x.shape[0]
     for i in range(act_dof.shape[0]):
         v = act_dof[i]
+        r = dof_row[v]
         t = h[v]
         for j in range(n):
-            t += A[v, j] * x[j]
+            t += A[r, j] * x[j]
         lim = torque_limit[i]
         t = min(max(t, -lim), lim)
         tau[i] = 0.0 if zero_act[i] else t
@@ -364,3 +375,18 @@ def scatter_solution(x, nf, feet, nv, out):  # pragma: no cover
     for j in range(feet.shape[0]):
         for i in range(12):
             out[nv + 12 * feet[j] + i] = x[12 * j + i]
+
+
+@njit(cache=True)
+def rows_violated(A, x, bl, bu, nf, r0, r1, tol):  # pragma: no cover
+    """True when ``x`` breaks a row ``r0 <= r < r1`` of ``A`` by more than ``tol``
+    (``bl``/``bu``: DAQP's bounds, the ``nf`` simple bounds first)."""
+    n = x.shape[0]
+    for r in range(r0, r1):
+        ax = 0.0
+        for j in range(n):
+            ax += A[r, j] * x[j]
+        if ax > bu[nf + r] + tol or ax < bl[nf + r] - tol:
+            return True
+    return False
+
