@@ -114,3 +114,32 @@ def test_early_arrival_retarget_is_c2_and_ends_at_its_stop(tau: float, stop: flo
 def test_xy_end_outside_unit_interval_is_refused(bad: float) -> None:
     with pytest.raises(ValueError, match=r"xy_end must be in \(0, 1\]"):
         SwingTrajectory(np.zeros(3), np.array([0.2, 0.3]), xy_end=bad)
+
+
+def test_compiled_evaluation_matches_the_reference_formulas() -> None:
+    """``evaluate`` (compiled) against the trajectory's own float formulas (``_xy_f``,
+    ``_z``), before and after a late re-target that re-plans the vertical motion."""
+    traj = SwingTrajectory(
+        np.array([0.0, 0.1, 0.0]), np.array([0.3, 0.12, 0.0]), apex=0.08,
+        z_td_offset=-0.01, td_slope=-0.05, v0_tau=np.array([0.2, 0.0]), xy_end=0.9,
+    )  # fmt: skip
+
+    def check() -> None:
+        for tau in np.linspace(-0.2, 1.2, 57):
+            pos, vel, acc = traj.evaluate(float(tau), 2.5)
+            px, py, dpx, dpy, ddpx, ddpy = traj._xy_f(float(tau))
+            z, dz, ddz = traj._z(float(tau))
+            d1 = np.array([dpx, dpy, dz]) * 2.5
+            d2 = np.array([ddpx, ddpy, ddz]) * 6.25
+            if tau <= 0.0:
+                d1[:], d2[:] = 0.0, 0.0
+            elif tau >= 1.0:
+                d1[:2], d2[:] = 0.0, 0.0
+            np.testing.assert_allclose(pos, [px, py, z], rtol=1e-12, atol=1e-14)
+            np.testing.assert_allclose(vel, d1, rtol=1e-12, atol=1e-12)
+            np.testing.assert_allclose(acc, d2, rtol=1e-12, atol=1e-11)
+
+    check()
+    traj.retarget(0.8, np.array([0.45, 0.2, 0.0]))
+    assert traj.tau_z is not None  # the late re-target re-planned the vertical motion
+    check()

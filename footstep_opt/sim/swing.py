@@ -24,6 +24,7 @@ linear, (19), (20)).
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 
 MIN_XY_SPAN = 0.05
 """Shortest phase span (dimensionless) of a re-targeted horizontal quintic that still ends at
@@ -263,15 +264,73 @@ class SwingTrajectory:
         tau_dot : float
             Phase rate (20), 1/s.
         """
-        px, py, dpx, dpy, ddpx, ddpy = self._xy_f(tau)
-        z, dz, ddz = self._z(tau)
-        pos = np.array([px, py, z])
-        vel = np.array([dpx, dpy, dz]) * tau_dot
-        acc = np.array([ddpx, ddpy, ddz]) * (tau_dot * tau_dot)
-        if tau <= 0.0:
-            vel[:] = 0.0
-            acc[:] = 0.0
-        elif tau >= 1.0:
-            vel[:2] = 0.0
-            acc[:] = 0.0
-        return pos, vel, acc
+        out = np.empty((3, 3))
+        tau_z = -1.0 if self.tau_z is None else self.tau_z
+        swing_reference(
+            self._coef, self.tau_i, self._xy_stop, tau_z, self._zcoef, self.zbump,
+            float(self.p0[2]), self.z_td, self.apex, self.td_slope, tau, tau_dot, out,
+        )  # fmt: skip
+        return out[0], out[1], out[2]
+
+
+@njit(cache=True)
+def _quintic_at(c, k, s):  # pragma: no cover
+    """Value, first and second derivative in ``s`` of the quintic ``c[:, k]``."""
+    s2 = s * s
+    s3 = s2 * s
+    s4 = s3 * s
+    p = c[0, k] + c[1, k] * s + c[2, k] * s2 + c[3, k] * s3 + c[4, k] * s4 + c[5, k] * s4 * s
+    dp = c[1, k] + 2 * c[2, k] * s + 3 * c[3, k] * s2 + 4 * c[4, k] * s3 + 5 * c[5, k] * s4
+    ddp = 2 * c[2, k] + 6 * c[3, k] * s + 12 * c[4, k] * s2 + 20 * c[5, k] * s3
+    return p, dp, ddp
+
+
+@njit(cache=True)
+def swing_reference(
+    coef, tau_i, xy_stop, tau_z, zcoef, zbump, z0, z_td, apex, td_slope, tau, tau_dot, out
+):  # fmt: skip  # pragma: no cover
+    """:meth:`SwingTrajectory.evaluate` compiled: ``out`` rows are the position (m),
+    velocity (m/s) and acceleration (m/s^2), world frame. ``coef`` (6, 2): the
+    horizontal quintic on ``[tau_i, xy_stop]``; ``tau_z < 0``: no vertical re-plan, else
+    ``zcoef`` (6,) and the bump ``zbump`` (m) on ``[tau_z, 1]``; ``z0``, ``z_td``
+    (lift-off and touchdown heights, m), ``apex`` (m), ``td_slope`` (m per unit phase)."""
+    span = xy_stop - tau_i
+    sx = min(max((tau - tau_i) / span, 0.0), 1.0)
+    px, dpx, ddpx = _quintic_at(coef, 0, sx)
+    py, dpy, ddpy = _quintic_at(coef, 1, sx)
+    if tau >= xy_stop:
+        dpx, dpy, ddpx, ddpy = 0.0, 0.0, 0.0, 0.0
+    s2 = span * span
+    dpx, dpy, ddpx, ddpy = dpx / span, dpy / span, ddpx / s2, ddpy / s2
+    if tau_z >= 0.0:
+        zspan = 1.0 - tau_z
+        u = min(max((tau - tau_z) / zspan, 0.0), 1.0)
+        zc = zcoef.reshape(6, 1)
+        z, dz, ddz = _quintic_at(zc, 0, u)
+        b = 64 * u**3 * (1 - u) ** 3
+        db = 192 * u * u * (1 - u) ** 2 * (1 - 2 * u)
+        ddb = 384 * u * (1 - u) * (1 - 5 * u + 5 * u * u)
+        z, dz, ddz = z + zbump * b, (dz + zbump * db) / zspan, (ddz + zbump * ddb) / (zspan * zspan)
+    else:
+        t = min(max(tau, 0.0), 1.0)
+        sm = t**3 * (10 - 15 * t + 6 * t * t)
+        ds = 30 * t * t * (1 - t) ** 2
+        dds = 60 * t * (1 - t) * (1 - 2 * t)
+        b = 64 * t**3 * (1 - t) ** 3
+        db = 192 * t * t * (1 - t) ** 2 * (1 - 2 * t)
+        ddb = 384 * t * (1 - t) * (1 - 5 * t + 5 * t * t)
+        v = td_slope
+        z = z0 + (z_td - z0) * sm + apex * b + v * t * t * (t - 1.0)
+        dz = (z_td - z0) * ds + apex * db + v * (3.0 * t * t - 2.0 * t)
+        ddz = (z_td - z0) * dds + apex * ddb + v * (6.0 * t - 2.0)
+    td2 = tau_dot * tau_dot
+    out[0, 0], out[0, 1], out[0, 2] = px, py, z
+    out[1, 0], out[1, 1], out[1, 2] = dpx * tau_dot, dpy * tau_dot, dz * tau_dot
+    out[2, 0], out[2, 1], out[2, 2] = ddpx * td2, ddpy * td2, ddz * td2
+    if tau <= 0.0:
+        out[1, :] = 0.0
+        out[2, :] = 0.0
+    elif tau >= 1.0:
+        out[1, 0] = 0.0
+        out[1, 1] = 0.0
+        out[2, :] = 0.0

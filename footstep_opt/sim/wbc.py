@@ -52,14 +52,12 @@ from footstep_opt.sim.wbc_kernels import (
     GAIN_NAMES,
     all_finite,
     fill_constraints,
-    fill_cost,
     joint_torques,
     mark_equalities,
     orientation_error,  # noqa: F401 - part of this module's interface
-    posture_accelerations,
     rows_violated,
     scatter_solution,
-    task_accelerations,
+    tasks_and_cost,
 )
 
 DAQP_STATUS = {
@@ -360,6 +358,21 @@ class WholeBodyController:
         self._post_dofs = pp["dofs"] if pp else np.zeros(0, dtype=np.intp)
         self._post_w2 = pp["w2"] if pp else np.zeros(0)
         self._a_post = np.zeros(len(self._post_dofs))
+        none_i, none_f = np.zeros(0, dtype=np.intp), np.zeros(0)
+        self._post_gains = (
+            (pp["kp"], pp["kd"], pp["q_nom"], pp["qpos"])
+            if pp
+            else (none_f, none_f, none_f, none_i)
+        )
+        """The posture tasks' gains, nominal angles and qpos addresses (empty: none)."""
+        d = dm.data
+        # MjData's fixed-size arrays, viewed once (each attribute access builds a new view)
+        self._qvel, self._qpos = d.qvel, d.qpos
+        self._qfrc_bias, self._qfrc_passive = d.qfrc_bias, d.qfrc_passive
+        self._site_xpos, self._site_xmat = d.site_xpos, d.site_xmat
+        self._xmat_pelvis = d.xmat[dm.pelvis_body]
+        self._xpos_pelvis = d.xpos[dm.pelvis_body]
+        self._com_pelvis = d.subtree_com[dm.pelvis_body]
         self._w2_on = np.concatenate([self._w2[k] for k in self.task_rows])
         """Twice each task row's weight, when its task is on."""
         self._gains = np.array([float(getattr(g, k)) for k in GAIN_NAMES])
@@ -417,9 +430,9 @@ class WholeBodyController:
         t0 = time.perf_counter()
         dm = self.dm
         m, d = dm.model, dm.data
-        qd = d.qvel
+        qd = self._qvel
         h = self.h
-        np.subtract(d.qfrc_bias, d.qfrc_passive, out=h)
+        np.subtract(self._qfrc_bias, self._qfrc_passive, out=h)
         # a sum is finite exactly when every term is (short of overflow at ~1e308)
         if not all_finite(qd, h):
             self.fail_count += 1
@@ -427,11 +440,11 @@ class WholeBodyController:
         qp = self.qps[(bool(cmd.contact[0]), bool(cmd.contact[1]))]
         mujoco.mj_fullM(m, d, self.M)
         self._foot_terms()
-        self._Rfoot = d.site_xmat[self._foot_sites]
+        self._Rfoot = self._site_xmat[self._foot_sites]
         fill_constraints(
             qp.A, qp.bl, qp.bu, qp.sense, qp.nf, qp.feet_idx, qp.dof_row, qp.m_core,
             self.M, h, self.tau_max_dof,
-            self._Jfoot, self._Jdot, d.qvel, self._Jdqd, self._Rfoot, self.corners,
+            self._Jfoot, self._Jdot, qd, self._Jdqd, self._Rfoot, self.corners,
             cmd.f_min, cmd.f_max, cmd.cop_active, cmd.cop, cmd.zero_ankle, self._ankle_dofs,
         )  # fmt: skip
         self._cost(cmd, qp)
@@ -479,24 +492,16 @@ class WholeBodyController:
             mujoco.mj_angmomMat(m, d, self.Hk, pelvis)
             flags[3] = 2 if self._have_hk else 1
             self._have_hk = True
-        task_accelerations(
-            self.J_task, self.a_task, self.w2_task, self._w2_on, self._gains, flags, cv,
-            d.qvel, d.xmat[pelvis], d.xpos[pelvis, 2], self.jacp, self.jcom,
-            d.subtree_com[pelvis], self._Jfoot, self._Jdqd, d.site_xpos[self._foot_sites],
-            self._Rfoot, cmd.torso_R, swing_R, self.x, self.Hk, self.Hk_prev, self.dt,
+        tasks_and_cost(
+            qp.H, qp.f, qp.nf, self.J_task, self.a_task, self.w2_task, self._w2_on,
+            self._gains, flags, cv, self._qvel, self._qpos, self._xmat_pelvis,
+            self._xpos_pelvis, self.jacp, self.jcom, self._com_pelvis, self._Jfoot,
+            self._Jdqd, self._site_xpos, self._foot_sites, self._Rfoot, cmd.torso_R, swing_R,
+            self.x, self.Hk, self.Hk_prev, self.dt, self._diag2, self._post_dofs,
+            self._post_w2, self._a_post, *self._post_gains,
         )  # fmt: skip
         if self._swing_rel and side is not None:
             self.Jrel[:] = self.J_task[self.task_rows["swing"]]
-        pp = self._posture
-        if pp is not None:
-            posture_accelerations(
-                self._a_post, pp["kp"], pp["kd"], pp["q_nom"], d.qpos, pp["qpos"], d.qvel,
-                pp["dofs"],
-            )  # fmt: skip
-        fill_cost(
-            qp.H, qp.f, qp.nf, self.J_task, self.a_task, self.w2_task, self._diag2,
-            self._post_dofs, self._post_w2, self._a_post,
-        )  # fmt: skip
 
     def _solve(self, h: np.ndarray, qp: _ContactQP) -> tuple[np.ndarray | None, str, bool]:
         """Solve the QP: the primal solution (the QP's layout), DAQP's status and whether it

@@ -225,8 +225,8 @@ GAIN_NAMES = (
 
 @njit(cache=True)
 def task_accelerations(
-    J, a, w2, w2_on, gains, flags, cv, qd, Rp, z_pelvis, jacp, jcom, com, Jfoot, Jdqd,
-    site_pos, Rfoot, torso_R, swing_R, x_prev, Hk, Hk_prev, dt,
+    J, a, w2, w2_on, gains, flags, cv, qd, Rp, p_pelvis, jacp, jcom, com, Jfoot, Jdqd,
+    site_xpos, foot_sites, Rfoot, torso_R, swing_R, x_prev, Hk, Hk_prev, dt,
 ):  # fmt: skip  # pragma: no cover
     """The stacked task rows of one tick: ``J`` (14 x nv), ``a`` and ``w2``, in place.
 
@@ -251,14 +251,16 @@ def task_accelerations(
         Generalized velocities.
     Rp, Rfoot : (9,), (2, 9)
         Pelvis and sole-site rotations (body-to-world, row-major).
-    z_pelvis : float
-        Pelvis height (m, world z of the pelvis body origin).
+    p_pelvis : (3,)
+        Pelvis body origin, world, m.
     jacp, jcom : (3, nv)
         Translational Jacobians of the pelvis origin and of the CoM.
     com : (3,)
         CoM position, m.
-    Jfoot, Jdqd, site_pos : (2, 6, nv), (2, 6), (2, 3)
-        Sole-site Jacobians, their ``Jdot qd``, positions (m).
+    Jfoot, Jdqd : (2, 6, nv), (2, 6)
+        Sole-site Jacobians and their ``Jdot qd``.
+    site_xpos, foot_sites : (nsite, 3), (2,) int
+        Site positions (m, world) and the two sole sites.
     torso_R, swing_R : (3, 3)
         Desired pelvis and swing-sole orientations.
     x_prev : (3,)
@@ -286,7 +288,7 @@ def task_accelerations(
     for v in range(nv):
         J[3, v] = jacp[2, v]
         zd += jacp[2, v] * qd[v]
-    a[3] = cv[2] + g[2] * (cv[0] - z_pelvis) + g[3] * (cv[1] - zd)
+    a[3] = cv[2] + g[2] * (cv[0] - p_pelvis[2]) + g[3] * (cv[1] - zd)
     w2[3] = w2_on[3]
     for r in range(2):
         if flags[0]:
@@ -311,7 +313,8 @@ def task_accelerations(
                 J[6 + r, v] = Jfoot[s, r, v]
                 vel += Jfoot[s, r, v] * qd[v]
             if r < 3:
-                acc = cv[13 + r] + g[6] * (cv[7 + r] - site_pos[s, r]) + g[7] * (cv[10 + r] - vel)
+                p = site_xpos[foot_sites[s], r]
+                acc = cv[13 + r] + g[6] * (cv[7 + r] - p) + g[7] * (cv[10 + r] - vel)
             else:
                 acc = g[8] * er[r - 3] - g[9] * vel
             a[6 + r] = acc - Jdqd[s, r]
@@ -390,3 +393,19 @@ def rows_violated(A, x, bl, bu, nf, r0, r1, tol):  # pragma: no cover
             return True
     return False
 
+
+@njit(cache=True)
+def tasks_and_cost(
+    H, f, nf, J, a, w2, w2_on, gains, flags, cv, qd, qpos, Rp, p_pelvis, jacp, jcom, com,
+    Jfoot, Jdqd, site_xpos, foot_sites, Rfoot, torso_R, swing_R, x_prev, Hk, Hk_prev, dt,
+    diag2, post_dofs, post_w2, a_post, post_kp, post_kd, post_qnom, post_qidx,
+):  # fmt: skip  # pragma: no cover
+    """:func:`task_accelerations`, :func:`posture_accelerations` (none when
+    ``post_dofs`` is empty) and :func:`fill_cost` in one call (the arguments are theirs)."""
+    task_accelerations(
+        J, a, w2, w2_on, gains, flags, cv, qd, Rp, p_pelvis, jacp, jcom, com, Jfoot, Jdqd,
+        site_xpos, foot_sites, Rfoot, torso_R, swing_R, x_prev, Hk, Hk_prev, dt,
+    )  # fmt: skip
+    if post_dofs.shape[0] > 0:
+        posture_accelerations(a_post, post_kp, post_kd, post_qnom, qpos, post_qidx, qd, post_dofs)
+    fill_cost(H, f, nf, J, a, w2, diag2, post_dofs, post_w2, a_post)
