@@ -290,23 +290,27 @@ def test_zero_stance_ankle_torque_through_run_spec_and_fallbacks(monkeypatch):
     from footstep_opt.experiments.spec import EpisodeSpec, run_spec
     from footstep_opt.sim import wbc as W
     from footstep_opt.sim.model import SIDES
+    from footstep_opt.sim.walker import load_kernels
 
+    load_kernels()  # its own controller's ticks are not the episode's
     seen = {"stance_ticks": 0, "max_ankle": 0.0, "forced": 0, "relaxed": 0, "calls": 0}
     real_init, real_compute = W.WholeBodyController.__init__, W.WholeBodyController.compute
 
     def init(self, *a, **k):
         real_init(self, *a, **k)
-        solve = self.qp.solve
+        solve = self._daqp
         self._mode = None
 
-        def flaky():
-            if self._mode == "both" or self._mode == "first":
-                if self._mode == "first":
-                    self._mode = None  # the relaxed re-solve succeeds
-                return None, "primal infeasible"
-            return solve()
+        def flaky(qp, rows):
+            # "first": the core and whole solves fail, the relaxed re-solve succeeds
+            if self._mode == "both" or (
+                self._mode == "first" and self.relaxed_count == self._relaxed0
+            ):
+                return np.full(qp.n, np.nan), -1
+            return solve(qp, rows)
 
-        self.qp.solve = flaky
+        self._daqp = flaky
+        self._relaxed0 = 0
 
     def compute(self, cmd):
         seen["calls"] += 1
@@ -318,6 +322,7 @@ def test_zero_stance_ankle_torque_through_run_spec_and_fallbacks(monkeypatch):
             seen["forced"] += 1
         elif seen["calls"] % 97 == 0:
             self._mode = "first"
+            self._relaxed0 = self.relaxed_count
             seen["relaxed"] += 1
         tau = real_compute(self, cmd)
         self._mode = None
