@@ -32,8 +32,11 @@ from pathlib import Path
 
 import numpy as np
 
-PARTS = ("sim", "estimation", "qp_build", "qp_solve", "planner", "other", "total")
-"""``timing_us_per_tick`` parts, in the loop's order."""
+PARTS = (
+    "sim", "contacts", "estimation", "command", "qp_build", "qp_solve", "planner", "checks",
+    "monitor", "other", "total",
+)  # fmt: skip
+"""``timing_us_per_tick`` parts, in the loop's order (a tree without a part prints nan)."""
 
 
 def parse_tree(text: str) -> tuple[str, Path | None]:

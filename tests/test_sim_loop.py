@@ -39,7 +39,9 @@ def test_flat_episode_completes_with_valid_summary(flat_episode, tmp_path):
     assert s["sim_s"] > 2.0 and s["wall_s"] > 0
     assert s["realtime_factor"] == pytest.approx(s["sim_s"] / s["wall_s"])
     tm = s["timing_us_per_tick"]
-    parts = [tm[k] for k in ("sim", "estimation", "qp_build", "qp_solve", "planner")]
+    names = ("sim", "contacts", "estimation", "command", "qp_build", "qp_solve", "planner",
+             "checks", "monitor")  # fmt: skip
+    parts = [tm[k] for k in names]
     assert all(v > 0 for v in parts), tm  # every part ran and was timed
     assert tm["qp_build"] + tm["qp_solve"] > tm["planner"]  # the 1 kHz WBC dominates
     # the parts and the rest add up to the wall time per tick

@@ -153,8 +153,9 @@ def test_daqp_agrees_with_osqp_at_tight_tolerances() -> None:
     lo = np.where(rec["bl"] <= -FREE, -np.inf, rec["bl"])
     up = np.where(rec["bu"] >= FREE, np.inf, rec["bu"])
     solver = osqp.OSQP()
-    solver.setup(sp.csc_matrix(np.triu(H)), rec["f"], sp.csc_matrix(Aall), lo, up,
-                 eps_abs=1e-10, eps_rel=1e-10, max_iter=200000, polishing=True, verbose=False)  # fmt: skip
+    P = sp.csc_matrix(np.triu(H))
+    solver.setup(P, rec["f"], sp.csc_matrix(Aall), lo, up, eps_abs=1e-10, eps_rel=1e-10,
+                 max_iter=200000, polishing=True, verbose=False)  # fmt: skip
     res = solver.solve()
     assert res.info.status == "solved"
     cost = lambda x: 0.5 * x @ H @ x + rec["f"] @ x  # noqa: E731

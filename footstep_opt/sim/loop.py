@@ -449,8 +449,12 @@ def run_mujoco_episode(
     -------
     EpisodeResult
         ``summary`` with the fields of docs/outputs.md (``sim = "mujoco"``; ``sim_s`` includes the
-        standing start) plus ``timing_us_per_tick`` (wall time per 1 ms tick and part: ``sim``,
-        ``estimation``, ``qp_build``, ``qp_solve``, ``planner``, ``other``, ``total``),
+        standing start) plus ``timing_us_per_tick`` (wall time per 1 ms tick and part:
+        ``sim`` (MuJoCo's step), ``contacts``, ``estimation``, ``command``, ``qp_build``,
+        ``qp_solve``, ``planner``, ``checks``, ``monitor`` (the walker's parts,
+        :class:`~footstep_opt.sim.walker.WalkResult`), ``other`` (episode set-up and
+        touchdowns), ``total``; the episode's clock starts after the process's one-time
+        kernel load, :func:`~footstep_opt.sim.walker.load_kernels`),
         ``wbc_failures``, ``wbc_relaxed``, ``wbc_safe_ticks`` (ticks on which both QP
         solves failed and the WBC's safe command was applied), ``ankle_limit_ticks``
         (single-support ticks with a joint-limit moment on the stance ankle),
@@ -528,10 +532,14 @@ def _add_loop_fields(
     tm = res.timing
     per = {
         "sim": tm["sim"],
+        "contacts": tm["contacts"],
         "estimation": tm["estimator"],
+        "command": tm["command"],
         "qp_build": tm["wbc_build"],
         "qp_solve": tm["wbc_solve"],
         "planner": tm["planner"],
+        "checks": tm["checks"],
+        "monitor": tm["monitor"],
     }
     per["other"] = max(wall_s - sum(per.values()), 0.0)
     per["total"] = wall_s

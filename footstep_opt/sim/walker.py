@@ -40,6 +40,10 @@ from footstep_opt.sim.wbc_kernels import all_finite, mark_equalities
 from footstep_opt.terrain import Course
 from footstep_opt.types import PlannerInput, StepPlan
 
+TIMING_PARTS = ("sim", "contacts", "estimator", "command", "planner", "checks", "monitor")
+"""The walker's timed parts of a tick (:attr:`WalkResult.timing`, s), besides the
+controller's ``wbc_build`` and ``wbc_solve`` and the remainder ``other``."""
+
 
 @dataclass
 class WalkStep:
@@ -73,8 +77,11 @@ class WalkResult:
     wall_time : float
         Wall time of the loop, s.
     timing : dict[str, float]
-        Wall time per part, s: ``sim`` (mj_step1 + mj_step2), ``estimator``, ``wbc_build``,
-        ``wbc_solve``, ``planner``, ``other``.
+        Wall time per part, s: ``sim`` (mj_step1 + mj_step2), ``contacts`` (the contact
+        forces and checks after a step), ``estimator``, ``command`` (the phase's task
+        references: swing trajectory, CoM shift), ``planner``, ``wbc_build``, ``wbc_solve``,
+        ``checks`` (the log and the fall checks), ``monitor`` (the per-tick callback:
+        pushes, the initial-DCM check, trace, video) and ``other`` (the rest).
     ticks : int
         Control ticks (1 kHz).
     log : dict[str, np.ndarray]
@@ -199,8 +206,12 @@ class Walker:
             # the current step as the callback sees it
             self.walking, self.t_step, self.step_idx = s.walking, s.t_step, s.step_idx
             self.side, self.cop = s.side, s.cop
-            if callback is not None and callback(self, s.phase_id):
-                break
+            if callback is not None:
+                tm = time.perf_counter()
+                stop = callback(self, s.phase_id)
+                s.timing["monitor"] += time.perf_counter() - tm
+                if stop:
+                    break
             if s.fell:
                 break
             if s.final:
@@ -243,7 +254,7 @@ class Walker:
         s.com0 = d.subtree_com[dm.pelvis_body][:2].copy()
         s.detector = TouchdownDetector(dm.mass * dm.g)
 
-        s.timing = dict.fromkeys(("sim", "estimator", "planner", "other"), 0.0)
+        s.timing = dict.fromkeys(TIMING_PARTS, 0.0)
         s.steps = []
         self.steps = s.steps
         self.walking, self.t_step, self.step_idx, self.side = False, 0.0, 0, cfg.first_swing
@@ -314,7 +325,9 @@ class Walker:
         ta = time.perf_counter()
         mujoco.mj_step1(dm.model, dm.data)
         tb = time.perf_counter()
-        s.timing["sim"] += tb - ta
+        tm = s.timing
+        tm["sim"] += tb - ta
+        inner = tm["estimator"] + tm["planner"]
         s.phase_id = 2 if s.walking else (0 if s.t < self.cfg.t_settle else 1)
         if s.final:
             self._final_command(s)
@@ -322,6 +335,8 @@ class Walker:
             self._double_support_command(s)
         else:
             self._single_support_command(s)
+        # the command's own time, without the estimator and planner calls it made
+        tm["command"] += time.perf_counter() - tb - (tm["estimator"] + tm["planner"] - inner)
 
     def _final_command(self, s: _WalkState) -> None:
         """Standing after the last step: the CoM to the middle of the feet, at rest."""
@@ -470,11 +485,13 @@ class Walker:
         d.ctrl[:] = tau_cmd
         te = time.perf_counter()
         mujoco.mj_step2(dm.model, d)
+        tf = time.perf_counter()
         s.est.read_contacts()
         if s.walking and dm.ankle_limit_active(s.stance):
             self.ankle_limit_ticks += 1
-        tf = time.perf_counter()
+        tg = time.perf_counter()
         s.timing["sim"] += tf - te
+        s.timing["contacts"] += tg - tf
         s.ticks += 1
         s.t += dm.dt
         t, ticks, walking = s.t, s.ticks, s.walking
@@ -511,6 +528,7 @@ class Walker:
             s.fell, s.failure = True, "fell: self-collision"
         elif est.other_contact:
             s.fell, s.failure = True, "fell: non-foot contact"
+        s.timing["checks"] += time.perf_counter() - tg
 
     def _start_walking(self, s: _WalkState) -> None:
         """End of the standing start: the first step begins."""
@@ -696,4 +714,5 @@ def load_kernels() -> None:
     all_finite(dm.data.qpos, dm.data.qvel)
     qp = wbc.qps[(True, True)]
     mark_equalities(qp.bl, qp.bu, qp.sense)  # the relaxed re-solve's
+    SwingTrajectory(p, p[:2] + 0.1).evaluate(0.5, 2.0)
     _KERNELS_LOADED = True
