@@ -344,6 +344,9 @@ def _gl_context(width: int, height: int) -> Any:
 class VideoRecorder:
     """MP4 of the episode from a camera tracking the pelvis (imageio-ffmpeg, H.264).
 
+    Only the frames the video keeps are rendered (one every ``round(1 / (fps dt))``
+    ticks), without shadows, reflections or multisampling.
+
     Parameters
     ----------
     model : mujoco.MjModel
@@ -364,6 +367,9 @@ class VideoRecorder:
         self.width, self.height = int(width), int(height)
         model.vis.global_.offwidth = max(model.vis.global_.offwidth, self.width)
         model.vis.global_.offheight = max(model.vis.global_.offheight, self.height)
+        # no multisampling: without a GPU it made a frame about 4x dearer (software GL
+        # rasterizes every sample), for edges a little smoother
+        model.vis.quality.offsamples = 0
         self.ctx = _gl_context(self.width, self.height)
         self.scene = mujoco.MjvScene(model, maxgeom=2000)
         # software GL (no GPU) is slow: no shadows or reflections
