@@ -237,3 +237,32 @@ def test_mujoco_episode_is_repeatable_bit_for_bit(flat_episode):
             b.z0_x,
         )
     np.testing.assert_array_equal(first.trace["com"], again.trace["com"])
+
+
+@pytest.mark.closed_loop
+def test_no_kernel_compiles_inside_an_episode():
+    """``load_kernels`` (run before an episode's clock) covers every argument type the loop
+    passes its compiled kernels: a walk with the ankle strategy, in single and double
+    support, adds no compiled signature."""
+    from footstep_opt.sim import contact_kernels, swing, wbc_kernels
+    from footstep_opt.sim.settings import WalkerConfig
+    from footstep_opt.sim.walker import load_kernels
+
+    load_kernels()
+    kernels = [
+        f
+        for mod in (wbc_kernels, contact_kernels, swing)
+        for f in vars(mod).values()
+        if hasattr(f, "signatures") and hasattr(f, "py_func")
+    ]
+    before = {f.__name__: len(f.signatures) for f in kernels}
+    course = make_course("flat", L=0.3).truncated(3)
+    opts = MujocoOptions(walker=WalkerConfig(ankle_strategy=True))
+    res = run_mujoco_episode(course, CapturePointPlanner(T_range=COURSE_T_RANGE), options=opts)
+    assert res.summary["completed"], res.summary["failure"]
+    after = {f.__name__: len(f.signatures) for f in kernels}
+    assert after == before
+    called = ("fill_constraints", "tasks_and_cost", "joint_torques", "scatter_solution",
+              "rows_violated", "all_finite", "classify_contacts", "contact_dcm",
+              "limit_force_on", "swing_reference")  # fmt: skip
+    assert all(before[name] >= 1 for name in called), before  # compiled by load_kernels
