@@ -98,6 +98,13 @@ def test_read_contacts_standing(dm):
         d.ctrl[:] = wbc.compute(cmd)
         mujoco.mj_step2(dm.model, d)
     f = est.read_contacts()
+    # the same as MuJoCo's own contact force (normal component), summed per foot
+    f6, per_foot = np.zeros(6), np.zeros(2)
+    for i in range(d.ncon):
+        mujoco.mj_contactForce(dm.model, d, i, f6)
+        g = set(d.contact.geom[i].tolist())
+        per_foot += np.array([dm.legs[s].foot_geom in g for s in ("left", "right")]) * f6[0]
+    np.testing.assert_allclose(f, per_foot, rtol=1e-12)
     assert f.sum() == pytest.approx(dm.mass * dm.g, rel=0.02)
     assert f[0] == pytest.approx(f[1], rel=0.05)  # CoM centred between the feet
     assert not est.other_contact
