@@ -224,6 +224,43 @@ GAIN_NAMES = (
 
 
 @njit(cache=True)
+def _swing_rows(
+    J, a, w2, w2_on, g, flags, cv, qd, Jfoot, Jdqd, site_xpos, foot_sites, Rfoot, swing_R,
+    x_prev,
+):  # fmt: skip  # pragma: no cover
+    """The swing-foot rows 6-11 of :func:`task_accelerations` (its arguments)."""
+    nv = qd.shape[0]
+    s = flags[1]
+    if s >= 0:
+        Rs = np.empty((3, 3))
+        for i in range(3):
+            for j in range(3):
+                Rs[i, j] = Rfoot[s, 3 * i + j]
+        er = orientation_error(Rs, swing_R)
+        for r in range(6):
+            vel = 0.0
+            for v in range(nv):
+                J[6 + r, v] = Jfoot[s, r, v]
+                vel += Jfoot[s, r, v] * qd[v]
+            if r < 3:
+                p = site_xpos[foot_sites[s], r]
+                acc = cv[13 + r] + g[6] * (cv[7 + r] - p) + g[7] * (cv[10 + r] - vel)
+            else:
+                acc = g[8] * er[r - 3] - g[9] * vel
+            a[6 + r] = acc - Jdqd[s, r]
+            w2[6 + r] = w2_on[6 + r]
+        if flags[2]:
+            # r = p_foot - p_pelvis: J_r = J_foot - [I 0] (the free joint's linear
+            # velocity is the pelvis origin's, world axes; its Jdot qd is 0)
+            for r in range(3):
+                J[6 + r, r] -= 1.0
+                a[6 + r] -= x_prev[r]
+    else:
+        for r in range(6):
+            w2[6 + r] = 0.0
+
+
+@njit(cache=True)
 def task_accelerations(
     J, a, w2, w2_on, gains, flags, cv, qd, Rp, p_pelvis, jacp, jcom, com, Jfoot, Jdqd,
     site_xpos, foot_sites, Rfoot, torso_R, swing_R, x_prev, Hk, Hk_prev, dt,
@@ -300,34 +337,8 @@ def task_accelerations(
             w2[4 + r] = w2_on[4 + r]
         else:
             w2[4 + r] = 0.0
-    s = flags[1]
-    if s >= 0:
-        Rs = np.empty((3, 3))
-        for i in range(3):
-            for j in range(3):
-                Rs[i, j] = Rfoot[s, 3 * i + j]
-        er = orientation_error(Rs, swing_R)
-        for r in range(6):
-            vel = 0.0
-            for v in range(nv):
-                J[6 + r, v] = Jfoot[s, r, v]
-                vel += Jfoot[s, r, v] * qd[v]
-            if r < 3:
-                p = site_xpos[foot_sites[s], r]
-                acc = cv[13 + r] + g[6] * (cv[7 + r] - p) + g[7] * (cv[10 + r] - vel)
-            else:
-                acc = g[8] * er[r - 3] - g[9] * vel
-            a[6 + r] = acc - Jdqd[s, r]
-            w2[6 + r] = w2_on[6 + r]
-        if flags[2]:
-            # r = p_foot - p_pelvis: J_r = J_foot - [I 0] (the free joint's linear
-            # velocity is the pelvis origin's, world axes; its Jdot qd is 0)
-            for r in range(3):
-                J[6 + r, r] -= 1.0
-                a[6 + r] -= x_prev[r]
-    else:
-        for r in range(6):
-            w2[6 + r] = 0.0
+    _swing_rows(J, a, w2, w2_on, g, flags, cv, qd, Jfoot, Jdqd, site_xpos, foot_sites,
+                Rfoot, swing_R, x_prev)  # fmt: skip
     if flags[3] > 0:
         # k_dot = H qdd + H_dot qd, H_dot by difference over the last tick
         for r in range(2):
