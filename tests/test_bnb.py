@@ -156,3 +156,37 @@ def test_bnb_bound_keeps_moving_on_instances_that_stalled(certify_seed11, index)
     sol = b.solve(certify_seed11[index])
     assert sol.ok and sol.info["certified"], (sol.gap, sol.nodes)
     assert sol.nodes < 3000
+
+
+def _standing_start(z0):
+    """The first steps from rest (0.1 m, then 0.2 and 0.3 m): ``z0_x = 0``, as the ALIP's
+    standing start gives, and approach-step boxes (0.5 x 0.2 m half sizes)."""
+    from footstep_opt.experiments.instance_gen import walking_instance
+
+    L = np.array([0.1, 0.2, 0.3, 0.3, 0.3])
+    return walking_instance(L, np.zeros(5), 1, np.array(z0), half_box=np.array([0.5, 0.2]))
+
+
+@pytest.mark.parametrize("modes", [("hard", "paper"), ("hard", "exact")])
+def test_bnb_certifies_a_standing_start_at_ipopts_optimum(modes):
+    """``z^0_x = 0`` makes the coefficient of sigma^1 in the first dynamics row zero (the
+    bound tightening once divided by it): bnb certifies the optimum IPOPT finds."""
+    inst = _standing_start([0.0, 0.045])
+    sol = make_backend("bnb", 4, *modes, time_limit=30.0).solve(inst)
+    ref = make_backend("ipopt", 4, *modes).solve(inst)
+    assert ref.ok
+    assert sol.status == "optimal" and sol.info["certified"], sol.info.get("error")
+    assert sol.cost == pytest.approx(ref.cost, rel=1e-4)
+    assert sol.lower_bound <= ref.cost * (1 + 1e-9)
+    assert sol.gap <= 1e-4
+
+
+def test_bnb_at_a_zero_dcm_is_below_ipopt():
+    """Both components of ``z^0`` zero: bnb certifies a global optimum at or below IPOPT's
+    (here IPOPT stops at a local one, 0.4% above)."""
+    inst = _standing_start([0.0, 0.0])
+    sol = make_backend("bnb", 4, "hard", "paper", time_limit=30.0).solve(inst)
+    ref = make_backend("ipopt", 4, "hard", "paper").solve(inst)
+    assert ref.ok and sol.status == "optimal" and sol.info["certified"]
+    assert sol.cost <= ref.cost * (1 + 1e-6)
+    assert sol.z_violation <= 1e-6

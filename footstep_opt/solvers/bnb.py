@@ -68,6 +68,87 @@ HARD_FEAS_TOL = 1e-6
 mode (the QP solver's own tolerance)."""
 
 
+ROW_ROUNDING = 2.3e-16
+"""Rounding error of a row's interval sums per term, relative to the row's magnitude (one
+ulp of double precision, rounded up)."""
+
+QUOTIENT_TOL = 1e-9
+"""Largest rounding error (in the units of the variable: m, or sigma) of a bound obtained by
+dividing a row's interval sum by a coefficient or a factor; a quotient less exact than this
+gives no bound (see :func:`_propagate_row`)."""
+
+
+def _narrow(L: list, H: list, i: int, v1: float, v2: float) -> bool | None:
+    """Intersect ``[L[i], H[i]]`` with ``[v1, v2]``: whether it changed, None if empty."""
+    if v1 > v2:
+        v1, v2 = v2, v1
+    changed = False
+    if v1 > L[i] + 1e-12:
+        L[i], changed = v1, True
+    if v2 < H[i] - 1e-12:
+        H[i], changed = v2, True
+    return None if L[i] > H[i] + 1e-12 else changed
+
+
+def _propagate_row(c0: float, lin: list, bil: list, L: list, H: list) -> bool | None:
+    """One forward-backward pass of interval arithmetic through one row of (14),
+    ``c0 + sum_n a_n x_n + sum_m b_m x_i x_j = 0``, narrowing ``L``, ``H`` in place.
+
+    Each term is bounded by the others: ``a x = -(others)``, so ``x`` lies in
+    ``-[omin, omax] / a``; and ``x_i x_j`` in ``p = -[omin, omax] / b``, so ``x_i`` lies in
+    ``p / [L_j, H_j]`` when that range excludes 0. The sums carry a rounding error ``e``
+    (a few ulps of the row's largest terms) and the quotient ``e / |a|``. As ``a -> 0``
+    the interval ``-[omin, omax] / a`` grows without bound: a term with a zero coefficient
+    (``sigma^1 z^0_d`` when ``z^0_d = 0``, the ALIP's standing start; ``u^1_d`` when the
+    step gain is 1) is absent from the row, which bounds nothing about its variable. The
+    same holds before the limit, once ``e / |a|`` exceeds :data:`QUOTIENT_TOL`: that
+    quotient would be rounding noise, so it gives no bound either (the variable keeps its
+    box, which is always valid); likewise a factor whose range comes within ``e`` of 0.
+
+    Returns whether a bound changed, or None when the row proves the box empty.
+    """
+    tr = []
+    for i, a in lin:
+        t1, t2 = a * L[i], a * H[i]
+        tr.append((t1, t2) if t1 <= t2 else (t2, t1))
+    for i, j, b in bil:
+        cs = (L[i] * L[j], L[i] * H[j], H[i] * L[j], H[i] * H[j])
+        t1, t2 = b * min(cs), b * max(cs)
+        tr.append((t1, t2) if t1 <= t2 else (t2, t1))
+    smin = c0 + sum(t[0] for t in tr)
+    smax = c0 + sum(t[1] for t in tr)
+    err = ROW_ROUNDING * (len(tr) + 1) * (abs(c0) + sum(max(-t[0], t[1]) for t in tr))
+    changed = False
+    for n, (i, a) in enumerate(lin):
+        if abs(a) * QUOTIENT_TOL <= err:
+            continue  # a (near-)zero coefficient: the row says nothing of x_i
+        omin, omax = smin - tr[n][0], smax - tr[n][1]
+        got = _narrow(L, H, i, -omax / a, -omin / a)
+        if got is None:
+            return None
+        changed |= got
+    for n, (i, j, b) in enumerate(bil):
+        if abs(b) * QUOTIENT_TOL <= err:
+            continue
+        m = len(lin) + n
+        omin, omax = smin - tr[m][0], smax - tr[m][1]
+        p1, p2 = -omax / b, -omin / b
+        if p1 > p2:
+            p1, p2 = p2, p1
+        e_p = err / abs(b)  # rounding error of the product's range
+        for a_, b_ in ((i, j), (j, i)):
+            dl, dh = L[b_], H[b_]
+            # x_a = (x_i x_j) / x_b with x_b's range on one side of 0, far enough from it
+            # for the quotient to be exact to QUOTIENT_TOL.
+            if (dl > 0 or dh < 0) and min(abs(dl), abs(dh)) * QUOTIENT_TOL > e_p:
+                qs = (p1 / dl, p1 / dh, p2 / dl, p2 / dh)
+                got = _narrow(L, H, a_, min(qs), max(qs))
+                if got is None:
+                    return None
+                changed |= got
+    return changed
+
+
 class _NodeRelaxation(McCormickBackend):
     """McCormick relaxation used as the node bound (its engine persists across nodes)."""
 
@@ -220,48 +301,11 @@ class BranchAndBound(Backend):
         L, H = lo.tolist(), hi.tolist()
         for _ in range(3):
             changed = False
-            for c0, lin, bil in self._rows:
-                # Term ranges: a x (linear) and b x_i x_j (bilinear).
-                tr = []
-                for i, a in lin:
-                    t1, t2 = a * L[i], a * H[i]
-                    tr.append((t1, t2) if t1 <= t2 else (t2, t1))
-                for i, j, b in bil:
-                    cs = (L[i] * L[j], L[i] * H[j], H[i] * L[j], H[i] * H[j])
-                    t1, t2 = b * min(cs), b * max(cs)
-                    tr.append((t1, t2) if t1 <= t2 else (t2, t1))
-                smin = c0 + sum(t[0] for t in tr)
-                smax = c0 + sum(t[1] for t in tr)
-                for n, (i, a) in enumerate(lin):
-                    # a x_i = -(sum of the others)
-                    omin, omax = smin - tr[n][0], smax - tr[n][1]
-                    v1, v2 = -omax / a, -omin / a
-                    if v1 > v2:
-                        v1, v2 = v2, v1
-                    if v1 > L[i] + 1e-12:
-                        L[i], changed = v1, True
-                    if v2 < H[i] - 1e-12:
-                        H[i], changed = v2, True
-                    if L[i] > H[i] + 1e-12:
-                        return None
-                for n, (i, j, b) in enumerate(bil):
-                    m = len(lin) + n
-                    omin, omax = smin - tr[m][0], smax - tr[m][1]
-                    p1, p2 = -omax / b, -omin / b
-                    if p1 > p2:
-                        p1, p2 = p2, p1
-                    # x_i x_j in [p1, p2]: divide by a factor whose range excludes 0.
-                    for a_, b_ in ((i, j), (j, i)):
-                        dl, dh = L[b_], H[b_]
-                        if dl > 0 or dh < 0:
-                            qs = (p1 / dl, p1 / dh, p2 / dl, p2 / dh)
-                            v1, v2 = min(qs), max(qs)
-                            if v1 > L[a_] + 1e-12:
-                                L[a_], changed = v1, True
-                            if v2 < H[a_] - 1e-12:
-                                H[a_], changed = v2, True
-                            if L[a_] > H[a_] + 1e-12:
-                                return None
+            for row in self._rows:
+                got = _propagate_row(*row, L, H)
+                if got is None:
+                    return None
+                changed |= got
             if not changed:
                 break
         return np.array(L), np.array(H)
