@@ -63,6 +63,10 @@ class StepPlan:
         False when this call's solve failed and the plan is the previous one, shifted.
     solve_ms : float
         Wall time of the solve, ms.
+    status : str
+        The solve's status (:data:`footstep_opt.solvers.base.STATUSES`): ``"optimal"``, or
+        ``"time_limit"`` / ``"node_limit"`` for a ``bnb`` incumbent used as the plan
+        (``ok``); a failed status when ``ok`` is False.
     """
 
     touchdown_world: np.ndarray

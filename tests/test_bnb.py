@@ -95,8 +95,63 @@ def test_bnb_anytime_limit_returns_a_plan_with_its_gap(instances):
     sol = b.solve(instances[0])
     assert sol.ok and sol.nodes <= 3 + 2
     assert sol.lower_bound <= sol.cost and sol.gap >= 0.0
+    assert sol.status == ("optimal" if sol.info["certified"] else "node_limit")
     d = sol.to_dict()
     assert d["gap"] == sol.gap and d["nodes"] == sol.nodes
+
+
+@pytest.fixture(scope="module")
+def uncertified_at_root():
+    """An instance whose root node leaves a 0.9% gap (bnb certifies it in about 500 nodes,
+    0.3-0.7 s)."""
+    rng = np.random.default_rng(11)
+    return [random_instance(rng, 4) for _ in range(20)][19]
+
+
+def test_bnb_stopped_by_its_time_limit_says_so(uncertified_at_root):
+    """1 ms: the root node and no more; the incumbent comes back as a plan with status
+    ``time_limit``, its bound and a gap above the certification tolerance."""
+    sol = make_backend("bnb", 4, "hard", "paper", time_limit=1e-3).solve(uncertified_at_root)
+    assert sol.status == "time_limit" and sol.ok and not sol.info["certified"]
+    assert sol.gap > 1e-4 and sol.cost - sol.lower_bound > max(1e-6, 1e-4 * sol.cost)
+    assert sol.gap == pytest.approx((sol.cost - sol.lower_bound) / sol.cost, rel=1e-9)
+    assert sol.z_violation <= 1e-6  # a feasible plan
+    d = sol.to_dict()
+    assert d["status"] == "time_limit" and d["gap"] == sol.gap and d["lower_bound"] is not None
+
+
+def test_bnb_stopped_by_its_node_limit_says_so(uncertified_at_root):
+    """One node (the root) with time to spare: status ``node_limit`` (a node limit does not
+    depend on the machine's speed)."""
+    b = make_backend("bnb", 4, "hard", "paper", time_limit=60.0, max_nodes=1)
+    sol = b.solve(uncertified_at_root)
+    assert sol.status == "node_limit" and sol.ok and sol.nodes == 1
+    assert sol.gap > 1e-4 and sol.lower_bound < sol.cost
+
+
+def test_bnb_with_time_to_spare_certifies(uncertified_at_root):
+    """No node limit and a generous time limit: status ``optimal`` only with the gap within
+    1e-4, and the certified optimum is no worse than a limited search's incumbent."""
+    b = make_backend("bnb", 4, "hard", "paper", time_limit=60.0, max_nodes=None)
+    sol = b.solve(uncertified_at_root)
+    short = make_backend("bnb", 4, "hard", "paper", max_nodes=1).solve(uncertified_at_root)
+    assert sol.status == "optimal" and sol.info["certified"]
+    assert sol.gap <= 1e-4 and sol.lower_bound <= sol.cost
+    assert sol.cost <= short.cost * (1 + 1e-9) and sol.lower_bound >= short.lower_bound
+
+
+def test_bnb_limit_before_any_plan_is_a_limit_without_a_point():
+    """Hard bounds, cold start, one node: the fixed-sigma QP at the root relaxation's timing
+    is infeasible here, so the search stops at its node limit without a feasible point. The
+    status is the limit's (it was ``failed``), with no plan (not ``ok``)."""
+    rng = np.random.default_rng(11)
+    inst = [random_instance(rng, 4) for _ in range(26)][25]
+    b = make_backend("bnb", 4, "hard", "paper", time_limit=60.0, max_nodes=1)
+    sol = b.solve(inst)
+    assert sol.status == "node_limit" and sol.nodes == 1
+    assert not sol.ok and sol.cost is None and sol.x is None
+    full = make_backend("bnb", 4, "hard", "paper", time_limit=60.0).solve(inst)
+    assert full.status == "optimal"  # feasible after all: the limit, not the instance
 
 
 def test_bnb_runs_on_every_persistent_qp_solver(small_instances):

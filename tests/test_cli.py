@@ -93,6 +93,53 @@ def test_solve_infeasible_instance_reports_status(instances, tmp_path):
     assert json.loads(out.read_text())["status"] == "infeasible"
 
 
+def _uncertified_at_root(tmp_path):
+    """An instance whose bnb root node leaves a 0.9% gap (certified in about 500 nodes)."""
+    from footstep_opt.experiments.instance_gen import random_instance
+
+    rng = np.random.default_rng(11)
+    return _write(tmp_path, [random_instance(rng, 4) for _ in range(20)][19].to_dict())
+
+
+def test_solve_bnb_time_limit_reports_the_limit_and_the_gap(tmp_path):
+    inst = _uncertified_at_root(tmp_path)
+    short, full = tmp_path / "short.json", tmp_path / "full.json"
+    argv = ["solve", "--instance", str(inst), "--backend", "bnb"]
+    assert main([*argv, "--time-limit", "0.001", "--json", str(short)]) == 0
+    assert main([*argv, "--json", str(full)]) == 0  # default: until certified (<= 60 s)
+    s, f = json.loads(short.read_text()), json.loads(full.read_text())
+    assert s["status"] == "time_limit" and s["gap"] > 1e-4
+    assert s["lower_bound"] < s["cost"] and np.shape(s["u"]) == (4, 2)
+    assert f["status"] == "optimal" and f["gap"] <= 1e-4
+    assert f["cost"] <= s["cost"] * (1 + 1e-9)
+
+
+@pytest.mark.parametrize(
+    "value, needle",
+    [
+        ("0", "positive finite"),
+        ("-2", "positive finite"),
+        ("nan", "positive finite"),
+        ("inf", "positive finite"),
+        ("soon", "invalid float value"),
+    ],
+)
+def test_solve_time_limit_is_validated(instances, tmp_path, capsys, value, needle):
+    inst = _write(tmp_path, instances[0].to_dict())
+    argv = ["solve", "--instance", str(inst), "--backend", "bnb", "--json", "-"]
+    assert main([*argv, "--time-limit", value]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--time-limit" in err[0] and needle in err[0], err
+
+
+def test_solve_time_limit_is_refused_for_a_local_backend(instances, tmp_path, capsys):
+    inst = _write(tmp_path, instances[0].to_dict())
+    argv = ["solve", "--instance", str(inst), "--backend", "ipopt", "--json", "-"]
+    assert main([*argv, "--time-limit", "5"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("error: --time-limit:") and "'ipopt' takes no time limit" in err
+
+
 def test_unknown_backend_is_a_user_error(instances, tmp_path, capsys):
     inst = _write(tmp_path, instances[0].to_dict())
     assert main(["solve", "--instance", str(inst), "--backend", "cplex", "--json", "-"]) == 2

@@ -78,6 +78,34 @@ def test_solver_failure_keeps_the_last_plan_and_is_counted():
     assert bad.T == good.T
 
 
+def test_a_limit_incumbent_is_used_as_the_plan():
+    """A global solve stopped at its time limit returns its incumbent with status
+    ``time_limit``: the planner uses that plan as before (an ``ok`` plan, not a failure)."""
+    import dataclasses
+
+    course = make_course("flat", 0)
+    pl = MPCPlanner("sqp-osqp")
+    pl.reset(course)
+    inp = PlannerInput(8, 0.0, course.targets[7].center, np.array([0.07, 0.045]), 1)
+    real_solve = pl.backend.solve
+    got = []
+
+    def at_limit(*a, **k):
+        got.append(dataclasses.replace(real_solve(*a, **k), status="time_limit"))
+        return got[-1]
+
+    pl.backend.solve = at_limit
+    try:
+        plan = pl.plan(inp)
+    finally:
+        pl.backend.solve = real_solve
+    sol = got[0]
+    assert sol.ok and plan.ok and pl.failures == 0 and plan.status == "time_limit"
+    np.testing.assert_allclose(plan.touchdown_world, inp.stance_world + sol.u[0])
+    np.testing.assert_allclose(plan.u, sol.u)
+    assert plan.T == float(sol.T[0])
+
+
 def test_options_are_validated():
     with pytest.raises(ValueError, match="z-target"):
         PlannerOptions(z_target="later")

@@ -4,10 +4,18 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from pathlib import Path
 
 from footstep_opt.cli.errors import UserError
+
+SOLVE_TIME_LIMIT_S = 60.0
+"""``solve``'s default wall-time limit of the global backends (``bnb``, ``scip``), s: they
+run until certified, at most this long."""
+
+TIMED_METHODS = ("bnb", "scip")
+"""The backend methods that take ``--time-limit`` (the global solvers)."""
 
 
 def _add_solve(sub: argparse._SubParsersAction) -> None:
@@ -31,18 +39,55 @@ def _add_solve(sub: argparse._SubParsersAction) -> None:
         "--qp-solver",
         help="QP solver of a QP-based backend (osqp, clarabel, daqp, or any qpsolvers one)",
     )
+    p.add_argument(
+        "--time-limit",
+        type=float,
+        metavar="SECONDS",
+        help=f"bnb and scip: wall-time limit of the solve, s (default {SOLVE_TIME_LIMIT_S:g}: "
+        "until certified, at most that long; bnb has no node limit here). Stopped by it, "
+        'the solve reports "status": "time_limit" with its best plan, lower_bound and gap',
+    )
     p.add_argument("--json", required=True, help="output JSON file ('-' for stdout)")
     p.set_defaults(func=cmd_solve)
 
 
+def _time_options(method: str, time_limit: float | None) -> dict:
+    """``make_backend`` options of ``--time-limit`` for a backend of ``method``."""
+    if time_limit is not None and not (math.isfinite(time_limit) and time_limit > 0):
+        raise UserError(
+            f"--time-limit: must be a positive finite number of seconds, got {time_limit}"
+        )
+    if method not in TIMED_METHODS:
+        if time_limit is not None:
+            raise UserError(
+                f"--time-limit: backend {method!r} takes no time limit "
+                f"(only {' and '.join(TIMED_METHODS)} do)"
+            )
+        return {}
+    opts = {"time_limit": SOLVE_TIME_LIMIT_S if time_limit is None else time_limit}
+    if method == "bnb":
+        opts["max_nodes"] = None  # until certified or the time limit
+    return opts
+
+
 def cmd_solve(args: argparse.Namespace) -> int:
     from footstep_opt.instance import ProblemInstance
-    from footstep_opt.solvers import make_backend
+    from footstep_opt.solvers import make_backend, parse_backend_name
 
     inst = ProblemInstance.load(args.instance)
     try:
+        method = parse_backend_name(args.backend).method
+    except ValueError as exc:
+        raise UserError(f"--backend: {exc}") from None
+    opts = _time_options(method, args.time_limit)
+    try:
         backend = make_backend(
-            args.backend, inst.horizon, args.z_bounds, args.stones, qp_solver=args.qp_solver
+            args.backend,
+            inst.horizon,
+            args.z_bounds,
+            args.stones,
+            qp_solver=args.qp_solver,
+            **opts,
         )
     except ValueError as exc:
         where = "--qp-solver" if "QP solver" in str(exc) else "--backend"
@@ -54,7 +99,11 @@ def cmd_solve(args: argparse.Namespace) -> int:
     else:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
         Path(args.json).write_text(text)
-        print(f"{sol.backend}: {sol.status}, cost {sol.cost}, {sol.solve_ms:.2f} ms -> {args.json}")
+        gap = "" if sol.gap is None else f", gap {sol.gap:.3g}"
+        print(
+            f"{sol.backend}: {sol.status}, cost {sol.cost}{gap}, {sol.solve_ms:.2f} ms "
+            f"-> {args.json}"
+        )
     return 0
 
 

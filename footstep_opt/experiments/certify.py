@@ -1,6 +1,8 @@
 """Certified global optima: how often are the local solvers' answers the best ones?
 
-For each instance, ``bnb`` gives the global optimum with a certificate (its gap). Every
+For each instance, ``bnb`` gives the global optimum with a certificate (its gap; status
+``"optimal"``; ``"time_limit"`` or ``"node_limit"`` when it stopped at a limit before, with
+its incumbent and gap, counted apart and not compared against). Every
 local backend (IPOPT, SQP on several QP solvers, RTI) and every relaxation then runs on the
 same instance:
 
@@ -8,8 +10,8 @@ same instance:
   ``1e-6`` relative of the global optimum, and their worst relative gap;
 * relaxations: their lower bound divided by the global optimum (median, min) and time;
 * SCIP (when pyscipopt is installed), on the first ``scip_instances`` with a time limit:
-  its time and gap, and the two cross-checks (``bnb`` above SCIP's best point, SCIP's
-  bound above ``bnb``'s optimum), which must both be zero.
+  its time, statuses and gap (computed as ``bnb``'s), and the two cross-checks (``bnb``
+  above SCIP's best point, SCIP's bound above ``bnb``'s optimum), which must both be zero.
 
 Instances are the random Profile II-like ones of :mod:`.instance_gen` or the planner calls
 of a ROM episode (:func:`episode_instances`). The ``certify.json`` schema is documented in
@@ -102,7 +104,7 @@ def _solve_all(insts, bnb, backs, starts, progress) -> list[dict[str, Any]]:
             "bnb_gap": g.gap,
             "bnb_nodes": g.nodes,
             "bnb_ms": g.solve_ms,
-            "certified": bool(g.ok and g.info.get("certified")),
+            "certified": g.status == "optimal",
         }
         for name, b in backs.items():
             b.reset()
@@ -200,7 +202,8 @@ def run_certify(
     rows = _solve_all(insts, bnb, backs, starts, progress)
 
     cert = [r for r in rows if r["certified"]]
-    feasible = [r for r in rows if r["bnb_status"] == "optimal"]
+    # Instances with a plan: certified, or the incumbent of a search stopped at a limit.
+    feasible = [r for r in rows if r["bnb_cost"] is not None]
     bnb_ms = [r["bnb_ms"] for r in rows]
     local_doc, hist = _local_summary(local, cert, rows)
     doc: dict[str, Any] = {
@@ -218,6 +221,8 @@ def run_certify(
             "backend": "bnb",
             "certified": len(cert) / max(len(feasible), 1),
             "certified_of_all": len(cert) / n,
+            "time_limit": sum(r["bnb_status"] == "time_limit" for r in rows),
+            "node_limit": sum(r["bnb_status"] == "node_limit" for r in rows),
             "median_ms": float(np.median(bnb_ms)),
             "p99_ms": float(np.percentile(bnb_ms, 99)),
             "nodes_median": float(np.median([r["bnb_nodes"] or 0 for r in rows])),
@@ -244,18 +249,25 @@ def _scip_block(insts, rows, z_bounds, stones, count, limit, progress):
         return None
     b = SCIPBackend(insts[0].horizon, z_bounds, stones, time_limit=limit)
     times, gaps, above, bound_above, solved, scip_infeasible = [], [], 0, 0, 0, 0
+    statuses: dict[str, int] = {}
+    certified = 0
     sub = list(zip(insts[:count], rows[:count], strict=True))
     for inst, r in _progress(sub, len(sub), "scip", progress):
         s = b.solve(inst)
         times.append(s.solve_ms)
         r["scip_status"], r["scip_cost"], r["scip_lb"] = s.status, s.cost, s.lower_bound
         r["scip_ms"], r["scip_gap"] = s.solve_ms, s.gap
+        r["scip_certified"] = bool(s.ok and s.info.get("certified"))
         r["scip_z_violation"] = s.z_violation if s.ok else None
+        statuses[s.status] = statuses.get(s.status, 0) + 1
+        certified += r["scip_certified"]
         if s.gap is not None:
             gaps.append(s.gap)
         if s.ok and r["bnb_cost"] is not None:
             solved += 1
-            lower = r["bnb_cost"] > s.cost + GLOBAL_REL * abs(s.cost)
+            # Only a certified bnb answer claims to be global (an incumbent at a limit may
+            # well be above SCIP's point).
+            lower = r["certified"] and r["bnb_cost"] > s.cost + GLOBAL_REL * abs(s.cost)
             # SCIP accepts points within its feasibility tolerance (1e-6): a z bound
             # violated by 1e-6 m can buy a 1e-6 relative lower cost. Counted apart.
             if lower and s.z_violation > SCIP_FEAS_M:
@@ -269,6 +281,8 @@ def _scip_block(insts, rows, z_bounds, stones, count, limit, progress):
         "time_limit_s": limit,
         "median_ms": float(np.median(times)),
         "gap_median": _med(gaps),
+        "statuses": statuses,
+        "certified": certified,
         "solved": solved,
         "bnb_above_scip": int(above),
         "scip_lower_by_z_violation": int(scip_infeasible),
@@ -299,7 +313,8 @@ def format_report(doc: dict[str, Any]) -> str:
         f"{doc['instances']} instances (seed {doc['seed']}, N = {doc['horizon']}, "
         f"z bounds {doc['z_bounds']}, stones {doc['stones']}; {doc['infeasible']} infeasible)",
         f"bnb: certified {g['certified']:.3f} of feasible (gap <= 1e-4 rel or 1e-6 abs, "
-        f"limit {doc['bnb_time_limit_s']} s), median {g['median_ms']:.1f} ms, "
+        f"limit {doc['bnb_time_limit_s']} s; not certified: {g['time_limit']} at the time "
+        f"limit, {g['node_limit']} at the node limit), median {g['median_ms']:.1f} ms, "
         f"p99 {g['p99_ms']:.1f} ms, nodes median {g['nodes_median']:.0f}",
         f"ipopt median {doc['ipopt_median_ms']} ms",
         "",
@@ -323,7 +338,8 @@ def format_report(doc: dict[str, Any]) -> str:
         s = doc["scip"]
         lines += [
             "",
-            f"scip: {s['instances']} instances, limit {s['time_limit_s']} s: median "
+            f"scip: {s['instances']} instances, limit {s['time_limit_s']} s: certified "
+            f"{s['certified']}, statuses {s['statuses']}, median "
             f"{s['median_ms']:.0f} ms, gap median {s['gap_median']}, bnb above scip "
             f"{s['bnb_above_scip']}, scip bound above bnb {s['scip_bound_above_bnb']} "
             f"(bnb median {s['bnb_median_ms_same_instances']:.1f} ms on them)",

@@ -4,6 +4,13 @@ Every backend is compiled once from an :class:`~footstep_opt.formulations.mpc.MP
 (one horizon, z-bound mode and stone mode), keeps its solver alive between calls and is
 warm-started from its previous solution. ``solve`` never raises for a well-formed instance:
 a failure is reported in :attr:`Solution.status`.
+
+Statuses (:data:`STATUSES`): ``"optimal"`` (a local method converged; ``bnb`` and ``scip``:
+the global optimum, certified to their gap tolerance); ``"time_limit"`` and
+``"node_limit"`` (a global method stopped at that limit: the point is its incumbent, a
+feasible plan whose distance to the optimum is bounded by ``gap``; :data:`LIMIT_STATUSES`);
+``"infeasible"``; ``"failed"``. :attr:`Solution.ok` is true when there is a plan to use:
+``"optimal"``, or a limit status with its incumbent.
 """
 
 from __future__ import annotations
@@ -17,7 +24,13 @@ import numpy as np
 from footstep_opt.formulations.mpc import MPCFormulation, Stones, ZBounds, build_formulation
 from footstep_opt.instance import ProblemInstance
 
-STATUSES = ("optimal", "infeasible", "failed")
+STATUSES = ("optimal", "time_limit", "node_limit", "infeasible", "failed")
+"""Every status a :class:`Solution` can have (see the module doc)."""
+
+LIMIT_STATUSES = ("time_limit", "node_limit")
+"""Statuses of a global solve stopped at a limit before its certificate; with a point, the
+point is the incumbent (a plan, :attr:`Solution.ok`), ``gap`` and ``lower_bound`` say how
+far from the optimum it can be."""
 
 
 @dataclass
@@ -29,7 +42,8 @@ class Solution:
     backend : str
         Backend name.
     status : str
-        ``"optimal"``, ``"infeasible"`` or ``"failed"``.
+        One of :data:`STATUSES`: ``"optimal"``, ``"time_limit"``, ``"node_limit"``,
+        ``"infeasible"`` or ``"failed"`` (``info["error"]`` says why, when a solver raised).
     cost : float | None
         (13) at the returned point with ``z`` from the true bilinear dynamics (plus the
         exact penalty of violated z bounds in soft mode); None when no point.
@@ -44,8 +58,10 @@ class Solution:
     z_violation : float
         Largest violation of the z bounds (17) at the returned point, m.
     gap, nodes : float | None, int | None
-        Branch and bound only: the certified gap ``(cost - lower_bound) / |cost|`` and the
-        number of nodes (relaxations) solved.
+        Global solvers only (``bnb``, ``scip``): the relative gap
+        ``(cost - lower_bound) / max(|cost|, 1e-9)`` (dimensionless) and the number of nodes
+        solved. ``status`` is ``"optimal"`` only when the gap is certified (``bnb.RTOL``
+        relative or ``bnb.ATOL`` absolute).
     """
 
     backend: str
@@ -66,7 +82,9 @@ class Solution:
 
     @property
     def ok(self) -> bool:
-        return self.status == "optimal"
+        """Whether the solve returned a plan: status ``"optimal"``, or a limit status
+        (:data:`LIMIT_STATUSES`) with its incumbent."""
+        return self.status == "optimal" or (self.status in LIMIT_STATUSES and self.x is not None)
 
     def to_dict(self) -> dict[str, Any]:
         def arr(a: np.ndarray | None) -> Any:
@@ -87,6 +105,8 @@ class Solution:
         }
         if self.nodes is not None:
             out["gap"], out["nodes"] = self.gap, self.nodes
+        if self.info.get("error"):
+            out["error"] = str(self.info["error"])
         return out
 
 
@@ -162,8 +182,10 @@ class Backend:
         return sol
 
     def _finish(self, inst: ProblemInstance, p: np.ndarray, raw: RawResult) -> Solution:
-        if raw.x is None or not np.isfinite(raw.x).all() or raw.status != "optimal":
-            status = raw.status if raw.status != "optimal" else "failed"
+        usable = raw.status == "optimal" or raw.status in LIMIT_STATUSES
+        if raw.x is None or not np.isfinite(raw.x).all() or not usable:
+            # A limit without a point keeps its status (the solver stopped there, empty-handed).
+            status = "failed" if raw.status == "optimal" else raw.status
             sol = Solution(
                 self.name,
                 status,
@@ -173,6 +195,7 @@ class Backend:
                 None,
                 None,
                 0.0,
+                lower_bound=raw.lower_bound,
                 iterations=raw.iterations,
                 info=raw.info,
             )
@@ -187,7 +210,7 @@ class Backend:
         self._last_x = xt if not self.relaxation else self._last_x
         sol = Solution(
             backend=self.name,
-            status="optimal",
+            status=raw.status,
             cost=cost,
             z=xt[V.z],
             sigma=sigma,

@@ -17,8 +17,10 @@ branches on sigma alone (boxes ``[lo_k, hi_k]`` inside (16)):
   the relaxed point, at that relaxed value (kept inside the middle half of the box), so
   that the relaxed point is cut off in both children;
 * it stops when ``UB - LB <= max(atol, rtol |UB|)`` (``gap`` is that difference relative
-  to ``max(|UB|, 1e-9)``), at ``max_nodes`` nodes, or after ``time_limit`` seconds; it is
-  anytime: the incumbent is returned with its certified gap.
+  to ``max(|UB|, 1e-9)``): status ``"optimal"``; or at ``max_nodes`` nodes (status
+  ``"node_limit"``) or after ``time_limit`` seconds (``"time_limit"``), before that
+  certificate. It is anytime: at a limit the incumbent, a feasible plan, is returned with
+  the bound and the gap it has.
 
 Every QP runs on persistent engines that are set up once and only updated (one for the
 node relaxations, one for the fixed-sigma QP, the SQP's own); nothing is rebuilt per node.
@@ -46,6 +48,9 @@ docs/outputs.md)."""
 
 ATOL = 1e-6
 """Absolute gap at which a solve counts as certified (cost units of (13))."""
+
+MAX_NODES = 20000
+"""Default node limit per solve (relaxations solved)."""
 
 POLISH_SQP_ITERS = 3
 """SQP iterations after the fixed-sigma polish of ``mccormick-polished``."""
@@ -183,10 +188,11 @@ class BranchAndBound(Backend):
         Engine of every QP (node relaxations, fixed-sigma QPs, SQP polish).
     rtol, atol : float
         Certification gap: stop when ``UB - LB <= max(atol, rtol |UB|)``.
-    max_nodes : int
-        Node limit (relaxations solved).
+    max_nodes : int | None
+        Node limit (relaxations solved); None: no node limit.
     time_limit : float
-        Wall-time limit per solve, s (anytime: the incumbent is returned with its gap).
+        Wall-time limit per solve, s (anytime: the incumbent is returned with its gap and
+        the status ``"time_limit"``).
     polish : bool
         Polish the root and final incumbents with a converged SQP.
     """
@@ -205,14 +211,15 @@ class BranchAndBound(Backend):
         qp_solver: str = "daqp",
         rtol: float = RTOL,
         atol: float = ATOL,
-        max_nodes: int = 20000,
+        max_nodes: int | None = MAX_NODES,
         time_limit: float = 1.0,
         polish: bool = True,
         **engine_settings,
     ):
         super().__init__(horizon, z_bounds, stones)
         self.rtol, self.atol = float(rtol), float(atol)
-        self.max_nodes, self.time_limit, self.polish = int(max_nodes), float(time_limit), polish
+        self.max_nodes = math.inf if max_nodes is None else int(max_nodes)
+        self.time_limit, self.polish = float(time_limit), polish
         self.qp_solver = qp_solver
         mc_settings = dict(engine_settings)
         if qp_solver == "osqp":
@@ -520,10 +527,15 @@ class BranchAndBound(Backend):
                 heapq.heappush(heap, (child[0], counter, child))
                 counter += 1
         nodes = self._count
+        limit = "node_limit" if nodes >= self.max_nodes else "time_limit"
         if inc[1] is None:
-            if not heap and self._failed == 0:
-                return RawResult("infeasible", iterations=nodes, info={"nodes": nodes})
-            return RawResult("failed", iterations=nodes, info={"nodes": nodes})
+            info = {"nodes": nodes}
+            if heap:  # stopped at a limit before any feasible point
+                return RawResult(limit, iterations=nodes, info=info)
+            if self._failed == 0:
+                return RawResult("infeasible", iterations=nodes, info=info)
+            info["error"] = f"the relaxation QP failed at {self._failed} of {nodes} nodes"
+            return RawResult("failed", iterations=nodes, info=info)
         # Anytime: polish only with the time for it left (about 2 ms for the SQP, 20 ms
         # for IPOPT on this machine), so a budgeted call ends near its limit.
         if self.polish and deadline - time.perf_counter() > SQP_POLISH_S:
@@ -533,15 +545,18 @@ class BranchAndBound(Backend):
                 # Hessian); IPOPT from the incumbent ends on the KKT point instead.
                 offer(self._ipopt(inst, inc[1]), polish=False)
         lower = min(pruned_lb, heap[0][0] if heap else math.inf, inc[0])
-        return self._result(inc[0], inc[1], lower, nodes, t0, failed=self._failed)
+        # ``limit``: the limit that ended the search, if it ended before its certificate (a
+        # tree searched to the end is certified: costs are nonnegative and the incumbent
+        # only falls, so every pruned node stays within the final incumbent's tolerance).
+        return self._result(inc[0], inc[1], lower, nodes, t0, limit, failed=self._failed)
 
     def _tol(self, ub: float) -> float:
         return max(self.atol, self.rtol * abs(ub))
 
-    def _result(self, best_f, best_x, lower, nodes, t0, failed=0) -> RawResult:
-        gap_abs = best_f - lower
-        gap = gap_abs / max(abs(best_f), 1e-9)
-        certified = gap_abs <= self._tol(best_f)
+    def _result(self, best_f, best_x, lower, nodes, t0, limit, failed=0) -> RawResult:
+        """The incumbent with its bound and gap: status ``"optimal"`` when the gap is
+        certified, else ``limit`` (the limit the search stopped at)."""
+        gap_abs, gap, certified = certified_gap(best_f, lower, self.rtol, self.atol)
         info = {
             "nodes": nodes,
             "gap": gap,
@@ -550,7 +565,19 @@ class BranchAndBound(Backend):
             "failed_nodes": failed,
             "search_ms": (time.perf_counter() - t0) * 1e3,
         }
-        return RawResult("optimal", best_x, lower_bound=lower, iterations=nodes, info=info)
+        status = "optimal" if certified else limit
+        return RawResult(status, best_x, lower_bound=lower, iterations=nodes, info=info)
+
+
+def certified_gap(
+    cost: float, lower: float, rtol: float = RTOL, atol: float = ATOL
+) -> tuple[float, float, bool]:
+    """``(absolute gap, relative gap, certified)`` of a point of cost ``cost`` under the
+    lower bound ``lower`` (cost units of (13)): the relative gap is
+    ``(cost - lower) / max(|cost|, 1e-9)``, certified when ``cost - lower <=
+    max(atol, rtol |cost|)``. The one definition of ``bnb``'s and ``scip``'s gaps."""
+    gap_abs = float(cost - lower)
+    return gap_abs, gap_abs / max(abs(cost), 1e-9), gap_abs <= max(atol, rtol * abs(cost))
 
 
 class PolishedMcCormick(Backend):
