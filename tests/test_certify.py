@@ -75,6 +75,64 @@ def test_scip_brackets_bnb():
         assert s.lower_bound <= s.cost * (1 + 1e-9)
 
 
+def _scip_case(N, modes, index, time_limit):
+    pytest.importorskip("pyscipopt")
+    rng = np.random.default_rng(11)
+    inst = [random_instance(rng, N) for _ in range(index + 1)][index]
+    return make_backend("scip", N, *modes, time_limit=time_limit).solve(inst)
+
+
+def _true_gap(s):
+    return (s.cost - s.lower_bound) / max(abs(s.cost), 1e-9)
+
+
+def test_scip_at_its_time_limit_says_time_limit():
+    """N = 4 in 0.3 s: SCIP stops at its time limit with a point and a weak bound. The status
+    is SCIP's (``timelimit`` -> ``time_limit``, once reported ``optimal``) and the gap is the
+    returned point's, as bnb's."""
+    s = _scip_case(4, ("hard", "paper"), 0, 0.3)
+    assert s.info["scip_status"] == "timelimit" and s.status == "time_limit"
+    assert s.ok and not s.info["certified"]
+    assert s.gap > 1e-4 and s.gap == pytest.approx(_true_gap(s), rel=1e-9)
+
+
+def test_scip_gap_is_the_returned_points_in_soft_mode():
+    """Soft bounds: SCIP closes its own gap (status ``optimal``) on a point whose slacks sit
+    1e-8 below 0 (its tolerance), worth rho * 1e-8 = 2 per slack; its bound is that far
+    below the cost of the returned point. The reported gap is that true one (it was 0.0)."""
+    s = _scip_case(2, ("soft", "paper"), 3, 10.0)
+    assert s.info["scip_status"] == "optimal" and s.status == "optimal"
+    assert s.info["scip_gap"] < 1e-6  # SCIP's own view
+    assert s.gap == pytest.approx(_true_gap(s), rel=1e-9) and s.gap > 1e-4
+    assert not s.info["certified"]
+
+
+def test_scip_is_quiet_on_stderr(capfd):
+    """SoPlex's "Cannot set feasibility tolerance ... without GMP" lines (written to the
+    C-level stderr while SCIP tightens its LP tolerance) are counted, not printed."""
+    s = _scip_case(2, ("hard", "paper"), 5, 10.0)
+    err = capfd.readouterr().err
+    assert "GMP" not in err, err[:200]
+    assert s.status == "optimal" and s.info["certified"] and s.gap <= 1e-4
+    assert s.info["soplex_gmp_warnings"] >= 0
+
+
+def test_soplex_filter_passes_every_other_byte(capfd):
+    pytest.importorskip("pyscipopt")
+    import os
+
+    from footstep_opt.solvers.scip import soplex_quiet
+
+    info = {}
+    with soplex_quiet(info):
+        os.write(2, b"Cannot set feasibility tolerance to small value 1e-12 without GMP")
+        os.write(2, b" - using 1e-10.\nsomething else\n")
+        os.write(1, b"on stdout\n")
+    out = capfd.readouterr()
+    assert out.err == "something else\n" and out.out == "on stdout\n"
+    assert info["soplex_gmp_warnings"] == 1
+
+
 @pytest.mark.closed_loop
 def test_episode_instances_are_the_planner_calls_with_their_warm_starts():
     from footstep_opt.experiments.certify import episode_instances
