@@ -20,6 +20,7 @@ CLI_MD = Path(__file__).with_name("cli.md")
 #: Effective defaults of options whose parser default is None (resolved later).
 EFFECTIVE = {
     ("solve", "--qp-solver"): "the backend's own",
+    ("solve", "--time-limit"): "60",
     ("certify", "--local"): "ipopt, sqp-osqp, sqp-clarabel, sqp-daqp, sqp-osqp-rti",
     ("certify", "--relaxations"): "mccormick-osqp, mccormick-clarabel, mccormick-daqp",
     ("certify", "--episodes"): "random instances",
