@@ -74,8 +74,8 @@ mode (the QP solver's own tolerance)."""
 
 
 ROW_ROUNDING = 2.3e-16
-"""Rounding error of a row's interval sums per term, relative to the row's magnitude (one
-ulp of double precision, rounded up)."""
+"""Rounding error of a row's interval sums per term, relative to the row's magnitude
+(machine epsilon of double precision, rounded up; dimensionless)."""
 
 QUOTIENT_TOL = 1e-9
 """Largest rounding error (in the units of the variable: m, or sigma) of a bound obtained by
@@ -102,7 +102,7 @@ def _propagate_row(c0: float, lin: list, bil: list, L: list, H: list) -> bool | 
     Each term is bounded by the others: ``a x = -(others)``, so ``x`` lies in
     ``-[omin, omax] / a``; and ``x_i x_j`` in ``p = -[omin, omax] / b``, so ``x_i`` lies in
     ``p / [L_j, H_j]`` when that range excludes 0. The sums carry a rounding error ``e``
-    (a few ulps of the row's largest terms) and the quotient ``e / |a|``. As ``a -> 0``
+    (a few ulps of the row's largest terms), the quotient an error ``e / |a|``. As ``a -> 0``
     the interval ``-[omin, omax] / a`` grows without bound: a term with a zero coefficient
     (``sigma^1 z^0_d`` when ``z^0_d = 0``, the ALIP's standing start; ``u^1_d`` when the
     step gain is 1) is absent from the row, which bounds nothing about its variable. The
