@@ -17,8 +17,10 @@ branches on sigma alone (boxes ``[lo_k, hi_k]`` inside (16)):
   the relaxed point, at that relaxed value (kept inside the middle half of the box), so
   that the relaxed point is cut off in both children;
 * it stops when ``UB - LB <= max(atol, rtol |UB|)`` (``gap`` is that difference relative
-  to ``max(|UB|, 1e-9)``), at ``max_nodes`` nodes, or after ``time_limit`` seconds; it is
-  anytime: the incumbent is returned with its certified gap.
+  to ``max(|UB|, 1e-9)``): status ``"optimal"``; or at ``max_nodes`` nodes (status
+  ``"node_limit"``) or after ``time_limit`` seconds (``"time_limit"``), before that
+  certificate. It is anytime: at a limit the incumbent, a feasible plan, is returned with
+  the bound and the gap it has.
 
 Every QP runs on persistent engines that are set up once and only updated (one for the
 node relaxations, one for the fixed-sigma QP, the SQP's own); nothing is rebuilt per node.
@@ -47,6 +49,9 @@ docs/outputs.md)."""
 ATOL = 1e-6
 """Absolute gap at which a solve counts as certified (cost units of (13))."""
 
+MAX_NODES = 20000
+"""Default node limit per solve (relaxations solved)."""
+
 POLISH_SQP_ITERS = 3
 """SQP iterations after the fixed-sigma polish of ``mccormick-polished``."""
 
@@ -66,6 +71,87 @@ MAX_POLISH = 8
 HARD_FEAS_TOL = 1e-6
 """Largest z-bound violation (m) of a fixed-sigma QP point accepted as an incumbent in hard
 mode (the QP solver's own tolerance)."""
+
+
+ROW_ROUNDING = 2.3e-16
+"""Rounding error of a row's interval sums per term, relative to the row's magnitude
+(machine epsilon of double precision, rounded up; dimensionless)."""
+
+QUOTIENT_TOL = 1e-9
+"""Largest rounding error (in the units of the variable: m, or sigma) of a bound obtained by
+dividing a row's interval sum by a coefficient or a factor; a quotient less exact than this
+gives no bound (see :func:`_propagate_row`)."""
+
+
+def _narrow(L: list, H: list, i: int, v1: float, v2: float) -> bool | None:
+    """Intersect ``[L[i], H[i]]`` with ``[v1, v2]``: whether it changed, None if empty."""
+    if v1 > v2:
+        v1, v2 = v2, v1
+    changed = False
+    if v1 > L[i] + 1e-12:
+        L[i], changed = v1, True
+    if v2 < H[i] - 1e-12:
+        H[i], changed = v2, True
+    return None if L[i] > H[i] + 1e-12 else changed
+
+
+def _propagate_row(c0: float, lin: list, bil: list, L: list, H: list) -> bool | None:
+    """One forward-backward pass of interval arithmetic through one row of (14),
+    ``c0 + sum_n a_n x_n + sum_m b_m x_i x_j = 0``, narrowing ``L``, ``H`` in place.
+
+    Each term is bounded by the others: ``a x = -(others)``, so ``x`` lies in
+    ``-[omin, omax] / a``; and ``x_i x_j`` in ``p = -[omin, omax] / b``, so ``x_i`` lies in
+    ``p / [L_j, H_j]`` when that range excludes 0. The sums carry a rounding error ``e``
+    (a few ulps of the row's largest terms), the quotient an error ``e / |a|``. As ``a -> 0``
+    the interval ``-[omin, omax] / a`` grows without bound: a term with a zero coefficient
+    (``sigma^1 z^0_d`` when ``z^0_d = 0``, the ALIP's standing start; ``u^1_d`` when the
+    step gain is 1) is absent from the row, which bounds nothing about its variable. The
+    same holds before the limit, once ``e / |a|`` exceeds :data:`QUOTIENT_TOL`: that
+    quotient would be rounding noise, so it gives no bound either (the variable keeps its
+    box, which is always valid); likewise a factor whose range comes within ``e`` of 0.
+
+    Returns whether a bound changed, or None when the row proves the box empty.
+    """
+    tr = []
+    for i, a in lin:
+        t1, t2 = a * L[i], a * H[i]
+        tr.append((t1, t2) if t1 <= t2 else (t2, t1))
+    for i, j, b in bil:
+        cs = (L[i] * L[j], L[i] * H[j], H[i] * L[j], H[i] * H[j])
+        t1, t2 = b * min(cs), b * max(cs)
+        tr.append((t1, t2) if t1 <= t2 else (t2, t1))
+    smin = c0 + sum(t[0] for t in tr)
+    smax = c0 + sum(t[1] for t in tr)
+    err = ROW_ROUNDING * (len(tr) + 1) * (abs(c0) + sum(max(-t[0], t[1]) for t in tr))
+    changed = False
+    for n, (i, a) in enumerate(lin):
+        if abs(a) * QUOTIENT_TOL <= err:
+            continue  # a (near-)zero coefficient: the row says nothing of x_i
+        omin, omax = smin - tr[n][0], smax - tr[n][1]
+        got = _narrow(L, H, i, -omax / a, -omin / a)
+        if got is None:
+            return None
+        changed |= got
+    for n, (i, j, b) in enumerate(bil):
+        if abs(b) * QUOTIENT_TOL <= err:
+            continue
+        m = len(lin) + n
+        omin, omax = smin - tr[m][0], smax - tr[m][1]
+        p1, p2 = -omax / b, -omin / b
+        if p1 > p2:
+            p1, p2 = p2, p1
+        e_p = err / abs(b)  # rounding error of the product's range
+        for a_, b_ in ((i, j), (j, i)):
+            dl, dh = L[b_], H[b_]
+            # x_a = (x_i x_j) / x_b with x_b's range on one side of 0, far enough from it
+            # for the quotient to be exact to QUOTIENT_TOL.
+            if (dl > 0 or dh < 0) and min(abs(dl), abs(dh)) * QUOTIENT_TOL > e_p:
+                qs = (p1 / dl, p1 / dh, p2 / dl, p2 / dh)
+                got = _narrow(L, H, a_, min(qs), max(qs))
+                if got is None:
+                    return None
+                changed |= got
+    return changed
 
 
 class _NodeRelaxation(McCormickBackend):
@@ -102,10 +188,11 @@ class BranchAndBound(Backend):
         Engine of every QP (node relaxations, fixed-sigma QPs, SQP polish).
     rtol, atol : float
         Certification gap: stop when ``UB - LB <= max(atol, rtol |UB|)``.
-    max_nodes : int
-        Node limit (relaxations solved).
+    max_nodes : int | None
+        Node limit (relaxations solved); None: no node limit.
     time_limit : float
-        Wall-time limit per solve, s (anytime: the incumbent is returned with its gap).
+        Wall-time limit per solve, s (anytime: the incumbent is returned with its gap and
+        the status ``"time_limit"``).
     polish : bool
         Polish the root and final incumbents with a converged SQP.
     """
@@ -124,14 +211,15 @@ class BranchAndBound(Backend):
         qp_solver: str = "daqp",
         rtol: float = RTOL,
         atol: float = ATOL,
-        max_nodes: int = 20000,
+        max_nodes: int | None = MAX_NODES,
         time_limit: float = 1.0,
         polish: bool = True,
         **engine_settings,
     ):
         super().__init__(horizon, z_bounds, stones)
         self.rtol, self.atol = float(rtol), float(atol)
-        self.max_nodes, self.time_limit, self.polish = int(max_nodes), float(time_limit), polish
+        self.max_nodes = math.inf if max_nodes is None else int(max_nodes)
+        self.time_limit, self.polish = float(time_limit), polish
         self.qp_solver = qp_solver
         mc_settings = dict(engine_settings)
         if qp_solver == "osqp":
@@ -220,48 +308,11 @@ class BranchAndBound(Backend):
         L, H = lo.tolist(), hi.tolist()
         for _ in range(3):
             changed = False
-            for c0, lin, bil in self._rows:
-                # Term ranges: a x (linear) and b x_i x_j (bilinear).
-                tr = []
-                for i, a in lin:
-                    t1, t2 = a * L[i], a * H[i]
-                    tr.append((t1, t2) if t1 <= t2 else (t2, t1))
-                for i, j, b in bil:
-                    cs = (L[i] * L[j], L[i] * H[j], H[i] * L[j], H[i] * H[j])
-                    t1, t2 = b * min(cs), b * max(cs)
-                    tr.append((t1, t2) if t1 <= t2 else (t2, t1))
-                smin = c0 + sum(t[0] for t in tr)
-                smax = c0 + sum(t[1] for t in tr)
-                for n, (i, a) in enumerate(lin):
-                    # a x_i = -(sum of the others)
-                    omin, omax = smin - tr[n][0], smax - tr[n][1]
-                    v1, v2 = -omax / a, -omin / a
-                    if v1 > v2:
-                        v1, v2 = v2, v1
-                    if v1 > L[i] + 1e-12:
-                        L[i], changed = v1, True
-                    if v2 < H[i] - 1e-12:
-                        H[i], changed = v2, True
-                    if L[i] > H[i] + 1e-12:
-                        return None
-                for n, (i, j, b) in enumerate(bil):
-                    m = len(lin) + n
-                    omin, omax = smin - tr[m][0], smax - tr[m][1]
-                    p1, p2 = -omax / b, -omin / b
-                    if p1 > p2:
-                        p1, p2 = p2, p1
-                    # x_i x_j in [p1, p2]: divide by a factor whose range excludes 0.
-                    for a_, b_ in ((i, j), (j, i)):
-                        dl, dh = L[b_], H[b_]
-                        if dl > 0 or dh < 0:
-                            qs = (p1 / dl, p1 / dh, p2 / dl, p2 / dh)
-                            v1, v2 = min(qs), max(qs)
-                            if v1 > L[a_] + 1e-12:
-                                L[a_], changed = v1, True
-                            if v2 < H[a_] - 1e-12:
-                                H[a_], changed = v2, True
-                            if L[a_] > H[a_] + 1e-12:
-                                return None
+            for row in self._rows:
+                got = _propagate_row(*row, L, H)
+                if got is None:
+                    return None
+                changed |= got
             if not changed:
                 break
         return np.array(L), np.array(H)
@@ -476,10 +527,15 @@ class BranchAndBound(Backend):
                 heapq.heappush(heap, (child[0], counter, child))
                 counter += 1
         nodes = self._count
+        limit = "node_limit" if nodes >= self.max_nodes else "time_limit"
         if inc[1] is None:
-            if not heap and self._failed == 0:
-                return RawResult("infeasible", iterations=nodes, info={"nodes": nodes})
-            return RawResult("failed", iterations=nodes, info={"nodes": nodes})
+            info = {"nodes": nodes}
+            if heap:  # stopped at a limit before any feasible point
+                return RawResult(limit, iterations=nodes, info=info)
+            if self._failed == 0:
+                return RawResult("infeasible", iterations=nodes, info=info)
+            info["error"] = f"the relaxation QP failed at {self._failed} of {nodes} nodes"
+            return RawResult("failed", iterations=nodes, info=info)
         # Anytime: polish only with the time for it left (about 2 ms for the SQP, 20 ms
         # for IPOPT on this machine), so a budgeted call ends near its limit.
         if self.polish and deadline - time.perf_counter() > SQP_POLISH_S:
@@ -489,15 +545,18 @@ class BranchAndBound(Backend):
                 # Hessian); IPOPT from the incumbent ends on the KKT point instead.
                 offer(self._ipopt(inst, inc[1]), polish=False)
         lower = min(pruned_lb, heap[0][0] if heap else math.inf, inc[0])
-        return self._result(inc[0], inc[1], lower, nodes, t0, failed=self._failed)
+        # ``limit``: the limit that ended the search, if it ended before its certificate (a
+        # tree searched to the end is certified: costs are nonnegative and the incumbent
+        # only falls, so every pruned node stays within the final incumbent's tolerance).
+        return self._result(inc[0], inc[1], lower, nodes, t0, limit, failed=self._failed)
 
     def _tol(self, ub: float) -> float:
         return max(self.atol, self.rtol * abs(ub))
 
-    def _result(self, best_f, best_x, lower, nodes, t0, failed=0) -> RawResult:
-        gap_abs = best_f - lower
-        gap = gap_abs / max(abs(best_f), 1e-9)
-        certified = gap_abs <= self._tol(best_f)
+    def _result(self, best_f, best_x, lower, nodes, t0, limit, failed=0) -> RawResult:
+        """The incumbent with its bound and gap: status ``"optimal"`` when the gap is
+        certified, else ``limit`` (the limit the search stopped at)."""
+        gap_abs, gap, certified = certified_gap(best_f, lower, self.rtol, self.atol)
         info = {
             "nodes": nodes,
             "gap": gap,
@@ -506,7 +565,19 @@ class BranchAndBound(Backend):
             "failed_nodes": failed,
             "search_ms": (time.perf_counter() - t0) * 1e3,
         }
-        return RawResult("optimal", best_x, lower_bound=lower, iterations=nodes, info=info)
+        status = "optimal" if certified else limit
+        return RawResult(status, best_x, lower_bound=lower, iterations=nodes, info=info)
+
+
+def certified_gap(
+    cost: float, lower: float, rtol: float = RTOL, atol: float = ATOL
+) -> tuple[float, float, bool]:
+    """``(absolute gap, relative gap, certified)`` of a point of cost ``cost`` under the
+    lower bound ``lower`` (cost units of (13)): the relative gap is
+    ``(cost - lower) / max(|cost|, 1e-9)``, certified when ``cost - lower <=
+    max(atol, rtol |cost|)``. The one definition of ``bnb``'s and ``scip``'s gaps."""
+    gap_abs = float(cost - lower)
+    return gap_abs, gap_abs / max(abs(cost), 1e-9), gap_abs <= max(atol, rtol * abs(cost))
 
 
 class PolishedMcCormick(Backend):
