@@ -17,52 +17,15 @@ from __future__ import annotations
 
 import argparse
 import csv
-import json
-from collections import defaultdict
 from pathlib import Path
 
+from footstep_opt.experiments.report_kinds import trial_agreement
 
-def _outcome(r: dict[str, str]) -> tuple[bool, int | None]:
-    f = r.get("failure") or ""
-    step = json.loads(f).get("step") if f not in ("", "null") else None
-    return r.get("completed") == "True", step
-
-
-def agreement(rows: list[dict[str, str]]) -> dict[str, dict[str, int]]:
-    """Per planner label: ``trials`` (t > 0), ``same_outcome``, ``same_step``, ``step_within_1``,
-    ``seeds``, ``seeds_all_agree``."""
-    by: dict[tuple, dict[int, tuple]] = defaultdict(dict)
-    for r in rows:
-        if r.get("error"):
-            continue
-        case = (r.get("spec_L"), r.get("spec_W"), r.get("spec_seed"))
-        label = f"{r['planner']}/{r['backend']} {r.get('spec_profile')} {r.get('options')}"
-        by[(label, case)][int(r.get("trial") or 0)] = _outcome(r)
-    out: dict[str, dict[str, int]] = {}
-    for (label, _), trials in sorted(by.items(), key=str):
-        if 0 not in trials or len(trials) < 2:
-            continue
-        c = out.setdefault(
-            label,
-            dict.fromkeys(("trials", "same_outcome", "same_step", "step_within_1", "seeds"), 0)
-            | {"seeds_all_agree": 0},
-        )
-        ok0, step0 = trials[0]
-        agree_all = True
-        for t, (ok, step) in trials.items():
-            if t == 0:
-                continue
-            c["trials"] += 1
-            c["same_outcome"] += ok == ok0
-            c["same_step"] += step == step0
-            near = step == step0 or (
-                step is not None and step0 is not None and abs(step - step0) <= 1
-            )
-            c["step_within_1"] += near
-            agree_all &= ok == ok0
-        c["seeds"] += 1
-        c["seeds_all_agree"] += agree_all
-    return out
+agreement = trial_agreement
+"""Per planner label: ``trials`` (t > 0), ``same_outcome``, ``same_step``,
+``step_within_1``, ``seeds``, ``seeds_all_agree``
+(:func:`footstep_opt.experiments.report_kinds.trial_agreement`, which ``footstep-opt report``
+tabulates for every sweep study with trials)."""
 
 
 def main(argv: list[str] | None = None) -> int:

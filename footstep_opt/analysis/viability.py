@@ -742,7 +742,8 @@ def run_viability(
     workers: int = 1,
     progress: bool = True,
 ) -> list[ViabilityResult]:
-    """Oracle verdict for every seed of a profile; writes ``out_dir/viability.csv``.
+    """Oracle verdict for every seed of a profile; writes ``out_dir/viability.csv`` and
+    ``out_dir/viability.json`` (:func:`write_viability_json`).
 
     Parameters
     ----------
@@ -788,7 +789,31 @@ def run_viability(
     if bar is not None:
         bar.close()
     write_viability_csv(results, Path(out_dir) / "viability.csv")
+    write_viability_json(str(profile), results, Path(out_dir) / "viability.json")
     return results
+
+
+def write_viability_json(
+    profile: str, results: Sequence[ViabilityResult], path: str | Path
+) -> Path:
+    """Write ``viability.json``: the profile, the seeds, the counts of viable, strictly
+    viable and certified verdicts, and the provenance of the process that ran them."""
+    import json
+
+    from footstep_opt.provenance import provenance
+
+    doc = {
+        "profile": profile,
+        "seeds": [r.seed for r in results],
+        "viable": sum(bool(r.viable) for r in results),
+        "viable_strict": sum(bool(r.viable_strict) for r in results),
+        "certified": sum(bool(r.certified) for r in results),
+        "provenance": provenance(),
+    }
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(doc, indent=2) + "\n")
+    return path
 
 
 def write_viability_csv(results: Sequence[ViabilityResult], path: str | Path) -> Path:

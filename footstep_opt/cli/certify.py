@@ -37,6 +37,31 @@ def _add_certify(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=cmd_certify)
 
 
+def check_certify(args: argparse.Namespace) -> tuple[str, range] | None:
+    """The ``(profile, seeds)`` of ``certify``'s ``--episodes`` (None without it); a
+    :class:`UserError` when an option is out of range or ``--episodes`` is malformed."""
+    from footstep_opt.terrain import ProfileError, make_course
+
+    if args.instances < 1 or args.horizon < 1 or args.time_limit <= 0:
+        raise UserError("--instances/--horizon/--time-limit: must be positive")
+    if args.scip_instances < 0 or args.scip_time_limit <= 0:
+        raise UserError("--scip-instances/--scip-time-limit: must be >= 0 / positive")
+    if not args.episodes:
+        return None
+    try:
+        prof, a, b = args.episodes.split(":")
+        seeds = range(int(a), int(b))
+    except ValueError:
+        raise UserError(f"--episodes: expected PROFILE:A:B, got {args.episodes!r}") from None
+    if not seeds:
+        raise UserError(f"--episodes: {args.episodes!r} selects no seed")
+    try:
+        make_course(prof, seed=seeds[0])
+    except ProfileError as exc:
+        raise UserError(f"--episodes: {exc}") from None
+    return prof, seeds
+
+
 def cmd_certify(args: argparse.Namespace) -> int:
     from footstep_opt.experiments.certify import (
         episode_instances,
@@ -45,15 +70,10 @@ def cmd_certify(args: argparse.Namespace) -> int:
         write_certify,
     )
 
-    if args.instances < 1 or args.horizon < 1 or args.time_limit <= 0:
-        raise UserError("--instances/--horizon/--time-limit: must be positive")
+    episodes = check_certify(args)
     insts, zb, st, starts = None, args.z_bounds, args.stones, None
-    if args.episodes:
-        try:
-            prof, a, b = args.episodes.split(":")
-            seeds = range(int(a), int(b))
-        except ValueError:
-            raise UserError(f"--episodes: expected PROFILE:A:B, got {args.episodes!r}") from None
+    if episodes is not None:
+        prof, seeds = episodes
         insts, starts = [], []
         for s in seeds:
             try:

@@ -236,16 +236,26 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     return 0
 
 
-def cmd_viability(args: argparse.Namespace) -> int:
-    from footstep_opt.analysis.viability import run_viability
+def viability_seeds(args: argparse.Namespace) -> list[int]:
+    """The seeds of ``viability``'s parsed arguments (a user error for a bad profile, seed
+    list or worker count)."""
     from footstep_opt.experiments.sweep import parse_seeds
     from footstep_opt.terrain import ProfileError, make_course
 
+    if args.workers < 1:
+        raise err("--workers: must be at least 1")
     try:
         seeds = parse_seeds(args.seeds)
         make_course(args.profile, seeds[0])
     except (ProfileError, ValueError) as exc:
         raise err(str(exc)) from None
+    return seeds
+
+
+def cmd_viability(args: argparse.Namespace) -> int:
+    from footstep_opt.analysis.viability import run_viability
+
+    seeds = viability_seeds(args)
     res = run_viability(args.profile, seeds, args.out, workers=args.workers, progress=True)
     n_v = sum(r.viable for r in res)
     n_s = sum(r.viable_strict for r in res)

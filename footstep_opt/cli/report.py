@@ -24,7 +24,9 @@ if TYPE_CHECKING:
 def register(sub: argparse._SubParsersAction) -> None:
     """Add ``report`` and ``compare-runs`` to the ``footstep-opt`` parser."""
     p = sub.add_parser(
-        "report", help="run or resume a study list as sweeps and write its results tables"
+        "report",
+        help="run or resume a study list (sweeps, bench, certify, viability) and write its "
+        "results tables",
     )
     p.add_argument(
         "--studies", default=None, help="study list TOML (default: the shipped studies.toml)"
@@ -42,7 +44,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--root", default=".", help="where docs/results.md and README.md are (--write-docs)"
     )
-    p.add_argument("--out", required=True, help="one sweep folder per study: OUT/NAME")
+    p.add_argument("--out", required=True, help="one folder per study: OUT/NAME")
     p.set_defaults(func=cmd_report)
 
     p = sub.add_parser(
@@ -69,32 +71,63 @@ def sweep_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def command_parser() -> argparse.ArgumentParser:
+    """The ``footstep-opt`` parser (every command a study can be among its sub-commands)."""
+    from footstep_opt.cli import build_parser
+
+    return build_parser()
+
+
+def command_flags(kind: str) -> dict[str, bool]:
+    """``footstep-opt <kind>``'s options: ``{option: is a flag (takes no value)}``."""
+    parser = command_parser()
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    return {o: a.nargs == 0 for a in sub.choices[kind]._actions for o in a.option_strings}
+
+
 def sweep_flags() -> dict[str, bool]:
     """``footstep-opt sweep``'s options: ``{option: is a flag (takes no value)}``."""
-    sub = next(a for a in sweep_parser()._actions if isinstance(a, argparse._SubParsersAction))
-    return {o: a.nargs == 0 for a in sub.choices["sweep"]._actions for o in a.option_strings}
+    return command_flags("sweep")
 
 
-def parse_sweep(study: Study, out: str | Path, quick: bool, workers: int | None = None):
-    """The parsed ``footstep-opt sweep`` arguments of ``study`` (a :class:`StudyError` when
-    the sweep command refuses them)."""
-    from footstep_opt.experiments.report import StudyError
+def parse_command(study: Study, out: str | Path, quick: bool, workers: int | None = None):
+    """The parsed ``footstep-opt <command>`` arguments of ``study`` (a :class:`StudyError`
+    when the command refuses them); ``workers`` is passed on to the commands that take it."""
+    from footstep_opt.experiments.report import KINDS, StudyError
 
-    argv = study.argv(out, quick, flags=sweep_flags())
-    if workers is not None:
-        argv += ["--workers", str(workers)]
+    argv = study.argv(out, quick, flags=command_flags(study.kind))
+    if workers is not None and "workers" in KINDS[study.kind].runner:
+        argv += ["--workers", str(study.workers(workers))]
     try:
-        return sweep_parser().parse_args(["sweep", *argv])
+        return command_parser().parse_args([study.kind, *argv])
     except UserError as exc:
         raise StudyError(f"{study.source}: study {study.name}: {exc}") from None
 
 
+def parse_sweep(study: Study, out: str | Path, quick: bool, workers: int | None = None):
+    """The parsed ``footstep-opt sweep`` arguments of a sweep study (:func:`parse_command`)."""
+    return parse_command(study, out, quick, workers)
+
+
 def dry_run(study: Study, out: str | Path, quick: bool = False) -> list:
-    """The checked episodes of ``study``'s sweep, built but not run."""
+    """The checked work of ``study``, built but not run: a sweep's episodes, a viability's
+    seeds, a bench's or certify's parsed arguments (one item); a :class:`StudyError` when
+    the command would refuse them."""
+    from footstep_opt.cli.certify import check_certify
+    from footstep_opt.cli.episodes import viability_seeds
+    from footstep_opt.cli.solvers import check_bench
     from footstep_opt.experiments.report import StudyError
 
-    args = parse_sweep(study, out, quick)
+    args = parse_command(study, out, quick)
     try:
+        if study.kind == "bench":
+            check_bench(args)
+            return [args]
+        if study.kind == "certify":
+            check_certify(args)
+            return [args]
+        if study.kind == "viability":
+            return viability_seeds(args)
         specs = sweep_specs(args)
         models: dict = {}
         return [episode_from(x, models) for x in specs]
@@ -102,25 +135,89 @@ def dry_run(study: Study, out: str | Path, quick: bool = False) -> list:
         raise StudyError(f"{study.source}: study {study.name}: {exc}") from None
 
 
+def _recorded(study: Study, out: str | Path, quick: bool) -> bool:
+    """Has a bench, certify or viability study's folder the finished output of this very
+    command (its ``study.json`` and the command's output file)?"""
+    from footstep_opt.experiments.report import KINDS, STUDY_FILE
+
+    d = Path(out) / study.name
+    try:
+        rec = json.loads((d / STUDY_FILE).read_text())
+    except (OSError, json.JSONDecodeError):
+        return False
+    same = rec.get("command") == study.command(out, quick)
+    return same and (d / KINDS[study.kind].output).exists()
+
+
+def folder_complete(study: Study, out: str | Path) -> bool:
+    """Does ``OUT/<name>`` hold the finished outputs of the study's full command (every
+    episode of a sweep without an error, the aggregate of exactly those; the recorded
+    command of another kind)? Such a study is rendered though not selected."""
+    from footstep_opt.experiments.sweep import _row_key, read_rows
+
+    d = Path(out) / study.name
+    if study.kind != "sweep":
+        return _recorded(study, out, quick=False)
+    if not (d / "aggregate.json").exists():
+        return False
+    try:
+        keys = {x.key() for x in sweep_specs(parse_command(study, out, quick=False))}
+        doc = json.loads((d / "aggregate.json").read_text())
+    except (UserError, json.JSONDecodeError, OSError):
+        return False
+    done = {_row_key(r) for r in read_rows(d / "episodes.csv") if not r.get("error")}
+    return keys <= done and sum(g["episodes"] for g in doc["groups"]) == len(keys)
+
+
 def run_study(study: Study, out: str | Path, quick: bool, workers: int) -> dict[str, Any]:
-    """Run or resume ``study``'s sweep (the sweep command in this process, its output on
-    stderr); returns ``OUT/<name>/aggregate.json``."""
+    """Run or resume ``study`` (its command in this process, the command's output on
+    stderr). A sweep resumes episode by episode and returns ``OUT/<name>/aggregate.json``;
+    another kind runs again only when its folder lacks the finished output of this command
+    (:data:`~footstep_opt.experiments.report.STUDY_FILE`), and returns ``{"ran": bool}``."""
     from footstep_opt.experiments.report import StudyError
 
-    args = parse_sweep(study, out, quick, workers)
+    d = Path(out) / study.name
+    if study.kind != "sweep" and _recorded(study, out, quick):
+        print(f"{study.name}: finished in {d} (the same command), not run again", file=sys.stderr)
+        return {"ran": False}
+    args = parse_command(study, out, quick, workers)
     with redirect_stdout(sys.stderr):
         rc = args.func(args)
     if rc:
-        raise StudyError(f"study {study.name}: the sweep exited with status {rc}")
-    return json.loads((Path(out) / study.name / "aggregate.json").read_text())
+        raise StudyError(f"study {study.name}: the {study.kind} exited with status {rc}")
+    if study.kind == "sweep":
+        return json.loads((d / "aggregate.json").read_text())
+    return {"ran": True}
+
+
+def record_run(study: Study, out: str | Path, quick: bool, stat: dict[str, Any]) -> None:
+    """Add this report's run of ``study`` (``stat``: its :func:`run_report` figures) to
+    ``OUT/<name>/study.json``: the command and every report run of it (a changed command
+    starts the list anew), so that a resumed study's section still tells how long its
+    outputs took to make."""
+    from footstep_opt.episode import write_atomic
+    from footstep_opt.experiments.report import STUDY_FILE
+
+    path = Path(out) / study.name / STUDY_FILE
+    command = study.command(out, quick)
+    try:
+        rec = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError):
+        rec = {}
+    if rec.get("command") != command:
+        rec = {"command": command, "runs": []}
+    when = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
+    rec["runs"].append({"finished": when, **stat})
+    write_atomic(path, json.dumps(rec, indent=2) + "\n")
 
 
 def run_report(
     studies: list[Study], out: str | Path, quick: bool, workers: int, log=None
 ) -> dict[str, dict[str, Any]]:
-    """Check every study's sweep, then run each (progress on ``log``, default stderr);
-    returns per study ``wall_s``, ``episodes`` and ``run`` (the episodes this call ran, not
-    resumed from the folder)."""
+    """Check every study's command, then run each (progress on ``log``, default stderr);
+    returns per study ``wall_s`` and ``workers``, for a sweep ``episodes`` and ``run`` (the
+    episodes this call ran, not resumed from the folder), for another kind ``ran``."""
+    from footstep_opt.experiments.report import KINDS
     from footstep_opt.experiments.sweep import read_rows
 
     log = log or sys.stderr
@@ -130,17 +227,24 @@ def run_report(
     for i, s in enumerate(studies, 1):
         print(f"[{i}/{len(studies)}] {s.name}: {s.command(out, quick)}", file=log, flush=True)
         csv_path = Path(out) / s.name / "episodes.csv"
-        before = len(read_rows(csv_path))
+        before = len(read_rows(csv_path)) if s.kind == "sweep" else 0
         t0 = time.perf_counter()
         doc = run_study(s, out, quick, workers)
-        n = sum(g["episodes"] for g in doc["groups"])
-        ran = len(read_rows(csv_path)) - before
-        stats[s.name] = {"wall_s": time.perf_counter() - t0, "episodes": n, "run": ran}
+        w = s.workers(workers) if "workers" in KINDS[s.kind].runner else 1
+        stat: dict[str, Any] = {"workers": w}
+        if s.kind == "sweep":
+            n = sum(g["episodes"] for g in doc["groups"])
+            ran = len(read_rows(csv_path)) - before
+            stat |= {"episodes": n, "run": ran}
+            what = f"{n} episodes ({ran} run, the rest resumed), {len(doc['groups'])} groups"
+        else:
+            stat["ran"] = doc["ran"]
+            what = "run" if doc["ran"] else "resumed"
+        stat["wall_s"] = time.perf_counter() - t0
+        stats[s.name] = stat
+        record_run(s, out, quick, stat)
         print(
-            f"[{i}/{len(studies)}] {s.name}: {n} episodes ({ran} run, the rest resumed), "
-            f"{len(doc['groups'])} groups, {stats[s.name]['wall_s']:.1f} s",
-            file=log,
-            flush=True,
+            f"[{i}/{len(studies)}] {s.name}: {what}, {stat['wall_s']:.1f} s", file=log, flush=True
         )
     return stats
 
@@ -182,10 +286,11 @@ def cmd_report(args: argparse.Namespace) -> int:
         raise err(str(exc)) from None
     wall = time.perf_counter() - t0
     ran = {s.name for s in chosen}
+    earlier = {s.name for s in studies if s.name not in ran and folder_complete(s, args.out)}
     command = _report_command(args)
-    results = render(studies, ran, args.out, args.quick, command, wall, stats)
+    results = render(studies, ran, args.out, args.quick, command, wall, stats, earlier)
     top = [s for s in studies if s.headline]
-    headline = render(top, ran, args.out, args.quick, command, wall, stats)
+    headline = render(top, ran, args.out, args.quick, command, wall, stats, earlier)
     out = Path(args.out)
     write_atomic(out / "results.md", results)
     write_atomic(out / "headline.md", headline)

@@ -76,19 +76,26 @@ def _add_bench(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=cmd_bench)
 
 
-def cmd_bench(args: argparse.Namespace) -> int:
-    from footstep_opt.experiments.bench import format_table, run_bench, write_bench
+def check_bench(args: argparse.Namespace) -> list[str]:
+    """The QP solvers of ``bench``'s parsed arguments (a :class:`UserError` when an option is
+    out of range or names a QP solver that is not installed)."""
+    from footstep_opt.solvers.engines import qp_solver_names
 
     if args.instances < 1 or args.horizon < 1 or args.scaling_instances < 1:
         raise UserError("--instances/--horizon/--scaling-instances: must be positive")
-    from footstep_opt.solvers.engines import qp_solver_names
-
     qps = qp_solver_names() if args.qp_solvers == "all" else args.qp_solvers.split(",")
     bad = [q for q in qps if q and q not in qp_solver_names()]
     if bad:
         raise UserError(
             f"--qp-solvers: unknown {', '.join(bad)}; installed: " + ", ".join(qp_solver_names())
         )
+    return [q for q in qps if q]
+
+
+def cmd_bench(args: argparse.Namespace) -> int:
+    from footstep_opt.experiments.bench import format_table, run_bench, write_bench
+
+    qps = check_bench(args)
     doc = run_bench(
         args.instances,
         args.seed,
@@ -97,7 +104,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
         scaling=not args.no_scaling,
         scaling_instances=args.scaling_instances,
         progress=sys.stderr.isatty(),
-        qp_solvers=[q for q in qps if q],
+        qp_solvers=qps,
     )
     path = write_bench(doc, args.out)
     print(format_table(doc))

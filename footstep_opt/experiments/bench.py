@@ -19,6 +19,7 @@ import numpy as np
 
 from footstep_opt.experiments.instance_gen import random_instance
 from footstep_opt.instance import ProblemInstance
+from footstep_opt.provenance import provenance
 from footstep_opt.solvers import BACKENDS, BackendName, make_backend
 from footstep_opt.solvers.base import STATUSES, Solution
 
@@ -158,6 +159,7 @@ def run_bench(
         "horizon": horizon,
         "z_bounds": z_bounds,
         "machine": {"python": platform.python_version(), "processor": platform.machine()},
+        "provenance": provenance(),
         "backends": summarize(results),
     }
     if scaling:

@@ -29,6 +29,7 @@ import numpy as np
 
 from footstep_opt.experiments.instance_gen import random_instance
 from footstep_opt.instance import ProblemInstance
+from footstep_opt.provenance import provenance
 from footstep_opt.solvers import make_backend
 from footstep_opt.solvers.bnb import ATOL, RTOL
 
@@ -210,6 +211,7 @@ def run_certify(
         "z_bounds": z_bounds,
         "stones": stones,
         "bnb_time_limit_s": time_limit,
+        "provenance": provenance(),
         "infeasible": sum(r["bnb_status"] == "infeasible" for r in rows),
         "ipopt_median_ms": (
             float(np.median([r["ipopt_ms"] for r in rows])) if "ipopt" in backs else None

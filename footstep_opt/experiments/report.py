@@ -1,13 +1,19 @@
 """Study lists and their reports: ``footstep-opt report`` (docs/reproducing.md).
 
 A study list (TOML, the shipped one is ``footstep_opt/experiments/studies.toml``) holds
-``[[study]]`` tables, each one ``footstep-opt sweep`` (:func:`load_studies`). A report
-(:mod:`footstep_opt.cli.report`) runs or resumes every selected study as a sweep into
-``OUT/<name>`` through the sweep command's own code path, then renders one Markdown table
-per study (:func:`render`): the study's exact sweep command, per group completed k/K with
-its Wilson 95% interval, the RMSE median and interquartile range, and the machine (CPU
-model, BLAS kernel, versions, from the aggregate's provenance). :func:`write_docs` puts the
-tables between the marker comments of ``docs/results.md`` and ``README.md``.
+``[[study]]`` tables (:func:`load_studies`), each one ``footstep-opt`` command: a
+``sweep`` (the default), a ``bench`` (solver timings), a ``certify`` (global optima by
+``bnb``) or a ``viability`` (the full-preview oracle), chosen by the study's ``command``
+key (:data:`KINDS`: each kind's required keys and the options the report sets itself). A
+report (:mod:`footstep_opt.cli.report`) runs or resumes every selected study into
+``OUT/<name>`` through that command's own code path, then renders one Markdown section per
+study (:func:`render`): the study's exact command, its table and the machine line. A
+sweep's table has per group completed k/K with its Wilson 95% interval, the RMSE median
+and interquartile range and the solve times; the other kinds' tables are those of
+:mod:`footstep_opt.experiments.report_kinds`. The machine line (CPU model, BLAS kernel,
+versions) names the code that ran the episodes or the command, from the provenance the
+outputs record (:func:`machine_lines`). :func:`write_docs` puts the sections between the
+marker comments of ``docs/results.md`` and ``README.md``.
 """
 
 from __future__ import annotations
@@ -17,6 +23,7 @@ import re
 import shlex
 import time
 import tomllib
+from collections import Counter
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -24,13 +31,43 @@ from typing import Any
 
 import numpy as np
 
-REQUIRED = ("name", "title", "sim", "profile", "planner", "backend", "seeds")
-"""The keys every study has; they lead its sweep command in this order (without name,
-title)."""
-META = ("name", "title", "quick", "headline")
-"""Keys that describe the study, not its sweep."""
-RUNNER = ("out", "workers", "engine", "scheduler")
-"""Sweep options the report sets itself (not allowed in a study)."""
+
+@dataclass(frozen=True)
+class Kind:
+    """What a study of one ``command`` needs: ``required`` keys (after ``name`` and
+    ``title``; they lead its command line in this order), ``runner`` options the report
+    sets itself (not allowed in a study), and ``one_of``: keys of which at least one must
+    be given (none when empty)."""
+
+    required: tuple[str, ...]
+    runner: tuple[str, ...]
+    one_of: tuple[str, ...] = ()
+    output: str = ""
+    """The file whose presence tells that the command finished (a sweep: its aggregate)."""
+
+
+KINDS: dict[str, Kind] = {
+    "sweep": Kind(
+        ("sim", "profile", "planner", "backend", "seeds"),
+        ("out", "workers", "engine", "scheduler"),
+        output="aggregate.json",
+    ),
+    "bench": Kind(("instances", "seed"), ("out",), output="bench.json"),
+    "certify": Kind((), ("out",), one_of=("instances", "episodes"), output="certify.json"),
+    "viability": Kind(("profile", "seeds"), ("out", "workers"), output="viability.csv"),
+}
+"""The commands a study can be (its ``command`` key, default ``sweep``)."""
+
+REQUIRED = ("name", "title", *KINDS["sweep"].required)
+"""The keys every sweep study has; they lead its sweep command in this order (without
+name, title)."""
+META = ("name", "title", "quick", "headline", "command", "max_workers")
+"""Keys that describe the study, not its command's options."""
+RUNNER = KINDS["sweep"].runner
+"""Sweep options the report sets itself (not allowed in a sweep study)."""
+STUDY_FILE = "study.json"
+"""The record a finished bench, certify or viability study leaves in its folder: the
+command it ran (a report runs it again only when the command changed)."""
 MARKERS = {
     "results": ("<!-- report:results -->", "<!-- /report:results -->"),
     "headline": ("<!-- report:headline -->", "<!-- /report:headline -->"),
@@ -44,8 +81,9 @@ class StudyError(ValueError):
 
 @dataclass
 class Study:
-    """One ``[[study]]``: ``options`` are its sweep keys in file order, ``overrides`` its
-    ``quick_<key>`` replacements."""
+    """One ``[[study]]``: ``options`` are its command's keys in file order, ``overrides``
+    its ``quick_<key>`` replacements, ``kind`` the command (a key of :data:`KINDS`),
+    ``max_workers`` the most workers it runs with whatever the report's ``--workers``."""
 
     name: str
     title: str
@@ -54,28 +92,40 @@ class Study:
     headline: bool = False
     overrides: dict[str, Any] = field(default_factory=dict)
     source: str = "studies.toml"
+    kind: str = "sweep"
+    max_workers: int | None = None
 
-    def sweep_options(self, quick: bool = False) -> dict[str, Any]:
-        """The sweep keys, with the ``quick_`` overrides when ``quick``."""
+    def command_options(self, quick: bool = False) -> dict[str, Any]:
+        """The command's keys, with the ``quick_`` overrides when ``quick``; the kind's
+        required keys first."""
         opts = dict(self.options)
         if quick:
             opts.update(self.overrides)
-        lead = [k for k in REQUIRED if k in opts]
+        lead = [k for k in KINDS[self.kind].required if k in opts]
         return {k: opts[k] for k in lead + [k for k in opts if k not in lead]}
+
+    def sweep_options(self, quick: bool = False) -> dict[str, Any]:
+        """The sweep keys (:meth:`command_options`; the name of the sweep-only lists)."""
+        return self.command_options(quick)
+
+    def workers(self, workers: int) -> int:
+        """The workers the study runs with when the report has ``workers``."""
+        return min(workers, self.max_workers) if self.max_workers else workers
 
     def argv(
         self, out: str | Path, quick: bool = False, flags: dict[str, bool] | None = None
     ) -> list[str]:
-        """The ``footstep-opt sweep`` arguments (without ``sweep``) into ``out/<name>``.
-        ``flags``: the sweep's options (``{option: takes no value}``); a key that is none
-        of them is refused. Without ``flags`` every key is passed on as ``--key value``."""
+        """The ``footstep-opt <command>`` arguments (without the command) into
+        ``out/<name>``. ``flags``: the command's options (``{option: takes no value}``); a
+        key that is none of them is refused. Without ``flags`` every key is passed on as
+        ``--key value``."""
         args: list[str] = []
-        for key, value in self.sweep_options(quick).items():
+        for key, value in self.command_options(quick).items():
             opt = "--" + key.replace("_", "-")
             if flags is not None and opt not in flags:
                 raise StudyError(
-                    f"{self.source}: study {self.name}: {key}: footstep-opt sweep has no "
-                    f"option {opt}"
+                    f"{self.source}: study {self.name}: {key}: footstep-opt {self.kind} has "
+                    f"no option {opt}"
                 )
             if flags is not None and flags[opt]:  # a flag option: set or omitted
                 if value is True:
@@ -85,9 +135,9 @@ class Study:
         return args + ["--out", str(Path(out) / self.name)]
 
     def command(self, out: str | Path, quick: bool = False) -> str:
-        """The equivalent ``footstep-opt sweep ...`` line."""
+        """The equivalent ``footstep-opt <command> ...`` line."""
         argv = self.argv(out, quick)
-        return " ".join(["footstep-opt", "sweep", *map(shlex.quote, argv)])
+        return " ".join(["footstep-opt", self.kind, *map(shlex.quote, argv)])
 
 
 def _arg(value: Any) -> str:
@@ -109,7 +159,11 @@ def _scalar_ok(v: Any) -> bool:
     return isinstance(v, str | int | float | bool)
 
 
-def _check_value(where: str, key: str, v: Any) -> None:
+INTEGER_KEYS = {"instances": 1, "trials": 1, "seed": 0, "scip_instances": 0}
+"""Keys that take one integer, with its least value."""
+
+
+def _check_value(where: str, key: str, v: Any, kind: str = "sweep") -> None:
     from footstep_opt.experiments.sweep import parse_seeds
 
     if key == "seeds":
@@ -119,18 +173,42 @@ def _check_value(where: str, key: str, v: Any) -> None:
             parse_seeds(v)
         except ValueError as exc:
             raise StudyError(f"{where}: seeds: {exc}") from None
-    elif key == "sim":
+    elif key == "sim" and kind == "sweep":
         if v not in ("rom", "mujoco"):
             raise StudyError(f"{where}: sim: expected rom or mujoco, got {v!r}")
-    elif key in ("profile", "planner", "backend"):
+    elif key == "profile" and kind == "viability":
+        if not isinstance(v, str) or not v:
+            raise StudyError(f"{where}: profile: expected one profile (a string), got {v!r}")
+    elif key in ("profile", "planner", "backend") and kind == "sweep":
         items = v if isinstance(v, list) else [v]
         if not items or not all(isinstance(x, str) and x for x in items):
             raise StudyError(f"{where}: {key}: expected a string or a list of strings, got {v!r}")
-    elif key == "trials":
-        if isinstance(v, bool) or not isinstance(v, int) or v < 1:
-            raise StudyError(f"{where}: trials: expected an integer >= 1, got {v!r}")
+    elif key in INTEGER_KEYS:
+        least = INTEGER_KEYS[key]
+        if isinstance(v, bool) or not isinstance(v, int) or v < least:
+            raise StudyError(f"{where}: {key}: expected an integer >= {least}, got {v!r}")
     elif not _scalar_ok(v):
         raise StudyError(f"{where}: {key}: expected a string, number, boolean or list, got {v!r}")
+
+
+def _study_kind(table: dict[str, Any], where: str) -> Kind:
+    kind = table.get("command", "sweep")
+    if kind not in KINDS:
+        raise StudyError(f"{where}: command: expected one of {', '.join(KINDS)}, got {kind!r}")
+    spec = KINDS[kind]
+    for key in ("name", "title", *spec.required):
+        if key not in table:
+            need = ", ".join(("name", "title", *spec.required))
+            raise StudyError(f"{where}: {key}: missing (every {kind} study needs {need})")
+    if spec.one_of and not any(k in table for k in spec.one_of):
+        raise StudyError(
+            f"{where}: {spec.one_of[0]}: missing (a {kind} study needs one of "
+            f"{', '.join(spec.one_of)})"
+        )
+    mw = table.get("max_workers")
+    if mw is not None and (isinstance(mw, bool) or not isinstance(mw, int) or mw < 1):
+        raise StudyError(f"{where}: max_workers: expected an integer >= 1, got {mw!r}")
+    return spec
 
 
 def parse_study(table: Any, index: int, source: str) -> Study:
@@ -139,9 +217,8 @@ def parse_study(table: Any, index: int, source: str) -> Study:
         raise StudyError(f"{source}: study {index}: expected a table")
     name = table.get("name")
     where = f"{source}: study {index}" + (f" ({name})" if isinstance(name, str) else "")
-    for key in REQUIRED:
-        if key not in table:
-            raise StudyError(f"{where}: {key}: missing (every study needs {', '.join(REQUIRED)})")
+    spec = _study_kind(table, where)
+    kind = table.get("command", "sweep")
     if not isinstance(name, str) or not re.fullmatch(r"[A-Za-z0-9_.-]+", name):
         raise StudyError(f"{where}: name: expected letters, digits, _ . - only, got {name!r}")
     if not isinstance(table["title"], str) or not table["title"].strip():
@@ -154,15 +231,15 @@ def parse_study(table: Any, index: int, source: str) -> Study:
         if key in META:
             continue
         base = key.removeprefix("quick_")
-        if key.replace("-", "_") in RUNNER or base.replace("-", "_") in RUNNER:
+        if key.replace("-", "_") in spec.runner or base.replace("-", "_") in spec.runner:
             raise StudyError(f"{where}: {key}: set by footstep-opt report itself, not a study key")
         if key.startswith("quick_"):
             if base in META:
                 raise StudyError(f"{where}: {key}: {base} has no quick override")
-            _check_value(where, key if base != "seeds" else "seeds", v)
+            _check_value(where, key if base not in ("seeds", *INTEGER_KEYS) else base, v, kind)
             overrides[base] = v
         else:
-            _check_value(where, key, v)
+            _check_value(where, key, v, kind)
             options[key] = v
     quick = table.get("quick", bool(overrides))
     return Study(
@@ -173,6 +250,8 @@ def parse_study(table: Any, index: int, source: str) -> Study:
         headline=table.get("headline", False),
         overrides=overrides,
         source=source,
+        kind=kind,
+        max_workers=table.get("max_workers"),
     )
 
 
@@ -203,7 +282,8 @@ def load_studies(path: str | Path | None = None) -> list[Study]:
 
 
 def select(studies: list[Study], only: str | None, quick: bool) -> list[Study]:
-    """The studies ``--only`` (a comma list of names) and ``--quick`` select."""
+    """The studies ``--only`` (a comma list of names, run in that order) and ``--quick``
+    select (in the list's order without ``--only``)."""
     chosen = studies
     if only:
         names = [n.strip() for n in only.split(",") if n.strip()]
@@ -213,7 +293,8 @@ def select(studies: list[Study], only: str | None, quick: bool) -> list[Study]:
                 raise StudyError(
                     f"--only: unknown study {n!r} (the list has {', '.join(sorted(known))})"
                 )
-        chosen = [s for s in studies if s.name in names]
+        by = {s.name: s for s in studies}
+        chosen = [by[n] for n in dict.fromkeys(names)]
     if quick:
         chosen = [s for s in chosen if s.quick]
     if not chosen:
@@ -278,25 +359,101 @@ def rmse_by_group(rows: list[dict[str, Any]]) -> dict[tuple, list[float]]:
     return out
 
 
-def machine_line(prov: dict[str, Any] | None) -> str:
-    """The machine and stack of a provenance record, on one line."""
-    if not prov:
-        return "Machine: unknown (no provenance)"
+def _machine(prov: dict[str, Any]) -> str:
     b = prov.get("blas") or {}
     kernel = b.get("architecture") or "unknown"
     env = b.get("openblas_coretype")
     blas = f"{b.get('library') or 'BLAS ?'} {b.get('version') or ''}".strip()
-    blas += f", core type {kernel}" + (f" (OPENBLAS_CORETYPE={env})" if env else "")
+    return blas + f", core type {kernel}" + (f" (OPENBLAS_CORETYPE={env})" if env else "")
+
+
+def code_label(prov: dict[str, Any]) -> str:
+    """``footstep_opt <version> at <commit>`` (``(modified)`` when the checkout differed
+    from the commit) of a provenance record."""
     commit = prov.get("git_commit")
     code = f"footstep_opt {prov.get('footstep_opt')}"
     if commit:
         code += f" at {commit[:10]}" + (" (modified)" if prov.get("git_dirty") else "")
+    else:
+        code += " (no git commit recorded)"
+    return code
+
+
+def machine_line(prov: dict[str, Any] | None, code: str | None = None) -> str:
+    """The machine and stack of a provenance record, on one line; ``code`` replaces the
+    record's own code label (:func:`code_label`)."""
+    if not prov:
+        return "Machine: unknown (no provenance)"
     pk = prov.get("packages") or {}
     libs = ", ".join(f"{n} {v}" for n, v in pk.items() if v)
     return (
-        f"Machine: {prov.get('cpu_model') or 'CPU unknown'}; {blas}; {code}; "
-        f"Python {prov.get('python')}; {libs}"
+        f"Machine: {prov.get('cpu_model') or 'CPU unknown'}; {_machine(prov)}; "
+        f"{code or code_label(prov)}; Python {prov.get('python')}; {libs}"
     )
+
+
+def _machine_key(prov: dict[str, Any]) -> str:
+    keep = {k: v for k, v in prov.items() if k not in ("footstep_opt", "git_commit", "git_dirty")}
+    return json.dumps(keep, sort_keys=True)
+
+
+def machine_lines(
+    provs: list[dict[str, Any] | None],
+    fallback: dict[str, Any] | None = None,
+    unit: str = "episodes",
+) -> list[str]:
+    """The machine lines of outputs run by the processes of ``provs`` (one record per
+    episode; None for an episode whose row has none). The code part names the commit(s)
+    that ran them, with the count of each when they differ; one line per distinct machine
+    and stack. ``fallback``: the record of the process that aggregated them, for the
+    machine when no episode has one."""
+    known = [p for p in provs if p]
+    missing = len(provs) - len(known)
+    if not known:
+        if fallback is None:
+            return ["Machine: unknown (no provenance)"]
+        code = (
+            f"the code that ran the {len(provs)} {unit} is not recorded (written before "
+            f"the outputs recorded it; aggregated by {code_label(fallback)})"
+        )
+        return [machine_line(fallback, code)]
+    machines: dict[str, list[dict[str, Any]]] = {}
+    for p in known:
+        machines.setdefault(_machine_key(p), []).append(p)
+    lines = []
+    for group in machines.values():
+        codes = Counter(code_label(p) for p in group)
+        if len(codes) == 1 and len(machines) == 1 and not missing:
+            code = next(iter(codes))
+        else:
+            code = f"{unit} run by " + ", ".join(f"{c} ({n})" for c, n in codes.items())
+        line = machine_line(group[0], code)
+        if len(machines) > 1:
+            line = line.replace("Machine:", f"Machine of {len(group)} {unit}:", 1)
+        lines.append(line)
+    if missing:
+        lines[-1] += f"; {missing} {unit} without a recorded provenance (written before it)"
+    return lines
+
+
+def row_provenance(rows: list[dict[str, Any]]) -> list[dict[str, Any] | None]:
+    """The provenance of each episode of ``episodes.csv`` rows (the last row of an
+    episode wins, an error row never over a result; None when the row has none)."""
+    from footstep_opt.experiments.sweep import _row_key
+
+    best: dict[tuple, dict[str, Any]] = {}
+    for r in rows:
+        k = _row_key(r)
+        if k not in best or not r.get("error") or best[k].get("error"):
+            best[k] = r
+    out: list[dict[str, Any] | None] = []
+    for r in best.values():
+        text = r.get("provenance") or ""
+        try:
+            out.append(json.loads(text) if text else None)
+        except json.JSONDecodeError:
+            out.append(None)
+    return out
 
 
 def _m(v: float | None, fmt: str = "{:.4f}") -> str:
@@ -304,40 +461,105 @@ def _m(v: float | None, fmt: str = "{:.4f}") -> str:
 
 
 def study_table(doc: dict[str, Any], rmse_values: dict[tuple, list[float]]) -> str:
-    """The Markdown table of one study's aggregate."""
+    """The Markdown table of one sweep study's aggregate."""
     from footstep_opt.experiments.sweep import GROUP_KEYS
 
     lines = [
         "| planner | backend | profile | N | options | completed | 95% CI | "
-        "RMSE median (m) | RMSE IQR (m) | failing stone median | errors |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "RMSE median (m) | RMSE IQR (m) | failing stone median | errors | "
+        "solve median / p99 (ms) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for g in doc["groups"]:
         st = group_stats(g, rmse_values.get(tuple(str(g[k]) for k in GROUP_KEYS)))
         lo, hi = st["ci"]
+        solve = f"{_m(g.get('solve_ms_median'), '{:.3g}')} / {_m(g.get('solve_ms_p99'), '{:.3g}')}"
         lines.append(
             f"| {g['planner']} | {g['backend']} | {g['profile']} | {g['horizon']} | "
             f"{g['options']} | {st['k']}/{st['n']} | [{lo:.2f}, {hi:.2f}] | {_m(st['rmse'])} | "
-            f"{_m(st['iqr'])} | {_m(st['fail_step'], '{:g}')} | {g.get('errors', 0)} |"
+            f"{_m(st['iqr'])} | {_m(st['fail_step'], '{:g}')} | {g.get('errors', 0)} | "
+            f"{solve} |"
         )
     return "\n".join(lines)
 
 
-def study_block(study: Study, out: str | Path, quick: bool, ran: bool) -> str:
-    """One study's section: title, command, table and machine line."""
+def _sweep_body(study: Study, d: Path) -> list[str]:
+    from footstep_opt.experiments.report_kinds import trials_table
     from footstep_opt.experiments.sweep import read_rows
 
+    doc = json.loads((d / "aggregate.json").read_text())
+    rows = read_rows(d / "episodes.csv")
+    lines = [study_table(doc, rmse_by_group(rows)), ""]
+    trials = trials_table(rows)
+    if trials:
+        lines += [trials, ""]
+    return lines + machine_lines(row_provenance(rows), doc.get("provenance")) + [""]
+
+
+def _s(seconds: float) -> str:
+    return f"{seconds:.0f} s" if seconds >= 10 else f"{seconds:.1f} s"
+
+
+def _wall_line(study: Study, out: str | Path, quick: bool, stat: dict[str, Any] | None) -> str:
+    """How long the study took: the report runs of its command that made its outputs (from
+    ``study.json``), then what this report did."""
+    try:
+        rec = json.loads((Path(out) / study.name / STUDY_FILE).read_text())
+    except (OSError, json.JSONDecodeError):
+        rec = {}
+    runs = rec.get("runs", []) if rec.get("command") == study.command(out, quick) else []
+    work = [r for r in runs if r.get("run") or r.get("ran")]
+    parts = []
+    if work:
+        total = sum(r["wall_s"] for r in work)
+        workers = sorted({int(r.get("workers", 1)) for r in work})
+        per = "/".join(map(str, workers)) + (" worker" if workers == [1] else " workers")
+        n = sum(int(r.get("run", 0)) for r in work)
+        what = f"{n} episodes" if study.kind == "sweep" else "the command"
+        times = "1 report run" if len(work) == 1 else f"{len(work)} report runs"
+        parts.append(f"Wall time: {_s(total)} for {what} ({times}, {per})")
+    if stat:
+        if "episodes" in stat:
+            now = f"this report ran {stat['run']} of its {stat['episodes']} episodes"
+        else:
+            now = "this report ran it" if stat.get("ran") else "this report resumed it"
+        parts.append(f"{now} in {_s(stat['wall_s'])}")
+    if not parts:
+        return "Wall time: not recorded."
+    return "; ".join(parts) + "."
+
+
+def study_block(
+    study: Study,
+    out: str | Path,
+    quick: bool,
+    ran: bool,
+    stat: dict[str, Any] | None = None,
+    earlier: bool = False,
+) -> str:
+    """One study's section: title, command, table and machine line. ``earlier``: the study
+    was not run by this report but its folder holds the finished outputs of its command
+    (rendered, and said so)."""
+    from footstep_opt.experiments.report_kinds import BODIES
+
     lines = [f"### {study.title}", "", f"Command: `{study.command(out)}`", ""]
-    if not ran:
+    if not ran and not earlier:
         why = "not in the `--quick` subset" if quick else "not selected"
         lines += [f"Not run by this report ({why}).", ""]
         return "\n".join(lines)
-    if quick:
+    if earlier:
+        why = "not in the `--quick` subset" if quick else "not selected"
+        lines += [
+            f"Not run by this report ({why}); the table is the folder's earlier run of "
+            "this command.",
+            "",
+        ]
+    elif quick:
         lines += [f"Figures from the `--quick` subset: `{study.command(out, quick=True)}`", ""]
+    lines += [_wall_line(study, out, quick and not earlier, stat if ran else None), ""]
     d = Path(out) / study.name
-    doc = json.loads((d / "aggregate.json").read_text())
-    rows = read_rows(d / "episodes.csv")
-    lines += [study_table(doc, rmse_by_group(rows)), "", machine_line(doc.get("provenance")), ""]
+    body = _sweep_body if study.kind == "sweep" else BODIES[study.kind]
+    lines += body(study, d)
     return "\n".join(lines)
 
 
@@ -349,23 +571,33 @@ def render(
     command: str,
     wall_s: float | None = None,
     stats: dict[str, dict[str, Any]] | None = None,
+    earlier: set[str] | None = None,
 ) -> str:
-    """The Markdown of ``studies`` (those in ``ran`` with their tables); ``stats``:
-    :func:`run_report`'s, for the episode counts of the header."""
+    """The Markdown of ``studies`` (those in ``ran`` with their tables, and those in
+    ``earlier``, not run but finished in the folder, too); ``stats``: :func:`run_report`'s,
+    for the episode counts of the header and each study's wall time."""
     when = time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())
     head = f"Generated by `{command}` ({when}"
     if wall_s is not None:
         head += f", wall time {wall_s:.0f} s"
-    if stats:
-        mine = [v for k, v in stats.items() if any(s.name == k for s in studies)]
-        n, r = sum(v["episodes"] for v in mine), sum(v["run"] for v in mine)
+    stats = stats or {}
+    mine = [v for k, v in stats.items() if any(s.name == k for s in studies)]
+    sweeps = [v for v in mine if "episodes" in v]
+    if sweeps:
+        n, r = sum(v["episodes"] for v in sweeps), sum(v["run"] for v in sweeps)
         head += f"; {r} of these {n} episodes run by it, the rest resumed from the folder"
     head += ")."
     head += (
         " Completed is k/K episodes with the Wilson 95% interval; RMSE over the stones "
-        "reached, of the completed episodes; IQR the interquartile range of their RMSEs."
+        "reached, of the completed episodes; IQR the interquartile range of their RMSEs; "
+        "solve times per planner call (median of the episodes' medians, 99th percentile of "
+        "their p99s)."
     )
-    blocks = [head, ""] + [study_block(s, out, quick, s.name in ran) for s in studies]
+    earlier = earlier or set()
+    blocks = [head, ""] + [
+        study_block(s, out, quick, s.name in ran, stats.get(s.name), s.name in earlier - ran)
+        for s in studies
+    ]
     return "\n".join(blocks).rstrip() + "\n"
 
 

@@ -45,7 +45,16 @@ from footstep_opt.terrain import profile_I_cases
 
 SPEC_FIELDS = [f.name for f in fields(EpisodeSpec) if f.name not in ("extra", "trial")]
 """The ``spec_*`` columns (the trial is the summary's ``trial`` column, not repeated)."""
-ROW_FIELDS = [*SUMMARY_FIELDS, *(f"spec_{n}" for n in SPEC_FIELDS), "options", "error"]
+ROW_FIELDS = [
+    *SUMMARY_FIELDS,
+    *(f"spec_{n}" for n in SPEC_FIELDS),
+    "options",
+    "error",
+    "provenance",
+]
+"""The ``episodes.csv`` columns; ``provenance`` is the JSON of the
+:func:`~footstep_opt.provenance.provenance` of the process that ran the episode (empty in
+rows written before the column existed)."""
 GROUP_KEYS = ("planner", "backend", "profile", "horizon", "options")
 LOCK_NAME = ".sweep.lock"
 
@@ -232,6 +241,7 @@ def _run_row(episode: Episode) -> dict[str, Any]:
     row: dict[str, Any] = {f"spec_{k}": v for k, v in asdict(spec).items() if k != "extra"}
     row["trial"] = spec.trial  # also for an errored episode (part of its key)
     row["options"] = spec.options_label()
+    row["provenance"] = json.dumps(provenance(), separators=(",", ":"))
     try:
         res = run_episode(episode)
         for k in SUMMARY_FIELDS:
@@ -366,7 +376,7 @@ def _run_locked(
     keys = {e.spec.key() for e in episodes}
     rows = final_rows(read_rows(csv_path), keys)
     doc = aggregate(rows)
-    # the stack of the process that aggregated the rows (episodes.csv has no such column)
+    # the stack of the process that aggregated the rows (each row has the one that ran it)
     doc["provenance"] = provenance()
     write_atomic(out / "aggregate.json", json.dumps(doc, indent=2))
     return doc

@@ -1,0 +1,273 @@
+"""The tables of the studies that are no sweep: ``bench``, ``certify`` and ``viability``
+(:data:`BODIES`, each rendered from the files its command writes, docs/outputs.md), and
+the agreement of a sweep's perturbed trials with trial 0 (:func:`trials_table`).
+
+Each body is a list of Markdown lines: a sentence of what was run, the table(s) and the
+machine line of the provenance the command's output records
+(:func:`~footstep_opt.experiments.report.machine_lines`).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+from collections import defaultdict
+from collections.abc import Callable
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from footstep_opt.experiments.report import Study
+
+
+def _g(v: float | None, fmt: str = "{:.3g}") -> str:
+    return "-" if v is None else fmt.format(v)
+
+
+def _machine(doc: dict[str, Any], unit: str) -> list[str]:
+    from footstep_opt.experiments.report import machine_lines
+
+    return machine_lines([doc.get("provenance")], unit=unit)
+
+
+def _read_csv(path: Path) -> list[dict[str, str]]:
+    if not path.exists():
+        return []
+    with path.open(newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+# ---------------------------------------------------------------------------------------
+# bench
+# ---------------------------------------------------------------------------------------
+
+
+def bench_tables(doc: dict[str, Any]) -> list[str]:
+    """The backend table of a ``bench.json`` document and, when it has one, its median solve
+    time against the horizon N."""
+    lines = [
+        f"{doc['instances']} random instances (seed {doc['seed']}), N = {doc['horizon']}, "
+        f"z bounds {doc['z_bounds']}, every backend cold, each solve the faster of two.",
+        "",
+        "| backend | median (ms) | p99 (ms) | x faster than IPOPT | solved | "
+        "cost within 1e-4 of IPOPT | cost gap max | lower bound excess max |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for name, e in doc["backends"].items():
+        lb = (e.get("lower_bound_excess_vs_ipopt") or {}).get("max")
+        lines.append(
+            f"| `{name}` | {_g(e['median_ms'])} | {_g(e['p99_ms'])} | "
+            f"{_g(e['speedup_vs_ipopt'])} | {e['solved']:.2f} | "
+            f"{_g(e.get('gap_below_1e-4'), '{:.2f}')} | "
+            f"{_g(e['cost_gap_vs_ipopt']['max'], '{:.1e}')} | {_g(lb, '{:.1e}')} |"
+        )
+    table = doc.get("scaling_median_ms")
+    if table:
+        ns = list(table)
+        names = list(dict.fromkeys(n for col in table.values() for n in col))
+        lines += [
+            "",
+            "Median solve time (ms) against the horizon N:",
+            "",
+            "| backend | " + " | ".join(f"N = {n}" for n in ns) + " |",
+            "|---|" + "---|" * len(ns),
+        ]
+        for name in names:
+            cells = [_g(table[n].get(name)) for n in ns]
+            lines.append(f"| `{name}` | " + " | ".join(cells) + " |")
+    return lines
+
+
+def bench_body(study: Study, d: Path) -> list[str]:
+    """A bench study's section body (``d/bench.json``)."""
+    doc = json.loads((d / "bench.json").read_text())
+    return [*bench_tables(doc), "", *_machine(doc, "benchmark"), ""]
+
+
+# ---------------------------------------------------------------------------------------
+# certify
+# ---------------------------------------------------------------------------------------
+
+
+def _certify_counts(doc: dict[str, Any], rows: list[dict[str, str]]) -> str:
+    n = doc["instances"]
+    if rows:
+        feasible = sum(r.get("bnb_status") == "optimal" for r in rows)
+        cert = sum(r.get("certified") == "True" for r in rows)
+        return f"certifies {cert} of the {feasible} instances it solves"
+    return f"certifies {doc['global']['certified']:.3f} of those it solves (of {n})"
+
+
+def certify_tables(doc: dict[str, Any], rows: list[dict[str, str]]) -> list[str]:
+    """The tables of a ``certify.json`` document (``rows``: its ``instances.csv``, for the
+    counts)."""
+    g = doc["global"]
+    src = doc.get("source") or f"{doc['instances']} random instances (seed {doc['seed']})"
+    lines = [
+        f"{src}: {doc['instances']} instances, N = {doc['horizon']}, z bounds "
+        f"{doc['z_bounds']}, stones {doc['stones']}. `bnb` (limit {doc['bnb_time_limit_s']:g} s "
+        f"per instance) {_certify_counts(doc, rows)} and proves {doc['infeasible']} infeasible; "
+        f"its time median {g['median_ms']:.3g} ms, p99 {g['p99_ms']:.3g} ms, nodes median "
+        f"{g['nodes_median']:g}, gap max {_g(g['gap_max'], '{:.1e}')}.",
+        "",
+        "| local backend | global (within 1e-6) on the certified | not global | worst gap | "
+        "failed | median (ms) |",
+        "|---|---|---|---|---|---|",
+    ]
+    for name, e in doc["local"].items():
+        glob = round(e["global_fraction"] * e["compared"])
+        lines.append(
+            f"| `{name}` | {glob}/{e['compared']} | {e['not_global']} | "
+            f"{_g(e['worst_gap'], '{:.1e}')} | {e['failed']} | {_g(e['median_ms'])} |"
+        )
+    if doc.get("relaxations"):
+        lines += [
+            "",
+            "| relaxation | lower bound / global optimum, median | min | above the optimum | "
+            "median (ms) |",
+            "|---|---|---|---|---|",
+        ]
+        for name, e in doc["relaxations"].items():
+            lines.append(
+                f"| `{name}` | {_g(e['lb_ratio_median'], '{:.4f}')} | "
+                f"{_g(e['lb_ratio_min'], '{:.4f}')} | {e['lb_above_global']} | "
+                f"{_g(e['median_ms'])} |"
+            )
+    s = doc.get("scip")
+    if s:
+        lines += [
+            "",
+            f"SCIP on the first {s['instances']} instances (limit {s['time_limit_s']:g} s): "
+            f"solved {s['solved']}, time median {s['median_ms']:.0f} ms, gap median "
+            f"{_g(s['gap_median'], '{:.2g}')} (`bnb` median {s['bnb_median_ms_same_instances']:.3g}"
+            f" ms on them); `bnb` above SCIP's point {s['bnb_above_scip']} times, SCIP's bound "
+            f"above `bnb`'s optimum {s['scip_bound_above_bnb']} times, SCIP lower only by a z "
+            f"violation {s['scip_lower_by_z_violation']} times.",
+        ]
+    return lines
+
+
+def certify_body(study: Study, d: Path) -> list[str]:
+    """A certify study's section body (``d/certify.json``, ``d/instances.csv``)."""
+    doc = json.loads((d / "certify.json").read_text())
+    rows = _read_csv(d / "instances.csv")
+    return [*certify_tables(doc, rows), "", *_machine(doc, "certification"), ""]
+
+
+# ---------------------------------------------------------------------------------------
+# viability
+# ---------------------------------------------------------------------------------------
+
+
+def viability_table(profile: str, rows: list[dict[str, str]]) -> list[str]:
+    """The one-row table of a ``viability.csv``."""
+    n = len(rows)
+
+    def count(col: str) -> int:
+        return sum(r.get(col) == "1" for r in rows)
+
+    rmse = [float(r["rmse_m"]) for r in rows if r.get("rmse_m")]
+    solve = [float(r["solve_s"]) for r in rows if r.get("solve_s")]
+    seeds = [int(r["seed"]) for r in rows if r.get("seed")]
+    span = f"{min(seeds)}-{max(seeds)}" if seeds else "-"
+    statuses = sorted({r.get("status", "") for r in rows} - {"viable"})
+    return [
+        "| profile | seeds | viable | viable, strict bounds | certified | RMSE median (m) | "
+        "solve median (ms) | other verdicts |",
+        "|---|---|---|---|---|---|---|---|",
+        f"| {profile} | {span} | {count('viable')}/{n} | {count('viable_strict')}/{n} | "
+        f"{count('certified')}/{n} | {_g(float(np.median(rmse)) if rmse else None, '{:.2g}')} | "
+        f"{_g(1e3 * float(np.median(solve)) if solve else None)} | "
+        + (", ".join(statuses) or "none")
+        + " |",
+    ]
+
+
+def viability_body(study: Study, d: Path) -> list[str]:
+    """A viability study's section body (``d/viability.csv``, ``d/viability.json``)."""
+    rows = _read_csv(d / "viability.csv")
+    meta = d / "viability.json"
+    doc = json.loads(meta.read_text()) if meta.exists() else {}
+    profile = doc.get("profile") or str(study.options.get("profile"))
+    return [*viability_table(profile, rows), "", *_machine(doc, "verdicts"), ""]
+
+
+BODIES: dict[str, Callable[[Study, Path], list[str]]] = {
+    "bench": bench_body,
+    "certify": certify_body,
+    "viability": viability_body,
+}
+"""The section body of each kind of study but ``sweep``."""
+
+
+# ---------------------------------------------------------------------------------------
+# Trials of a sweep
+# ---------------------------------------------------------------------------------------
+
+
+def _outcome(r: dict[str, str]) -> tuple[bool, int | None]:
+    f = r.get("failure") or ""
+    step = json.loads(f).get("step") if f not in ("", "null") else None
+    return r.get("completed") == "True", step
+
+
+def trial_agreement(rows: list[dict[str, str]]) -> dict[str, dict[str, int]]:
+    """Do a sweep's perturbed trials keep the outcome of trial 0? Per label (planner/backend,
+    profile, options) over the ``episodes.csv`` ``rows``: ``trials`` (t > 0),
+    ``same_outcome``, ``same_step``, ``step_within_1``, ``seeds`` (episodes with trial 0
+    and further trials), ``seeds_all_agree``."""
+    by: dict[tuple, dict[int, tuple]] = defaultdict(dict)
+    for r in rows:
+        if r.get("error"):
+            continue
+        case = (r.get("spec_L"), r.get("spec_W"), r.get("spec_seed"))
+        label = f"{r['planner']}/{r['backend']} {r.get('spec_profile')} {r.get('options')}"
+        by[(label, case)][int(r.get("trial") or 0)] = _outcome(r)
+    out: dict[str, dict[str, int]] = {}
+    for (label, _), trials in sorted(by.items(), key=str):
+        if 0 not in trials or len(trials) < 2:
+            continue
+        c = out.setdefault(
+            label,
+            dict.fromkeys(("trials", "same_outcome", "same_step", "step_within_1", "seeds"), 0)
+            | {"seeds_all_agree": 0},
+        )
+        ok0, step0 = trials[0]
+        agree_all = True
+        for t, (ok, step) in trials.items():
+            if t == 0:
+                continue
+            c["trials"] += 1
+            c["same_outcome"] += ok == ok0
+            c["same_step"] += step == step0
+            near = step == step0 or (
+                step is not None and step0 is not None and abs(step - step0) <= 1
+            )
+            c["step_within_1"] += near
+            agree_all &= ok == ok0
+        c["seeds"] += 1
+        c["seeds_all_agree"] += agree_all
+    return out
+
+
+def trials_table(rows: list[dict[str, str]]) -> str | None:
+    """The trial-agreement table of a sweep with perturbed trials (None without any)."""
+    res = trial_agreement(rows)
+    if not res:
+        return None
+    lines = [
+        "Perturbed trials against trial 0 (the same course and planner, docs/loops.md#trials):",
+        "",
+        "| planner/backend profile options | episodes | trials t > 0 | trial 0's outcome | "
+        "same failing stone | failing stone within one | episodes whose trials all agree |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for label, c in res.items():
+        n = c["trials"]
+        lines.append(
+            f"| {label} | {c['seeds']} | {n} | {c['same_outcome']}/{n} | {c['same_step']}/{n} | "
+            f"{c['step_within_1']}/{n} | {c['seeds_all_agree']}/{c['seeds']} |"
+        )
+    return "\n".join(lines)
