@@ -7,13 +7,22 @@ import json
 import re
 import shlex
 import shutil
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
 
 from footstep_opt.cli import main
-from footstep_opt.cli.report import dry_run, sweep_flags
-from footstep_opt.experiments.report import MARKERS, Study, StudyError, load_studies, section
+from footstep_opt.cli.episodes import sweep_specs
+from footstep_opt.cli.report import command_flags, dry_run, parse_command
+from footstep_opt.experiments.report import (
+    MARKERS,
+    Study,
+    StudyError,
+    load_studies,
+    machine_lines,
+    section,
+)
 from footstep_opt.experiments.sweep import aggregate, read_rows
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -45,29 +54,60 @@ DOC = "# Results\n\nhand-written intro.\n\n{start}\n\nold tables\n\n{end}\n\nhan
 
 
 def _without_unknown_options(study: Study) -> Study:
-    """``study`` without the keys this checkout's sweep has no option for yet (``trials``
-    arrives with the perturbed trials)."""
-    flags = sweep_flags()
+    """``study`` without the keys its command has no option for (none, as long as the list
+    and the commands agree: the test then checks every key)."""
+    flags = command_flags(study.kind)
     keep = {k: v for k, v in study.options.items() if "--" + k.replace("_", "-") in flags}
-    return Study(study.name, study.title, keep, study.quick, study.headline, study.overrides)
+    return replace(study, options=keep)
 
 
-def test_the_shipped_study_list_maps_to_valid_sweeps() -> None:
+def test_the_shipped_study_list_maps_to_valid_commands(monkeypatch) -> None:
+    monkeypatch.chdir(ROOT)  # a study's profile file is a path from the repository root
     studies = load_studies()
     names = {s.name for s in studies}
     assert {"mj_headline", "mj_profile_I", "mj_push", "mj_compare", "rom_headline"} <= names
     by = {s.name: s for s in studies}
     assert by["mj_push"].options["trials"] == 10 and by["mj_push"].options["ankle"] == ["off", "on"]
     assert by["rom_headline"].options["seeds"] == "0:200"
-    assert [s.name for s in studies if s.quick] == ["mj_headline", "rom_headline"]
+    assert {s.kind for s in studies} == {"sweep", "bench", "certify", "viability"}
+    quick = [s.name for s in studies if s.quick]
+    assert quick[:2] == ["mj_headline", "rom_headline"]
+    assert {"bench", "certify", "viability_II"} <= set(quick)
+    mujoco = [s for s in studies if s.kind == "sweep" and s.options["sim"] == "mujoco"]
+    assert [s.name for s in mujoco if s.quick] == ["mj_headline"]
     for s in studies:
-        for quick in (False, True):
-            episodes = dry_run(_without_unknown_options(s), "runs/report", quick=quick)
-            assert episodes, s.name
-            assert {e.spec.sim for e in episodes} == {s.options["sim"]}
+        assert _without_unknown_options(s).options == s.options, s.name
+        work = dry_run(s, "runs/report", quick=True)  # every episode built (courses, options)
+        assert work, s.name
+        if s.kind == "sweep":
+            assert {e.spec.sim for e in work} == {s.options["sim"]}
+            # the full command: parsed and expanded by the sweep (its episodes are those of
+            # the quick one on more seeds)
+            assert len(sweep_specs(parse_command(s, "runs/report", quick=False))) >= len(work)
+        else:
+            assert dry_run(s, "runs/report", quick=False), s.name
     full = dry_run(by["mj_headline"], "runs/report")
     assert len(full) == 3 * 2 * 20  # profiles x planners x seeds
     assert len(dry_run(by["mj_headline"], "runs/report", quick=True)) == 3 * 2
+    assert by["rom_bnb"].max_workers == 1 and by["mj_bnb"].max_workers == 1
+    assert len(dry_run(by["viability_II"], "runs/report")) == 50
+    assert by["certify_loop"].command("OUT") == (
+        "footstep-opt certify --episodes II:0:2 --time-limit 0.04 --scip-instances 0 "
+        "--out OUT/certify_loop"
+    )
+
+
+def test_the_shipped_mujoco_studies_of_the_hand_written_tables_exist() -> None:
+    by = {s.name: s for s in load_studies()}
+    for L in ("0.2", "0.3", "0.4", "0.5"):
+        s = by[f"mj_flat_L{L}"]
+        assert s.options["profile"] == "flat" and s.options["L"] == float(L) and not s.quick
+    assert by["mj_pushes"].command("O") == (
+        "footstep-opt sweep --sim mujoco --profile II --planner mpc --backend ipopt --seeds 0:20 "
+        "--pushes random:2:25:100 --out O/mj_pushes"
+    )
+    assert by["mj_backends"].options["ankle"] == ["off", "on"]
+    assert by["mj_bnb"].options["backend"] == "bnb"
 
 
 @pytest.fixture(scope="module")
@@ -222,9 +262,11 @@ def test_a_study_key_that_is_no_sweep_option_is_refused(tmp_path: Path, capsys) 
 
 
 def _commands(text: str, label: str) -> list[str]:
-    """The sweep commands after ``label`` with their ``--out`` dropped."""
+    """The study commands (sweep, bench, certify, viability) after ``label`` with their
+    ``--out`` dropped."""
     out = []
-    for m in re.finditer(rf"^{label}: `(footstep-opt sweep [^`]*)`", text, re.M):
+    kinds = "sweep|bench|certify|viability"
+    for m in re.finditer(rf"^{label}: `(footstep-opt (?:{kinds}) [^`]*)`", text, re.M):
         argv = shlex.split(m.group(1))
         i = argv.index("--out")
         out.append(" ".join(argv[:i] + argv[i + 2 :]))
@@ -232,9 +274,7 @@ def _commands(text: str, label: str) -> list[str]:
 
 
 def _study_commands(studies: list[Study], quick: bool) -> list[str]:
-    return _commands(
-        "\n".join(f"Command: `{s.command('OUT', quick)}`" for s in studies), "Command"
-    )
+    return _commands("\n".join(f"Command: `{s.command('OUT', quick)}`" for s in studies), "Command")
 
 
 @pytest.mark.parametrize(
@@ -254,3 +294,213 @@ def test_the_committed_docs_name_exactly_the_study_lists_commands(page: str, tag
         assert shown == _study_commands([s for s in studies if s.quick], quick=True)
     else:
         assert shown == []
+
+
+# ---------------------------------------------------------------------------------------
+# Studies that are no sweep: bench, certify, viability
+# ---------------------------------------------------------------------------------------
+
+KINDS_TOML = """
+[[study]]
+name = "tiny_bench"
+title = "Bench, three instances"
+command = "bench"
+instances = 3
+seed = 7
+scaling_instances = 2
+qp_solvers = ""
+
+[[study]]
+name = "tiny_certify"
+title = "Certify, three instances"
+command = "certify"
+instances = 3
+seed = 11
+scip_instances = 0
+
+[[study]]
+name = "tiny_viability"
+title = "Oracle, two seeds"
+command = "viability"
+profile = "II"
+seeds = "0:2"
+max_workers = 1
+
+[[study]]
+name = "tiny_sweep"
+title = "ROM, one seed, two trials"
+sim = "rom"
+profile = "II"
+planner = "mpc"
+backend = "sqp-osqp"
+seeds = "0:1"
+trials = 2
+"""
+
+
+def test_each_kind_of_study_parses_and_validates_against_its_command(tmp_path: Path) -> None:
+    path = tmp_path / "studies.toml"
+    path.write_text(KINDS_TOML)
+    by = {s.name: s for s in load_studies(path)}
+    assert [s.kind for s in by.values()] == ["bench", "certify", "viability", "sweep"]
+    assert by["tiny_bench"].command("O") == (
+        "footstep-opt bench --instances 3 --seed 7 --scaling-instances 2 --qp-solvers '' "
+        "--out O/tiny_bench"
+    )
+    assert by["tiny_viability"].command("O") == (
+        "footstep-opt viability --profile II --seeds 0:2 --out O/tiny_viability"
+    )
+    assert by["tiny_viability"].workers(2) == 1 and by["tiny_bench"].workers(2) == 2
+    assert dry_run(by["tiny_viability"], "O") == [0, 1]
+    assert dry_run(by["tiny_bench"], "O")[0].instances == 3
+    assert dry_run(by["tiny_certify"], "O")[0].scip_instances == 0
+    # the same key is an option of one command and not of another
+    bad = replace(by["tiny_viability"], options={**by["tiny_viability"].options, "seed": 3})
+    with pytest.raises(StudyError, match="tiny_viability: seed: footstep-opt viability has no"):
+        dry_run(bad, "O")
+
+
+@pytest.mark.parametrize(
+    ("edit", "field"),
+    [
+        (lambda t: t.replace('command = "bench"', 'command = "tune"'), "command"),
+        (lambda t: t.replace("seed = 7\n", ""), "seed"),
+        (lambda t: t.replace("instances = 3\nseed = 11", "seed = 11"), "instances"),
+        (lambda t: t.replace('"II"\nseeds = "0:2"', '["II"]\nseeds = "0:2"'), "profile"),
+        (lambda t: t.replace('seeds = "0:2"', 'seeds = "2:2"'), "seeds"),
+        (lambda t: t.replace("instances = 3\nseed = 7", "instances = 0\nseed = 7"), "instances"),
+        (lambda t: t.replace("max_workers = 1", "max_workers = 0"), "max_workers"),
+        (lambda t: t.replace("scip_instances = 0", "out = 'x'"), "out"),
+        (lambda t: t.replace("max_workers = 1", "workers = 2"), "workers"),
+        (lambda t: t.replace("scip_instances = 0", "quick_instances = -1"), "instances"),
+    ],
+)  # fmt: skip
+def test_a_malformed_study_of_another_kind_names_file_study_and_field(
+    tmp_path: Path, capsys, edit, field: str
+) -> None:
+    path = tmp_path / "studies.toml"
+    path.write_text(edit(KINDS_TOML))
+    with pytest.raises(StudyError, match=re.escape(field)) as exc:
+        load_studies(path)
+    assert str(path) in str(exc.value) and "study " in str(exc.value)
+    assert main(["report", "--studies", str(path), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("error: ") and field in err
+
+
+@pytest.mark.parametrize(
+    ("key", "value", "message"),
+    [
+        ("colour", "3", "tiny_bench: colour: footstep-opt bench has no option --colour"),
+        ("z_bounds", '"medium"', "tiny_bench: footstep-opt bench: argument --z-bounds"),
+        ("horizon", "0", "tiny_bench: --instances/--horizon/--scaling-instances: must be positive"),
+    ],
+)
+def test_a_bench_study_the_bench_command_refuses_is_refused_before_running(
+    tmp_path: Path, capsys, key: str, value: str, message: str
+) -> None:
+    path = tmp_path / "studies.toml"
+    path.write_text(KINDS_TOML.replace('qp_solvers = ""', f'qp_solvers = ""\n{key} = {value}'))
+    assert main(["report", "--studies", str(path), "--out", str(tmp_path / "o")]) == 2
+    assert message in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()
+
+
+@pytest.fixture(scope="module")
+def kinds_report(tmp_path_factory) -> Path:
+    base = tmp_path_factory.mktemp("kinds")
+    (base / "studies.toml").write_text(KINDS_TOML)
+    rc = main(["report", "--studies", str(base / "studies.toml"), "--out", str(base / "out")])
+    assert rc == 0
+    return base
+
+
+def _block(text: str, title: str) -> str:
+    return text.split(f"### {title}\n", 1)[1].split("\n### ", 1)[0]
+
+
+def test_the_tables_of_bench_certify_and_viability_come_from_their_outputs(
+    kinds_report: Path,
+) -> None:
+    out = kinds_report / "out"
+    text = (out / "results.md").read_text()
+    bench = _block(text, "Bench, three instances")
+    doc = json.loads((out / "tiny_bench" / "bench.json").read_text())
+    assert "Command: `footstep-opt bench --instances 3 --seed 7 " in bench
+    assert "3 random instances (seed 7), N = 4, z bounds hard" in bench
+    assert f"| `sqp-osqp` | {doc['backends']['sqp-osqp']['median_ms']:.3g} |" in bench
+    assert "| backend | N = 1 | N = 2 | N = 4 | N = 8 | N = 16 |" in bench
+    cert = _block(text, "Certify, three instances")
+    assert "3 random instances (seed 11): 3 instances, N = 4" in cert
+    assert re.search(r"`bnb` \(limit 1 s per instance\) certifies \d of the \d instances", cert)
+    assert re.search(r"\| `ipopt` \| \d/\d \| \d \|", cert)
+    assert "| `mccormick-osqp` |" in cert
+    viab = _block(text, "Oracle, two seeds")
+    assert re.search(r"\| II \| 0-1 \| 2/2 \| \d/2 \| \d/2 \|", viab)
+    commit = json.loads((out / "tiny_viability" / "viability.json").read_text())["provenance"]
+    for block in (bench, cert, viab):
+        assert re.search(r"^Machine: .*; footstep_opt \S+ (at [0-9a-f]{10}|\(no git)", block, re.M)
+        assert re.search(
+            r"^Wall time: [\d.]+ s for the command \(1 report run, 1 worker\)", block, re.M
+        )
+    if commit["git_commit"]:
+        assert commit["git_commit"][:10] in viab
+    sweep = _block(text, "ROM, one seed, two trials")
+    assert "| mpc/sqp-osqp II default | 1 | 1 | 1/1 | 1/1 | 1/1 | 1/1 |" in sweep
+    assert "solve median / p99 (ms)" in sweep
+
+
+def test_a_finished_bench_certify_or_viability_is_not_run_again(kinds_report: Path, capsys) -> None:
+    out = kinds_report / "out"
+    before = (out / "tiny_bench" / "bench.json").read_text()
+    rc = main(
+        [
+            "report",
+            "--studies",
+            str(kinds_report / "studies.toml"),
+            "--only",
+            "tiny_viability,tiny_bench",
+        ]
+        + ["--out", str(out)]
+    )
+    assert rc == 0
+    err = capsys.readouterr().err
+    assert "tiny_bench: finished in" in err and "not run again" in err
+    assert err.index("tiny_viability:") < err.index("tiny_bench:")  # the --only order
+    assert (out / "tiny_bench" / "bench.json").read_text() == before
+    rec = json.loads((out / "tiny_bench" / "study.json").read_text())
+    assert [r["ran"] for r in rec["runs"]][-2:] == [True, False]
+    text = (out / "results.md").read_text()
+    # the unselected studies' finished folders are still rendered, and said to be earlier runs
+    cert = _block(text, "Certify, three instances")
+    assert "the table is the folder's earlier run of this command" in cert
+    assert "| `ipopt` |" in cert
+    assert "this report resumed it" in _block(text, "Bench, three instances")
+
+
+def test_the_machine_line_names_the_commits_that_ran_the_episodes() -> None:
+    base = {"footstep_opt": "0.1.0", "git_dirty": False, "cpu_model": "CPU X", "python": "3.11",
+            "blas": {"library": "openblas", "version": "0.3", "architecture": "Haswell"},
+            "packages": {"numpy": "2.4"}}  # fmt: skip
+    a = {**base, "git_commit": "a" * 40}
+    b = {**base, "git_commit": "b" * 40, "git_dirty": True}
+    agg = {**base, "git_commit": "c" * 40}
+    (one,) = machine_lines([a, a], agg)
+    assert "footstep_opt 0.1.0 at aaaaaaaaaa;" in one and "cccccccccc" not in one
+    (mixed,) = machine_lines([a, b, a], agg)
+    assert "episodes run by footstep_opt 0.1.0 at aaaaaaaaaa (2), " in mixed
+    assert "footstep_opt 0.1.0 at bbbbbbbbbb (modified) (1)" in mixed
+    (old,) = machine_lines([None, None], agg)
+    assert "the code that ran the 2 episodes is not recorded" in old and "cccccccccc" in old
+    (some,) = machine_lines([a, None], agg)
+    assert "at aaaaaaaaaa (1), 1 by code not recorded (run before" in some
+    two = machine_lines([a, {**a, "cpu_model": "CPU Y"}], agg)
+    assert len(two) == 2 and two[1].startswith("Machine of 1 episodes: CPU Y;")
+
+
+def test_a_resumed_sweep_keeps_the_commit_of_its_episodes(tiny_report: Path) -> None:
+    rows = read_rows(tiny_report / "out" / "rom_tiny" / "episodes.csv")
+    provs = {r["provenance"] for r in rows}
+    assert len(provs) == 1 and json.loads(provs.pop())["footstep_opt"]
+    text = (tiny_report / "out" / "results.md").read_text()
+    assert "Wall time: " in _block(text, "ROM, two seeds")

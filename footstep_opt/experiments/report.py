@@ -427,12 +427,12 @@ def machine_lines(
             code = next(iter(codes))
         else:
             code = f"{unit} run by " + ", ".join(f"{c} ({n})" for c, n in codes.items())
+            if missing and group is next(iter(machines.values())):
+                code += f", {missing} by code not recorded (run before the outputs recorded it)"
         line = machine_line(group[0], code)
         if len(machines) > 1:
             line = line.replace("Machine:", f"Machine of {len(group)} {unit}:", 1)
         lines.append(line)
-    if missing:
-        lines[-1] += f"; {missing} {unit} without a recorded provenance (written before it)"
     return lines
 
 
