@@ -34,7 +34,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--quick", action="store_true", help="only the quick studies, with their quick_ keys"
     )
-    p.add_argument("--only", default=None, help="comma list of study names")
+    p.add_argument("--only", default=None, help="comma list of study names, run in that order")
     p.add_argument("--workers", type=int, default=1)
     p.add_argument(
         "--write-docs",
