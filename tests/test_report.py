@@ -432,7 +432,7 @@ def test_the_tables_of_bench_certify_and_viability_come_from_their_outputs(
     assert "| backend | N = 1 | N = 2 | N = 4 | N = 8 | N = 16 |" in bench
     cert = _block(text, "Certify, three instances")
     assert "3 random instances (seed 11): 3 instances, N = 4" in cert
-    assert re.search(r"`bnb` \(limit 1 s per instance\) certifies \d of the \d instances", cert)
+    assert re.search(r"`bnb` \(limit 1 s per instance\) finds a feasible point on \d, cert", cert)
     assert re.search(r"\| `ipopt` \| \d/\d \| \d \|", cert)
     assert "| `mccormick-osqp` |" in cert
     viab = _block(text, "Oracle, two seeds")
