@@ -504,3 +504,16 @@ def test_a_resumed_sweep_keeps_the_commit_of_its_episodes(tiny_report: Path) -> 
     assert len(provs) == 1 and json.loads(provs.pop())["footstep_opt"]
     text = (tiny_report / "out" / "results.md").read_text()
     assert "Wall time: " in _block(text, "ROM, two seeds")
+
+
+def test_a_moved_report_folder_is_still_finished(
+    kinds_report: Path, tmp_path: Path, capsys
+) -> None:
+    moved = tmp_path / "moved"
+    shutil.copytree(kinds_report / "out", moved)
+    argv = ["report", "--studies", str(kinds_report / "studies.toml"), "--only", "tiny_certify"]
+    assert main(argv + ["--out", str(moved)]) == 0
+    assert "tiny_certify: finished in" in capsys.readouterr().err
+    text = (moved / "results.md").read_text()
+    assert f"--out {moved}/tiny_bench`" in text  # rendered from the moved folder
+    assert "Wall time: " in _block(text, "Bench, three instances")

@@ -138,14 +138,14 @@ def dry_run(study: Study, out: str | Path, quick: bool = False) -> list:
 def _recorded(study: Study, out: str | Path, quick: bool) -> bool:
     """Has a bench, certify or viability study's folder the finished output of this very
     command (its ``study.json`` and the command's output file)?"""
-    from footstep_opt.experiments.report import KINDS, STUDY_FILE
+    from footstep_opt.experiments.report import KINDS, STUDY_FILE, same_command
 
     d = Path(out) / study.name
     try:
         rec = json.loads((d / STUDY_FILE).read_text())
     except (OSError, json.JSONDecodeError):
         return False
-    same = rec.get("command") == study.command(out, quick)
+    same = same_command(str(rec.get("command", "")), study.command(out, quick))
     return same and (d / KINDS[study.kind].output).exists()
 
 
@@ -196,7 +196,7 @@ def record_run(study: Study, out: str | Path, quick: bool, stat: dict[str, Any])
     starts the list anew), so that a resumed study's section still tells how long its
     outputs took to make."""
     from footstep_opt.episode import write_atomic
-    from footstep_opt.experiments.report import STUDY_FILE
+    from footstep_opt.experiments.report import STUDY_FILE, same_command
 
     path = Path(out) / study.name / STUDY_FILE
     command = study.command(out, quick)
@@ -204,8 +204,9 @@ def record_run(study: Study, out: str | Path, quick: bool, stat: dict[str, Any])
         rec = json.loads(path.read_text())
     except (OSError, json.JSONDecodeError):
         rec = {}
-    if rec.get("command") != command:
+    if not same_command(str(rec.get("command", "")), command):
         rec = {"command": command, "runs": []}
+    rec["command"] = command  # the same but for --out: the folder's current path
     when = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
     rec["runs"].append({"finished": when, **stat})
     write_atomic(path, json.dumps(rec, indent=2) + "\n")

@@ -140,6 +140,20 @@ class Study:
         return " ".join(["footstep-opt", self.kind, *map(shlex.quote, argv)])
 
 
+def same_command(a: str, b: str) -> bool:
+    """Are two command lines the same but for their ``--out`` (a folder moved or reached by
+    another path holds the same outputs)?"""
+
+    def strip(line: str) -> list[str]:
+        argv = shlex.split(line)
+        if "--out" in argv:
+            i = argv.index("--out")
+            argv = argv[:i] + argv[i + 2 :]
+        return argv
+
+    return strip(a) == strip(b)
+
+
 def _arg(value: Any) -> str:
     if isinstance(value, list):
         return ",".join(_arg(v) for v in value)
@@ -507,7 +521,8 @@ def _wall_line(study: Study, out: str | Path, quick: bool, stat: dict[str, Any] 
         rec = json.loads((Path(out) / study.name / STUDY_FILE).read_text())
     except (OSError, json.JSONDecodeError):
         rec = {}
-    runs = rec.get("runs", []) if rec.get("command") == study.command(out, quick) else []
+    same = same_command(str(rec.get("command", "")), study.command(out, quick))
+    runs = rec.get("runs", []) if same else []
     work = [r for r in runs if r.get("run") or r.get("ran")]
     parts = []
     if work:

@@ -96,8 +96,8 @@ def _certify_counts(doc: dict[str, Any], rows: list[dict[str, str]]) -> str:
     if rows:
         feasible = sum(r.get("bnb_status") == "optimal" for r in rows)
         cert = sum(r.get("certified") == "True" for r in rows)
-        return f"certifies {cert} of the {feasible} instances it solves"
-    return f"certifies {doc['global']['certified']:.3f} of those it solves (of {n})"
+        return f"finds a feasible point on {feasible}, certifies {cert} of them"
+    return f"certifies {doc['global']['certified']:.3f} of those with a feasible point (of {n})"
 
 
 def certify_tables(doc: dict[str, Any], rows: list[dict[str, str]]) -> list[str]:
@@ -139,12 +139,13 @@ def certify_tables(doc: dict[str, Any], rows: list[dict[str, str]]) -> list[str]
     if s:
         lines += [
             "",
-            f"SCIP on the first {s['instances']} instances (limit {s['time_limit_s']:g} s): "
+            f"SCIP on the first {s['instances']} instance(s) (limit {s['time_limit_s']:g} s): "
             f"solved {s['solved']}, time median {s['median_ms']:.0f} ms, gap median "
             f"{_g(s['gap_median'], '{:.2g}')} (`bnb` median {s['bnb_median_ms_same_instances']:.3g}"
-            f" ms on them); `bnb` above SCIP's point {s['bnb_above_scip']} times, SCIP's bound "
-            f"above `bnb`'s optimum {s['scip_bound_above_bnb']} times, SCIP lower only by a z "
-            f"violation {s['scip_lower_by_z_violation']} times.",
+            f" ms on them). Instances where `bnb`'s optimum is above SCIP's point: "
+            f"{s['bnb_above_scip']}; where SCIP's bound is above `bnb`'s optimum: "
+            f"{s['scip_bound_above_bnb']}; where SCIP's point is lower only by violating a z "
+            f"bound: {s['scip_lower_by_z_violation']}.",
         ]
     return lines
 
