@@ -533,6 +533,8 @@ def _wall_line(study: Study, out: str | Path, quick: bool, stat: dict[str, Any] 
         what = f"{n} episodes" if study.kind == "sweep" else "the command"
         times = "1 report run" if len(work) == 1 else f"{len(work)} report runs"
         parts.append(f"Wall time: {_s(total)} for {what} ({times}, {per})")
+    elif stat and not (stat.get("run") or stat.get("ran")):
+        parts.append("Wall time: not recorded for the runs that made its outputs")
     if stat:
         if "episodes" in stat:
             now = f"this report ran {stat['run']} of its {stat['episodes']} episodes"
@@ -541,6 +543,8 @@ def _wall_line(study: Study, out: str | Path, quick: bool, stat: dict[str, Any] 
         parts.append(f"{now} in {_s(stat['wall_s'])}")
     if not parts:
         return "Wall time: not recorded."
+    if not parts[0].startswith("Wall time"):
+        parts[0] = "Wall time: " + parts[0]
     return "; ".join(parts) + "."
 
 
