@@ -72,10 +72,17 @@ def sweep_parser() -> argparse.ArgumentParser:
 
 
 def command_parser() -> argparse.ArgumentParser:
-    """The ``footstep-opt`` parser (every command a study can be among its sub-commands)."""
-    from footstep_opt.cli import build_parser
+    """A parser of the commands a study can be (``sweep``, ``viability``, ``bench``,
+    ``certify``, with their groups' other commands), with the command line's one-line
+    errors."""
+    from footstep_opt.cli.certify import register as register_certify
+    from footstep_opt.cli.solvers import register as register_solvers
 
-    return build_parser()
+    parser = _SweepParser(prog="footstep-opt")
+    sub = parser.add_subparsers(dest="command", required=True)
+    for register in (register_episodes, register_solvers, register_certify):
+        register(sub)
+    return parser
 
 
 def command_flags(kind: str) -> dict[str, bool]:

@@ -14,12 +14,15 @@ import json
 from collections import defaultdict
 from collections.abc import Callable
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
-if TYPE_CHECKING:
-    from footstep_opt.experiments.report import Study
+from footstep_opt.experiments.machine import machine_lines
+
+Study = Any
+"""A :class:`footstep_opt.experiments.report.Study` (not imported: that module imports this
+one)."""
 
 
 def _g(v: float | None, fmt: str = "{:.3g}") -> str:
@@ -27,8 +30,6 @@ def _g(v: float | None, fmt: str = "{:.3g}") -> str:
 
 
 def _machine(doc: dict[str, Any], unit: str) -> list[str]:
-    from footstep_opt.experiments.report import machine_lines
-
     return machine_lines([doc.get("provenance")], unit=unit)
 
 
