@@ -19,7 +19,9 @@ Results (docs/results.md)
     :mod:`~footstep_studies.rom_reach_audit`, :mod:`~footstep_studies.kill_resume` (sweeps
     under crashes).
 The loops (docs/loops.md)
-    :mod:`~footstep_studies.loop_speed` (real-time factor),
+    :mod:`~footstep_studies.loop_speed` (real-time factor against another code tree),
+    :mod:`~footstep_studies.tick_profile` (where a tick goes),
+    :mod:`~footstep_studies.wbc_qp_bench` (the whole-body QP's solvers on logged QPs),
     :mod:`~footstep_studies.arm_clearance` (the arms' contact pairs),
     :mod:`~footstep_studies.residual_floor` (the model residual),
     :mod:`~footstep_studies.trial_agreement` (do perturbed trials keep trial 0's outcome?).

@@ -92,7 +92,7 @@ def test_wbc_double_failure_gives_the_safe_command_not_the_previous_torque():
     # next tick: left stance, zero ankle; both QP solves fail
     d.qvel[dm.act_dof] = np.linspace(-1.0, 1.0, dm.nu)
     mujoco.mj_forward(m, d)
-    wbc.qp.solve = lambda: (None, "primal infeasible")
+    wbc._daqp = lambda qp, rows: (np.full(qp.n, np.nan), -1)  # every DAQP solve fails
     ss = WBCCommand(
         contact=np.array([True, False]),
         zero_ankle=np.array([True, True]),
