@@ -169,8 +169,6 @@ class _ContactQP:
         r_fr0 = self.m_core + nv - n_core
         m = self.m = r_fr0 + 4 * n_corner * nfeet
         self.crow = {s: slice(r_c0 + 6 * i, r_c0 + 6 * i + 6) for i, s in enumerate(feet)}
-        self.cop_rows = {s: r_cop0 + 2 * i + np.arange(2) for i, s in enumerate(feet)}
-        self.fz_cols = {s: 12 * i + 3 * np.arange(n_corner) + 2 for i, s in enumerate(feet)}
         self.act_rows = nf + self.dof_row[6:]
         """Entries of ``bl``/``bu`` of the joints' torque rows."""
         self.H = np.zeros((n, n))
@@ -325,8 +323,6 @@ class WholeBodyController:
         nv = self.nv
         g = self.gains
         self.h = np.zeros(nv)
-        self._neg_tau_max = -self.tau_max_dof
-        self._neg_torque_limit = -dm.torque_limit
         # the stacked tasks: rows of J_task, their accelerations and twice their weights
         # (0 for a task that is off this tick)
         self.task_rows = {
