@@ -78,6 +78,22 @@ def push_windows(pushes: Iterable[Push], dt: float) -> list[PushWindow]:
     ]
 
 
+CALL_COLUMNS: tuple[str, ...] = (
+    "step",
+    "t",
+    "stance_x",
+    "stance_y",
+    "xi_x",
+    "xi_y",
+    "swing_side",
+    "ok",
+)
+"""Columns of ``calls.csv`` (one row per planner call): the course step (0-based, approach
+included), the step time ``t`` (s since the step's touchdown), the stance foot (world, m),
+the measured DCM given to the planner (contact frame, m), the swing side (+1 left) and
+``ok`` (1: the planner answered with a usable plan, 0: a solver failure)."""
+
+
 class PlannerCalls:
     """Planner calls with the loops' failure semantics, and their record.
 
@@ -95,12 +111,18 @@ class PlannerCalls:
         The exceptions raised, as ``"step K t=T: Type: message"``.
     n_fail : int
         Solver failures.
+    log : list[tuple]
+        One row per call, :data:`CALL_COLUMNS`: the state the planner was given and whether
+        it answered with a usable plan (``ok``: finite, and ``plan.ok``; reference-approach
+        plans count as answered). The recoverability oracle
+        (:mod:`footstep_opt.analysis.recovery`) reads it.
     """
 
     def __init__(self) -> None:
         self.solve_ms: list[float] = []
         self.errors: list[str] = []
         self.n_fail = 0
+        self.log: list[tuple[int, float, float, float, float, float, int, int]] = []
 
     def call(self, planner: PlannerLike, inp: PlannerInput) -> StepPlan | None:
         """``planner.plan(inp)``; None when it gave no usable (finite) plan."""
@@ -113,8 +135,22 @@ class PlannerCalls:
         wall_ms = (time.perf_counter() - t0) * 1e3
         valid = plan is not None and plan_is_finite(plan)
         counted = not (valid and getattr(plan, "extra", {}).get("approach"))
-        if counted and (plan is None or not valid or not plan.ok):
+        failed = counted and (plan is None or not valid or not plan.ok)
+        if failed:
             self.n_fail += 1
+        st, xi = inp.stance_world, inp.xi
+        self.log.append(
+            (
+                int(inp.step),
+                float(inp.t),
+                float(st[0]),
+                float(st[1]),
+                float(xi[0]),
+                float(xi[1]),
+                int(inp.swing_side),
+                int(not failed),
+            )
+        )
         if not valid:
             self.solve_ms.append(wall_ms)
             return None

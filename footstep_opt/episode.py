@@ -175,12 +175,16 @@ class EpisodeResult:
         ``t``, ``com`` (n, 2), ``dcm`` (n, 2), ``stance`` (n, 2), ``step`` (n,), world, m).
     errors : list[str]
         Messages of planner exceptions caught in the loop (counted as solver failures).
+    calls : list[tuple]
+        Every planner call, rows of :data:`footstep_opt.closed_loop.CALL_COLUMNS`
+        (``calls.csv``).
     """
 
     summary: dict[str, Any]
     steps: list[StepRecord] = field(default_factory=list)
     trace: dict[str, np.ndarray] | None = None
     errors: list[str] = field(default_factory=list)
+    calls: list[tuple] = field(default_factory=list)
 
     @property
     def stone_steps(self) -> list[StepRecord]:
@@ -211,6 +215,8 @@ class EpisodeResult:
         for s in self.stone_steps:
             wr.writerow([_fmt(v) for v in s.csv_row()])
         write_atomic(cp, buf.getvalue())
+        if self.calls:
+            write_calls_csv(self.calls, out / "calls.csv")
         # summary.json last: its presence means the run directory is complete
         doc = {**json_safe(self.summary), "provenance": provenance()}
         write_atomic(sp, json.dumps(doc, indent=2, allow_nan=False) + "\n")
@@ -221,6 +227,39 @@ class EpisodeResult:
             arrays["stone_t_start"] = np.array([s.t_start for s in self.stone_steps], float)
             np.savez_compressed(out / "trace.npz", **arrays)
         return sp, cp
+
+
+def write_calls_csv(calls: list[tuple], path: str | Path) -> Path:
+    """Write the planner calls (:data:`footstep_opt.closed_loop.CALL_COLUMNS`) as CSV."""
+    from footstep_opt.closed_loop import CALL_COLUMNS
+
+    buf = io.StringIO()
+    wr = csv.writer(buf)
+    wr.writerow(CALL_COLUMNS)
+    for row in calls:
+        wr.writerow([_fmt(v) for v in row])
+    return write_atomic(path, buf.getvalue())
+
+
+def read_calls_csv(path: str | Path) -> list[tuple]:
+    """Read a ``calls.csv`` back: tuples of (step, t, stance_x, stance_y, xi_x, xi_y,
+    swing_side, ok) with ints and floats."""
+    rows = []
+    with Path(path).open(encoding="utf-8", newline="") as f:
+        for r in csv.DictReader(f):
+            rows.append(
+                (
+                    int(r["step"]),
+                    float(r["t"]),
+                    float(r["stance_x"]),
+                    float(r["stance_y"]),
+                    float(r["xi_x"]),
+                    float(r["xi_y"]),
+                    int(r["swing_side"]),
+                    int(r["ok"]),
+                )
+            )
+    return rows
 
 
 def write_atomic(path: str | Path, text: str) -> Path:

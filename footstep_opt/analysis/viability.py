@@ -201,8 +201,8 @@ class _Problem:
     weight: np.ndarray  # (n,) 1 on stones, 0 on approach
     zlo: np.ndarray  # (n + 1, 2) bounds of z_0..z_n
     zhi: np.ndarray
-    smin: float
-    smax: float
+    smin: np.ndarray  # (n,) bounds of sigma per step
+    smax: np.ndarray
     guesses: list[np.ndarray]  # initial x vectors
     push: np.ndarray | None = None  # (n, 2) DCM offsets of known pushes, see push_offsets
 
@@ -331,40 +331,68 @@ def push_offsets(course: Course, params: ALIPParams) -> np.ndarray:
 
 
 def _problem(
-    course: Course, params: ALIPParams, factor: float, z0: np.ndarray | None = None
+    course: Course,
+    params: ALIPParams,
+    factor: float,
+    z0: np.ndarray | None = None,
+    start: int = 0,
+    p0: np.ndarray | None = None,
+    sigma0_min: float | None = None,
+    bound_z0: bool | None = None,
 ) -> _Problem:
-    n = course.n_steps
-    centers = np.array([t.center for t in course.targets], dtype=float)
-    half = np.array([t.half_size for t in course.targets], dtype=float)
-    weight = np.array([1.0 if t.is_stone else 0.0 for t in course.targets])
+    """The numbers of course steps ``start .. n_steps - 1`` for the NLP and relaxation.
+
+    ``start > 0`` (with ``p0``, the stance foot of step ``start``, and ``z0``) poses the
+    rest of a course from a state inside it; ``sigma0_min`` raises the first step's lower
+    bound on ``sigma`` (a step already under way cannot end before now). ``bound_z0``
+    (default: ``start == 0``) keeps the first ``z`` inside its step's bounds; without it
+    the first ``z`` is the state given inside a step, not a step's initial DCM.
+    """
+    n = course.n_steps - start
+    if n < 1:
+        raise ValueError(f"start = {start}: the course has {course.n_steps} steps")
+    targets = course.targets[start:]
+    centers = np.array([t.center for t in targets], dtype=float)
+    half = np.array([t.half_size for t in targets], dtype=float)
+    weight = np.array([1.0 if t.is_stone else 0.0 for t in targets])
     if course.flat:
         half[weight > 0] = FLAT_HALF_SIZE
     zlo = np.empty((n + 1, 2))
     zhi = np.empty((n + 1, 2))
     for i in range(n + 1):
         f = factor if i < n else 1.0
-        zlo[i], zhi[i] = _z_box(params, course.swing_side(i), f)
-    smin, smax = params.sigma_min, params.sigma_max
+        zlo[i], zhi[i] = _z_box(params, course.swing_side(start + i), f)
+    if not (start == 0 if bound_z0 is None else bound_z0):
+        zlo[0], zhi[0] = -np.inf, np.inf
+    smin = np.full(n, params.sigma_min)
+    smax = np.full(n, params.sigma_max)
+    if sigma0_min is not None:
+        smin[0] = max(smin[0], float(sigma0_min))
     z0 = initial_dcm(course, params) if z0 is None else np.asarray(z0, dtype=float)
     guesses = []
     for T in (params.T_des, params.T_min, params.T_max):
-        s = float(params.sigma(T))
+        s = np.clip(float(params.sigma(T)), smin, smax)
         zg = np.empty((n, 2))
         for i in range(1, n + 1):
-            if i < n:
-                tg = course.targets[i]
+            if start + i < course.n_steps:
+                tg = course.targets[start + i]
                 L, W, side = tg.L, tg.W, tg.side
             else:
-                L, W, side = 0.0, 0.0, course.swing_side(n)
-            zg[i - 1] = [nominal_dcm_x(L, s), nominal_dcm_y(side, W, s, course.step_width)]
+                L, W, side = 0.0, 0.0, course.swing_side(course.n_steps)
+            si = float(s[min(i, n - 1)])
+            zg[i - 1] = [nominal_dcm_x(L, si), nominal_dcm_y(side, W, si, course.step_width)]
         zg = np.clip(zg, zlo[1:], zhi[1:])
-        guesses.append(np.concatenate([np.full(n, s), np.zeros(2 * n), zg.ravel()]))
-    push = push_offsets(course, params) if course.pushes else None
+        guesses.append(np.concatenate([s, np.zeros(2 * n), zg.ravel()]))
+    push = None
+    if course.pushes:
+        push = push_offsets(course, params)[start:]
+        if not np.any(push):
+            push = None
     return _Problem(
         push=push,
         n=n,
         z0=z0,
-        p0=np.asarray(course.initial_stance, dtype=float),
+        p0=np.asarray(course.initial_stance if p0 is None else p0, dtype=float),
         centers=centers,
         half=half,
         weight=weight,
@@ -377,9 +405,8 @@ def _problem(
 
 
 def _bounds(prob: _Problem) -> tuple[np.ndarray, np.ndarray]:
-    n = prob.n
-    lbx = np.concatenate([np.full(n, prob.smin), (-prob.half).ravel(), prob.zlo[1:].ravel()])
-    ubx = np.concatenate([np.full(n, prob.smax), prob.half.ravel(), prob.zhi[1:].ravel()])
+    lbx = np.concatenate([prob.smin, (-prob.half).ravel(), prob.zlo[1:].ravel()])
+    ubx = np.concatenate([prob.smax, prob.half.ravel(), prob.zhi[1:].ravel()])
     return lbx, ubx
 
 
@@ -468,10 +495,10 @@ def _intervals(prob: _Problem, passes: int = 20) -> tuple[np.ndarray, np.ndarray
     prev_lo = np.vstack([prob.p0, plo[:-1]])
     prev_hi = np.vstack([prob.p0, phi[:-1]])
     ulo, uhi = plo - prev_hi, phi - prev_lo
-    s0, s1 = prob.smin, prob.smax
     for _ in range(passes):
         changed = False
         for i in range(n):  # forward: z_(i+1) = sigma z_i - u_i
+            s0, s1 = prob.smin[i], prob.smax[i]
             cands = np.stack([s0 * lo[i], s0 * hi[i], s1 * lo[i], s1 * hi[i]])
             nlo = np.maximum(lo[i + 1], cands.min(0) - uhi[i])
             nhi = np.minimum(hi[i + 1], cands.max(0) - ulo[i])
@@ -480,6 +507,7 @@ def _intervals(prob: _Problem, passes: int = 20) -> tuple[np.ndarray, np.ndarray
             if np.any(nlo > nhi + 1e-12):
                 return None
         for i in range(n - 1, 0, -1):  # backward: z_i = (z_(i+1) + u_i) / sigma
+            s0, s1 = prob.smin[i], prob.smax[i]
             a, b = lo[i + 1] + ulo[i], hi[i + 1] + uhi[i]
             cands = np.stack([a / s0, a / s1, b / s0, b / s1])
             nlo = np.maximum(lo[i], cands.min(0))
@@ -514,8 +542,8 @@ def _relaxation_infeasible(prob: _Problem, lo: np.ndarray, hi: np.ndarray) -> bo
     xl[i_s], xu[i_s] = prob.smin, prob.smax
     xl[i_p], xu[i_p] = prob.centers - prob.half, prob.centers + prob.half
     xl[i_z], xu[i_z] = lo[1:], hi[1:]
-    s0, s1 = prob.smin, prob.smax
     for i in range(n):
+        s0, s1 = prob.smin[i], prob.smax[i]
         c = np.stack([s0 * lo[i], s0 * hi[i], s1 * lo[i], s1 * hi[i]])
         xl[i_w[i]], xu[i_w[i]] = c.min(0), c.max(0)
 
@@ -534,6 +562,7 @@ def _relaxation_infeasible(prob: _Problem, lo: np.ndarray, hi: np.ndarray) -> bo
             eq_b.append(rhs)
             # McCormick of w = sigma * z_i with z_i in [zl, zu], sigma in [s0, s1]
             zl, zu = lo[i, a], hi[i, a]
+            s0, s1 = prob.smin[i], prob.smax[i]
             zi = None if i == 0 else i_z[i - 1, a]
             fixed = prob.z0[a] if i == 0 else None
             for sgn, sa, za in ((1, s0, zl), (1, s1, zu), (-1, s1, zl), (-1, s0, zu)):

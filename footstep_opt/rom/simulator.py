@@ -436,7 +436,9 @@ class ROMSimulator:
                 "stance": np.asarray(ep.tr_st).reshape(-1, 2),
                 "step": np.asarray(ep.tr_step, dtype=int),
             }
-        return EpisodeResult(summary=summary, steps=records, trace=tr, errors=ep.calls.errors)
+        return EpisodeResult(
+            summary=summary, steps=records, trace=tr, errors=ep.calls.errors, calls=ep.calls.log
+        )
 
     def _cop_force(self, plan: StepPlan, t_remaining: float) -> np.ndarray | None:
         """Equivalent CoM force (N) of the ankle strategy's CoP offset for ``plan``."""

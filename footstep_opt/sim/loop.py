@@ -526,7 +526,11 @@ def run_mujoco_episode(
         summary["planner_model"]["dcm_height_m"] = [float(h) for h in o.dcm_height]
     _add_loop_fields(summary, walker, res, wall_s, ground_z)
     return EpisodeResult(
-        summary=summary, steps=mon.records, trace=mon.trace(), errors=adapter.calls.errors
+        summary=summary,
+        steps=mon.records,
+        trace=mon.trace(),
+        errors=adapter.calls.errors,
+        calls=adapter.calls.log,
     )
 
 
