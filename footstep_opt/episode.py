@@ -238,6 +238,7 @@ def write_calls_csv(calls: list[tuple], path: str | Path) -> Path:
     wr.writerow(CALL_COLUMNS)
     for row in calls:
         wr.writerow([_fmt(v) for v in row])
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
     return write_atomic(path, buf.getvalue())
 
 

@@ -6,7 +6,8 @@ One module per group of sub-commands, each with a ``register(sub)``:
 (``run``, ``sweep``, ``viability``, ``plot``), :mod:`~footstep_opt.cli.studies`
 (``compare``, ``paper``), :mod:`~footstep_opt.cli.calibrate` (``calibrate``),
 :mod:`~footstep_opt.cli.certify` (``certify``), :mod:`~footstep_opt.cli.tune` (``tune``),
-:mod:`~footstep_opt.cli.report` (``report``, ``compare-runs``);
+:mod:`~footstep_opt.cli.report` (``report``, ``compare-runs``),
+:mod:`~footstep_opt.cli.recover` (``recover``);
 shared episode options in :mod:`~footstep_opt.cli.options`.
 
 Every user error (bad instance, bad profile, bad option) prints one line ``error: ...``
@@ -18,7 +19,16 @@ from __future__ import annotations
 import argparse
 import sys
 
-from footstep_opt.cli import calibrate, certify, episodes, report, solvers, studies, tune
+from footstep_opt.cli import (
+    calibrate,
+    certify,
+    episodes,
+    recover,
+    report,
+    solvers,
+    studies,
+    tune,
+)
 from footstep_opt.cli.errors import UserError
 from footstep_opt.instance import InstanceError
 from footstep_opt.terrain import ProfileError
@@ -26,7 +36,7 @@ from footstep_opt.terrain import ProfileError
 __all__ = ["UserError", "build_parser", "main"]
 
 #: The groups of sub-commands, in the order ``--help`` lists them.
-COMMAND_GROUPS = (solvers, certify, episodes, studies, report, calibrate, tune)
+COMMAND_GROUPS = (solvers, certify, episodes, recover, studies, report, calibrate, tune)
 
 
 class _Parser(argparse.ArgumentParser):

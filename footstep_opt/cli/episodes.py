@@ -93,6 +93,9 @@ def cmd_run(args: argparse.Namespace) -> int:
         raise err("--render needs --sim mujoco")
     res = run_episode(episode, render=render, progress=sys.stderr.isatty(), planner=planner)
     res.write(out)
+    from footstep_opt.experiments.recover import write_spec
+
+    write_spec(episode.spec, out)
     s = res.summary
     fail = s["failure"]
     print(

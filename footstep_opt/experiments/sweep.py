@@ -37,7 +37,7 @@ import numpy as np
 
 from footstep_opt.analysis.figures import wilson_interval
 from footstep_opt.closed_loop import MAX_TRIALS
-from footstep_opt.episode import SUMMARY_FIELDS, write_atomic
+from footstep_opt.episode import SUMMARY_FIELDS, write_atomic, write_calls_csv
 from footstep_opt.episode import fmt_optional as fo
 from footstep_opt.experiments.spec import Episode, EpisodeSpec, run_episode, spec_key
 from footstep_opt.provenance import provenance
@@ -57,6 +57,20 @@ ROW_FIELDS = [
 rows written before the column existed)."""
 GROUP_KEYS = ("planner", "backend", "profile", "horizon", "options")
 LOCK_NAME = ".sweep.lock"
+CALLS_DIR = "calls"
+"""Sub-folder of a sweep with the planner calls of each pushed episode
+(``calls/<key>.csv``, :func:`calls_path`), read by ``footstep-opt recover``."""
+CALLS_KEY = "_calls"
+
+
+def calls_path(out: str | Path, key: tuple) -> Path:
+    """``out/calls/<name>.csv`` of the episode with spec key ``key``
+    (:meth:`EpisodeSpec.key`); the name is the first 16 hex digits of the SHA-256 of the
+    key's text."""
+    import hashlib
+
+    name = hashlib.sha256(repr(tuple(key)).encode()).hexdigest()[:16]
+    return Path(out) / CALLS_DIR / f"{name}.csv"
 
 
 class SweepLocked(RuntimeError):
@@ -248,6 +262,8 @@ def _run_row(episode: Episode) -> dict[str, Any]:
             v = res.summary.get(k)
             row[k] = json.dumps(v) if isinstance(v, dict | list) else v
         row["error"] = ""
+        if episode.course.pushes:
+            row[CALLS_KEY] = res.calls  # written by the sweep's process (calls_path)
     except Exception as exc:  # noqa: BLE001 - one bad episode must not stop a sweep
         row["error"] = f"{type(exc).__name__}: {exc}"
         row["completed"] = False
@@ -366,6 +382,9 @@ def _run_locked(
 
             bar = tqdm(total=len(todo), desc="episodes", file=sys.stderr)
         for row in it:
+            calls = row.pop(CALLS_KEY, None)
+            if calls:
+                write_calls_csv(calls, calls_path(out, _row_key(row)))
             _write_all(fd, format_row(row))
             if bar is not None:
                 bar.update(1)
