@@ -131,6 +131,7 @@ def recoverability(
     params: ALIPParams | None = None,
     viability_factor: float | None = None,
     max_boxes: int = MAX_BOXES,
+    cop_limit: tuple[float, float] | None = None,
 ) -> Recovery:
     """Can the rest of ``course`` be crossed from a planner call's state?
 
@@ -152,6 +153,9 @@ def recoverability(
         Widening of the bounds (24)-(26) in the failure rule (default: the ROM's, 3).
     max_boxes : int
         Limit of the certificate's branch and bound.
+    cop_limit : (float, float), optional
+        An ankle: the centre of pressure may move within ``[-c, c]`` (m, x and y) of the
+        stance foot, in any profile over a step; None: a point foot (zero ankle torque).
 
     Returns
     -------
@@ -183,6 +187,9 @@ def recoverability(
         bound_z0=(t == 0.0),
     )
     prob.half = prob.half + BOX_TOL
+    if cop_limit is not None:
+        prob.cop = np.abs(np.asarray(cop_limit, dtype=float))
+        prob.a0 = math.exp(-lam * t)
     if prob.smin[0] > prob.smax[0]:  # the step is already longer than T_max
         prob.smax[0] = prob.smin[0]
     plan, _ = _solve_nlp(prob, params, first_only=True)
@@ -369,6 +376,7 @@ def classify_episode(
     summary: dict,
     params: ALIPParams | None = None,
     viability_factor: float | None = None,
+    cop_limit: tuple[float, float] | None = None,
 ) -> EpisodeRecovery:
     """Judge one episode with the oracle (:func:`recoverability`).
 
@@ -380,8 +388,9 @@ def classify_episode(
         The episode's planner calls (``EpisodeResult.calls`` or ``calls.csv``).
     summary : dict
         Its ``summary.json`` fields (``completed``, ``failure``).
-    params, viability_factor
-        The planner's model and the failure rule's widening (see :func:`recoverability`).
+    params, viability_factor, cop_limit
+        The planner's model, the failure rule's widening and the ankle's CoP limit (None:
+        a point foot; see :func:`recoverability`).
 
     Returns
     -------
@@ -397,7 +406,9 @@ def classify_episode(
     def judge(j: int) -> Recovery:
         nonlocal n_checks, spent
         c = calls[j]
-        r = recoverability(course, c[0], c[1], c[2:4], c[4:6], params, viability_factor)
+        r = recoverability(
+            course, c[0], c[1], c[2:4], c[4:6], params, viability_factor, cop_limit=cop_limit
+        )
         n_checks += 1
         spent += r.solve_s
         return r

@@ -205,6 +205,17 @@ class _Problem:
     smax: np.ndarray
     guesses: list[np.ndarray]  # initial x vectors
     push: np.ndarray | None = None  # (n, 2) DCM offsets of known pushes, see push_offsets
+    cop: np.ndarray | None = None  # (2,) centre-of-pressure limit of an ankle (None: point foot)
+    a0: float = 1.0  # the first step's CoP coefficient (exp(-lambda t) inside a step)
+
+    def v_max(self, smax: np.ndarray | None = None) -> np.ndarray:
+        """(n, 2) bound of ``|v_i|``, the DCM the CoP can move in step i (0: point foot)."""
+        s1 = self.smax if smax is None else smax
+        if self.cop is None:
+            return np.zeros((self.n, 2))
+        a = np.ones(self.n)
+        a[0] = self.a0
+        return np.maximum(a * s1 - 1.0, 0.0)[:, None] * self.cop[None, :]
 
 
 @dataclass
@@ -215,6 +226,7 @@ class _Plan:
     z: np.ndarray | None = None  # (n + 1, 2)
     p: np.ndarray | None = None  # (n, 2)
     status: str = ""
+    v: np.ndarray | None = None  # (n, 2) CoP terms (ankle problems)
 
 
 # ---------------------------------------------------------------------------------------
@@ -230,10 +242,18 @@ class _Solver:
     ``dc_i = c_i - c_(i-1)`` the nominal step between target centres (``c_(-1)`` = initial
     stance) and ``e_i`` the initial-DCM offset of a known push during step i
     (:func:`push_offsets`): ``z_i = sigma_i (z_(i-1) + e_i) - u_i``.
+
+    With ``cop`` (an ankle), ``x`` ends with ``v (n, 2)`` and the map is
+    ``z_i = sigma_i (z_(i-1) + e_i) - u_i - v_i`` with ``|v_i| <= (a_i sigma_i - 1) c``
+    per axis: a centre of pressure inside ``[-c, c]`` about the stance foot (any profile
+    over the step) moves the step's final DCM by at most ``(exp(lambda (T - t)) - 1) c``;
+    ``a_0`` (parameter) is ``exp(-lambda t)`` for a state at step time ``t``, ``a_i = 1``
+    after. The parameters end with ``[c (2), a_0]``.
     """
 
-    def __init__(self, n: int, max_iter: int = 300):
+    def __init__(self, n: int, max_iter: int = 300, cop: bool = False):
         self.n = n
+        self.cop = cop
         sig = ca.SX.sym("sigma", n)
         d = ca.SX.sym("d", n, 2)
         z = ca.SX.sym("z", n, 2)
@@ -242,19 +262,36 @@ class _Solver:
         wt = ca.SX.sym("w", n)
         sdes = ca.SX.sym("sdes")
         e = ca.SX.sym("e", n, 2)
+        v = ca.SX.sym("v", n, 2)
+        cl = ca.SX.sym("c", 1, 2)
+        a0 = ca.SX.sym("a0")
         g = []
+        h = []  # ankle rows, <= 0
         f = 0
         z_prev = z0
         d_prev = ca.SX.zeros(1, 2)
         for i in range(n):
             u = dc[i, :] + d[i, :] - d_prev
-            g.append((z[i, :] - (sig[i] * (z_prev + e[i, :]) - u)).T)
+            rhs = sig[i] * (z_prev + e[i, :]) - u
+            if cop:
+                rhs = rhs - v[i, :]
+                reach = ((a0 if i == 0 else 1.0) * sig[i] - 1.0) * cl
+                h.append((v[i, :] - reach).T)
+                h.append((-v[i, :] - reach).T)
+            g.append((z[i, :] - rhs).T)
             f = f + wt[i] * ca.sumsqr(d[i, :]) + REG_SIGMA * (sig[i] - sdes) ** 2
             z_prev = z[i, :]
             d_prev = d[i, :]
-        x = ca.vertcat(sig, ca.reshape(d.T, -1, 1), ca.reshape(z.T, -1, 1))
-        p = ca.vertcat(z0.T, ca.reshape(dc.T, -1, 1), wt, sdes, ca.reshape(e.T, -1, 1))
-        nlp = {"x": x, "p": p, "f": 1e2 * f, "g": ca.vertcat(*g)}
+        xs = [sig, ca.reshape(d.T, -1, 1), ca.reshape(z.T, -1, 1)]
+        ps = [z0.T, ca.reshape(dc.T, -1, 1), wt, sdes, ca.reshape(e.T, -1, 1)]
+        if cop:
+            xs.append(ca.reshape(v.T, -1, 1))
+            ps += [cl.T, a0]
+        x = ca.vertcat(*xs)
+        p = ca.vertcat(*ps)
+        self.n_eq = 2 * n
+        self.n_in = 4 * n if cop else 0
+        nlp = {"x": x, "p": p, "f": 1e2 * f, "g": ca.vertcat(*g, *h)}
         opts = {
             "ipopt.print_level": 0,
             "print_time": False,
@@ -266,24 +303,26 @@ class _Solver:
             "ipopt.linear_solver": "mumps",
             "error_on_fail": False,
         }
-        self.solver = ca.nlpsol(f"viability_{n}", "ipopt", nlp, opts)
+        self.solver = ca.nlpsol(f"viability_{n}{'_cop' if cop else ''}", "ipopt", nlp, opts)
+        self.lbg = np.concatenate([np.zeros(self.n_eq), np.full(self.n_in, -np.inf)])
+        self.ubg = np.zeros(self.n_eq + self.n_in)
 
     def solve(
         self, prob: _Problem, x0: np.ndarray, lbx: np.ndarray, ubx: np.ndarray, p: np.ndarray
     ) -> tuple[str, np.ndarray]:
         x0 = np.clip(x0, lbx, ubx)
-        res = self.solver(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=0.0, ubg=0.0)
+        res = self.solver(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=self.lbg, ubg=self.ubg)
         status = str(self.solver.stats().get("return_status", ""))
         return status, np.asarray(res["x"]).ravel()
 
 
-_SOLVERS: dict[int, _Solver] = {}
+_SOLVERS: dict[tuple[int, bool], _Solver] = {}
 
 
-def _solver(n: int) -> _Solver:
-    s = _SOLVERS.get(n)
+def _solver(n: int, cop: bool = False) -> _Solver:
+    s = _SOLVERS.get((n, cop))
     if s is None:
-        s = _SOLVERS[n] = _Solver(n)
+        s = _SOLVERS[(n, cop)] = _Solver(n, cop=cop)
     return s
 
 
@@ -405,16 +444,23 @@ def _problem(
 
 
 def _bounds(prob: _Problem) -> tuple[np.ndarray, np.ndarray]:
-    lbx = np.concatenate([prob.smin, (-prob.half).ravel(), prob.zlo[1:].ravel()])
-    ubx = np.concatenate([prob.smax, prob.half.ravel(), prob.zhi[1:].ravel()])
-    return lbx, ubx
+    lbx = [prob.smin, (-prob.half).ravel(), prob.zlo[1:].ravel()]
+    ubx = [prob.smax, prob.half.ravel(), prob.zhi[1:].ravel()]
+    if prob.cop is not None:
+        vm = prob.v_max().ravel()
+        lbx.append(-vm)
+        ubx.append(vm)
+    return np.concatenate(lbx), np.concatenate(ubx)
 
 
 def _params_vec(prob: _Problem, sigma_des: float) -> np.ndarray:
     prev = np.vstack([prob.p0, prob.centers[:-1]])
     dc = prob.centers - prev
     push = prob.push if prob.push is not None else np.zeros((prob.n, 2))
-    return np.concatenate([prob.z0, dc.ravel(), prob.weight, [sigma_des], push.ravel()])
+    pv = [prob.z0, dc.ravel(), prob.weight, [sigma_des], push.ravel()]
+    if prob.cop is not None:
+        pv += [prob.cop, [prob.a0]]
+    return np.concatenate(pv)
 
 
 def _verify(prob: _Problem, x: np.ndarray) -> _Plan:
@@ -423,11 +469,18 @@ def _verify(prob: _Problem, x: np.ndarray) -> _Plan:
     if not np.all(np.isfinite(x)):
         return _Plan(False, status="non-finite")
     sigma = x[:n]
-    z = np.vstack([prob.z0, x[3 * n :].reshape(n, 2)])
+    z = np.vstack([prob.z0, x[3 * n : 5 * n].reshape(n, 2)])
     push = prob.push if prob.push is not None else 0.0
     u = sigma[:, None] * (z[:-1] + push) - z[1:]
-    p = prob.p0 + np.cumsum(u, axis=0)
     tol = VERIFY_TOL
+    v = None
+    if prob.cop is not None:
+        v = x[5 * n : 7 * n].reshape(n, 2)
+        # the CoP's reach at this sigma, clipped into it: the check below stays exact
+        reach = prob.v_max(sigma)
+        v = np.clip(v, -reach, reach)
+        u = u - v
+    p = prob.p0 + np.cumsum(u, axis=0)
     ok = bool(
         np.all(sigma >= prob.smin * (1 - 1e-9))
         and np.all(sigma <= prob.smax * (1 + 1e-9))
@@ -440,7 +493,7 @@ def _verify(prob: _Problem, x: np.ndarray) -> _Plan:
     err2 = np.sum((p - prob.centers) ** 2, axis=1)
     m = prob.weight > 0
     rmse = float(np.sqrt(np.mean(err2[m]))) if np.any(m) else 0.0
-    return _Plan(True, rmse, sigma.copy(), z, p, "optimal")
+    return _Plan(True, rmse, sigma.copy(), z, p, "optimal", v)
 
 
 def _solve_nlp(
@@ -449,12 +502,15 @@ def _solve_nlp(
     extra_starts: Sequence[np.ndarray] = (),
     first_only: bool = False,
 ) -> tuple[_Plan, int]:
-    solver = _solver(prob.n)
+    solver = _solver(prob.n, prob.cop is not None)
     lbx, ubx = _bounds(prob)
     pv = _params_vec(prob, params.sigma_des)
     best = _Plan(False, status="no start converged")
     runs = 0
+    pad = np.zeros(2 * prob.n) if prob.cop is not None else np.zeros(0)
     for x0 in [*extra_starts, *prob.guesses]:
+        if x0.size < lbx.size:
+            x0 = np.concatenate([x0, pad])
         status, x = solver.solve(prob, x0, lbx, ubx, pv)
         runs += 1
         plan = _verify(prob, x) if status in _SOLVED or status in _MAYBE else None
@@ -470,7 +526,10 @@ def _solve_nlp(
 
 def _x_from_plan(plan: _Plan, prob: _Problem) -> np.ndarray:
     assert plan.sigma is not None and plan.z is not None and plan.p is not None
-    return np.concatenate([plan.sigma, (plan.p - prob.centers).ravel(), plan.z[1:].ravel()])
+    parts = [plan.sigma, (plan.p - prob.centers).ravel(), plan.z[1:].ravel()]
+    if prob.cop is not None:
+        parts.append((plan.v if plan.v is not None else np.zeros((prob.n, 2))).ravel())
+    return np.concatenate(parts)
 
 
 # ---------------------------------------------------------------------------------------
@@ -495,6 +554,8 @@ def _intervals(prob: _Problem, passes: int = 20) -> tuple[np.ndarray, np.ndarray
     prev_lo = np.vstack([prob.p0, plo[:-1]])
     prev_hi = np.vstack([prob.p0, phi[:-1]])
     ulo, uhi = plo - prev_hi, phi - prev_lo
+    vm = prob.v_max()  # the CoP's reach (0: point foot)
+    ulo, uhi = ulo - vm, uhi + vm  # u + v: the step and the CoP's share of the DCM
     for _ in range(passes):
         changed = False
         for i in range(n):  # forward: z_(i+1) = sigma z_i - u_i
@@ -531,14 +592,19 @@ def _relaxation_infeasible(prob: _Problem, lo: np.ndarray, hi: np.ndarray) -> bo
     import clarabel
 
     n = prob.n
-    nv = 7 * n
+    cop = prob.cop is not None
+    nv = 9 * n if cop else 7 * n
     i_s = np.arange(n)
     i_p = n + np.arange(2 * n).reshape(n, 2)
     i_z = 3 * n + np.arange(2 * n).reshape(n, 2)  # z_(i+1)
     i_w = 5 * n + np.arange(2 * n).reshape(n, 2)
+    i_v = 7 * n + np.arange(2 * n).reshape(n, 2)  # CoP terms (ankle problems only)
     # variable box
     xl = np.empty(nv)
     xu = np.empty(nv)
+    if cop:
+        vm = prob.v_max()
+        xl[i_v], xu[i_v] = -vm, vm
     xl[i_s], xu[i_s] = prob.smin, prob.smax
     xl[i_p], xu[i_p] = prob.centers - prob.half, prob.centers + prob.half
     xl[i_z], xu[i_z] = lo[1:], hi[1:]
@@ -553,6 +619,15 @@ def _relaxation_infeasible(prob: _Problem, lo: np.ndarray, hi: np.ndarray) -> bo
         for a in range(2):
             # dynamics: z_(i+1) - w_i + p_i - p_(i-1) = 0
             r = {i_z[i, a]: 1.0, i_w[i, a]: -1.0, i_p[i, a]: 1.0}
+            if cop:
+                # z_(i+1) = w_i - u_i - v_i, and |v_i| <= (a_i sigma_i - 1) c (linear)
+                r[i_v[i, a]] = 1.0
+                ai = prob.a0 if i == 0 else 1.0
+                c = float(prob.cop[a])
+                in_rows.append({i_v[i, a]: 1.0, i_s[i]: -ai * c})
+                in_b.append(-c)
+                in_rows.append({i_v[i, a]: -1.0, i_s[i]: -ai * c})
+                in_b.append(-c)
             rhs = 0.0
             if i == 0:
                 rhs = prob.p0[a]

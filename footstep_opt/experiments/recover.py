@@ -29,6 +29,7 @@ from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 from typing import Any
 
+from footstep_opt.alip import COP_LIMIT
 from footstep_opt.analysis.figures import wilson_interval
 from footstep_opt.analysis.recovery import LOST, EpisodeRecovery, classify_episode
 from footstep_opt.episode import read_calls_csv, write_atomic
@@ -238,7 +239,8 @@ def _recover_one(job: _Job) -> dict[str, Any]:
         summary, calls, source = res.summary, res.calls, "re-run"
         if "completed" in row and _truthy(row["completed"]) != bool(summary["completed"]):
             source = "re-run, differs from the row"
-    rec = classify_episode(episode.course, calls, summary, episode.params)
+    cop = tuple(COP_LIMIT) if spec.ankle else None  # the loops' ankle strategy's limit
+    rec = classify_episode(episode.course, calls, summary, episode.params, cop_limit=cop)
     out.update(_fields(rec, summary))
     out["source"] = source
     return out
