@@ -69,7 +69,7 @@ def test_the_shipped_study_list_maps_to_valid_commands(monkeypatch) -> None:
     by = {s.name: s for s in studies}
     assert by["mj_push"].options["trials"] == 10 and by["mj_push"].options["ankle"] == ["off", "on"]
     assert by["rom_headline"].options["seeds"] == "0:200"
-    assert {s.kind for s in studies} == {"sweep", "bench", "certify", "viability"}
+    assert {s.kind for s in studies} == {"sweep", "bench", "certify", "viability", "recover"}
     quick = [s.name for s in studies if s.quick]
     assert quick[:2] == ["mj_headline", "rom_headline"]
     assert {"bench", "certify", "viability_II"} <= set(quick)
@@ -104,7 +104,7 @@ def test_the_shipped_mujoco_studies_of_the_hand_written_tables_exist() -> None:
         assert s.options["profile"] == "flat" and s.options["L"] == float(L) and not s.quick
     assert by["mj_pushes"].command("O") == (
         "footstep-opt sweep --sim mujoco --profile II --planner mpc --backend ipopt --seeds 0:20 "
-        "--pushes random:2:25:100 --out O/mj_pushes"
+        "--pushes random:2:25:100 --ankle off,on --out O/mj_pushes"
     )
     assert by["mj_backends"].options["ankle"] == ["off", "on"]
     assert by["mj_bnb"].options["backend"] == "bnb"

@@ -73,14 +73,15 @@ def sweep_parser() -> argparse.ArgumentParser:
 
 def command_parser() -> argparse.ArgumentParser:
     """A parser of the commands a study can be (``sweep``, ``viability``, ``bench``,
-    ``certify``, with their groups' other commands), with the command line's one-line
-    errors."""
+    ``certify``, ``recover``, with their groups' other commands), with the command line's
+    one-line errors."""
     from footstep_opt.cli.certify import register as register_certify
+    from footstep_opt.cli.recover import register as register_recover
     from footstep_opt.cli.solvers import register as register_solvers
 
     parser = _SweepParser(prog="footstep-opt")
     sub = parser.add_subparsers(dest="command", required=True)
-    for register in (register_episodes, register_solvers, register_certify):
+    for register in (register_episodes, register_solvers, register_certify, register_recover):
         register(sub)
     return parser
 
@@ -135,6 +136,8 @@ def dry_run(study: Study, out: str | Path, quick: bool = False) -> list:
             return [args]
         if study.kind == "viability":
             return viability_seeds(args)
+        if study.kind == "recover":
+            return [args]  # its sweep study runs before it
         specs = sweep_specs(args)
         models: dict = {}
         return [episode_from(x, models) for x in specs]
@@ -153,7 +156,12 @@ def _recorded(study: Study, out: str | Path, quick: bool) -> bool:
     except (OSError, json.JSONDecodeError):
         return False
     same = same_command(str(rec.get("command", "")), study.command(out, quick))
-    return same and (d / KINDS[study.kind].output).exists()
+    done = d / KINDS[study.kind].output
+    if study.kind == "recover" and same and done.exists():
+        # judged again when its sweep gained episodes since
+        src = Path(out) / str(study.options.get("from")) / "episodes.csv"
+        return not src.exists() or src.stat().st_mtime <= done.stat().st_mtime
+    return same and done.exists()
 
 
 def folder_complete(study: Study, out: str | Path) -> bool:

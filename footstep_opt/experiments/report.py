@@ -58,6 +58,7 @@ KINDS: dict[str, Kind] = {
     "bench": Kind(("instances", "seed"), ("out",), output="bench.json"),
     "certify": Kind((), ("out",), one_of=("instances", "episodes"), output="certify.json"),
     "viability": Kind(("profile", "seeds"), ("out", "workers"), output="viability.csv"),
+    "recover": Kind(("from",), ("out", "workers"), output="recover.csv"),
 }
 """The commands a study can be (its ``command`` key, default ``sweep``)."""
 
@@ -134,6 +135,8 @@ class Study:
                 if value is True:
                     args.append(opt)
                 continue
+            if self.kind == "recover" and key == "from":  # a sweep study of the same list
+                value = str(Path(out) / str(value))
             args += [opt, _arg(value)]
         return args + ["--out", str(Path(out) / self.name)]
 
@@ -193,6 +196,9 @@ def _check_value(where: str, key: str, v: Any, kind: str = "sweep") -> None:
     elif key == "sim" and kind == "sweep":
         if v not in ("rom", "mujoco"):
             raise StudyError(f"{where}: sim: expected rom or mujoco, got {v!r}")
+    elif key == "from" and kind == "recover":
+        if not isinstance(v, str) or not re.fullmatch(r"[A-Za-z0-9_.-]+", v):
+            raise StudyError(f"{where}: from: expected the name of a sweep study, got {v!r}")
     elif key == "profile" and kind == "viability":
         if not isinstance(v, str) or not v:
             raise StudyError(f"{where}: profile: expected one profile (a string), got {v!r}")

@@ -196,10 +196,47 @@ def viability_body(study: Study, d: Path) -> list[str]:
     return [*viability_table(profile, rows), "", *_machine(doc, "verdicts"), ""]
 
 
+# ---------------------------------------------------------------------------------------
+# recover
+# ---------------------------------------------------------------------------------------
+
+
+def recover_table(doc: dict[str, Any]) -> list[str]:
+    """The table of a ``recover.json``: per group the pushed episodes, how many were
+    recoverable after every push, certified not, unknown, and the success among the
+    recoverable ones with its Wilson 95% interval."""
+    lines = [
+        "| sim | planner | backend | N | options | pushed | recoverable after every push | "
+        "not recoverable (certified) | unknown | completed among recoverable [95% CI] | "
+        "lost a recoverable state | oracle contradicted |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for g in doc.get("groups", []):
+        ci = g.get("success_recoverable_ci95")
+        rate = (
+            f"{g['completed_recoverable']}/{g['recoverable']} [{ci[0]:.2f}, {ci[1]:.2f}]"
+            if ci
+            else "-"
+        )
+        lines.append(
+            f"| {g['sim']} | {g['planner']} | {g['backend']} | {g['horizon']} | "
+            f"{g['options']} | {g['pushed']} | {g['recoverable']} | {g['unrecoverable']} | "
+            f"{g['unknown']} | {rate} | {g['lost']} | {g['disagreements']} |"
+        )
+    return lines
+
+
+def recover_body(study: Study, d: Path) -> list[str]:
+    """A recover study's section body (``d/recover.json``)."""
+    doc = json.loads((d / "recover.json").read_text())
+    return [*recover_table(doc), "", *_machine(doc, "verdicts"), ""]
+
+
 BODIES: dict[str, Callable[[Study, Path], list[str]]] = {
     "bench": bench_body,
     "certify": certify_body,
     "viability": viability_body,
+    "recover": recover_body,
 }
 """The section body of each kind of study but ``sweep``."""
 
