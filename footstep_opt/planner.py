@@ -284,14 +284,39 @@ def clip_box_to_reach(
     return lo2, hi2
 
 
+def _options_from_fields(who: str, options: PlannerOptions | None, kw: dict) -> PlannerOptions:
+    """The :class:`PlannerOptions` of a planner's keyword fields (``MPCPlanner(horizon=4)``);
+    ValueError for a field that is not an option or for both ``options`` and fields."""
+    from dataclasses import fields
+
+    names = [f.name for f in fields(PlannerOptions)]
+    unknown = sorted(set(kw) - set(names))
+    if unknown:
+        raise ValueError(
+            f"{who}: unknown option(s) {', '.join(unknown)}; the PlannerOptions fields are "
+            f"{', '.join(names)} (for the planner kind, preset or approach use "
+            "footstep_opt.api.make_planner)"
+        )
+    if options is not None:
+        raise ValueError(f"{who}: give options= or its fields as keywords, not both")
+    return PlannerOptions(**kw)
+
+
 class MPCPlanner:
     """The N-step ALIP/DCM MPC planner with adaptive step duration (ALIP-MPC).
+
+    ``MPCPlanner("ipopt", horizon=4, z_bounds="hard")`` builds the options from the
+    :class:`PlannerOptions` fields given as keywords. This planner plans every step itself,
+    the approach included; :func:`make_planner` (or :func:`footstep_opt.api.make_planner`)
+    adds the reference approach of the command line's episodes.
 
     Parameters
     ----------
     backend : str
-        Backend name (:data:`footstep_opt.solvers.BACKENDS`, or ``sqp-*-rti``).
-    options : PlannerOptions
+        Backend name (:func:`footstep_opt.solvers.backend_patterns`, e.g. ``ipopt``,
+        ``sqp-osqp``, ``sqp-osqp-rti``, or a registered one).
+    options : PlannerOptions, optional
+        The options; or give their fields as keywords (``horizon=4``, ...), not both.
     params : alip.ALIPParams
     step_model : object, optional
         An identified robot model with ``offset(phase, side) -> (2,)`` and
@@ -311,8 +336,12 @@ class MPCPlanner:
         options: PlannerOptions | None = None,
         params: alip.ALIPParams | None = None,
         step_model=None,
+        **option_fields,
     ):
-        self.options = options or PlannerOptions()
+        if option_fields:
+            self.options = _options_from_fields(type(self).__name__, options, option_fields)
+        else:
+            self.options = options or PlannerOptions()
         self.params = params or alip.ALIPParams()
         self.step_model = step_model
         self.backend_name = backend

@@ -37,6 +37,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     trial_option(p)
     p.add_argument("--steps", type=int, default=None, help="only the first K stones")
     p.add_argument("--render", action="store_true", help="write DIR/episode.mp4 (MuJoCo)")
+    p.add_argument(
+        "--viewer",
+        action="store_true",
+        help="MuJoCo: show the episode live in MuJoCo's viewer, paced to real time (needs a "
+        "display: DISPLAY or WAYLAND_DISPLAY)",
+    )
     p.add_argument("--plots", action="store_true", help="also write the episode figures")
     planner_options(p, lists=False)
     p.add_argument("--out", required=True)
@@ -91,7 +97,29 @@ def cmd_run(args: argparse.Namespace) -> int:
     render = str(out / "episode.mp4") if args.render else None
     if render and args.sim != "mujoco":
         raise err("--render needs --sim mujoco")
-    res = run_episode(episode, render=render, progress=sys.stderr.isatty(), planner=planner)
+    if args.viewer:
+        from footstep_opt.sim.viewer import ViewerError, check_display
+
+        if args.sim != "mujoco":
+            raise err("--viewer needs --sim mujoco")
+        try:
+            check_display()
+        except ViewerError as exc:
+            raise err(f"--viewer: {exc}") from None
+    try:
+        res = run_episode(
+            episode,
+            render=render,
+            progress=sys.stderr.isatty(),
+            planner=planner,
+            viewer=args.viewer,
+        )
+    except RuntimeError as exc:
+        from footstep_opt.sim.viewer import ViewerError
+
+        if not isinstance(exc, ViewerError):
+            raise
+        raise err(f"--viewer: {exc}") from None
     res.write(out)
     from footstep_opt.experiments.recover import write_spec
 

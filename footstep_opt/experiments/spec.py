@@ -416,6 +416,7 @@ def run_spec(
     progress: bool = False,
     ankle_options: dict[str, Any] | None = None,
     planner: PlannerLike | None = None,
+    viewer: bool = False,
 ) -> EpisodeResult:
     """Check, build and run one episode: :func:`run_episode` of :func:`prepare`."""
     return run_episode(
@@ -424,6 +425,7 @@ def run_spec(
         progress=progress,
         ankle_options=ankle_options,
         planner=planner,
+        viewer=viewer,
     )
 
 
@@ -433,6 +435,7 @@ def run_episode(
     progress: bool = False,
     ankle_options: dict[str, Any] | None = None,
     planner: PlannerLike | None = None,
+    viewer: bool = False,
 ) -> EpisodeResult:
     """Run one prepared episode in the ROM or MuJoCo loop.
 
@@ -440,8 +443,12 @@ def run_episode(
     (:meth:`Episode.planner`, as ``run`` does to check the options before any simulation);
     otherwise a fresh one is built here. ``ankle_options`` overrides the ankle strategy's
     ``ankle_band`` and ``cop_limit`` (m, (x, y) each; ``WalkerConfig`` / ``ROMOptions``) for
-    studies of those settings.
+    studies of those settings. ``render`` (an ``.mp4`` path) and ``viewer`` (MuJoCo's live
+    viewer, :mod:`footstep_opt.sim.viewer`) apply to the MuJoCo loop only (ValueError in
+    the ROM).
     """
+    if episode.spec.sim != "mujoco" and (render or viewer):
+        raise ValueError("render and viewer need the MuJoCo loop (sim='mujoco')")
     ankle_kw = dict(ankle_options or {})
     unknown = set(ankle_kw) - {"ankle_band", "cop_limit"}
     if unknown:
@@ -475,6 +482,7 @@ def run_episode(
             render=render,
             progress=progress,
             perturbation=perturbation,
+            viewer=viewer,
         )
     result.summary["options"] = s.options_label()
     if s.planner == "qp":

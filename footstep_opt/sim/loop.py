@@ -427,6 +427,7 @@ def run_mujoco_episode(
     progress: bool = False,
     tick_hook: Any = None,
     perturbation: Perturbation | None = None,
+    viewer: bool = False,
 ) -> EpisodeResult:
     """Run one MuJoCo episode on ``course``.
 
@@ -450,6 +451,11 @@ def run_mujoco_episode(
     perturbation : Perturbation, optional
         A trial's offset of the standing state (the ``perturbation`` of
         :class:`~footstep_opt.sim.walker.Walker`); None: trial 0, the unperturbed start.
+    viewer : bool
+        Show the episode live in MuJoCo's passive viewer, paced to real time
+        (:class:`~footstep_opt.sim.viewer.LiveViewer`; raises
+        :class:`~footstep_opt.sim.viewer.ViewerError` before the walk when no display
+        can show it).
 
     Returns
     -------
@@ -491,7 +497,7 @@ def run_mujoco_episode(
         course=course, perturbation=perturbation,
     )  # fmt: skip
     mon = _EpisodeMonitor(course, o, dm, params, tick_hook)
-    mon.open(model, render, progress)
+    mon.open(model, render, progress, viewer)
     try:
         stand = float(o.exit_stand) if course.exit_steps > 0 else 0.0
         res = walker.run(
@@ -598,11 +604,19 @@ class _EpisodeMonitor:
         self.tr_c: list[np.ndarray] = []
         self.tr_cop: list[np.ndarray] = []
         self.video: VideoRecorder | None = None
+        self.viewer: Any = None
         self.bar: Any = None
 
-    def open(self, model: mujoco.MjModel, render: str | Path | None, progress: bool) -> None:
-        """Start the video (``render``: its path) and the progress bar."""
+    def open(
+        self, model: mujoco.MjModel, render: str | Path | None, progress: bool, viewer: bool
+    ) -> None:
+        """Start the live viewer (``viewer``), the video (``render``: its path) and the
+        progress bar."""
         o = self.o
+        if viewer:
+            from footstep_opt.sim.viewer import LiveViewer
+
+            self.viewer = LiveViewer(model, self.data)
         self.video = VideoRecorder(model, render, o.fps, o.width, o.height) if render else None
         if progress:
             from tqdm import tqdm
@@ -611,9 +625,11 @@ class _EpisodeMonitor:
                             unit="step", file=sys.stderr, leave=False)  # fmt: skip
 
     def close(self) -> None:
-        """Finish the video and the progress bar."""
+        """Finish the video, the viewer and the progress bar."""
         if self.video is not None:
             self.video.close()
+        if self.viewer is not None:
+            self.viewer.close()
         if self.bar is not None:
             self.bar.close()
 
@@ -650,6 +666,8 @@ class _EpisodeMonitor:
             self.tr_cop.append(np.array(w.cop, dtype=float) if w.walking else np.zeros(2))
         if self.video is not None and n % self.video.every == 0:
             self.video.frame(d)
+        if self.viewer is not None:
+            self.viewer.tick(n)
         return self.failure is not None
 
     def on_touchdown(self, w: Walker, rec: WalkStep) -> str | None:

@@ -13,15 +13,20 @@ clarabel, daqp, or any solver qpsolvers has installed). Each method is registere
 ``"optional"``, ``"required"``), which ones, whether it has an ``-rti`` mode, whether it
 takes a partition count. :func:`parse_backend_name` reads a name against that table;
 :func:`register_backend` adds a method, after which :func:`~footstep_opt.solvers.make_backend`,
-:func:`is_backend_name` and the command line accept its names. The names are documented
-in docs/backends.md.
+:func:`is_backend_name` and the command line accept its names. An installed distribution
+adds methods through the entry point group ``footstep_opt.backends`` (:data:`ENTRY_POINT_GROUP`;
+name: the method, value: ``"module:attribute"`` of its class or factory), read the first
+time a name is looked up; the class is imported when a backend of it is first built.
+The names are documented in docs/backends.md.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import importlib
+import importlib.metadata
 import re
+import warnings
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any, Literal
@@ -123,12 +128,51 @@ class BackendSpec:
         module, _, attr = target.partition(":")
         try:
             return getattr(importlib.import_module(module), attr)
-        except ImportError as exc:
-            raise ValueError(str(exc)) from None
+        except (ImportError, AttributeError) as exc:
+            raise ValueError(f"backend {self.method!r}: cannot load {target!r}: {exc}") from None
 
 
 REGISTRY: dict[str, BackendSpec] = {}
-"""Every known method by name, in the order of the help texts."""
+"""Every known method by name, in the order of the help texts (read it through
+:func:`registry`, which first adds the methods of the entry points)."""
+
+ENTRY_POINT_GROUP = "footstep_opt.backends"
+"""Entry point group of the backend methods that installed distributions add."""
+
+_ENTRY_POINTS_READ = False
+
+
+def registry() -> dict[str, BackendSpec]:
+    """:data:`REGISTRY` with the methods of the :data:`ENTRY_POINT_GROUP` entry points."""
+    load_entry_points()
+    return REGISTRY
+
+
+def load_entry_points() -> list[str]:
+    """Register the methods that installed distributions declare in the entry point group
+    :data:`ENTRY_POINT_GROUP`, once per process; returns the methods added.
+
+    Each entry point names a method (its name) and its class or factory (its value,
+    ``"module:attribute"``, imported when a backend of the method is first built); the
+    method takes no QP solver in its names (for ``-<qp>`` names, call
+    :func:`register_backend` with ``qp="required"``). An entry point with a bad or taken
+    name is skipped with a warning that names it.
+    """
+    global _ENTRY_POINTS_READ
+    if _ENTRY_POINTS_READ:
+        return []
+    _ENTRY_POINTS_READ = True
+    added = []
+    for ep in importlib.metadata.entry_points(group=ENTRY_POINT_GROUP):
+        try:
+            if not ep.attr:
+                raise ValueError(f"value {ep.value!r} is not 'module:attribute'")
+            _register(ep.name, f"{ep.module}:{ep.attr}")
+        except ValueError as exc:
+            warnings.warn(f"entry point {ep.name!r} of {ENTRY_POINT_GROUP}: {exc}", stacklevel=2)
+            continue
+        added.append(ep.name)
+    return added
 
 _METHOD = re.compile(r"[a-z][a-z0-9]*(?:-[a-z0-9]+)*")
 
@@ -158,6 +202,22 @@ def register_backend(
     Raises ``ValueError`` for a method name outside ``[a-z0-9-]``, one ending in ``-rti``,
     or one already registered.
     """
+    load_entry_points()
+    return _register(method, cls, qp=qp, qp_solvers=qp_solvers, rti=rti,
+                     partitions=partitions, via=via, variants=variants)  # fmt: skip
+
+
+def _register(
+    method: str,
+    cls: type | str | Callable[..., Any],
+    *,
+    qp: QPUse = "no",
+    qp_solvers: tuple[str, ...] | None = None,
+    rti: bool = False,
+    partitions: bool = False,
+    via: QPVia = "engine",
+    variants: Mapping[str, Any] | None = None,
+) -> BackendSpec:
     if not _METHOD.fullmatch(method) or method.endswith("-rti"):
         raise ValueError(f"bad backend method name {method!r} (lower case, digits and '-')")
     if method in REGISTRY:
@@ -177,7 +237,7 @@ def _qp_solver_names() -> list[str]:
 
 def backend_patterns() -> list[str]:
     """Every accepted backend name as a pattern (``<qp>``: a QP solver, ``<K>``: an integer)."""
-    return [spec.pattern() for spec in REGISTRY.values()]
+    return [spec.pattern() for spec in registry().values()]
 
 
 def grammar() -> str:
@@ -225,7 +285,7 @@ def parse_backend_name(name: str) -> BackendName:
     base = name[:-4] if rti else name
     qps = _qp_solver_names()
     # Longest method first: ``mccormick-polished-daqp`` is not ``mccormick`` + a solver.
-    for spec in sorted(REGISTRY.values(), key=lambda s: -len(s.method)):
+    for spec in sorted(registry().values(), key=lambda s: -len(s.method)):
         parsed = _match(spec, base, rti, qps)
         if parsed is not None:
             return parsed
@@ -258,7 +318,7 @@ def on_qp_solver(name: str, qp_solver: str) -> str:
         parsed = parse_backend_name(name)
     except ValueError:
         parsed = None
-    spec = REGISTRY[parsed.method] if parsed is not None else None
+    spec = registry()[parsed.method] if parsed is not None else None
     if spec is None or spec.qp == "no" or spec.qp_solvers is not None:
         raise ValueError(f"backend {name!r} solves no QP: --qp-solver does not apply to it")
     return str(dataclasses.replace(parsed, qp_solver=qp_solver))
@@ -266,31 +326,31 @@ def on_qp_solver(name: str, qp_solver: str) -> str:
 
 def _register_builtins() -> None:
     s = "footstep_opt.solvers."
-    register_backend("ipopt", s + "ipopt:IpoptBackend")
-    register_backend(
+    _register("ipopt", s + "ipopt:IpoptBackend")
+    _register(
         "sqp", s + "sqp:SQPBackend", qp="required", rti=True,
         variants={"osqp": s + "sqp:SQPOSQP", "clarabel": s + "sqp:SQPClarabel"},
     )  # fmt: skip
-    register_backend(
+    _register(
         "mccormick", s + "mccormick:McCormickBackend", qp="required",
         variants={"osqp": s + "mccormick:McCormickOSQP",
                   "clarabel": s + "mccormick:McCormickClarabel"},
     )  # fmt: skip
-    register_backend("fixed-timing", s + "fixed_timing:FixedTimingOSQP", qp="required")
-    register_backend("bnb", s + "bnb:BranchAndBound", qp="optional", via="option")
-    register_backend("mccormick-polished", s + "bnb:PolishedMcCormick", qp="required")
-    register_backend(
+    _register("fixed-timing", s + "fixed_timing:FixedTimingOSQP", qp="required")
+    _register("bnb", s + "bnb:BranchAndBound", qp="optional", via="option")
+    _register("mccormick-polished", s + "bnb:PolishedMcCormick", qp="required")
+    _register(
         "mccormick-obbt", s + "relaxations:McCormickOBBT", qp="required", via="option"
     )
-    register_backend(
+    _register(
         "mccormick-pw", s + "relaxations:PiecewiseMcCormick", qp="required", partitions=True,
         via="option",
     )  # fmt: skip
-    register_backend("lagrangian", s + "relaxations:LagrangianBound", qp="required", via="option")
-    register_backend("alip-qp", s + "alip_qp:ALIPQP")
-    register_backend("scip", s + "scip:SCIPBackend", via="name")  # no QP: ignores qp_solver
+    _register("lagrangian", s + "relaxations:LagrangianBound", qp="required", via="option")
+    _register("alip-qp", s + "alip_qp:ALIPQP")
+    _register("scip", s + "scip:SCIPBackend", via="name")  # no QP: ignores qp_solver
     # The SDP's conic solver: Clarabel, or SCS (``shor-scs``).
-    register_backend(
+    _register(
         "shor", s + "shor:shor_backend", qp="optional", qp_solvers=("scs",), via="name"
     )
 
