@@ -1,4 +1,5 @@
-"""Sub-commands that run closed-loop episodes: ``run``, ``sweep``, ``viability``, ``plot``."""
+"""Sub-commands that run closed-loop episodes: ``run``, ``sweep``, ``merge``, ``viability``,
+``plot``."""
 
 from __future__ import annotations
 
@@ -66,8 +67,20 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--scheduler", default="local-cluster", help="dask scheduler address, or local-cluster"
     )
+    p.add_argument(
+        "--shard",
+        default=None,
+        metavar="I/N",
+        help="run only shard I of N (0 <= I < N): the episodes whose index in the sweep's "
+        "order is I mod N, for array jobs; join the shard folders with footstep-opt merge",
+    )
     p.add_argument("--out", required=True)
     p.set_defaults(func=cmd_sweep)
+
+    p = sub.add_parser("merge", help="join the shard folders of one sweep into a sweep folder")
+    p.add_argument("shards", nargs="+", metavar="SHARD_DIR", help="the N folders of sweep --shard")
+    p.add_argument("--out", required=True, help="the merged sweep folder (new)")
+    p.set_defaults(func=cmd_merge)
 
     p = sub.add_parser("viability", help="full-preview oracle: is each seed crossable?")
     p.add_argument("--profile", default="II")
@@ -225,9 +238,27 @@ def sweep_specs(args: argparse.Namespace) -> list:
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
-    from footstep_opt.experiments.sweep import format_aggregate, run_sweep
+    from footstep_opt.experiments.sweep import (
+        ShardError,
+        WorkerMismatch,
+        format_aggregate,
+        parse_shard,
+        run_sweep,
+        select_shard,
+        shard_manifest,
+    )
 
     specs = sweep_specs(args)
+    manifest = None
+    if args.shard is not None:
+        try:
+            index, count = parse_shard(args.shard)
+        except ShardError as exc:
+            raise err(str(exc)) from None
+        manifest = shard_manifest(specs, index, count)
+        specs = select_shard(specs, index, count)
+        if not specs:
+            raise err(f"--shard {args.shard}: the sweep has only {manifest['episodes']} episodes")
     models: dict = {}  # every episode is checked and built before anything runs
     episodes = [episode_from(x, models) for x in specs]
     planners = {}
@@ -257,13 +288,30 @@ def cmd_sweep(args: argparse.Namespace) -> int:
             engine=args.engine,
             address=args.scheduler,
             progress=True,
+            manifest=manifest,
         )
-    except SweepLocked as exc:
+    except (SweepLocked, ShardError) as exc:
         raise err(f"--out {exc}") from None
+    except WorkerMismatch as exc:
+        raise err(f"--engine dask: {exc}") from None
     table = format_aggregate(doc)
     write_atomic(Path(args.out) / "aggregate.md", table + "\n")
     print(table)
     print(f"-> {Path(args.out) / 'episodes.csv'}, {Path(args.out) / 'aggregate.json'}")
+    return 0
+
+
+def cmd_merge(args: argparse.Namespace) -> int:
+    from footstep_opt.experiments.sweep import ShardError, format_aggregate, merge_shards
+
+    try:
+        doc = merge_shards(args.shards, args.out)
+    except ShardError as exc:
+        raise err(str(exc)) from None
+    print(format_aggregate(doc))
+    n = sum(g["episodes"] for g in doc["groups"])
+    print(f"{len(args.shards)} shards, {n} episodes -> {Path(args.out) / 'episodes.csv'}, "
+          f"{Path(args.out) / 'aggregate.json'}")  # fmt: skip
     return 0
 
 

@@ -15,17 +15,30 @@ id of the sweep working in the directory: a second sweep on it is refused
 
 Engines: ``local`` (a process pool on this machine, the default) or ``dask`` (an existing
 Dask distributed cluster given by its scheduler address, or ``local-cluster`` to start a
-local one), for sweeps that outgrow one machine.
+local one), for sweeps that outgrow one machine (docs/cluster.md). A task carries its
+episode by content: the course (profile file read and laid out on the driver) and the
+loop model (model file read on the driver) travel inside the
+:class:`~footstep_opt.experiments.spec.Episode`, so no worker opens a user's file and a
+relative path means the driver's working directory. Before any task, every Dask worker's
+software stack is compared with the driver's (:func:`check_workers`): a mismatch is one
+error (:class:`WorkerMismatch`) and nothing runs.
+
+Shards: :func:`select_shard` takes shard ``i`` of ``n`` of a sweep's episodes (every
+episode whose index in the sweep's order is ``i`` mod ``n``); a shard's folder holds its
+``shard.json`` (:func:`shard_manifest`), and :func:`merge_shards` joins the shard folders
+into one sweep folder, the same as the unsharded sweep's.
 """
 
 from __future__ import annotations
 
 import csv
+import hashlib
 import io
 import itertools
 import json
 import math
 import os
+import platform
 import sys
 from collections.abc import Iterable, Iterator
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -57,6 +70,8 @@ ROW_FIELDS = [
 rows written before the column existed)."""
 GROUP_KEYS = ("planner", "backend", "profile", "horizon", "options")
 LOCK_NAME = ".sweep.lock"
+SHARD_NAME = "shard.json"
+"""A shard folder's manifest (:func:`shard_manifest`)."""
 CALLS_DIR = "calls"
 """Sub-folder of a sweep with the planner calls of each pushed episode
 (``calls/<key>.csv``, :func:`calls_path`), read by ``footstep-opt recover``."""
@@ -306,6 +321,74 @@ def _iter_local(episodes: list[Episode], workers: int) -> Iterator[dict[str, Any
             yield f.result()
 
 
+class WorkerMismatch(RuntimeError):
+    """A Dask worker's software stack differs from the driver's (:func:`check_workers`)."""
+
+
+STACK_PACKAGES = ("numpy", "scipy", "casadi", "osqp", "clarabel", "daqp", "mujoco", "numba")
+"""The libraries whose versions a worker must share with the driver."""
+
+
+def stack_versions() -> dict[str, str | None]:
+    """What a worker must share with the driver: the footstep_opt version and git commit
+    (None outside a git checkout), the Python version (major.minor) and the versions of
+    :data:`STACK_PACKAGES` (None when not installed)."""
+    from importlib import metadata
+
+    prov = provenance()
+    out: dict[str, str | None] = {
+        "footstep_opt": prov["footstep_opt"],
+        "footstep_opt commit": prov["git_commit"],
+        "python": ".".join(platform.python_version_tuple()[:2]),
+    }
+    for name in STACK_PACKAGES:
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            out[name] = None
+    return out
+
+
+def stack_mismatch(driver: dict[str, Any], worker: dict[str, Any]) -> list[str]:
+    """The differences ``name worker-version (driver driver-version)`` of two
+    :func:`stack_versions`; the git commit is compared only when both sides have one (a
+    worker may run an installed wheel of the same version)."""
+    diff = []
+    for k, v in driver.items():
+        w = worker.get(k)
+        if k == "footstep_opt commit" and (v is None or w is None):
+            continue
+        if w != v:
+            diff.append(f"{k} {w} (driver {v})")
+    return diff
+
+
+def check_workers(client: Any) -> int:
+    """Compare every worker of a Dask ``client`` with the driver (:func:`stack_versions`);
+    returns the number of workers.
+
+    Raises
+    ------
+    WorkerMismatch
+        A worker whose stack differs, naming it and the differences; or no worker.
+    """
+    versions = client.run(stack_versions)
+    if not versions:
+        raise WorkerMismatch("the Dask cluster has no worker")
+    mine = stack_versions()
+    bad = []
+    for addr, theirs in sorted(versions.items()):
+        diff = stack_mismatch(mine, theirs)
+        if diff:
+            bad.append(f"{addr}: " + ", ".join(diff))
+    if bad:
+        raise WorkerMismatch(
+            "Dask workers differ from this machine's software (install the same versions "
+            "there): " + "; ".join(bad)
+        )
+    return len(versions)
+
+
 def _iter_dask(episodes: list[Episode], workers: int, address: str) -> Iterator[dict[str, Any]]:
     try:
         from dask.distributed import Client, LocalCluster
@@ -323,6 +406,7 @@ def _iter_dask(episodes: list[Episode], workers: int, address: str) -> Iterator[
     else:
         client = Client(address)
     try:
+        check_workers(client)
         futs = client.map(_run_row, episodes, pure=False)
         for f in dask_completed(futs):
             yield f.result()
@@ -339,13 +423,19 @@ def run_sweep(
     engine: str = "local",
     address: str = "local-cluster",
     progress: bool = True,
+    manifest: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """Run (or resume) a sweep of prepared episodes
-    (:func:`~footstep_opt.experiments.spec.prepare_all`); returns the aggregate document."""
+    (:func:`~footstep_opt.experiments.spec.prepare_all`); returns the aggregate document.
+
+    ``manifest``: the :func:`shard_manifest` of a shard, written to ``DIR/shard.json``
+    (refused when the folder holds another shard's)."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     lock = acquire_lock(out)
     try:
+        if manifest is not None:
+            _write_manifest(out, manifest)
         return _run_locked(episodes, out, workers, engine, address, progress)
     finally:
         release_lock(lock)
@@ -552,3 +642,167 @@ def failure_label(fs: dict[str, Any] | None) -> str:
     if not fs:
         return "-"
     return f"{fs['median']:g} [{fs['min']}, {fs['max']}]"
+
+
+# ---------------------------------------------------------------------------------------
+# Shards
+# ---------------------------------------------------------------------------------------
+
+
+class ShardError(ValueError):
+    """A bad ``--shard`` or a set of shard folders that does not make one sweep."""
+
+
+def parse_shard(text: str) -> tuple[int, int]:
+    """``"i/n"`` (``0 <= i < n``, ``n`` at most :data:`MAX_SHARDS`) as ``(i, n)``."""
+    try:
+        a, b = text.split("/")
+        i, n = int(a), int(b)
+    except ValueError:
+        raise ShardError(f"--shard: expected i/n (e.g. 0/4), got {text!r}") from None
+    if not 1 <= n <= MAX_SHARDS or not 0 <= i < n:
+        raise ShardError(f"--shard: expected i/n with 0 <= i < n <= {MAX_SHARDS}, got {text!r}")
+    return i, n
+
+
+MAX_SHARDS = 100_000
+"""Largest shard count of ``--shard i/n``."""
+
+
+def _key_text(key: tuple) -> str:
+    return json.dumps([list(kv) for kv in key], separators=(",", ":"))
+
+
+def sweep_id(specs: list[EpisodeSpec]) -> str:
+    """SHA-256 of the sweep's episode keys in order: the same for every shard of one sweep."""
+    h = hashlib.sha256()
+    for s in specs:
+        h.update(_key_text(s.key()).encode() + b"\n")
+    return h.hexdigest()
+
+
+def select_shard(specs: list[EpisodeSpec], index: int, count: int) -> list[EpisodeSpec]:
+    """Shard ``index`` of ``count``: the episodes whose position in ``specs`` (the sweep's
+    order, :func:`expand`) is ``index`` mod ``count``."""
+    if not 0 <= index < count:
+        raise ShardError(f"shard {index}/{count}: expected 0 <= i < n")
+    return specs[index::count]
+
+
+def shard_manifest(specs: list[EpisodeSpec], index: int, count: int) -> dict[str, Any]:
+    """``shard.json`` of shard ``index`` of ``count`` of the sweep ``specs`` (all of it):
+    ``shard``, ``shards``, ``episodes`` (of the whole sweep), ``sweep_id``
+    (:func:`sweep_id`) and ``positions``: ``[position in the sweep, episode key]`` of the
+    shard's episodes."""
+    return {
+        "shard": index,
+        "shards": count,
+        "episodes": len(specs),
+        "sweep_id": sweep_id(specs),
+        "positions": [[i, _key_text(specs[i].key())] for i in range(index, len(specs), count)],
+    }
+
+
+def _write_manifest(out: Path, manifest: dict[str, Any]) -> None:
+    path = out / SHARD_NAME
+    if path.exists():
+        try:
+            old = json.loads(path.read_text())
+        except (OSError, json.JSONDecodeError):
+            old = None
+        if not isinstance(old, dict) or any(
+            old.get(k) != manifest[k] for k in ("shard", "shards", "sweep_id")
+        ):
+            raise ShardError(
+                f"{out}: holds another shard or sweep ({path}); use another --out"
+            )
+    elif (out / "episodes.csv").exists():
+        raise ShardError(f"{out}: holds an unsharded sweep; use another --out for a shard")
+    write_atomic(path, json.dumps(manifest))
+
+
+def _read_lines(csv_path: Path) -> tuple[str, list[str]]:
+    """The header line and the row lines of an ``episodes.csv`` (one physical line per row)."""
+    data = csv_path.read_bytes()
+    if not data:
+        raise ShardError(f"{csv_path}: empty")
+    # rows end in "\n" only (values escape it): other line breaks stay inside their row
+    lines = [ln.decode("utf-8") + "\n" for ln in data.rstrip(b"\n").split(b"\n")]
+    return lines[0], [ln for ln in lines[1:] if ln.strip()]
+
+
+def merge_shards(dirs: list[str | Path], out_dir: str | Path) -> dict[str, Any]:
+    """Join shard folders (``sweep --shard i/n``) into the sweep folder ``out_dir``.
+
+    Checks that the folders are the ``n`` shards of one sweep (same ``sweep_id``, every
+    shard once) and that each shard is complete (a row for every one of its episodes).
+    Writes ``episodes.csv``: the shards' header and, per episode, its final row (the last
+    successful one, else the last error; :func:`final_rows`) copied byte for byte, in the
+    sweep's order (the order an unsharded sweep with one worker writes them); and
+    ``aggregate.json`` / ``aggregate.md`` computed from those rows as a sweep computes
+    them. Returns the aggregate document.
+
+    Raises
+    ------
+    ShardError
+        Missing, repeated or foreign shards, an incomplete shard, different headers, or an
+        ``out_dir`` that already holds a sweep.
+    """
+    out = Path(out_dir)
+    if (out / "episodes.csv").exists() or (out / SHARD_NAME).exists():
+        raise ShardError(f"--out {out}: already holds a sweep; merge into a new folder")
+    manifests = []
+    for d in map(Path, dirs):
+        try:
+            m = json.loads((d / SHARD_NAME).read_text())
+        except (OSError, json.JSONDecodeError) as exc:
+            raise ShardError(f"{d}: no readable {SHARD_NAME} (not a shard folder): {exc}") from None
+        manifests.append((d, m))
+    first = manifests[0][1]
+    n = first["shards"]
+    seen: dict[int, Path] = {}
+    for d, m in manifests:
+        if m.get("sweep_id") != first["sweep_id"] or m.get("shards") != n:
+            raise ShardError(f"{d}: a shard of another sweep than {manifests[0][0]}")
+        if m["shard"] in seen:
+            raise ShardError(f"{d}: shard {m['shard']}/{n} given twice (also {seen[m['shard']]})")
+        seen[m["shard"]] = d
+    missing = sorted(set(range(n)) - set(seen))
+    if missing:
+        raise ShardError(f"shards missing: {', '.join(f'{i}/{n}' for i in missing)}")
+    header = None
+    placed: list[tuple[int, str, dict[str, str]]] = []
+    for d, m in manifests:
+        csv_path = d / "episodes.csv"
+        if not csv_path.exists():
+            raise ShardError(f"{d}: no episodes.csv (shard {m['shard']}/{n} has not run)")
+        h, lines = _read_lines(csv_path)
+        if header is None:
+            header = h
+        elif h != header:
+            raise ShardError(f"{d}: episodes.csv has other columns than the other shards'")
+        names = next(csv.reader([h]))
+        pos = {k: i for i, k in m["positions"]}
+        final: dict[str, tuple[str, dict[str, str]]] = {}
+        for ln in lines:
+            row = dict(zip(names, next(csv.reader([ln])), strict=False))
+            k = _key_text(_row_key(row))
+            if k not in pos:
+                continue
+            if k not in final or not row.get("error") or final[k][1].get("error"):
+                final[k] = (ln, row)
+        absent = len(pos) - len(final)
+        if absent:
+            raise ShardError(
+                f"{d}: shard {m['shard']}/{n} is incomplete ({absent} of {len(pos)} episodes "
+                "missing); run its sweep command again to resume it"
+            )
+        placed += [(pos[k], ln, row) for k, (ln, row) in final.items()]
+    placed.sort(key=lambda t: t[0])
+    out.mkdir(parents=True, exist_ok=True)
+    write_atomic(out / "episodes.csv", (header or "") + "".join(ln for _, ln, _ in placed))
+    doc = aggregate([row for _, _, row in placed])
+    doc["provenance"] = provenance()
+    write_atomic(out / "aggregate.json", json.dumps(doc, indent=2))
+    write_atomic(out / "aggregate.md", format_aggregate(doc) + "\n")
+    return doc
