@@ -38,6 +38,7 @@ EFFECTIVE = {
     ("run", "--qp-weights"): "tuned",
     ("run", "--qp-target"): "the tuned selection's (gait)",
     ("sweep", "--trials"): "1 (trial 0 only)",
+    ("sweep", "--shard"): "the whole sweep",
     ("compare", "--L"): "the profile's",
     ("compare", "--W"): "the profile's",
     ("compare", "--steps"): "every stone",

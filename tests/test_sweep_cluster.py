@@ -234,3 +234,34 @@ def _fake_numpy_version() -> None:
         return {**real(), "numpy": "0.0.0"}
 
     sweep.stack_versions = fake
+
+
+def test_an_episode_carries_its_files_by_content(tmp_path, monkeypatch):
+    """What a task sends is the episode with its profile file's course and its model file's
+    model already read: unpickled where the relative paths name nothing (another working
+    directory, the files gone), it builds the same course and planner."""
+    import pickle
+
+    import numpy as np
+
+    from footstep_opt.sim.calibration import MODEL_TOML
+
+    here = tmp_path / "here"
+    here.mkdir()
+    shutil.copy(Path(sw.__file__).parents[1] / "profiles" / "zigzag.toml", here / "p.toml")
+    shutil.copy(MODEL_TOML, here / "m.toml")
+    monkeypatch.chdir(here)
+    (ep,) = prepare_all([EpisodeSpec(sim="mujoco", profile="p.toml", model="m.toml",
+                                     backend="sqp-osqp", steps=3)])  # fmt: skip
+    blob = pickle.dumps(ep)
+    shutil.rmtree(here)
+    there = tmp_path / "there"
+    there.mkdir()
+    monkeypatch.chdir(there)
+    got = pickle.loads(blob)
+    assert got.spec.profile == "p.toml" and got.spec.model == "m.toml"  # labels only
+    assert [t.center.tolist() for t in got.course.targets] == [
+        t.center.tolist() for t in ep.course.targets
+    ]
+    assert np.array_equal(got.model.dcm_height, ep.model.dcm_height)
+    assert got.planner().horizon == 4
