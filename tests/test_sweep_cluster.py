@@ -265,3 +265,23 @@ def test_an_episode_carries_its_files_by_content(tmp_path, monkeypatch):
     ]
     assert np.array_equal(got.model.dcm_height, ep.model.dcm_height)
     assert got.planner().horizon == 4
+
+
+@pytest.mark.closed_loop
+def test_merge_keeps_the_planner_calls_of_pushed_episodes(tmp_path):
+    """A pushed sweep keeps each episode's planner calls in ``calls/``: the merged folder
+    has the same files, with the same content, as the unsharded sweep's."""
+    args = ["sweep", "--profile", "II", "--seeds", "0:3", "--steps", "3", "--backend",
+            "sqp-osqp", "--pushes", "random:1:20:40"]  # fmt: skip
+    assert main([*args, "--out", str(tmp_path / "full")]) == 0
+    for i in range(2):
+        assert main([*args, "--shard", f"{i}/2", "--out", str(tmp_path / f"s{i}")]) == 0
+    assert main(["merge", str(tmp_path / "s0"), str(tmp_path / "s1"),
+                 "--out", str(tmp_path / "m")]) == 0  # fmt: skip
+
+    def calls(d: Path) -> dict[str, str]:
+        return {p.name: p.read_text() for p in sorted((d / "calls").glob("*.csv"))}
+
+    full = calls(tmp_path / "full")
+    assert len(full) == 3
+    assert calls(tmp_path / "m") == full

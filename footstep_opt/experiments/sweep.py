@@ -738,9 +738,10 @@ def merge_shards(dirs: list[str | Path], out_dir: str | Path) -> dict[str, Any]:
     shard once) and that each shard is complete (a row for every one of its episodes).
     Writes ``episodes.csv``: the shards' header and, per episode, its final row (the last
     successful one, else the last error; :func:`final_rows`) copied byte for byte, in the
-    sweep's order (the order an unsharded sweep with one worker writes them); and
-    ``aggregate.json`` / ``aggregate.md`` computed from those rows as a sweep computes
-    them. Returns the aggregate document.
+    sweep's order (the order an unsharded sweep with one worker writes them); the planner
+    calls of its pushed episodes (``calls/``, :func:`calls_path`); and ``aggregate.json`` /
+    ``aggregate.md`` computed from those rows as a sweep computes them. Returns the
+    aggregate document.
 
     Raises
     ------
@@ -772,6 +773,7 @@ def merge_shards(dirs: list[str | Path], out_dir: str | Path) -> dict[str, Any]:
         raise ShardError(f"shards missing: {', '.join(f'{i}/{n}' for i in missing)}")
     header = None
     placed: list[tuple[int, str, dict[str, str]]] = []
+    calls: list[tuple[Path, tuple]] = []  # the shards' calls files (pushed episodes)
     for d, m in manifests:
         csv_path = d / "episodes.csv"
         if not csv_path.exists():
@@ -798,8 +800,16 @@ def merge_shards(dirs: list[str | Path], out_dir: str | Path) -> dict[str, Any]:
                 "missing); run its sweep command again to resume it"
             )
         placed += [(pos[k], ln, row) for k, (ln, row) in final.items()]
+        for _, row in final.values():
+            key = _row_key(row)
+            if calls_path(d, key).exists():
+                calls.append((calls_path(d, key), key))
     placed.sort(key=lambda t: t[0])
     out.mkdir(parents=True, exist_ok=True)
+    for src, key in calls:
+        dst = calls_path(out, key)
+        dst.parent.mkdir(parents=True, exist_ok=True)
+        write_atomic(dst, src.read_text(encoding="utf-8"))
     write_atomic(out / "episodes.csv", (header or "") + "".join(ln for _, ln, _ in placed))
     doc = aggregate([row for _, _, row in placed])
     doc["provenance"] = provenance()
