@@ -36,6 +36,7 @@ nav:
   - ALIP-QP baseline: baseline.md
   - Courses: courses.md
   - Closed loops: loops.md
+  - Recoverability of pushes: recovery.md
   - Sweeps on a cluster: cluster.md
   - Design decisions: decisions.md
   - Results: results.md

@@ -25,6 +25,9 @@ The loops (docs/loops.md)
     :mod:`~footstep_studies.arm_clearance` (the arms' contact pairs),
     :mod:`~footstep_studies.residual_floor` (the model residual),
     :mod:`~footstep_studies.trial_agreement` (do perturbed trials keep trial 0's outcome?).
+Recoverability of pushes (docs/recovery.md)
+    :mod:`~footstep_studies.push_recovery_tuning` (planner settings on the pushed tuning
+    courses, judged by the recoverability oracle).
 Reproducing (docs/reproducing.md)
     :mod:`~footstep_studies.same_episodes` (two sets of outputs: the same simulation?).
 """
