@@ -262,10 +262,10 @@ def test_a_study_key_that_is_no_sweep_option_is_refused(tmp_path: Path, capsys) 
 
 
 def _commands(text: str, label: str) -> list[str]:
-    """The study commands (sweep, bench, certify, viability) after ``label`` with their
+    """The study commands (sweep, bench, certify, viability, recover) after ``label`` with their
     ``--out`` dropped."""
     out = []
-    kinds = "sweep|bench|certify|viability"
+    kinds = "sweep|bench|certify|viability|recover"
     for m in re.finditer(rf"^{label}: `(footstep-opt (?:{kinds}) [^`]*)`", text, re.M):
         argv = shlex.split(m.group(1))
         i = argv.index("--out")
@@ -335,6 +335,22 @@ planner = "mpc"
 backend = "sqp-osqp"
 seeds = "0:1"
 trials = 2
+
+[[study]]
+name = "tiny_pushed"
+title = "ROM, two seeds, two random pushes"
+sim = "rom"
+profile = "II"
+planner = "mpc"
+backend = "sqp-osqp"
+seeds = "3:5"
+pushes = "random:2:25:100"
+
+[[study]]
+name = "tiny_recover"
+title = "Recoverability of the pushed states, two seeds"
+command = "recover"
+from = "tiny_pushed"
 """
 
 
@@ -342,7 +358,17 @@ def test_each_kind_of_study_parses_and_validates_against_its_command(tmp_path: P
     path = tmp_path / "studies.toml"
     path.write_text(KINDS_TOML)
     by = {s.name: s for s in load_studies(path)}
-    assert [s.kind for s in by.values()] == ["bench", "certify", "viability", "sweep"]
+    assert [s.kind for s in by.values()] == [
+        "bench",
+        "certify",
+        "viability",
+        "sweep",
+        "sweep",
+        "recover",
+    ]
+    assert by["tiny_recover"].command("O") == (
+        "footstep-opt recover --from O/tiny_pushed --out O/tiny_recover"
+    )
     assert by["tiny_bench"].command("O") == (
         "footstep-opt bench --instances 3 --seed 7 --scaling-instances 2 --qp-solvers '' "
         "--out O/tiny_bench"
@@ -448,6 +474,15 @@ def test_the_tables_of_bench_certify_and_viability_come_from_their_outputs(
     sweep = _block(text, "ROM, one seed, two trials")
     assert "| mpc/sqp-osqp II default | 1 | 1 | 1/1 | 1/1 | 1/1 | 1/1 |" in sweep
     assert "solve median / p99 (ms)" in sweep
+    rec = _block(text, "Recoverability of the pushed states, two seeds")
+    doc = json.loads((out / "tiny_recover" / "recover.json").read_text())
+    g = doc["groups"][0]
+    assert g["episodes"] == 2 and g["pushed"] == 2 and g["disagreements"] == 0
+    row = (
+        f"| rom | mpc | sqp-osqp | 4 | pushes=random:2:25:100 | 2 | {g['recoverable']} | "
+        f"{g['unrecoverable']} | {g['unknown']} |"
+    )
+    assert row in rec and "Command: `footstep-opt recover --from " in rec
 
 
 def test_a_finished_bench_certify_or_viability_is_not_run_again(kinds_report: Path, capsys) -> None:
