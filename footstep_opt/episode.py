@@ -508,6 +508,32 @@ def _fmt(v: Any) -> Any:
     return v
 
 
+def csv_bool(v: Any) -> int:
+    """A boolean as every CSV file of the project writes it: ``1`` or ``0``."""
+    return int(bool(v))
+
+
+def read_bool(text: Any) -> bool | None:
+    """A boolean CSV cell read back: ``1``/``0`` (the project's files) or ``True``/``False``
+    (any case; files written before the booleans were 0/1); None for an empty cell.
+
+    Raises
+    ------
+    ValueError
+        For any other text.
+    """
+    if isinstance(text, bool):
+        return text
+    t = "" if text is None else str(text).strip().lower()
+    if t in ("", "none", "nan"):
+        return None
+    if t in ("1", "true", "1.0"):
+        return True
+    if t in ("0", "false", "0.0"):
+        return False
+    raise ValueError(f"not a boolean: {text!r}")
+
+
 def fmt_optional(v: float | None, spec: str = "{:.4f}") -> str:
     """``spec.format(v)``, or ``-`` for a missing value (tables of results)."""
     return spec.format(v) if v is not None else "-"

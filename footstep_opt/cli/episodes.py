@@ -277,7 +277,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     for note in seed_free_notes(episodes):
         print(note, file=sys.stderr)
     from footstep_opt.episode import write_atomic
-    from footstep_opt.experiments.sweep import SweepLocked
+    from footstep_opt.experiments.sweep import SweepFolderError, SweepLocked
 
     print(f"{len(specs)} episodes -> {args.out}", file=sys.stderr)
     try:
@@ -290,7 +290,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
             progress=True,
             manifest=manifest,
         )
-    except (SweepLocked, ShardError) as exc:
+    except (SweepLocked, ShardError, SweepFolderError) as exc:
         raise err(f"--out {exc}") from None
     except WorkerMismatch as exc:
         raise err(f"--engine dask: {exc}") from None

@@ -234,7 +234,7 @@ def run_report(
     returns per study ``wall_s`` and ``workers``, for a sweep ``episodes`` and ``run`` (the
     episodes this call ran, not resumed from the folder), for another kind ``ran``."""
     from footstep_opt.experiments.report import KINDS
-    from footstep_opt.experiments.sweep import read_rows
+    from footstep_opt.experiments.sweep import _row_key, read_rows
 
     log = log or sys.stderr
     for s in studies:  # every selected study is checked before anything runs
@@ -243,14 +243,16 @@ def run_report(
     for i, s in enumerate(studies, 1):
         print(f"[{i}/{len(studies)}] {s.name}: {s.command(out, quick)}", file=log, flush=True)
         csv_path = Path(out) / s.name / "episodes.csv"
-        before = len(read_rows(csv_path)) if s.kind == "sweep" else 0
+        done = {_row_key(r) for r in read_rows(csv_path) if not r.get("error")}
         t0 = time.perf_counter()
         doc = run_study(s, out, quick, workers)
         w = s.workers(workers) if "workers" in KINDS[s.kind].runner else 1
         stat: dict[str, Any] = {"workers": w}
         if s.kind == "sweep":
             n = sum(g["episodes"] for g in doc["groups"])
-            ran = len(read_rows(csv_path)) - before
+            # the sweep runs exactly its episodes not done before (errored ones again)
+            keys = {x.key() for x in sweep_specs(parse_command(s, out, quick))}
+            ran = len(keys - done)
             stat |= {"episodes": n, "run": ran}
             what = f"{n} episodes ({ran} run, the rest resumed), {len(doc['groups'])} groups"
         else:

@@ -48,16 +48,15 @@ def _sweeps(folder: Path) -> dict[str, Path]:
 
 def _episode_key(row: dict[str, Any]) -> tuple:
     """The episode's spec and trial (empty, in files written before trials: trial 0)."""
-    key = tuple((k, v) for k, v in sorted(row.items()) if k.startswith("spec_"))
-    return (*key, ("trial", row.get("trial") or "0"))
+    from footstep_opt.experiments.sweep import _row_key
+
+    return _row_key(row)
 
 
 def _failure_step(row: dict[str, Any]) -> Any:
-    try:
-        f = json.loads(row.get("failure") or "null")
-    except json.JSONDecodeError:
-        return row.get("failure")
-    return f.get("step") if isinstance(f, dict) else None
+    from footstep_opt.experiments.sweep import failure_step
+
+    return failure_step(row)
 
 
 def _rmse(row: dict[str, Any]) -> float | None:
@@ -94,8 +93,10 @@ def _differs(a: dict[str, Any], b: dict[str, Any] | None) -> str | None:
     if b is None:
         return "no row in B"
     out = []
-    if str(a.get("completed")) != str(b.get("completed")):
-        out.append(f"completed {a.get('completed')} / {b.get('completed')}")
+    from footstep_opt.experiments.sweep import completed
+
+    if completed(a) != completed(b):
+        out.append(f"completed {completed(a)} / {completed(b)}")
     fa, fb = _failure_step(a), _failure_step(b)
     if fa != fb:
         out.append(f"failure step {fa} / {fb}")
@@ -106,10 +107,12 @@ def _differs(a: dict[str, Any], b: dict[str, Any] | None) -> str | None:
 
 
 def _describe(row: dict[str, Any]) -> str:
-    text = f"{row.get('spec_profile')} seed {row.get('spec_seed')}"
-    if row.get("spec_L") not in (None, "", "None"):
-        text += f" L={row.get('spec_L')} W={row.get('spec_W')}"
-    if row.get("spec_ankle") == "True":
+    from footstep_opt.episode import read_bool
+
+    text = f"{row.get('profile')} seed {row.get('seed')}"
+    if row.get("L_m") not in (None, "", "None"):
+        text += f" L={row.get('L_m')} W={row.get('W_m')}"
+    if read_bool(row.get("ankle")):
         text += " ankle on"
     if row.get("trial") not in (None, "", "0"):  # trial 0 is the episode itself
         text += f" trial {row.get('trial')}"

@@ -369,9 +369,11 @@ def group_key(row: dict[str, Any]) -> tuple:
 
 def rmse_by_group(rows: list[dict[str, Any]]) -> dict[tuple, list[float]]:
     """The completed episodes' ``rmse_m`` per group key."""
+    from footstep_opt.experiments.sweep import completed
+
     out: dict[tuple, list[float]] = {}
     for r in rows:
-        if str(r.get("completed")) != "True":
+        if not completed(r):
             continue
         try:
             v = float(r.get("rmse_m"))
@@ -385,21 +387,10 @@ def rmse_by_group(rows: list[dict[str, Any]]) -> dict[tuple, list[float]]:
 def row_provenance(rows: list[dict[str, Any]]) -> list[dict[str, Any] | None]:
     """The provenance of each episode of ``episodes.csv`` rows (the last row of an
     episode wins, an error row never over a result; None when the row has none)."""
-    from footstep_opt.experiments.sweep import _row_key
+    from footstep_opt.experiments.episode_table import row_provenance as provenance_of
+    from footstep_opt.experiments.sweep import compact
 
-    best: dict[tuple, dict[str, Any]] = {}
-    for r in rows:
-        k = _row_key(r)
-        if k not in best or not r.get("error") or best[k].get("error"):
-            best[k] = r
-    out: list[dict[str, Any] | None] = []
-    for r in best.values():
-        text = r.get("provenance") or ""
-        try:
-            out.append(json.loads(text) if text else None)
-        except json.JSONDecodeError:
-            out.append(None)
-    return out
+    return [provenance_of(r) for r in compact(rows)]
 
 
 def _m(v: float | None, fmt: str = "{:.4f}") -> str:

@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from footstep_opt.episode import read_bool
 from footstep_opt.experiments.machine import machine_lines
 
 Study = Any
@@ -96,7 +97,7 @@ def _certify_counts(doc: dict[str, Any], rows: list[dict[str, str]]) -> str:
     n = doc["instances"]
     if rows:
         feasible = sum(r.get("bnb_status") == "optimal" for r in rows)
-        cert = sum(r.get("certified") == "True" for r in rows)
+        cert = sum(bool(read_bool(r.get("certified"))) for r in rows)
         return f"finds a feasible point on {feasible}, certifies {cert} of them"
     return f"certifies {doc['global']['certified']:.3f} of those with a feasible point (of {n})"
 
@@ -168,7 +169,7 @@ def viability_table(profile: str, rows: list[dict[str, str]]) -> list[str]:
     n = len(rows)
 
     def count(col: str) -> int:
-        return sum(r.get(col) == "1" for r in rows)
+        return sum(bool(read_bool(r.get(col))) for r in rows)
 
     rmse = [float(r["rmse_m"]) for r in rows if r.get("rmse_m")]
     solve = [float(r["solve_s"]) for r in rows if r.get("solve_s")]
@@ -247,9 +248,9 @@ BODIES: dict[str, Callable[[Study, Path], list[str]]] = {
 
 
 def _outcome(r: dict[str, str]) -> tuple[bool, int | None]:
-    f = r.get("failure") or ""
-    step = json.loads(f).get("step") if f not in ("", "null") else None
-    return r.get("completed") == "True", step
+    from footstep_opt.experiments.sweep import completed, failure_step
+
+    return completed(r), failure_step(r)
 
 
 def trial_agreement(rows: list[dict[str, str]]) -> dict[str, dict[str, int]]:
@@ -258,11 +259,13 @@ def trial_agreement(rows: list[dict[str, str]]) -> dict[str, dict[str, int]]:
     ``same_outcome``, ``same_step``, ``step_within_1``, ``seeds`` (episodes with trial 0
     and further trials), ``seeds_all_agree``."""
     by: dict[tuple, dict[int, tuple]] = defaultdict(dict)
-    for r in rows:
+    from footstep_opt.experiments.episode_table import tidy
+
+    for r in map(tidy, rows):
         if r.get("error"):
             continue
-        case = (r.get("spec_L"), r.get("spec_W"), r.get("spec_seed"))
-        label = f"{r['planner']}/{r['backend']} {r.get('spec_profile')} {r.get('options')}"
+        case = (r.get("L_m"), r.get("W_m"), r.get("seed"))
+        label = f"{r['planner']}/{r['backend']} {r.get('profile')} {r.get('options')}"
         by[(label, case)][int(r.get("trial") or 0)] = _outcome(r)
     out: dict[str, dict[str, int]] = {}
     for (label, _), trials in sorted(by.items(), key=str):

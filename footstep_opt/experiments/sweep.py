@@ -1,9 +1,17 @@
 """Monte Carlo sweeps: the product of planners, backends, horizons, options and seeds.
 
-Each finished episode is appended to ``DIR/episodes.csv`` at once (one row, the summary
-fields plus the spec), so an interrupted sweep resumes where it stopped: rows already in
-the file are not run again. ``DIR/aggregate.json`` is rewritten at the end (and can be
-rebuilt from the CSV with :func:`aggregate`).
+Each finished episode is appended to ``DIR/episodes.csv`` at once (one row: the spec, the
+summary fields flattened into one value per cell, the provenance;
+:mod:`footstep_opt.experiments.episode_table`), so an interrupted sweep resumes where it
+stopped: rows already in the file are not run again. ``DIR/aggregate.json`` is rewritten
+at the end (and can be rebuilt from the CSV with :func:`aggregate`). At the end the file
+is compacted to one row per episode (the row of an errored episode that a resumed sweep
+ran again is dropped), and ``DIR/episodes.parquet`` holds the same rows, typed, when
+pyarrow is installed.
+
+A file of the layout before the flattened one is read converted
+(:func:`read_rows`); a sweep resuming it first keeps it as ``DIR/episodes_v1.csv`` and
+rewrites ``episodes.csv`` in the current layout, with the same values.
 
 Crash safety: every row is one physical line (newlines in values are escaped), written
 with one ``write`` call, flushed and fsynced; before appending, a torn last row (a kill or
@@ -39,10 +47,11 @@ import json
 import math
 import os
 import platform
+import shutil
 import sys
 from collections.abc import Iterable, Iterator
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from dataclasses import asdict, fields, replace
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -50,26 +59,26 @@ import numpy as np
 
 from footstep_opt.analysis.figures import wilson_interval
 from footstep_opt.closed_loop import MAX_TRIALS
-from footstep_opt.episode import SUMMARY_FIELDS, write_atomic, write_calls_csv
 from footstep_opt.episode import fmt_optional as fo
+from footstep_opt.episode import read_bool, write_atomic, write_calls_csv
+from footstep_opt.experiments.episode_table import (
+    ROW_FIELDS,
+    SPEC_FIELDS,  # noqa: F401 - re-exported: the spec fields of a row's key
+    episode_row,
+    is_old_layout,
+    parquet_available,
+    spec_values,
+    tidy,
+    write_parquet,
+)
 from footstep_opt.experiments.spec import Episode, EpisodeSpec, run_episode, spec_key
 from footstep_opt.provenance import provenance
 from footstep_opt.terrain import profile_I_cases
 
-SPEC_FIELDS = [f.name for f in fields(EpisodeSpec) if f.name not in ("extra", "trial")]
-"""The ``spec_*`` columns (the trial is the summary's ``trial`` column, not repeated)."""
-ROW_FIELDS = [
-    *SUMMARY_FIELDS,
-    *(f"spec_{n}" for n in SPEC_FIELDS),
-    "options",
-    "error",
-    "provenance",
-]
-"""The ``episodes.csv`` columns; ``provenance`` is the JSON of the
-:func:`~footstep_opt.provenance.provenance` of the process that ran the episode (empty in
-rows written before the column existed)."""
 GROUP_KEYS = ("planner", "backend", "profile", "horizon", "options")
 LOCK_NAME = ".sweep.lock"
+BACKUP_NAME = "episodes_v1.csv"
+"""Where a resumed sweep keeps an ``episodes.csv`` of the layout before the flattened one."""
 SHARD_NAME = "shard.json"
 """A shard folder's manifest (:func:`shard_manifest`)."""
 CALLS_DIR = "calls"
@@ -90,6 +99,10 @@ def calls_path(out: str | Path, key: tuple) -> Path:
 
 class SweepLocked(RuntimeError):
     """Another live sweep holds the output directory."""
+
+
+class SweepFolderError(RuntimeError):
+    """The output directory's ``episodes.csv`` is not a sweep's (left untouched)."""
 
 
 def _pid_alive(pid: int) -> bool:
@@ -265,49 +278,88 @@ def check_trials(trials: Any) -> int:
 
 
 def _run_row(episode: Episode) -> dict[str, Any]:
-    """Run one episode and flatten it into a CSV row (never raises)."""
+    """Run one episode and flatten it into a CSV row (never raises); an errored episode's
+    row has its spec (the group columns too), ``completed = 0`` and the error."""
     spec = episode.spec
-    row: dict[str, Any] = {f"spec_{k}": v for k, v in asdict(spec).items() if k != "extra"}
-    row["trial"] = spec.trial  # also for an errored episode (part of its key)
-    row["options"] = spec.options_label()
-    row["provenance"] = json.dumps(provenance(), separators=(",", ":"))
     try:
         res = run_episode(episode)
-        for k in SUMMARY_FIELDS:
-            v = res.summary.get(k)
-            row[k] = json.dumps(v) if isinstance(v, dict | list) else v
-        row["error"] = ""
-        if episode.course.pushes:
-            row[CALLS_KEY] = res.calls  # written by the sweep's process (calls_path)
     except Exception as exc:  # noqa: BLE001 - one bad episode must not stop a sweep
-        row["error"] = f"{type(exc).__name__}: {exc}"
-        row["completed"] = False
+        return episode_row(spec, None, f"{type(exc).__name__}: {exc}", provenance())
+    row = episode_row(spec, res.summary, "", provenance())
+    if episode.course.pushes:
+        row[CALLS_KEY] = res.calls  # written by the sweep's process (calls_path)
     return row
 
 
 def read_rows(path: Path) -> list[dict[str, str]]:
+    """The rows of an ``episodes.csv`` in the current layout (:data:`ROW_FIELDS`; a file
+    of the old layout is converted, :func:`~footstep_opt.experiments.episode_table.tidy`);
+    ``[]`` when the file does not exist."""
     if not path.exists():
         return []
     with path.open(newline="") as fh:
-        return list(csv.DictReader(fh))
+        return [tidy(r) for r in csv.DictReader(fh)]
 
 
 def _row_key(row: dict[str, Any]) -> tuple:
-    """The :meth:`EpisodeSpec.key` of a CSV row (``trial``: its ``trial`` column; empty in
-    rows written before trials existed, which are trial 0)."""
-    return spec_key({**{n: row.get(f"spec_{n}") for n in SPEC_FIELDS}, "trial": row.get("trial")})
+    """The :meth:`EpisodeSpec.key` of a CSV row of either layout (``trial``: its ``trial``
+    column; empty in rows written before trials existed, which are trial 0)."""
+    return spec_key(spec_values(row))
 
 
-def _upgrade_header(csv_path: Path) -> None:
-    """Rewrite an ``episodes.csv`` whose header lacks columns of :data:`ROW_FIELDS`."""
+def _header(csv_path: Path) -> list[str]:
+    with csv_path.open(newline="") as fh:
+        return next(csv.reader(fh), [])
+
+
+def _upgrade_header(csv_path: Path, log=None) -> None:
+    """Rewrite an ``episodes.csv`` whose header is not :data:`ROW_FIELDS` in the current
+    layout, with the same values (a file of the old layout is first kept as
+    :data:`BACKUP_NAME`).
+
+    Raises
+    ------
+    SweepFolderError
+        When the file is not a sweep's ``episodes.csv`` (it is left untouched).
+    """
     if not csv_path.exists() or csv_path.stat().st_size == 0:
         return
-    with csv_path.open(newline="") as fh:
-        header = next(csv.reader(fh), [])
-    if set(ROW_FIELDS) <= set(header):
+    header = _header(csv_path)
+    if header == ROW_FIELDS:
         return
+    old = is_old_layout(dict.fromkeys(header))
+    if not old and not {"sim", "profile", "planner", "backend", "error"} <= set(header):
+        raise SweepFolderError(
+            f"{csv_path}: not an episodes.csv of a sweep (its header is not a sweep's); "
+            "use another --out"
+        )
     rows = read_rows(csv_path)
+    if old:
+        backup = csv_path.with_name(BACKUP_NAME)
+        n = 1
+        while backup.exists():
+            n += 1
+            backup = csv_path.with_name(f"episodes_v1.{n}.csv")
+        tmp = backup.with_name(f".{backup.name}.{os.getpid()}.tmp")
+        shutil.copyfile(csv_path, tmp)  # byte for byte
+        os.replace(tmp, backup)
+        print(
+            f"{csv_path}: rewritten in the current layout (one value per cell), the same "
+            f"values; the original is kept as {backup.name}",
+            file=log or sys.stderr,
+        )
     write_atomic(csv_path, ",".join(ROW_FIELDS) + "\n" + "".join(format_row(r) for r in rows))
+
+
+def compact(rows: list[dict[str, str]]) -> list[dict[str, str]]:
+    """One row per episode key, in the order of the keys' first rows: the last successful
+    row, else the last error row (an errored episode is retried on resume)."""
+    best: dict[tuple, dict[str, str]] = {}
+    for r in rows:
+        k = _row_key(r)
+        if k not in best or not r.get("error") or best[k].get("error"):
+            best[k] = r
+    return list(best.values())
 
 
 def _iter_local(episodes: list[Episode], workers: int) -> Iterator[dict[str, Any]]:
@@ -424,19 +476,28 @@ def run_sweep(
     address: str = "local-cluster",
     progress: bool = True,
     manifest: dict[str, Any] | None = None,
+    parquet: bool | None = None,
 ) -> dict[str, Any]:
     """Run (or resume) a sweep of prepared episodes
     (:func:`~footstep_opt.experiments.spec.prepare_all`); returns the aggregate document.
 
     ``manifest``: the :func:`shard_manifest` of a shard, written to ``DIR/shard.json``
-    (refused when the folder holds another shard's)."""
+    (refused when the folder holds another shard's). ``parquet``: write
+    ``DIR/episodes.parquet`` too (None: when pyarrow is installed; True: always, a
+    RuntimeError before any episode runs when pyarrow is missing).
+    """
+    if parquet and not parquet_available():
+        raise RuntimeError("episodes.parquet needs pyarrow: pip install 'footstep_opt[data]'")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     lock = acquire_lock(out)
     try:
         if manifest is not None:
             _write_manifest(out, manifest)
-        return _run_locked(episodes, out, workers, engine, address, progress)
+        doc = _run_locked(episodes, out, workers, engine, address, progress)
+        if parquet or (parquet is None and parquet_available()):
+            write_parquet(read_rows(out / "episodes.csv"), out / "episodes.parquet")
+        return doc
     finally:
         release_lock(lock)
 
@@ -482,8 +543,12 @@ def _run_locked(
             bar.close()
     finally:
         os.close(fd)
+    rows = read_rows(csv_path)
+    kept = compact(rows)
+    if len(kept) < len(rows):  # one row per episode at rest (atomic: all or nothing)
+        write_atomic(csv_path, ",".join(ROW_FIELDS) + "\n" + "".join(map(format_row, kept)))
     keys = {e.spec.key() for e in episodes}
-    rows = final_rows(read_rows(csv_path), keys)
+    rows = final_rows(kept, keys)
     doc = aggregate(rows)
     # the stack of the process that aggregated the rows (each row has the one that ran it)
     doc["provenance"] = provenance()
@@ -532,16 +597,16 @@ def aggregate(rows: list[dict[str, Any]]) -> dict[str, Any]:
     episodes (:func:`group_stats`).
     """
     groups: dict[tuple, list[dict[str, Any]]] = {}
-    for r in rows:
-        prof = r.get("spec_profile", r.get("profile"))
-        L, W = r.get("spec_L"), r.get("spec_W")
+    for r in map(tidy, rows):
+        prof = r.get("profile")
+        L, W = r.get("L_m"), r.get("W_m")
         if str(prof).upper() == "I" and L not in (None, "", "None"):
             prof = f"I_L{float(L):.2f}_W{float(W):+.2f}"
         key = (
-            r.get("planner") or r.get("spec_planner"),
-            r.get("backend") or r.get("spec_backend"),
+            r.get("planner"),
+            r.get("backend"),
             prof,
-            int(float(r.get("horizon") or r.get("spec_horizon"))),
+            int(float(r.get("horizon"))),
             r.get("options"),
         )
         groups.setdefault(key, []).append(r)
@@ -550,6 +615,17 @@ def aggregate(rows: list[dict[str, Any]]) -> dict[str, Any]:
         for key, rs in sorted(groups.items(), key=lambda kv: tuple(map(str, kv[0])))
     ]
     return {"groups": out}
+
+
+def completed(row: dict[str, Any]) -> bool:
+    """Did the episode of a row (either layout) complete?"""
+    return bool(read_bool(tidy(row).get("completed")))
+
+
+def failure_step(row: dict[str, Any]) -> int | None:
+    """The failure step of a row (either layout; None when it did not fail)."""
+    v = tidy(row).get("failure_step")
+    return None if v in (None, "") else int(float(v))
 
 
 def quartiles(values: list[float]) -> tuple[float, float, float] | None:
@@ -562,20 +638,17 @@ def quartiles(values: list[float]) -> tuple[float, float, float] | None:
 
 def group_stats(rs: list[dict[str, Any]]) -> dict[str, Any]:
     """The statistics of one aggregate group's rows (every seed and trial; docs/outputs.md)."""
+    rs = [tidy(r) for r in rs]
     n = len(rs)
-    ok = [r for r in rs if str(r.get("completed")) == "True"]
+    ok = [r for r in rs if completed(r)]
     rmse = [v for v in (_f(r.get("rmse_m")) for r in ok) if v is not None]
     meds, p99s = [], []
     for r in rs:
-        try:
-            sm = json.loads(r.get("solve_ms") or "{}")
-        except (TypeError, json.JSONDecodeError):
-            sm = {}
-        if sm.get("median") is not None:
-            meds.append(sm["median"])
-            p99s.append(sm["p99"])
-    fails = [json.loads(r["failure"]) for r in rs if r.get("failure") not in (None, "", "null")]
-    steps = sorted(int(f["step"]) for f in fails if f and "step" in f)
+        med = _f(r.get("solve_ms_median"))
+        if med is not None:
+            meds.append(med)
+            p99s.append(_f(r.get("solve_ms_p99")))
+    steps = sorted(s for s in map(failure_step, rs) if s is not None)
     lo, hi = wilson_interval(len(ok), n)
     rq, sq = quartiles(rmse), quartiles([float(k) for k in steps])
     trials = {int(float(r.get("trial") or 0)) for r in rs}

@@ -140,7 +140,9 @@ def _with(spec: EpisodeSpec, cand: dict[str, Any]) -> EpisodeSpec:
 def score(rows: list[dict[str, Any]]) -> dict[str, Any]:
     """Objective terms of one candidate's episodes (sweep CSV rows)."""
     n = len(rows)
-    done = [r for r in rows if str(r.get("completed")) == "True"]
+    from footstep_opt.experiments.sweep import completed
+
+    done = [r for r in rows if completed(r)]
     prog = []
     for r in rows:
         try:
