@@ -200,3 +200,60 @@ class CapturePointPlanner:
             z=(xi_T[k] - uk)[None, :],
             solve_ms=self.solve_ms,
         )
+
+
+def old_layout_row(row: dict) -> dict:
+    """An ``episodes.csv`` row of the current layout written as the layout before it wrote
+    it: the summary fields (nested ones as JSON text, booleans ``True``/``False``), the
+    spec as ``spec_<field>``, ``options``, ``error`` and the provenance as JSON text."""
+    import json
+
+    from footstep_opt.episode import read_bool
+    from footstep_opt.experiments import episode_table as T
+
+    def value(col: str):
+        text = row.get(col, "")
+        if text == "":
+            return None
+        if col in T.BOOL_COLUMNS:
+            return read_bool(text)
+        if col in T.INT_COLUMNS:
+            return int(float(text))
+        if col in T.FLOAT_COLUMNS:
+            return float(text)
+        return text
+
+    out: dict = {}
+    for k in ("sim", "planner", "backend", "horizon", "seed", "trial"):
+        out[k] = row[k] if not row.get("error") or k == "trial" else ""
+    out["profile"] = row["course"]
+    out["completed"] = str(bool(read_bool(row["completed"])))
+    for k in T._SCALARS:
+        if k != "completed":
+            out[k] = row[k]
+    for field, cols in T._NESTED.items():
+        if all(value(c) is None for c, _ in cols):
+            out[field] = "" if row.get("error") else "null"
+            continue
+        if field == "model_residual_rms_m":
+            out[field] = json.dumps([value(c) for c, _ in cols])
+            continue
+        doc: dict = {}
+        for col, path in cols:
+            v = value(col)
+            if v is None:
+                continue
+            if len(path) == 2:
+                doc.setdefault(path[0], [None, None])[path[1]] = v
+            else:
+                doc[path[0]] = v
+        out[field] = json.dumps(doc)
+    for name, col in T.SPEC_COLUMNS.items():
+        if name != "trial":
+            v = row[col]
+            out[f"spec_{name}"] = str(bool(read_bool(v))) if col in T.BOOL_COLUMNS else v
+    out["options"] = row["options"]
+    out["error"] = row["error"]
+    prov = T.row_provenance(row)
+    out["provenance"] = json.dumps(prov, separators=(",", ":")) if prov else ""
+    return out

@@ -294,7 +294,7 @@ def test_sweep_takes_a_list_of_step_weight_bases(tmp_path):
     argv = ["sweep", "--sim", "rom", "--profile", "II", "--seeds", "0:1", "--steps", "3"]
     assert main([*argv, "--beta-base", "0.5,10", "--out", str(out)]) == 0
     rows = list(csv.DictReader((out / "episodes.csv").open()))
-    assert sorted(float(r["spec_beta_base"]) for r in rows) == [0.5, 10.0]
+    assert sorted(float(r["beta_base"]) for r in rows) == [0.5, 10.0]
     groups = json.loads((out / "aggregate.json").read_text())["groups"]
     assert sorted(g["options"] for g in groups) == ["beta_base=0.5", "beta_base=10.0"]
 

@@ -23,6 +23,7 @@ from footstep_opt.experiments.report import (
     machine_lines,
     section,
 )
+from footstep_opt.experiments.episode_table import row_provenance
 from footstep_opt.experiments.sweep import aggregate, read_rows
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -500,7 +501,7 @@ def test_the_machine_line_names_the_commits_that_ran_the_episodes() -> None:
 
 def test_a_resumed_sweep_keeps_the_commit_of_its_episodes(tiny_report: Path) -> None:
     rows = read_rows(tiny_report / "out" / "rom_tiny" / "episodes.csv")
-    provs = {r["provenance"] for r in rows}
+    provs = {json.dumps(row_provenance(r)) for r in rows}
     assert len(provs) == 1 and json.loads(provs.pop())["footstep_opt"]
     text = (tiny_report / "out" / "results.md").read_text()
     assert "Wall time: " in _block(text, "ROM, two seeds")

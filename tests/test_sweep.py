@@ -14,6 +14,7 @@ from footstep_opt.experiments.sweep import (
     wilson_interval,
 )
 from footstep_opt.provenance import provenance
+from tests.helpers import old_layout_row
 
 
 def test_wilson_interval():
@@ -114,7 +115,7 @@ def test_sweep_resumes_a_file_written_before_the_ankle_column(tmp_path):
     specs = _small_specs()[:1]
     run_sweep(prepare_all(specs), tmp_path, progress=False)
     path = tmp_path / "episodes.csv"
-    rows = list(csv.DictReader(path.open()))
+    rows = [old_layout_row(r) for r in csv.DictReader(path.open())]
     old_fields = [f for f in rows[0] if f != "spec_ankle"]
     with path.open("w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=old_fields, extrasaction="ignore")
@@ -124,7 +125,7 @@ def test_sweep_resumes_a_file_written_before_the_ankle_column(tmp_path):
     doc = run_sweep(prepare_all(specs + on), tmp_path, progress=False)
     rows = list(csv.DictReader(path.open()))
     assert len(rows) == 2
-    assert sorted(r["spec_ankle"] for r in rows) == ["", "True"]
+    assert sorted(r["ankle"] for r in rows) == ["0", "1"]
     assert sorted(g["options"] for g in doc["groups"]) == ["ankle", "default"]
 
 
@@ -135,7 +136,7 @@ def test_sweep_resumes_mpc_rows_written_before_the_qp_columns(tmp_path):
     specs = _small_specs()[:1]
     run_sweep(prepare_all(specs), tmp_path, progress=False)
     path = tmp_path / "episodes.csv"
-    rows = list(csv.DictReader(path.open()))
+    rows = [old_layout_row(r) for r in csv.DictReader(path.open())]
     old_fields = [f for f in rows[0] if f not in ("spec_qp_weights", "spec_qp_target")]
     with path.open("w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=old_fields, extrasaction="ignore")

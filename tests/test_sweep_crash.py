@@ -36,7 +36,7 @@ def _rows(d: Path) -> list[dict]:
 
 
 def _seeds(d: Path) -> list[int]:
-    return sorted(int(r["spec_seed"]) for r in _rows(d))
+    return sorted(int(r["seed"]) for r in _rows(d))
 
 
 def _strip(doc):

@@ -313,6 +313,7 @@ def convert_row(old: dict[str, Any]) -> dict[str, str]:
             v = old.get("trial")
         v = "" if v in (None, "None") else str(v)
         row[col] = _old_bool(v) if col in BOOL_COLUMNS and v else v
+    row["ankle"] = row["ankle"] or "0"  # a file before the option: the ankle strategy off
     row["options"] = old.get("options") or ""
     row["course"] = old.get("profile") or ""
     for k in _SCALARS:
