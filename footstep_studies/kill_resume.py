@@ -19,7 +19,6 @@ Feeds the resume guarantee of docs/outputs.md, "`sweep`: `episodes.csv`";
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 import os
 import random
@@ -42,11 +41,9 @@ def _cmd(out: Path, seeds: int, steps: int, backend: str) -> list[str]:
 
 
 def _rows(out: Path) -> list[dict[str, str]]:
-    p = out / "episodes.csv"
-    if not p.exists():
-        return []
-    with p.open(newline="") as fh:
-        return list(csv.DictReader(fh))
+    from footstep_opt.experiments.sweep import read_rows
+
+    return read_rows(out / "episodes.csv")
 
 
 def _strip(doc: dict[str, Any]) -> list[dict[str, Any]]:
@@ -150,7 +147,7 @@ def main(argv: list[str] | None = None) -> int:
     subprocess.run(_cmd(ref, a.seeds, a.steps, a.backend), check=True,
                    stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
     rows = _rows(out / "killed")
-    seeds = sorted(int(r["spec_seed"]) for r in rows)
+    seeds = sorted(int(r["seed"]) for r in rows)
     once = seeds == list(range(a.seeds))
     doc_k = json.loads((out / "killed" / "aggregate.json").read_text())
     doc_r = json.loads((ref / "aggregate.json").read_text())

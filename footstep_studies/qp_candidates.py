@@ -16,10 +16,11 @@ the tuning set's sideways courses (docs/baseline.md, "Tuning protocol").
 from __future__ import annotations
 
 import argparse
-import csv
 from collections import defaultdict
 from pathlib import Path
 
+from footstep_opt.experiments.sweep import completed
+from footstep_opt.experiments.sweep import read_rows as sweep_rows
 from footstep_opt.experiments.tune import rank_key, score
 
 
@@ -30,8 +31,7 @@ def read_rows(paths: list[Path]) -> list[dict]:
         f = p / "episodes.csv" if p.is_dir() else p
         if not f.is_file():
             raise SystemExit(f"{p}: no episodes.csv")
-        with f.open(newline="") as fh:
-            rows += [r for r in csv.DictReader(fh) if r.get("planner") == "qp"]
+        rows += [r for r in sweep_rows(f) if r.get("planner") == "qp"]
     return rows
 
 
@@ -40,7 +40,7 @@ def course(r: dict) -> str:
     if r["profile"] in ("II", "III", "IV"):
         return f"{r['profile']} seed {r['seed']}"
     parts = [r["profile"]]
-    parts += [f"{k}={r['spec_' + k]}" for k in ("L", "W") if r.get("spec_" + k)]
+    parts += [f"{k}={r[k + '_m']}" for k in ("L", "W") if r.get(k + "_m")]
     return " ".join(parts)
 
 
@@ -54,7 +54,7 @@ def main(argv: list[str] | None = None) -> int:
         ap.error("no ALIP-QP episodes in the files given")
     groups: dict[str, list[dict]] = defaultdict(list)
     for r in rows:
-        groups[f"{r['spec_qp_weights'] or 'tuned'} / {r['spec_qp_target'] or 'default'}"].append(r)
+        groups[f"{r['qp_weights'] or 'tuned'} / {r['qp_target'] or 'default'}"].append(r)
     scored = sorted(((rank_key(score(g)), k, score(g)) for k, g in groups.items()))
     print("| candidate | episodes | completed | stones reached (mean) | RMSE of completed (m) |")
     print("|---|---|---|---|---|")
@@ -69,9 +69,11 @@ def main(argv: list[str] | None = None) -> int:
         print("|---|---|---|---|---|")
         for _, k, _ in scored:
             for r in sorted(groups[k], key=course):
-                fail = (r.get("failure") or "").replace("|", "/")[:60]
+                fail = r.get("failure_reason") or ""
+                if fail:
+                    fail = f"step {r['failure_step']}: {fail}".replace("|", "/")[:60]
                 print(
-                    f"| {k} | {course(r)} | {r['completed']} | "
+                    f"| {k} | {course(r)} | {completed(r)} | "
                     f"{r['steps_completed']}/{r['steps_total']} | {fail} |"
                 )
     return 0

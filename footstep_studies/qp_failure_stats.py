@@ -10,36 +10,37 @@ paper's ALIP-QP on Profile II). Feeds the ALIP-QP tables of docs/baseline.md and
 docs/results.md.
 """
 
-import csv
-import json
 import sys
 from collections import defaultdict
+from pathlib import Path
 
 import numpy as np
+
+from footstep_opt.episode import read_bool
+from footstep_opt.experiments.sweep import completed, failure_step, read_rows
 
 
 def main(paths: list[str]) -> str:
     groups: dict[tuple, list[float]] = defaultdict(list)
     done: dict[tuple, int] = defaultdict(int)
     for path in paths:
-        with open(path, newline="") as fh:
-            for r in csv.DictReader(fh):
-                if r.get("error"):
-                    continue
-                key = (
-                    r["spec_profile"],
-                    f"{r['spec_planner']} N={r['spec_horizon']}",
-                    r.get("spec_qp_weights") or "-",
-                    r.get("spec_qp_target") or "-",
-                    "on" if r.get("spec_ankle") == "True" else "off",
-                )
-                f = r.get("failure")
-                if str(r["completed"]) == "True":
-                    stone = float(r["steps_total"]) + 1
-                    done[key] += 1
-                else:
-                    stone = float(json.loads(f)["step"]) if f not in (None, "", "null") else np.nan
-                groups[key].append(stone)
+        for r in read_rows(Path(path)):
+            if r.get("error"):
+                continue
+            key = (
+                r["profile"],
+                f"{r['planner']} N={r['horizon']}",
+                r.get("qp_weights") or "-",
+                r.get("qp_target") or "-",
+                "on" if read_bool(r.get("ankle")) else "off",
+            )
+            step = failure_step(r)
+            if completed(r):
+                stone = float(r["steps_total"]) + 1
+                done[key] += 1
+            else:
+                stone = float(step) if step is not None else np.nan
+            groups[key].append(stone)
     lines = [
         "| profile | planner | QP weights | QP target | ankle | episodes | completed | failing "
         "stone median [q1, q3] | reach stone 14 |",

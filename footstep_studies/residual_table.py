@@ -15,24 +15,31 @@ for a sweep with and without ``--ankle on``. Feeds the MuJoCo tables of docs/res
 from __future__ import annotations
 
 import argparse
-import csv
-import json
 from collections import defaultdict
+from pathlib import Path
 
 import numpy as np
+
+from footstep_opt.episode import read_bool
+from footstep_opt.experiments.sweep import completed, read_rows
 
 BOUND_M = 0.01
 
 
 def read(path: str) -> list[dict]:
-    with open(path, newline="") as f:
-        return [r for r in csv.DictReader(f) if not r.get("error")]
+    return [r for r in read_rows(Path(path)) if not r.get("error")]
+
+
+def _res(r: dict) -> list[float] | None:
+    """The per-axis model residual RMS (x, y) of a row, m (None when undefined)."""
+    x, y = r.get("model_residual_rms_x_m"), r.get("model_residual_rms_y_m")
+    return None if x in (None, "") or y in (None, "") else [float(x), float(y)]
 
 
 def table(rows: list[dict]) -> str:
     groups: dict[tuple, list[dict]] = defaultdict(list)
     for r in rows:
-        groups[(r["planner"], r["profile"], "on" if r["spec_ankle"] == "True" else "off")].append(r)
+        groups[(r["planner"], r["profile"], "on" if read_bool(r["ankle"]) else "off")].append(r)
     lines = [
         "| planner | profile | ankle | completed | RMSE median (m) | residual median x / y (m) "
         f"| residual max x / y (m) | at or below {BOUND_M} m on both axes "
@@ -41,18 +48,15 @@ def table(rows: list[dict]) -> str:
     ]
     for key in sorted(groups):
         rs = groups[key]
-        done = [r for r in rs if r["completed"] == "True"]
+        done = [r for r in rs if completed(r)]
         rmse = f"{np.median([float(r['rmse_m']) for r in done]):.4f}" if done else "-"
-        res = np.array(
-            [json.loads(r["model_residual_rms_m"]) for r in rs if r["model_residual_rms_m"]],
-            dtype=float,
-        ).reshape(-1, 2)
+        res = np.array([_res(r) for r in rs if _res(r)], dtype=float).reshape(-1, 2)
         med, top = np.median(res, axis=0), res.max(axis=0)
         within = int(np.sum(np.all(res <= BOUND_M, axis=1)))
         pooled = "-"
-        done_res = [r for r in done if r["model_residual_rms_m"]]
+        done_res = [r for r in done if _res(r)]
         if done_res:
-            rr = np.array([json.loads(r["model_residual_rms_m"]) for r in done_res], dtype=float)
+            rr = np.array([_res(r) for r in done_res], dtype=float)
             n = np.array([float(r["steps_completed"]) for r in done_res])
             pr = np.sqrt((n[:, None] * rr**2).sum(axis=0) / n.sum())
             pooled = f"{pr[0]:.4f} / {pr[1]:.4f}"
@@ -74,10 +78,10 @@ def differences(rows: list[dict], other: list[dict]) -> list[str]:
     out = []
     for r in rows:
         o = theirs.get(key(r))
-        if o is not None and (o["completed"], o["rmse_m"]) != (r["completed"], r["rmse_m"]):
+        if o is not None and (completed(o), o["rmse_m"]) != (completed(r), r["rmse_m"]):
             out.append(
-                f"{key(r)}: completed {r['completed']} / {o['completed']}, RMSE {r['rmse_m']} / "
-                f"{o['rmse_m']}, residual {r['model_residual_rms_m']} / {o['model_residual_rms_m']}"
+                f"{key(r)}: completed {completed(r)} / {completed(o)}, RMSE {r['rmse_m']} / "
+                f"{o['rmse_m']}, residual {_res(r)} / {_res(o)}"
             )
     return out
 

@@ -10,8 +10,9 @@ sweep ``episodes.csv`` files (or sweep directories holding one).
 - ``run`` outputs: for every episode directory present in both, ``steps.csv`` must be
   byte-identical, every array of ``trace.npz`` equal (``np.array_equal``) and every
   ``summary.json`` field equal;
-- sweep outputs: the episodes are matched by their ``spec_*`` columns and ``trial``
-  (docs/loops.md#trials; empty or 0: trial 0); every episode of
+- sweep outputs: the episodes are matched by their spec columns and ``trial``
+  (docs/loops.md#trials; empty or 0: trial 0; files of either ``episodes.csv`` layout,
+  docs/outputs.md); every episode of
   ``NEW`` must be in ``REF`` (``NEW`` may be a subset: a few seeds re-run) with every
   column equal.
 
@@ -26,19 +27,26 @@ episodes).
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 import sys
 from pathlib import Path
 
 import numpy as np
 
+from footstep_opt.experiments.episode_table import PROVENANCE_PATHS
+from footstep_opt.experiments.sweep import _row_key, read_rows
+
 MACHINE_FIELDS = {
     "wall_s",
     "solve_ms",
+    "solve_ms_median",
+    "solve_ms_p99",
+    "solve_ms_max",
     "realtime_factor",
     "timing_us_per_tick",
     "provenance",
+    *PROVENANCE_PATHS,
+    "planner_model_file",
 }
 """Fields (``summary.json`` keys, ``episodes.csv`` columns) that depend on the machine's
 speed, not on the simulation."""
@@ -115,15 +123,8 @@ def _episodes_csv(p: Path) -> Path | None:
 
 
 def _rows(p: Path) -> dict[tuple, dict]:
-    with p.open(newline="") as f:
-        rows = list(csv.DictReader(f))
-    out = {}
-    for r in rows:
-        key = tuple((k, v) for k, v in r.items() if k.startswith("spec_"))
-        if r.get("trial") not in (None, "", "0"):  # trials of one spec are other episodes
-            key += (("spec_trial", r["trial"]),)
-        out[key] = r
-    return out
+    """The rows of an ``episodes.csv`` (either layout) by their episode key."""
+    return {_row_key(r): r for r in read_rows(p)}
 
 
 def compare_sweeps(ref: Path, new: Path) -> int:
@@ -135,7 +136,7 @@ def compare_sweeps(ref: Path, new: Path) -> int:
         if key not in ra:
             continue
         diff = _field_diffs(ra[key], row, "")
-        spec = {k[5:]: v for k, v in key if v and k != "spec_sim"}
+        spec = {k: v for k, v in key if v and k != "sim"}
         name = " ".join(f"{k}={v}" for k, v in spec.items())
         print(f"{name}: {'same' if not diff else 'DIFFERS'}")
         for line in diff[:10]:

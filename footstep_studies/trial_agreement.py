@@ -16,10 +16,10 @@ many seeds have every trial agree. Feeds docs/results.md (Trials) and docs/loops
 from __future__ import annotations
 
 import argparse
-import csv
 from pathlib import Path
 
 from footstep_opt.experiments.report_kinds import trial_agreement
+from footstep_opt.experiments.sweep import read_rows
 
 agreement = trial_agreement
 """Per planner label: ``trials`` (t > 0), ``same_outcome``, ``same_step``,
@@ -34,8 +34,7 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     p = Path(args.sweep)
     p = p / "episodes.csv" if p.is_dir() else p
-    with p.open(newline="") as fh:
-        rows = list(csv.DictReader(fh))
+    rows = read_rows(p)
     res = agreement(rows)
     if not res:
         print(f"{p}: no episode with trial 0 and further trials")

@@ -15,6 +15,7 @@ import pytest
 from footstep_opt.cli import main
 from footstep_opt.cli.episodes import sweep_specs
 from footstep_opt.cli.report import command_flags, dry_run, parse_command
+from footstep_opt.experiments.episode_table import row_provenance
 from footstep_opt.experiments.report import (
     MARKERS,
     Study,
@@ -23,7 +24,6 @@ from footstep_opt.experiments.report import (
     machine_lines,
     section,
 )
-from footstep_opt.experiments.episode_table import row_provenance
 from footstep_opt.experiments.sweep import aggregate, read_rows
 
 ROOT = Path(__file__).resolve().parent.parent
