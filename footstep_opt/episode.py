@@ -513,6 +513,11 @@ def csv_bool(v: Any) -> int:
     return int(bool(v))
 
 
+def csv_cells(row: dict[str, Any]) -> dict[str, Any]:
+    """``row`` with its booleans (Python or numpy) as ``1``/``0`` (:func:`csv_bool`)."""
+    return {k: csv_bool(v) if isinstance(v, bool | np.bool_) else v for k, v in row.items()}
+
+
 def read_bool(text: Any) -> bool | None:
     """A boolean CSV cell read back: ``1``/``0`` (the project's files) or ``True``/``False``
     (any case; files written before the booleans were 0/1); None for an empty cell.

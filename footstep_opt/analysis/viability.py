@@ -79,6 +79,7 @@ from footstep_opt.alip import (
     z_bounds_y,
 )
 from footstep_opt.closed_loop import expand_bounds
+from footstep_opt.episode import read_bool
 from footstep_opt.terrain import Course, make_course
 
 VIABILITY_COLUMNS: tuple[str, ...] = (
@@ -939,7 +940,7 @@ def read_viability_csv(path: str | Path) -> list[dict[str, object]]:
         for row in csv.DictReader(f):
             out: dict[str, object] = dict(row)
             out["seed"] = int(row["seed"]) if row["seed"] else None
-            out["viable"] = row["viable"] == "1"
+            out["viable"] = bool(read_bool(row["viable"]))
             out["rmse_m"] = float(row["rmse_m"]) if row["rmse_m"] else math.nan
             rows.append(out)
     return rows

@@ -139,6 +139,7 @@ def _compare_trials(episodes: dict, results: dict, trials: int, out: Path) -> st
     from dataclasses import replace
 
     from footstep_opt.analysis.figures import wilson_interval
+    from footstep_opt.episode import csv_cells
     from footstep_opt.experiments.spec import run_episode
 
     rows = []
@@ -164,7 +165,7 @@ def _compare_trials(episodes: dict, results: dict, trials: int, out: Path) -> st
     with (out / "trials.csv").open("w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=list(rows[0]))
         w.writeheader()
-        w.writerows(rows)
+        w.writerows(map(csv_cells, rows))  # booleans 0/1, as every CSV of the project
     lines = [
         f"Trials 0..{trials - 1} (trial t > 0: a seeded perturbation of the initial state, "
         "docs/loops.md#trials):",

@@ -9,6 +9,8 @@ sits below the IPOPT cost. A second table gives the median solve time against N.
 
 from __future__ import annotations
 
+import csv
+import io
 import json
 import platform
 import sys
@@ -132,6 +134,53 @@ def summarize(results: dict[str, list[Solution]], ref: str = "ipopt") -> dict[st
     return out
 
 
+INSTANCE_COLUMNS: tuple[str, ...] = (
+    "instance",
+    "backend",
+    "status",
+    "solved",
+    "cost",
+    "lower_bound",
+    "solve_ms",
+    "iterations",
+    "z_violation_m",
+    "cost_gap_vs_ipopt",
+    "u1_dev_vs_ipopt_m",
+)
+"""Columns of ``bench_instances.csv`` (docs/outputs.md)."""
+
+
+def instance_rows(results: dict[str, list[Solution]], ref: str = "ipopt") -> list[dict[str, Any]]:
+    """One row per (instance, backend) of :func:`solve_all` results (:data:`INSTANCE_COLUMNS`):
+    the status, whether it gave a plan (``solved``, 0/1), its cost (13) and lower bound,
+    its time (ms), and against ``ref`` on the same instance the relative cost gap and the
+    first step's distance (m), empty when either has no plan."""
+    base = results[ref]
+    rows = []
+    for i, r in enumerate(base):
+        for name, sols in results.items():
+            s = sols[i]
+            both = s.ok and r.ok
+            gap = (s.cost - r.cost) / max(abs(r.cost), 1e-9) if both else None
+            dev = float(np.linalg.norm(s.u[0] - r.u[0])) if both else None
+            rows.append(
+                {
+                    "instance": i,
+                    "backend": name,
+                    "status": s.status,
+                    "solved": int(s.ok),
+                    "cost": s.cost,
+                    "lower_bound": s.lower_bound,
+                    "solve_ms": s.solve_ms,
+                    "iterations": s.iterations,
+                    "z_violation_m": s.z_violation,
+                    "cost_gap_vs_ipopt": gap,
+                    "u1_dev_vs_ipopt_m": dev,
+                }
+            )
+    return rows
+
+
 def run_bench(
     instances: int,
     seed: int,
@@ -142,7 +191,9 @@ def run_bench(
     progress: bool = True,
     qp_solvers: list[str] | None = None,
 ) -> dict[str, Any]:
-    """The whole benchmark; returns the ``bench.json`` document.
+    """The whole benchmark; returns the ``bench.json`` document, with the per-instance rows
+    (:func:`instance_rows`) under ``instance_rows`` (written by :func:`write_bench` as
+    ``bench_instances.csv``, not into ``bench.json``).
 
     ``qp_solvers`` adds the QP families on those QP solvers (default: DAQP, the persistent
     active-set engine; the one-shot qpsolvers paths are slow and opt-in).
@@ -161,6 +212,8 @@ def run_bench(
         "machine": {"python": platform.python_version(), "processor": platform.machine()},
         "provenance": provenance(),
         "backends": summarize(results),
+        "instances_csv": "bench_instances.csv",
+        "instance_rows": instance_rows(results),
     }
     if scaling:
         table: dict[str, dict[str, float]] = {}
@@ -212,9 +265,31 @@ def format_table(doc: dict[str, Any]) -> str:
 
 
 def write_bench(doc: dict[str, Any], out_dir: str | Path) -> Path:
+    """Write ``bench.json`` (the document without its ``instance_rows``), ``bench.txt`` and,
+    when the document has them, ``bench_instances.csv`` (one row per instance and backend;
+    empty cells: no value); returns the ``bench.json`` path."""
+    from footstep_opt.episode import json_safe, write_atomic
+
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
+    rows = doc.get("instance_rows")
+    if rows is not None:
+        buf = io.StringIO()
+        w = csv.DictWriter(buf, fieldnames=INSTANCE_COLUMNS, lineterminator="\n")
+        w.writeheader()
+        w.writerows({k: _csv(v) for k, v in r.items()} for r in rows)
+        write_atomic(out / "bench_instances.csv", buf.getvalue())
     path = out / "bench.json"
-    path.write_text(json.dumps(doc, indent=2))
+    summary = {k: v for k, v in doc.items() if k != "instance_rows"}
+    path.write_text(json.dumps(json_safe(summary), indent=2))
     (out / "bench.txt").write_text(format_table(doc) + "\n")
     return path
+
+
+def _csv(v: Any) -> Any:
+    """A CSV cell: None and non-finite floats empty, floats at full precision."""
+    if v is None:
+        return ""
+    if isinstance(v, float | np.floating):
+        return repr(float(v)) if np.isfinite(v) else ""
+    return v

@@ -29,6 +29,7 @@ from typing import Any
 
 import numpy as np
 
+from footstep_opt.episode import csv_cells
 from footstep_opt.experiments.instance_gen import random_instance
 from footstep_opt.instance import ProblemInstance
 from footstep_opt.provenance import provenance
@@ -369,5 +370,5 @@ def write_certify(doc: dict[str, Any], rows: list[dict[str, Any]], out_dir: str 
     with open(out / "instances.csv", "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=keys)
         w.writeheader()
-        w.writerows(rows)
+        w.writerows(map(csv_cells, rows))  # booleans 0/1, as every CSV of the project
     return path

@@ -41,6 +41,7 @@ from pathlib import Path
 from typing import Any
 
 from footstep_opt.closed_loop import MAX_TRIALS
+from footstep_opt.episode import csv_cells
 from footstep_opt.episode import fmt_optional as fo
 from footstep_opt.experiments.spec import Episode, EpisodeSpec, prepare_all, run_episode
 
@@ -255,7 +256,7 @@ def _write_tables(rows: list[dict[str, Any]], out: Path) -> None:
     with (out / "results.csv").open("w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=list(rows[0]))
         w.writeheader()
-        w.writerows(rows)
+        w.writerows(map(csv_cells, rows))  # booleans 0/1, as every CSV of the project
 
     lines = [
         "| experiment | planner | ours | stones | RMSE (m) | max err (m) | solve median (ms) "
