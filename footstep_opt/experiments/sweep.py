@@ -327,12 +327,8 @@ def _upgrade_header(csv_path: Path, log=None) -> None:
     header = _header(csv_path)
     if header == ROW_FIELDS:
         return
+    check_header(csv_path)
     old = is_old_layout(dict.fromkeys(header))
-    if not old and not {"sim", "profile", "planner", "backend", "error"} <= set(header):
-        raise SweepFolderError(
-            f"{csv_path}: not an episodes.csv of a sweep (its header is not a sweep's); "
-            "use another --out"
-        )
     rows = read_rows(csv_path)
     if old:
         backup = csv_path.with_name(BACKUP_NAME)
@@ -349,6 +345,23 @@ def _upgrade_header(csv_path: Path, log=None) -> None:
             file=log or sys.stderr,
         )
     write_atomic(csv_path, ",".join(ROW_FIELDS) + "\n" + "".join(format_row(r) for r in rows))
+
+
+def check_header(csv_path: Path) -> None:
+    """Refuse an ``episodes.csv`` whose header is neither layout's (:class:`SweepFolderError`;
+    the file is not touched). An empty or missing file passes."""
+    if not csv_path.exists() or csv_path.stat().st_size == 0:
+        return
+    with csv_path.open("rb") as fh:
+        first = fh.readline()
+    if not first.endswith(b"\n") and ",".join(ROW_FIELDS).encode().startswith(first):
+        return  # a header torn while being written: repair_csv_tail drops it
+    header = set(_header(csv_path))
+    if not is_old_layout(dict.fromkeys(header)) and not set(GROUP_KEYS) | {"error"} <= header:
+        raise SweepFolderError(
+            f"{csv_path}: not an episodes.csv of a sweep (its header is not a sweep's), "
+            "left untouched; use another --out"
+        )
 
 
 def compact(rows: list[dict[str, str]]) -> list[dict[str, str]]:
@@ -511,6 +524,7 @@ def _run_locked(
     progress: bool,
 ) -> dict[str, Any]:
     csv_path = out / "episodes.csv"
+    check_header(csv_path)  # before any change to the file
     repair_csv_tail(csv_path)
     _upgrade_header(csv_path)
     rows = read_rows(csv_path)
