@@ -2,11 +2,11 @@
 -> :func:`run_episode` -> EpisodeResult.
 
 An :class:`EpisodeSpec` is what the user asked for (plain values: the identity of an episode,
-the ``spec_*`` columns of a sweep); :func:`prepare` checks it and builds, once, everything an
-episode runs on (the course with its pushes, the MuJoCo loop's model, the planner's ALIP and
-options) into an :class:`Episode`; the drivers (``run``, ``sweep``, ``compare``, ``paper``,
-``tune``) run Episodes and never parse a spec again. So an episode means the same thing
-everywhere (same course, same planner options, same loop).
+the spec columns of a sweep's ``episodes.csv``); :func:`prepare` checks it and builds, once,
+everything an episode runs on (the course with its pushes, the MuJoCo loop's model, the
+planner's ALIP and options) into an :class:`Episode`; the drivers (``run``, ``sweep``,
+``compare``, ``paper``, ``tune``) run Episodes and never parse a spec again. So an episode
+means the same thing everywhere (same course, same planner options, same loop).
 """
 
 from __future__ import annotations
@@ -150,8 +150,9 @@ class EpisodeSpec:
 
 
 def spec_key(values: dict[str, Any]) -> tuple:
-    """Episode identity from field values (an :class:`EpisodeSpec`'s, or the ``spec_*``
-    strings of a sweep CSV row; None, "None" and a missing column are all empty).
+    """Episode identity from field values (an :class:`EpisodeSpec`'s, or the spec column
+    strings of a sweep CSV row, :func:`footstep_opt.experiments.episode_table.spec_values`;
+    None, "None" and a missing column are all empty).
 
     ``ankle`` is left out when off, ``model`` and ``pushes`` when unset, ``qp_weights``,
     ``qp_target`` when empty (every ``mpc`` episode) and ``trial`` when 0 or empty, so that
