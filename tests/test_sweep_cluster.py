@@ -209,8 +209,8 @@ def test_a_dask_sweep_from_another_directory_with_a_relative_profile(tmp_path, m
         assert main(args) == 0
         _, rows = _rows(out / "episodes.csv")
         assert len(rows) == 2
-        assert all(r["error"] == "" and r["completed"] == "True" for r in rows), rows
-        assert {r["spec_profile"] for r in rows} == {"mine.toml"}
+        assert all(r["error"] == "" and r["completed"] == "1" for r in rows), rows
+        assert {r["profile"] for r in rows} == {"mine.toml"}
         doc = json.loads((out / "aggregate.json").read_text())
         assert sum(g["errors"] for g in doc["groups"]) == 0
 

@@ -164,6 +164,14 @@ def test_parquet_asked_for_without_pyarrow_is_refused_before_any_episode(tmp_pat
     assert not (tmp_path / "x").exists()
 
 
+def test_recover_reads_the_spec_of_a_row_back():
+    from footstep_opt.experiments.recover import spec_from_row
+
+    spec = EpisodeSpec(profile="I", L=0.35, W=-0.05, steps=4, ankle=True, pushes="random:1:5:9")
+    row = {k: str(v) for k, v in T.episode_row(spec.normalized(), None, "x").items()}
+    assert spec_from_row(row).key() == spec.key()
+
+
 # --- files of the layout before ---------------------------------------------------------
 
 

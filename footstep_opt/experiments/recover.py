@@ -106,14 +106,20 @@ class _Job:
 
 
 def spec_from_row(row: dict[str, str]) -> EpisodeSpec:
-    """The :class:`EpisodeSpec` of an ``episodes.csv`` row (its ``spec_*`` cells; a field
-    without one is read from the column of its own name, else left at its default)."""
+    """The :class:`EpisodeSpec` of an ``episodes.csv`` row (its spec columns,
+    :data:`~footstep_opt.experiments.episode_table.SPEC_COLUMNS`, or the ``spec_*`` cells of
+    the layout before; a field without one is read from the column of its own name, else
+    left at its default)."""
+    from footstep_opt.experiments.episode_table import SPEC_COLUMNS
+
     hints = typing.get_type_hints(EpisodeSpec)
     values: dict[str, Any] = {}
     for f in fields(EpisodeSpec):
         if f.name == "extra":
             continue
         text = row.get(f"spec_{f.name}")
+        if text is None:
+            text = row.get(SPEC_COLUMNS.get(f.name, f.name))
         if text is None:
             text = row.get(f.name)
         if text is None:
@@ -179,8 +185,9 @@ def jobs_of(folder: str | Path) -> list[_Job]:
         return [_Job(spec, summary, calls, summary if calls is not None else None)]
     csv_path = src / "episodes.csv"
     if csv_path.exists():
-        with csv_path.open(newline="", encoding="utf-8") as fh:
-            rows = list(csv.DictReader(fh))
+        from footstep_opt.experiments.sweep import read_rows
+
+        rows = read_rows(csv_path)  # either layout, in the current one
         if rows and not any(k.startswith("spec_") or k == "sim" for k in rows[0]):
             raise RecoverError(f"--from {csv_path}: not an episodes.csv of footstep-opt sweep")
         return [_sweep_job(src, r) for r in rows]
@@ -221,7 +228,7 @@ def _recover_one(job: _Job) -> dict[str, Any]:
     spec, row = job.spec, job.row
     out: dict[str, Any] = {
         "sim": spec.sim,
-        "profile": row.get("profile") or spec.profile,
+        "profile": row.get("course") or row.get("profile") or spec.profile,
         "planner": spec.planner,
         "backend": row.get("backend") or spec.normalized().backend,
         "seed": spec.seed,

@@ -898,6 +898,8 @@ def merge_shards(dirs: list[str | Path], out_dir: str | Path) -> dict[str, Any]:
         dst.parent.mkdir(parents=True, exist_ok=True)
         write_atomic(dst, src.read_text(encoding="utf-8"))
     write_atomic(out / "episodes.csv", (header or "") + "".join(ln for _, ln, _ in placed))
+    if parquet_available():  # as the unsharded sweep writes it
+        write_parquet([row for _, _, row in placed], out / "episodes.parquet")
     doc = aggregate([row for _, _, row in placed])
     doc["provenance"] = provenance()
     write_atomic(out / "aggregate.json", json.dumps(doc, indent=2))
