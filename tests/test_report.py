@@ -103,8 +103,8 @@ def test_the_shipped_mujoco_studies_of_the_hand_written_tables_exist() -> None:
         s = by[f"mj_flat_L{L}"]
         assert s.options["profile"] == "flat" and s.options["L"] == float(L) and not s.quick
     assert by["mj_pushes"].command("O") == (
-        "footstep-opt sweep --sim mujoco --profile II --planner mpc --backend ipopt --seeds 0:20 "
-        "--pushes random:2:25:100 --ankle off,on --out O/mj_pushes"
+        "footstep-opt sweep --sim mujoco --profile II --planner mpc,qp --backend ipopt "
+        "--seeds 0:20 --pushes random:2:25:100 --ankle off,on --out O/mj_pushes"
     )
     assert by["mj_backends"].options["ankle"] == ["off", "on"]
     assert by["mj_bnb"].options["backend"] == "bnb"
