@@ -59,6 +59,8 @@ from typing import Any
 
 import numpy as np
 
+from footstep_opt.limits import MAX_APPROACH_STEPS, MAX_FILE_BYTES, MAX_PUSHES, MAX_STONES
+
 STEP_WIDTH = 0.28
 """In-place step width ``w`` between foot centres, m."""
 
@@ -429,8 +431,12 @@ def _check_layout(
         raise ProfileError("L: at least one stone is needed")
     if isinstance(approach_steps, bool) or not isinstance(approach_steps, int | np.integer):
         raise ProfileError(f"approach_steps: must be an integer, got {approach_steps!r}")
-    if approach_steps < 0:
-        raise ProfileError(f"approach_steps: must be >= 0, got {approach_steps}")
+    if not 0 <= approach_steps <= MAX_APPROACH_STEPS:
+        raise ProfileError(
+            f"approach_steps: must be in 0..{MAX_APPROACH_STEPS}, got {approach_steps}"
+        )
+    if len(L) > MAX_STONES:
+        raise ProfileError(f"L: at most {MAX_STONES} stones, got {len(L)}")
     if isinstance(exit_steps, bool) or not isinstance(exit_steps, int | np.integer):
         raise ProfileError(f"exit_steps: must be an integer, got {exit_steps!r}")
     if not 0 <= exit_steps <= 10:
@@ -563,6 +569,9 @@ def load_profile(path: str | Path) -> Course:
     path = Path(path)
     where = f"profile file {path}"
     try:
+        size = path.stat().st_size
+        if size > MAX_FILE_BYTES:
+            raise ProfileError(f"{where}: {size} bytes, larger than the limit {MAX_FILE_BYTES}")
         text = path.read_text(encoding="utf-8")
     except OSError as e:
         raise ProfileError(f"{where}: cannot read ({e.strerror or e})") from None
@@ -615,6 +624,8 @@ def _course_from_dict(data: dict[str, Any]) -> Course:
     raw_pushes = data.get("push", [])
     if not isinstance(raw_pushes, list):
         raise ProfileError("push: must be an array of tables ([[push]])")
+    if len(raw_pushes) > MAX_PUSHES:
+        raise ProfileError(f"push: at most {MAX_PUSHES} pushes, got {len(raw_pushes)}")
     pushes = [_push_from_dict(p, j) for j, p in enumerate(raw_pushes)]
     return build_course(
         name.strip(), L, W, pushes=pushes, approach_steps=approach, flat=flat,
@@ -735,8 +746,8 @@ def parse_pushes(text: str) -> PushSpec:
         raise ProfileError(
             f"--pushes: K must be an integer and FMIN, FMAX numbers, got {text!r}"
         ) from None
-    if k < 1:
-        raise ProfileError(f"--pushes: K must be at least 1, got {k}")
+    if not 1 <= k <= MAX_PUSHES:
+        raise ProfileError(f"--pushes: K must be in 1..{MAX_PUSHES}, got {k}")
     if not (math.isfinite(lo) and math.isfinite(hi)) or lo < 0 or hi < lo:
         raise ProfileError(f"--pushes: need 0 <= FMIN <= FMAX (N), got {lo:g}, {hi:g}")
     return PushSpec(k, lo, hi)

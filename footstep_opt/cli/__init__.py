@@ -30,6 +30,8 @@ from footstep_opt.cli import (
     tune,
 )
 from footstep_opt.cli.errors import UserError
+from footstep_opt.cli.options import check_sizes
+from footstep_opt.cli.outdir import check_outputs
 from footstep_opt.instance import InstanceError
 from footstep_opt.terrain import ProfileError
 
@@ -64,6 +66,8 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
+        check_sizes(args)
+        check_outputs(args)  # before any work: nothing computed is then lost
         return int(args.func(args) or 0)
     except (UserError, InstanceError, ProfileError) as exc:
         print(f"error: {exc}", file=sys.stderr)

@@ -46,6 +46,10 @@ def check_certify(args: argparse.Namespace) -> tuple[str, range] | None:
         raise UserError("--instances/--horizon/--time-limit: must be positive")
     if args.scip_instances < 0 or args.scip_time_limit <= 0:
         raise UserError("--scip-instances/--scip-time-limit: must be >= 0 / positive")
+    from footstep_opt.cli.solvers import check_sizes
+    from footstep_opt.limits import MAX_SEED, MAX_SEEDS
+
+    check_sizes(args)
     if not args.episodes:
         return None
     try:
@@ -55,6 +59,10 @@ def check_certify(args: argparse.Namespace) -> tuple[str, range] | None:
         raise UserError(f"--episodes: expected PROFILE:A:B, got {args.episodes!r}") from None
     if not seeds:
         raise UserError(f"--episodes: {args.episodes!r} selects no seed")
+    if len(seeds) > MAX_SEEDS or seeds[0] < 0 or seeds[-1] > MAX_SEED:
+        raise UserError(
+            f"--episodes: at most {MAX_SEEDS} seeds in 0..{MAX_SEED}, got {args.episodes!r}"
+        )
     try:
         make_course(prof, seed=seeds[0])
     except ProfileError as exc:

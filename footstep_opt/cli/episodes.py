@@ -10,6 +10,7 @@ from pathlib import Path
 
 from footstep_opt.cli.options import (
     as_user_error,
+    check_sizes,
     episode_from,
     err,
     parse_ankle,
@@ -98,6 +99,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 def cmd_run(args: argparse.Namespace) -> int:
     from footstep_opt.experiments.spec import run_episode
 
+    check_sizes(args)
     if args.planner == "mpc":
         args.backend = with_qp_solver(args.backend, args.qp_solver)
     elif args.qp_solver is not None:
@@ -191,7 +193,9 @@ def sweep_specs(args: argparse.Namespace) -> list:
     """The specs of ``sweep``'s parsed arguments: the product of its lists."""
     from footstep_opt.experiments.spec import EpisodeSpec, check_qp_options
     from footstep_opt.experiments.sweep import expand, parse_seeds
+    from footstep_opt.limits import MAX_EPISODES
 
+    check_sizes(args)
     try:
         seeds = parse_seeds(args.seeds)
     except ValueError as exc:
@@ -224,6 +228,13 @@ def sweep_specs(args: argparse.Namespace) -> list:
                 check_qp_options(w, None)
             for t in lists["qp_target"]:
                 check_qp_options(None, t)
+    n = len(seeds) * (args.trials or 1)
+    for v in lists.values():
+        n *= len(v)
+    if n > MAX_EPISODES:
+        raise err(
+            f"sweep: the lists and seeds make {n} episodes, more than the limit {MAX_EPISODES}"
+        )
     base = EpisodeSpec(
         sim=args.sim,
         L=args.L,
@@ -272,8 +283,6 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     with as_user_error():
         for e in planners.values():
             e.planner()
-    if args.workers < 1:
-        raise err("--workers: must be at least 1")
     for note in seed_free_notes(episodes):
         print(note, file=sys.stderr)
     from footstep_opt.episode import write_atomic
@@ -321,8 +330,7 @@ def viability_seeds(args: argparse.Namespace) -> list[int]:
     from footstep_opt.experiments.sweep import parse_seeds
     from footstep_opt.terrain import ProfileError, make_course
 
-    if args.workers < 1:
-        raise err("--workers: must be at least 1")
+    check_sizes(args)
     try:
         seeds = parse_seeds(args.seeds)
         make_course(args.profile, seeds[0])

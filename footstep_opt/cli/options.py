@@ -236,3 +236,31 @@ def trials_option(p: argparse.ArgumentParser, what: str) -> None:
         help=f"trials 0..K-1 of {what}, K in 1..1000; trial t > 0: a {TRIAL_HELP}; "
         "outcomes as k/K completed with the Wilson interval",
     )
+
+
+def check_sizes(args: argparse.Namespace) -> None:
+    """The size limits (:mod:`footstep_opt.limits`) of a command's ``--seed``, ``--steps``,
+    ``--workers``, ``--walks``, ``--rounds`` and ``--confirm`` (those it has); a
+    :class:`UserError` naming the limit."""
+    from footstep_opt.limits import (
+        MAX_CALIBRATE_WALKS,
+        MAX_CONFIRM,
+        MAX_SEED,
+        MAX_STONES,
+        MAX_WORKERS,
+    )
+
+    seed = getattr(args, "seed", None)
+    if seed is not None and not 0 <= seed <= MAX_SEED:
+        raise err(f"--seed: must be in 0..{MAX_SEED}, got {seed}")
+    steps = getattr(args, "steps", None)
+    if steps is not None and not 1 <= steps <= MAX_STONES:
+        raise err(f"--steps: must be in 1..{MAX_STONES}, got {steps}")
+    workers = getattr(args, "workers", None)
+    if workers is not None and not 1 <= workers <= MAX_WORKERS:
+        raise err(f"--workers: must be in 1..{MAX_WORKERS}, got {workers}")
+    for name, hi in (("walks", MAX_CALIBRATE_WALKS), ("rounds", MAX_CALIBRATE_WALKS),
+                     ("confirm", MAX_CONFIRM)):  # fmt: skip
+        v = getattr(args, name, None)
+        if isinstance(v, int) and not 1 <= v <= hi:
+            raise err(f"--{name}: must be in 1..{hi}, got {v}")

@@ -53,10 +53,14 @@ def _add_solve(sub: argparse._SubParsersAction) -> None:
 
 def _time_options(method: str, time_limit: float | None) -> dict:
     """``make_backend`` options of ``--time-limit`` for a backend of ``method``."""
+    from footstep_opt.limits import MAX_TIME_LIMIT_S
+
     if time_limit is not None and not (math.isfinite(time_limit) and time_limit > 0):
         raise UserError(
             f"--time-limit: must be a positive finite number of seconds, got {time_limit}"
         )
+    if time_limit is not None and time_limit > MAX_TIME_LIMIT_S:
+        raise UserError(f"--time-limit: at most {MAX_TIME_LIMIT_S:g} s, got {time_limit:g}")
     if method not in TIMED_METHODS:
         if time_limit is not None:
             raise UserError(
@@ -72,9 +76,22 @@ def _time_options(method: str, time_limit: float | None) -> dict:
 
 def cmd_solve(args: argparse.Namespace) -> int:
     from footstep_opt.instance import ProblemInstance
+    from footstep_opt.limits import MAX_FILE_BYTES, MAX_HORIZON
     from footstep_opt.solvers import make_backend, parse_backend_name
 
+    try:
+        size = Path(args.instance).stat().st_size
+    except OSError:
+        size = 0  # ProblemInstance.load names the unreadable file
+    if size > MAX_FILE_BYTES:
+        raise UserError(
+            f"--instance: {args.instance} has {size} bytes, more than the limit {MAX_FILE_BYTES}"
+        )
     inst = ProblemInstance.load(args.instance)
+    if inst.horizon > MAX_HORIZON:
+        raise UserError(
+            f"{args.instance}: 'horizon' must be at most {MAX_HORIZON}, got {inst.horizon}"
+        )
     try:
         method = parse_backend_name(args.backend).method
     except ValueError as exc:
@@ -125,6 +142,28 @@ def _add_bench(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=cmd_bench)
 
 
+def check_sizes(args: argparse.Namespace) -> None:
+    """The size limits (:mod:`footstep_opt.limits`) of ``bench``'s and ``certify``'s
+    ``--instances``, ``--scaling-instances``, ``--scip-instances``, ``--horizon``,
+    ``--seed`` and time limits; a :class:`UserError` naming the limit."""
+    from footstep_opt.limits import MAX_HORIZON, MAX_INSTANCES, MAX_SEED, MAX_TIME_LIMIT_S
+
+    for name in ("instances", "scaling_instances", "scip_instances"):
+        v = getattr(args, name, None)
+        if v is not None and v > MAX_INSTANCES:
+            opt = "--" + name.replace("_", "-")
+            raise UserError(f"{opt}: at most {MAX_INSTANCES}, got {v}")
+    if args.horizon > MAX_HORIZON:
+        raise UserError(f"--horizon: at most {MAX_HORIZON}, got {args.horizon}")
+    if not 0 <= args.seed <= MAX_SEED:
+        raise UserError(f"--seed: must be in 0..{MAX_SEED}, got {args.seed}")
+    for name in ("time_limit", "scip_time_limit"):
+        v = getattr(args, name, None)
+        if v is not None and not (math.isfinite(v) and v <= MAX_TIME_LIMIT_S):
+            opt = "--" + name.replace("_", "-")
+            raise UserError(f"{opt}: at most {MAX_TIME_LIMIT_S:g} s, got {v:g}")
+
+
 def check_bench(args: argparse.Namespace) -> list[str]:
     """The QP solvers of ``bench``'s parsed arguments (a :class:`UserError` when an option is
     out of range or names a QP solver that is not installed)."""
@@ -132,6 +171,7 @@ def check_bench(args: argparse.Namespace) -> list[str]:
 
     if args.instances < 1 or args.horizon < 1 or args.scaling_instances < 1:
         raise UserError("--instances/--horizon/--scaling-instances: must be positive")
+    check_sizes(args)
     qps = qp_solver_names() if args.qp_solvers == "all" else args.qp_solvers.split(",")
     bad = [q for q in qps if q and q not in qp_solver_names()]
     if bad:

@@ -206,20 +206,35 @@ def format_row(row: dict[str, Any]) -> str:
     return buf.getvalue()
 
 
-def parse_seeds(text: str) -> list[int]:
-    """``"A:B"`` (B exclusive), ``"A"`` or ``"A,B,C"``."""
+def parse_seeds(text: str, option: str = "--seeds") -> list[int]:
+    """``"A:B"`` (B exclusive), ``"A"`` or ``"A,B,C"``: seeds in ``0 .. MAX_SEED``, at most
+    :data:`~footstep_opt.limits.MAX_SEEDS` of them (a ValueError naming ``option``)."""
+    from footstep_opt.limits import MAX_SEED, MAX_SEEDS
+
     try:
         if ":" in text:
-            a, b = text.split(":")
-            seeds = list(range(int(a), int(b)))
+            a, b = (int(v) for v in text.split(":"))
+            if b - a > MAX_SEEDS:
+                raise ValueError(
+                    f"{option}: {text!r} selects {b - a} seeds, more than the limit {MAX_SEEDS}"
+                )
+            seeds = list(range(a, b))
         else:
-            seeds = [int(s) for s in text.split(",")]
-    except ValueError:
+            parts = text.split(",")
+            if len(parts) > MAX_SEEDS:
+                raise ValueError(f"{option}: {len(parts)} seeds, more than the limit {MAX_SEEDS}")
+            seeds = [int(s) for s in parts]
+    except ValueError as exc:
+        if str(exc).startswith(option):
+            raise
         raise ValueError(
-            f"--seeds: expected A:B or a comma list of integers, got {text!r}"
+            f"{option}: expected A:B or a comma list of integers, got {text!r}"
         ) from None
     if not seeds:
-        raise ValueError(f"--seeds: {text!r} selects no seed")
+        raise ValueError(f"{option}: {text!r} selects no seed")
+    bad = [s for s in seeds if not 0 <= s <= MAX_SEED]
+    if bad:
+        raise ValueError(f"{option}: seeds must be in 0..{MAX_SEED}, got {bad[0]}")
     return seeds
 
 
