@@ -178,6 +178,9 @@ class EpisodeResult:
     calls : list[tuple]
         Every planner call, rows of :data:`footstep_opt.closed_loop.CALL_COLUMNS`
         (``calls.csv``).
+    planner_calls : int or None
+        Counted planner calls of the episode (the denominator of ``solver_failures``;
+        None when the loop did not count them).
     """
 
     summary: dict[str, Any]
@@ -185,6 +188,7 @@ class EpisodeResult:
     trace: dict[str, np.ndarray] | None = None
     errors: list[str] = field(default_factory=list)
     calls: list[tuple] = field(default_factory=list)
+    planner_calls: int | None = None
 
     @property
     def stone_steps(self) -> list[StepRecord]:

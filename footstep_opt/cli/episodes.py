@@ -139,20 +139,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     from footstep_opt.experiments.recover import write_spec
 
     write_spec(episode.spec, out)
-    s = res.summary
-    fail = s["failure"]
-    print(
-        f"{s['sim']} {s['profile']} {s['planner']}/{s['backend']} N={s['horizon']} "
-        f"seed {s['seed']}"
-        + (f" trial {s['trial']}" if s["trial"] else "")
-        + f": {'completed' if s['completed'] else 'FAILED'} "
-        f"{s['steps_completed']}/{s['steps_total']} stones"
-        + (f" (step {fail['step']}: {fail['reason']})" if fail else "")
-        + (f", RMSE {s['rmse_m']:.4f} m" if s["rmse_m"] is not None else "")
-        + f", solve median {s['solve_ms']['median']:.2f} ms"
-        if s["solve_ms"]["median"] is not None
-        else ""
-    )
+    print(summary_line(res.summary, res.planner_calls))
     if args.plots:
         from footstep_opt.analysis import figures
 
@@ -163,6 +150,33 @@ def cmd_run(args: argparse.Namespace) -> int:
             figures.plot_push(res, out / "push", course=course)
     print(f"-> {out / 'summary.json'}, {out / 'steps.csv'}")
     return 0
+
+
+def summary_line(s: dict, planner_calls: int | None = None) -> str:
+    """``run``'s one-line result: outcome, stones, failure, failed planner calls (always
+    named when there are any: a stone can still be reached on a fallback plan), RMSE and
+    the median solve time (ms, two decimals)."""
+    fail = s["failure"]
+    n_fail = int(s.get("solver_failures") or 0)
+    calls = f"/{planner_calls}" if planner_calls else ""
+    if n_fail and planner_calls and n_fail >= planner_calls:
+        failures = f", every planner call failed ({n_fail}{calls} solver failures)"
+    elif n_fail:
+        failures = f", solver failures {n_fail}{calls}"
+    else:
+        failures = ""
+    med = s["solve_ms"]["median"]
+    return (
+        f"{s['sim']} {s['profile']} {s['planner']}/{s['backend']} N={s['horizon']} "
+        f"seed {s['seed']}"
+        + (f" trial {s['trial']}" if s["trial"] else "")
+        + f": {'completed' if s['completed'] else 'FAILED'} "
+        f"{s['steps_completed']}/{s['steps_total']} stones"
+        + (f" (step {fail['step']}: {fail['reason']})" if fail else "")
+        + failures
+        + (f", RMSE {s['rmse_m']:.4f} m" if s["rmse_m"] is not None else "")
+        + (f", solve median {med:.2f} ms" if med is not None else "")
+    )
 
 
 def seed_free_notes(episodes: list) -> list[str]:
@@ -252,6 +266,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     from footstep_opt.experiments.sweep import (
         ShardError,
         WorkerMismatch,
+        errors_note,
         format_aggregate,
         parse_shard,
         run_sweep,
@@ -307,6 +322,10 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     write_atomic(Path(args.out) / "aggregate.md", table + "\n")
     print(table)
     print(f"-> {Path(args.out) / 'episodes.csv'}, {Path(args.out) / 'aggregate.json'}")
+    note = errors_note(doc)
+    if note:
+        print(f"error: {note}", file=sys.stderr)
+        return 1
     return 0
 
 

@@ -616,21 +616,36 @@ def group_stats(rs: list[dict[str, Any]]) -> dict[str, Any]:
 
 
 def format_aggregate(doc: dict[str, Any]) -> str:
-    """The aggregate as a Markdown table."""
+    """The aggregate as a Markdown table; its last columns count the group's failed planner
+    calls (``solver_failures``, summed over its episodes) and its episodes that raised
+    (``errors``: they have no result and count as not completed)."""
     lines = [
         "| planner | backend | profile | N | options | completed k/K [95% CI] | success | "
         "RMSE median (IQR) (m) | failure step median [min, max] | solve median (ms) | "
-        "solve p99 (ms) |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "solve p99 (ms) | solver failures | errors |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for g in doc["groups"]:
         lines.append(
             f"| {g['planner']} | {g['backend']} | {g['profile']} | {g['horizon']} | "
             f"{g['options']} | {rate_label(g)} | {fo(g['success_rate'], '{:.2f}')} | "
             f"{rmse_label(g)} | {failure_label(g.get('failure_step'))} | "
-            f"{fo(g['solve_ms_median'])} | {fo(g['solve_ms_p99'])} |"
+            f"{fo(g['solve_ms_median'], '{:.2f}')} | {fo(g['solve_ms_p99'], '{:.2f}')} | "
+            f"{g.get('solver_failures', 0)} | {g.get('errors', 0)} |"
         )
     return "\n".join(lines)
+
+
+def errors_note(doc: dict[str, Any]) -> str | None:
+    """A line naming the episodes of an aggregate that raised (None when none did)."""
+    n = sum(int(g.get("errors") or 0) for g in doc["groups"])
+    if not n:
+        return None
+    total = sum(int(g["episodes"]) for g in doc["groups"])
+    return (
+        f"{n} of {total} episodes raised an error (the error column of episodes.csv says "
+        "why); they count as not completed, and a rerun of the same command runs them again"
+    )
 
 
 def rate_label(g: dict[str, Any]) -> str:

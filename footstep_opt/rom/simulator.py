@@ -437,7 +437,12 @@ class ROMSimulator:
                 "step": np.asarray(ep.tr_step, dtype=int),
             }
         return EpisodeResult(
-            summary=summary, steps=records, trace=tr, errors=ep.calls.errors, calls=ep.calls.log
+            summary=summary,
+            steps=records,
+            trace=tr,
+            errors=ep.calls.errors,
+            calls=ep.calls.log,
+            planner_calls=len(ep.calls.solve_ms),
         )
 
     def _cop_force(self, plan: StepPlan, t_remaining: float) -> np.ndarray | None:

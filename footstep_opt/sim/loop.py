@@ -537,6 +537,7 @@ def run_mujoco_episode(
         trace=mon.trace(),
         errors=adapter.calls.errors,
         calls=adapter.calls.log,
+        planner_calls=len(adapter.calls.solve_ms),
     )
 
 
