@@ -318,6 +318,16 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         raise err(f"--out {exc}") from None
     except WorkerMismatch as exc:
         raise err(f"--engine dask: {exc}") from None
+    except KeyboardInterrupt:
+        from footstep_opt.experiments.sweep import read_rows
+
+        kept = len(read_rows(Path(args.out) / "episodes.csv"))
+        print(
+            f"interrupted: {kept} rows are in {Path(args.out) / 'episodes.csv'}; the same "
+            "command resumes",
+            file=sys.stderr,
+        )
+        return 130
     table = format_aggregate(doc)
     write_atomic(Path(args.out) / "aggregate.md", table + "\n")
     print(table)

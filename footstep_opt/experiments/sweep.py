@@ -39,9 +39,12 @@ import json
 import math
 import os
 import platform
+import signal
 import sys
+import threading
 from collections.abc import Iterable, Iterator
 from concurrent.futures import ProcessPoolExecutor, as_completed
+from contextlib import closing
 from dataclasses import asdict, fields, replace
 from pathlib import Path
 from typing import Any
@@ -325,15 +328,66 @@ def _upgrade_header(csv_path: Path) -> None:
     write_atomic(csv_path, ",".join(ROW_FIELDS) + "\n" + "".join(format_row(r) for r in rows))
 
 
+def _worker_init() -> None:
+    """A pool worker ignores SIGINT (the sweep's process ends the workers itself, so that
+    a Ctrl-C to the whole process group cannot break the pool half-way), and on Linux
+    is sent SIGTERM when the sweep's process dies, so that no worker outlives it."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if sys.platform.startswith("linux"):
+        try:
+            import ctypes
+
+            libc = ctypes.CDLL(None, use_errno=True)
+            libc.prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+            if os.getppid() == 1:  # the parent died before the call
+                os._exit(1)
+        except (OSError, AttributeError):
+            pass
+
+
+def _end_pool(pool: ProcessPoolExecutor, grace_s: float = 2.0) -> None:
+    """End a pool's workers now: SIGTERM, then SIGKILL after ``grace_s``; pending episodes
+    are cancelled. A further SIGINT meanwhile is ignored, so that it cannot leave a worker
+    behind."""
+    import time
+
+    old = None
+    if threading.current_thread() is threading.main_thread():
+        old = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        procs = list((getattr(pool, "_processes", None) or {}).values())
+        for p in procs:
+            if p.is_alive():
+                p.terminate()
+        deadline = time.monotonic() + grace_s
+        for p in procs:
+            p.join(max(0.0, deadline - time.monotonic()))
+            if p.is_alive():
+                p.kill()
+                p.join(1.0)
+        pool.shutdown(wait=False, cancel_futures=True)
+    finally:
+        if old is not None:
+            signal.signal(signal.SIGINT, old)
+
+
 def _iter_local(episodes: list[Episode], workers: int) -> Iterator[dict[str, Any]]:
     if workers <= 1:
         for e in episodes:
             yield _run_row(e)
         return
-    with ProcessPoolExecutor(max_workers=workers) as pool:
+    pool = ProcessPoolExecutor(max_workers=workers, initializer=_worker_init)
+    finished = False
+    try:
         futs = [pool.submit(_run_row, e) for e in episodes]
         for f in as_completed(futs):
             yield f.result()
+        finished = True
+    finally:  # an interrupt (or the consumer closing the iterator) ends every worker
+        if finished:
+            pool.shutdown(wait=True)
+        else:
+            _end_pool(pool)
 
 
 class WorkerMismatch(RuntimeError):
@@ -486,13 +540,14 @@ def _run_locked(
             from tqdm import tqdm
 
             bar = tqdm(total=len(todo), desc="episodes", file=sys.stderr)
-        for row in it:
-            calls = row.pop(CALLS_KEY, None)
-            if calls:
-                write_calls_csv(calls, calls_path(out, _row_key(row)))
-            _write_all(fd, format_row(row))
-            if bar is not None:
-                bar.update(1)
+        with closing(it):  # closed at once on an interrupt: the workers end with it
+            for row in it:
+                calls = row.pop(CALLS_KEY, None)
+                if calls:
+                    write_calls_csv(calls, calls_path(out, _row_key(row)))
+                _write_row(fd, format_row(row))
+                if bar is not None:
+                    bar.update(1)
         if bar is not None:
             bar.close()
     finally:
@@ -504,6 +559,19 @@ def _run_locked(
     doc["provenance"] = provenance()
     write_atomic(out / "aggregate.json", json.dumps(doc, indent=2))
     return doc
+
+
+def _write_row(fd: int, text: str) -> None:
+    """:func:`_write_all` of one row with SIGINT held back until the row is on disk (a
+    Ctrl-C then never tears a row)."""
+    main = threading.current_thread() is threading.main_thread()
+    if main:
+        signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        _write_all(fd, text)
+    finally:
+        if main:
+            signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
 
 
 def _write_all(fd: int, text: str) -> None:
