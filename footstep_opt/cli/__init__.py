@@ -17,6 +17,7 @@ on stderr and exits with status 2; nothing raises a traceback at the user.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 
 from footstep_opt.cli import (
@@ -49,6 +50,27 @@ class _Parser(argparse.ArgumentParser):
         raise UserError(f"{self.prog}: {message}")
 
 
+MUJOCO_COMMANDS = ("calibrate", "tune")
+"""Commands that always run the MuJoCo loop (the others do with ``--sim mujoco``)."""
+
+
+def check_mujoco(args: argparse.Namespace) -> None:
+    """A command that runs the MuJoCo loop needs ``mujoco`` to import: a bad ``MUJOCO_GL``
+    (or a missing GL library) is one error line before any work."""
+    if getattr(args, "sim", None) != "mujoco" and args.command not in MUJOCO_COMMANDS:
+        return
+    try:
+        import mujoco  # noqa: F401
+    except Exception as exc:  # noqa: BLE001 - any import failure is the same user error
+        gl = os.environ.get("MUJOCO_GL")
+        where = f"MUJOCO_GL={gl}" if gl is not None else "mujoco"
+        msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise UserError(
+            f"{where}: mujoco cannot start ({msg}); unset MUJOCO_GL, or set it to egl or "
+            "osmesa for rendering without a display"
+        ) from None
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``footstep-opt`` argument parser with every sub-command."""
     parser = _Parser(
@@ -67,6 +89,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         args = parser.parse_args(argv)
         check_sizes(args)
+        check_mujoco(args)
         check_outputs(args)  # before any work: nothing computed is then lost
         return int(args.func(args) or 0)
     except (UserError, InstanceError, ProfileError) as exc:

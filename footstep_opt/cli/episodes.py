@@ -301,8 +301,15 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     for note in seed_free_notes(episodes):
         print(note, file=sys.stderr)
     from footstep_opt.episode import write_atomic
-    from footstep_opt.experiments.sweep import SweepLocked
+    from footstep_opt.experiments.sweep import EngineError, SweepLocked
 
+    if args.engine == "dask":
+        from footstep_opt.experiments.sweep import check_scheduler
+
+        try:
+            check_scheduler(args.scheduler)
+        except EngineError as exc:
+            raise err(str(exc)) from None
     print(f"{len(specs)} episodes -> {args.out}", file=sys.stderr)
     try:
         doc = run_sweep(
@@ -318,6 +325,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         raise err(f"--out {exc}") from None
     except WorkerMismatch as exc:
         raise err(f"--engine dask: {exc}") from None
+    except EngineError as exc:
+        raise err(str(exc)) from None
     except KeyboardInterrupt:
         from footstep_opt.experiments.sweep import read_rows
 

@@ -95,6 +95,14 @@ class SweepLocked(RuntimeError):
     """Another live sweep holds the output directory."""
 
 
+class EngineError(RuntimeError):
+    """The engine cannot run the sweep (the Dask extra missing, a scheduler out of reach)."""
+
+
+SCHEDULER_TIMEOUT_S = 5.0
+"""How long the dask engine tries to reach a scheduler address before it gives up, s."""
+
+
 def _pid_alive(pid: int) -> bool:
     if pid <= 0:
         return False
@@ -458,31 +466,66 @@ def check_workers(client: Any) -> int:
     return len(versions)
 
 
-def _iter_dask(episodes: list[Episode], workers: int, address: str) -> Iterator[dict[str, Any]]:
+def _dask() -> tuple[Any, Any, Any]:
+    """``(Client, LocalCluster, as_completed)`` of dask.distributed (EngineError without it)."""
     try:
         from dask.distributed import Client, LocalCluster
         from dask.distributed import as_completed as dask_completed
     except ImportError:
-        raise RuntimeError(
+        raise EngineError(
             "the dask engine needs the 'distributed' extra: pip install 'footstep_opt[distributed]'"
         ) from None
+    return Client, LocalCluster, dask_completed
+
+
+def connect(address: str) -> Any:
+    """A Dask client of the scheduler at ``address``, reached within
+    :data:`SCHEDULER_TIMEOUT_S` (an :class:`EngineError` otherwise)."""
+    Client, _, _ = _dask()
+    try:
+        return Client(address, timeout=SCHEDULER_TIMEOUT_S)
+    except (OSError, TimeoutError, ValueError, TypeError) as exc:
+        msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise EngineError(
+            f"--scheduler: cannot reach the Dask scheduler {address!r} within "
+            f"{SCHEDULER_TIMEOUT_S:g} s ({msg})"
+        ) from None
+
+
+def check_scheduler(address: str) -> None:
+    """Reach the scheduler at ``address`` once (``local-cluster``: only the Dask import)."""
+    if address == "local-cluster":
+        _dask()
+        return
+    connect(address).close()
+
+
+def _iter_dask(episodes: list[Episode], workers: int, address: str) -> Iterator[dict[str, Any]]:
+    """Connect (at once, not on the first row), then the rows as they finish."""
+    _, LocalCluster, dask_completed = _dask()
     cluster = None
     if address == "local-cluster":
+        from dask.distributed import Client
+
         cluster = LocalCluster(
             n_workers=max(workers, 1), threads_per_worker=1, processes=True, dashboard_address=None
         )
         client = Client(cluster)
     else:
-        client = Client(address)
-    try:
-        check_workers(client)
-        futs = client.map(_run_row, episodes, pure=False)
-        for f in dask_completed(futs):
-            yield f.result()
-    finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
+        client = connect(address)
+
+    def rows() -> Iterator[dict[str, Any]]:
+        try:
+            check_workers(client)
+            futs = client.map(_run_row, episodes, pure=False)
+            for f in dask_completed(futs):
+                yield f.result()
+        finally:
+            client.close()
+            if cluster is not None:
+                cluster.close()
+
+    return rows()
 
 
 def run_sweep(
