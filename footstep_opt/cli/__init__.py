@@ -73,13 +73,26 @@ def check_mujoco(args: argparse.Namespace) -> None:
 
 def build_parser() -> argparse.ArgumentParser:
     """The ``footstep-opt`` argument parser with every sub-command."""
+    from footstep_opt import __version__
+    from footstep_opt.cli.helptext import DefaultsFormatter, document
+
     parser = _Parser(
         prog="footstep-opt",
-        description="N-step ALIP/DCM foot placement MPC with adaptive step duration.",
+        description="N-step ALIP/DCM foot placement MPC with adaptive step duration. "
+        "Exit status: 0 done, 1 done with failures to look at (a sweep whose episodes "
+        "raised, compare-runs finding differences), 2 a user error (one line on stderr, "
+        "nothing computed), 130 interrupted.",
+        formatter_class=DefaultsFormatter,
     )
+    parser.add_argument(
+        "--version", action="version", version=f"footstep-opt {__version__}",
+        help="print the package version and exit",
+    )  # fmt: skip
     sub = parser.add_subparsers(dest="command", required=True)
     for group in COMMAND_GROUPS:
         group.register(sub)
+    for name, sp in sub.choices.items():
+        document(name, sp)
     return parser
 
 

@@ -15,9 +15,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="fit the MuJoCo model (planner ALIP, estimator DCM, in-step offset) on flat ground",
     )
     p.add_argument("--seed", type=int, default=0, help="seed of the randomised commands")
-    p.add_argument("--steps", type=int, default=36, help="commanded steps per walk")
-    p.add_argument("--walks", type=int, default=2, help="walks per round")
-    p.add_argument("--rounds", type=int, default=2, help="walk-and-fit rounds")
+    p.add_argument("--steps", type=int, default=36, help="commanded steps per walk, 1..1000")
+    p.add_argument("--walks", type=int, default=2, help="walks per round, 1..100")
+    p.add_argument("--rounds", type=int, default=2, help="walk-and-fit rounds, 1..100")
     p.add_argument("--prior", default=None, help="model file of the first walk")
     p.add_argument(
         "--beta-base",

@@ -16,7 +16,7 @@ def _add_certify(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "certify", help="certified global optima (bnb) vs local solvers, relaxations, SCIP"
     )
-    p.add_argument("--instances", type=int, default=200, help="random instances")
+    p.add_argument("--instances", type=int, default=200, help="random instances, 1..100000")
     p.add_argument("--seed", type=int, default=11)
     p.add_argument("--horizon", type=int, default=4)
     p.add_argument("--z-bounds", choices=("hard", "soft"), default="hard")

@@ -22,6 +22,18 @@ from footstep_opt.cli.options import (
     trials_option,
     with_qp_solver,
 )
+from footstep_opt.limits import MAX_HORIZON
+
+
+def backend_help() -> str:
+    """The help of ``--backend``: every registered MPC backend name."""
+    from footstep_opt.solvers import backend_patterns
+
+    names = [n for n in backend_patterns() if n != "alip-qp"]
+    return (
+        f"MPC backend: {', '.join(names)} (<qp>: a QP solver, <K>: an integer; "
+        "docs/backends.md)"
+    )
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -32,12 +44,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--L", type=float, default=None, help="constant step length (I, flat), m")
     p.add_argument("--W", type=float, default=None, help="constant lateral offset (I, flat), m")
     p.add_argument("--planner", choices=("mpc", "qp"), default="mpc")
-    p.add_argument("--backend", default="ipopt")
+    p.add_argument("--backend", default="ipopt", help=backend_help())
     qp_solver_option(p)
     p.add_argument("--horizon", type=int, default=4)
     p.add_argument("--seed", type=int, default=0)
     trial_option(p)
-    p.add_argument("--steps", type=int, default=None, help="only the first K stones")
+    p.add_argument("--steps", type=int, default=None)
     p.add_argument("--render", action="store_true", help="write DIR/episode.mp4 (MuJoCo)")
     p.add_argument(
         "--viewer",
@@ -56,10 +68,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--L", type=float, default=None)
     p.add_argument("--W", type=float, default=None)
     p.add_argument("--planner", default="mpc", help="comma list of mpc, qp")
-    p.add_argument("--backend", default="ipopt", help="comma list of backends")
+    p.add_argument("--backend", default="ipopt", help="comma list of " + backend_help())
     qp_solver_option(p)
-    p.add_argument("--horizon", default="4", help="comma list of N")
-    p.add_argument("--seeds", default="0:20", help="A:B (B exclusive) or a comma list")
+    p.add_argument(
+        "--horizon", default="4", help=f"comma list of MPC horizons N, each 1..{MAX_HORIZON}"
+    )
+    p.add_argument("--seeds", default="0:20")
     trials_option(p, "every episode")
     p.add_argument("--steps", type=int, default=None)
     planner_options(p, lists=True)

@@ -40,7 +40,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("paper", help="the paper's experiments (Section V): figures + tables")
     p.add_argument("--sim", choices=("rom", "mujoco"), default="mujoco", help="default: mujoco")
     p.add_argument("--config", default=None, help="experiment TOML (default: packaged)")
-    p.add_argument("--workers", type=int, default=None, help="default: all cores")
+    p.add_argument(
+        "--workers", type=int, default=None, help="worker processes, 1..256 (default: all cores)"
+    )
     p.add_argument("--videos", action="store_true", help="MP4 of every MuJoCo episode")
     trials_option(p, "the Profile I and push experiments")
     model_option(p)

@@ -13,8 +13,10 @@ def register(sub: argparse._SubParsersAction) -> None:
         "tune", help="ALIP-QP tuning protocol: weights and target rule on the tuning set"
     )
     p.add_argument("--out", required=True, help="output directory (alip_qp_tuned.json)")
-    p.add_argument("--workers", type=int, default=1, help="processes of every stage (default 1)")
-    p.add_argument("--confirm", type=int, default=3, help="ROM-best candidates run on MuJoCo")
+    p.add_argument("--workers", type=int, default=1, help="processes of every stage, 1..256")
+    p.add_argument(
+        "--confirm", type=int, default=3, help="ROM-best candidates run on MuJoCo, 1..100"
+    )
     p.add_argument("--no-mujoco", action="store_true", help="skip the MuJoCo confirmation")
     for name in ("sigma", "position", "lateral"):
         p.add_argument(f"--grid-{name}", default=None, help="comma list (default: full grid)")

@@ -232,13 +232,11 @@ class Episode:
 
 def check_backend(name: str) -> None:
     """Refuse an unknown MPC backend name (a :class:`SpecError` listing the valid ones)."""
-    from footstep_opt.solvers import BACKENDS, is_backend_name
+    from footstep_opt.solvers import is_backend_name
+    from footstep_opt.solvers.names import grammar
 
     if not is_backend_name(name):
-        valid = ", ".join(
-            [*BACKENDS, "sqp-osqp-rti", "sqp-clarabel-rti", "<family>-<qp solver>", "scip"]
-        )
-        raise SpecError(f"unknown backend {name!r}; valid names: {valid}", "--backend")
+        raise SpecError(f"unknown backend {name!r}; valid names: {grammar()}", "--backend")
 
 
 def check_qp_options(weights: str | None, target: str | None) -> tuple | None:
