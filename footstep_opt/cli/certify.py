@@ -83,7 +83,12 @@ def cmd_certify(args: argparse.Namespace) -> int:
     if episodes is not None:
         prof, seeds = episodes
         insts, starts = [], []
-        for s in seeds:
+        it = seeds
+        if sys.stderr.isatty():
+            from tqdm import tqdm
+
+            it = tqdm(seeds, desc=f"episodes of {prof}", file=sys.stderr, leave=False)
+        for s in it:
             try:
                 got, ws, zb, st = episode_instances(prof, s, args.episode_backend)
             except ValueError as exc:

@@ -30,10 +30,7 @@ def backend_help() -> str:
     from footstep_opt.solvers import backend_patterns
 
     names = [n for n in backend_patterns() if n != "alip-qp"]
-    return (
-        f"MPC backend: {', '.join(names)} (<qp>: a QP solver, <K>: an integer; "
-        "docs/backends.md)"
-    )
+    return f"MPC backend: {', '.join(names)} (<qp>: a QP solver, <K>: an integer; docs/backends.md)"
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -104,8 +101,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", required=True)
     p.set_defaults(func=cmd_viability)
 
-    p = sub.add_parser("plot", help="figures of a run directory or a sweep aggregate")
-    p.add_argument("dirs", nargs="+", help="run directories (summary.json + steps.csv)")
+    p = sub.add_parser("plot", help="figures of run folders and sweep folders")
+    p.add_argument(
+        "dirs",
+        nargs="+",
+        help="run folders (summary.json, steps.csv: footprints, timing) or sweep folders "
+        "(aggregate.json or episodes.csv: success against N, RMSE per group)",
+    )
     p.add_argument("--out", required=True)
     p.set_defaults(func=cmd_plot)
 
@@ -405,17 +407,59 @@ def cmd_viability(args: argparse.Namespace) -> int:
     return 0
 
 
+def sweep_groups(d: str | Path) -> list[dict]:
+    """The aggregate groups of a sweep folder: its ``aggregate.json``, else aggregated from
+    its ``episodes.csv`` (an interrupted sweep)."""
+    from footstep_opt.experiments.sweep import aggregate, read_rows
+
+    d = Path(d)
+    try:
+        if (d / "aggregate.json").is_file():
+            return list(json.loads((d / "aggregate.json").read_text(encoding="utf-8"))["groups"])
+        rows = [r for r in read_rows(d / "episodes.csv") if r.get("seed") or r.get("spec_seed")]
+        return list(aggregate(rows)["groups"])
+    except (OSError, ValueError, KeyError, TypeError, UnicodeDecodeError) as exc:
+        raise err(f"{d}: not a readable sweep folder ({type(exc).__name__}: {exc})") from None
+
+
 def cmd_plot(args: argparse.Namespace) -> int:
+    """Figures of run folders (footprints, timing) and of sweep folders (success against
+    horizon with Wilson intervals, RMSE median per group)."""
     from footstep_opt.analysis import figures
 
-    results = []
+    results, groups = [], []
     for d in args.dirs:
-        if not (Path(d) / "summary.json").exists():
-            raise err(f"{d}: no summary.json (not a run directory)")
-        results.append(figures.load_episode(d))
+        p = Path(d)
+        if (p / "summary.json").exists():
+            results.append(figures.load_episode(d))
+        elif (p / "aggregate.json").exists() or (p / "episodes.csv").exists():
+            groups += sweep_groups(p)
+        else:
+            raise err(
+                f"{d}: neither a run folder (summary.json) nor a sweep folder "
+                "(aggregate.json or episodes.csv)"
+            )
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    figures.plot_footprints(results, out / "footprints")
-    figures.plot_timing(results, out / "timing")
+    if results:
+        figures.plot_footprints(results, out / "footprints")
+        figures.plot_timing(results, out / "timing")
+    if groups:
+        figures.plot_success_vs_horizon(groups, out / "success")
+        rows = [
+            {
+                "case": f"{g['profile']} N={g['horizon']}"
+                + ("" if g.get("options") in (None, "", "default") else f" {g['options']}"),
+                "planner": f"{g['planner']}/{g['backend']}",
+                "rmse_m": g.get("rmse_median_m"),
+                "completed": g.get("completed", 0) == g.get("episodes"),
+            }
+            for g in groups
+        ]
+        figures.plot_rmse_bars(
+            rows,
+            out / "rmse",
+            title="RMSE median per sweep group (hatched: not every episode completed)",
+        )
     print(json.dumps([str(p) for p in sorted(out.iterdir())]))
     return 0

@@ -74,6 +74,11 @@ def _time_options(method: str, time_limit: float | None) -> dict:
     return opts
 
 
+def _g(v: float | None) -> str:
+    """A cost for the summary line: 6 significant digits (``-`` when there is none)."""
+    return "-" if v is None else f"{v:.6g}"
+
+
 def cmd_solve(args: argparse.Namespace) -> int:
     from footstep_opt.instance import ProblemInstance
     from footstep_opt.limits import MAX_FILE_BYTES, MAX_HORIZON
@@ -118,7 +123,7 @@ def cmd_solve(args: argparse.Namespace) -> int:
         Path(args.json).write_text(text)
         gap = "" if sol.gap is None else f", gap {sol.gap:.3g}"
         print(
-            f"{sol.backend}: {sol.status}, cost {sol.cost}{gap}, {sol.solve_ms:.2f} ms "
+            f"{sol.backend}: {sol.status}, cost {_g(sol.cost)}{gap}, {sol.solve_ms:.2f} ms "
             f"-> {args.json}"
         )
     return 0

@@ -54,6 +54,11 @@ def _progress(it, total, desc, enabled):
     return tqdm(it, total=total, desc=desc, file=sys.stderr, leave=False)
 
 
+def _num(v: Any, spec: str) -> str:
+    """``spec.format(v)`` of a number, ``-`` for None (rounded report figures)."""
+    return "-" if v is None else spec.format(v)
+
+
 def episode_instances(
     profile: str = "II", seed: int = 0, backend: str = "ipopt", steps: int | None = None
 ) -> tuple[list[ProblemInstance], list[np.ndarray | None], str, str]:
@@ -318,7 +323,7 @@ def format_report(doc: dict[str, Any]) -> str:
         f"limit {doc['bnb_time_limit_s']} s; not certified: {g['time_limit']} at the time "
         f"limit, {g['node_limit']} at the node limit), median {g['median_ms']:.1f} ms, "
         f"p99 {g['p99_ms']:.1f} ms, nodes median {g['nodes_median']:.0f}",
-        f"ipopt median {doc['ipopt_median_ms']} ms",
+        f"ipopt median {_num(doc['ipopt_median_ms'], '{:.2f}')} ms",
         "",
         f"{'local backend':18s} {'global':>7s} {'not':>5s} {'worst gap':>10s} {'ms':>8s}",
     ]
@@ -342,8 +347,9 @@ def format_report(doc: dict[str, Any]) -> str:
             "",
             f"scip: {s['instances']} instances, limit {s['time_limit_s']} s: certified "
             f"{s['certified']}, statuses {s['statuses']}, median "
-            f"{s['median_ms']:.0f} ms, gap median {s['gap_median']}, bnb above scip "
-            f"{s['bnb_above_scip']}, scip bound above bnb {s['scip_bound_above_bnb']} "
+            f"{s['median_ms']:.0f} ms, gap median {_num(s['gap_median'], '{:.3g}')}, "
+            f"bnb above scip {s['bnb_above_scip']}, scip bound above bnb "
+            f"{s['scip_bound_above_bnb']} "
             f"(bnb median {s['bnb_median_ms_same_instances']:.1f} ms on them)",
         ]
     h = doc["gap_histogram"]
