@@ -419,7 +419,7 @@ def test_a_malformed_study_of_another_kind_names_file_study_and_field(
     [
         ("colour", "3", "tiny_bench: colour: footstep-opt bench has no option --colour"),
         ("z_bounds", '"medium"', "tiny_bench: footstep-opt bench: argument --z-bounds"),
-        ("horizon", "0", "tiny_bench: --instances/--horizon/--scaling-instances: must be positive"),
+        ("horizon", "0", "tiny_bench: --horizon: must be in 1..24, got 0"),
     ],
 )
 def test_a_bench_study_the_bench_command_refuses_is_refused_before_running(

@@ -51,7 +51,8 @@ def _rows(out: Path) -> list[dict]:
 def _start(out: Path) -> subprocess.Popen:
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     cmd = [sys.executable, "-m", "footstep_opt.cli", "sweep", "--sim", "rom", "--profile",
-           "III", "--steps", "6", "--seeds", "0:60", "--workers", "2", "--out", str(out)]  # fmt: skip
+           "III", "--steps", "6", "--seeds", "0:60", "--workers", "2",
+           "--out", str(out)]  # fmt: skip
     return subprocess.Popen(
         cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True
     )

@@ -40,14 +40,9 @@ def _add_certify(sub: argparse._SubParsersAction) -> None:
 def check_certify(args: argparse.Namespace) -> tuple[str, range] | None:
     """The ``(profile, seeds)`` of ``certify``'s ``--episodes`` (None without it); a
     :class:`UserError` when an option is out of range or ``--episodes`` is malformed."""
-    from footstep_opt.terrain import ProfileError, make_course
-
-    if args.instances < 1 or args.horizon < 1 or args.time_limit <= 0:
-        raise UserError("--instances/--horizon/--time-limit: must be positive")
-    if args.scip_instances < 0 or args.scip_time_limit <= 0:
-        raise UserError("--scip-instances/--scip-time-limit: must be >= 0 / positive")
     from footstep_opt.cli.solvers import check_sizes
     from footstep_opt.limits import MAX_SEED, MAX_SEEDS
+    from footstep_opt.terrain import ProfileError, make_course
 
     check_sizes(args)
     if not args.episodes:

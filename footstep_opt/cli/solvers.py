@@ -150,23 +150,26 @@ def _add_bench(sub: argparse._SubParsersAction) -> None:
 def check_sizes(args: argparse.Namespace) -> None:
     """The size limits (:mod:`footstep_opt.limits`) of ``bench``'s and ``certify``'s
     ``--instances``, ``--scaling-instances``, ``--scip-instances``, ``--horizon``,
-    ``--seed`` and time limits; a :class:`UserError` naming the limit."""
+    ``--seed`` and time limits (those it has); a :class:`UserError` naming the range."""
     from footstep_opt.limits import MAX_HORIZON, MAX_INSTANCES, MAX_SEED, MAX_TIME_LIMIT_S
 
-    for name in ("instances", "scaling_instances", "scip_instances"):
+    ranges = {
+        "instances": (1, MAX_INSTANCES),
+        "scaling_instances": (1, MAX_INSTANCES),
+        "scip_instances": (0, MAX_INSTANCES),
+        "horizon": (1, MAX_HORIZON),
+        "seed": (0, MAX_SEED),
+    }
+    for name, (lo, hi) in ranges.items():
         v = getattr(args, name, None)
-        if v is not None and v > MAX_INSTANCES:
-            opt = "--" + name.replace("_", "-")
-            raise UserError(f"{opt}: at most {MAX_INSTANCES}, got {v}")
-    if args.horizon > MAX_HORIZON:
-        raise UserError(f"--horizon: at most {MAX_HORIZON}, got {args.horizon}")
-    if not 0 <= args.seed <= MAX_SEED:
-        raise UserError(f"--seed: must be in 0..{MAX_SEED}, got {args.seed}")
+        if v is not None and not lo <= v <= hi:
+            raise UserError(f"--{name.replace('_', '-')}: must be in {lo}..{hi}, got {v}")
     for name in ("time_limit", "scip_time_limit"):
         v = getattr(args, name, None)
-        if v is not None and not (math.isfinite(v) and v <= MAX_TIME_LIMIT_S):
-            opt = "--" + name.replace("_", "-")
-            raise UserError(f"{opt}: at most {MAX_TIME_LIMIT_S:g} s, got {v:g}")
+        if v is not None and not (math.isfinite(v) and 0 < v <= MAX_TIME_LIMIT_S):
+            raise UserError(
+                f"--{name.replace('_', '-')}: must be in (0, {MAX_TIME_LIMIT_S:g}] s, got {v:g}"
+            )
 
 
 def check_bench(args: argparse.Namespace) -> list[str]:
@@ -174,8 +177,6 @@ def check_bench(args: argparse.Namespace) -> list[str]:
     out of range or names a QP solver that is not installed)."""
     from footstep_opt.solvers.engines import qp_solver_names
 
-    if args.instances < 1 or args.horizon < 1 or args.scaling_instances < 1:
-        raise UserError("--instances/--horizon/--scaling-instances: must be positive")
     check_sizes(args)
     qps = qp_solver_names() if args.qp_solvers == "all" else args.qp_solvers.split(",")
     bad = [q for q in qps if q and q not in qp_solver_names()]
