@@ -50,6 +50,15 @@ class _Parser(argparse.ArgumentParser):
         raise UserError(f"{self.prog}: {message}")
 
 
+def check_values(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
+    """Every single-value option holds one value: argparse reads ``--opt=--`` as an empty
+    list, never converted by the option's type."""
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    for a in sub.choices[args.command]._actions:
+        if a.option_strings and a.nargs is None and isinstance(getattr(args, a.dest, None), list):
+            raise UserError(f"{a.option_strings[-1]}: expected one value, got none")
+
+
 MUJOCO_COMMANDS = ("calibrate", "tune")
 """Commands that always run the MuJoCo loop (the others do with ``--sim mujoco``)."""
 
@@ -101,6 +110,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
+        check_values(parser, args)
         check_sizes(args)
         check_mujoco(args)
         check_outputs(args)  # before any work: nothing computed is then lost

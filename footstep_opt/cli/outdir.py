@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import errno
 import json
 import os
 import re
@@ -152,6 +153,13 @@ def _writable_folder(path: Path, option: str) -> None:
     """``path`` is, or can be made, a folder that takes a new file. Nothing is created: a
     new folder is judged by its nearest existing ancestor, which must take a new file."""
     path = Path(os.path.abspath(path))
+    try:
+        os.stat(path)  # a name too long, a loop of links: one line, not a traceback
+    except FileNotFoundError:
+        pass
+    except OSError as exc:
+        if exc.errno != errno.ENOTDIR:
+            raise UserError(f"{option}: {path} cannot be used ({exc.strerror or exc})") from None
     if path.exists() and not path.is_dir():
         raise UserError(f"{option}: {path} is a file, not a folder")
     parent = path
