@@ -1,15 +1,17 @@
-"""Size limits of every size-like input (docs/cli.md#limits).
+"""Size limits of every size-like input (docs/cli.md, "Limits").
 
 Each limit is generous for real use and keeps a run bounded in time and memory: an input
 beyond it is refused with one error line naming the limit, before any work. The horizon
-limit is where the planner stops working: on Profile II (ROM, seed 0) every IPOPT call of
-``--horizon 24`` solves and ``--horizon 32`` has 12 failed calls.
+limit keeps a margin below where the planner stops working: on Profile II (ROM, seed 0,
+``python -m footstep_studies.horizon_limit``) every IPOPT call of N = 16, 24 and 28
+solves, and N = 32 has 12 failed calls of 482.
 """
 
 from __future__ import annotations
 
 MAX_HORIZON = 24
-"""Largest MPC horizon N (``--horizon``, an instance's ``horizon``)."""
+"""Largest MPC horizon N (``--horizon``, an instance's ``horizon``; checked by the command
+line and :func:`footstep_opt.experiments.spec.prepare`, not by the planner itself)."""
 
 MAX_STONES = 1000
 """Largest number of stones of a course (a profile file's ``L``/``W``; ``--steps``)."""

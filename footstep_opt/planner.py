@@ -203,10 +203,8 @@ class PlannerOptions:
     z_tube: float = 0.0
 
     def __post_init__(self) -> None:
-        from footstep_opt.limits import MAX_HORIZON
-
-        if isinstance(self.horizon, bool) or not 1 <= self.horizon <= MAX_HORIZON:
-            raise ValueError(f"horizon: must be in 1..{MAX_HORIZON}, got {self.horizon}")
+        if self.horizon < 1:
+            raise ValueError(f"horizon: must be >= 1, got {self.horizon}")
         if self.z_target not in ("next", "paper"):
             raise ValueError(f"z-target: must be 'next' or 'paper', got {self.z_target!r}")
         if self.z_bounds not in ("soft", "hard"):

@@ -706,7 +706,11 @@ def _builtin_key(name: str) -> str | None:
 
 def _profile_path(name: str) -> Path | None:
     p = Path(name)
-    if p.suffix == ".toml" or p.exists():
+    try:
+        exists = p.exists()
+    except OSError:  # a name too long for a path: not a file
+        exists = False
+    if p.suffix == ".toml" or exists:
         return p  # load_profile reports a missing file by name
     if name in list_profile_files():
         return Path(str(resources.files("footstep_opt") / "profiles" / f"{name}.toml"))

@@ -28,6 +28,10 @@ The loops (docs/loops.md)
 Recoverability of pushes (docs/recovery.md)
     :mod:`~footstep_studies.push_recovery_tuning` (planner settings on the pushed tuning
     courses, judged by the recoverability oracle).
+The command line (docs/cli.md, docs/outputs.md)
+    :mod:`~footstep_studies.hostile_inputs` (generated hostile inputs: tracebacks, hangs,
+    files lost), :mod:`~footstep_studies.horizon_limit` (failed planner calls against N:
+    the horizon limit).
 Reproducing (docs/reproducing.md)
     :mod:`~footstep_studies.same_episodes` (two sets of outputs: the same simulation?).
 """

@@ -476,3 +476,20 @@ def test_plot_of_a_sweep_folder(tmp_path, capsys):
     capsys.readouterr()
     line = _one_error(capsys, ["plot", str(tmp_path / "nothing"), "--out", str(tmp_path / "f")])
     assert "neither a run folder" in line
+
+
+@pytest.mark.parametrize("where", ["--out", "--profile", "--model"])
+def test_a_name_longer_than_the_file_system_allows_is_one_error_line(tmp_path, capsys, where):
+    """Found by ``footstep_studies.hostile_inputs``: a traceback (ENAMETOOLONG) before."""
+    long = str(tmp_path / ("x" * 300))
+    argv = {"--out": ["run", "--out", long],
+            "--profile": ["run", "--profile", "I" * 300, "--out", str(tmp_path / "o")],
+            "--model": ["run", "--model", long, "--out", str(tmp_path / "o")]}[where]  # fmt: skip
+    _one_error(capsys, argv)
+
+
+def test_an_option_given_as_a_bare_double_dash_is_one_error_line(tmp_path, capsys):
+    """Found by ``footstep_studies.hostile_inputs``: argparse reads ``--beta-base=--`` as an
+    empty list, which reached the planner (a TypeError) before."""
+    line = _one_error(capsys, ["run", "--beta-base=--", "--out", str(tmp_path / "o")])
+    assert "--beta-base" in line

@@ -135,7 +135,9 @@ def test_documented_public_names_import_from_their_paths():
         assert make_backend(name, 4, "soft", "exact") is not None
 
 
-DOCS_PAGES = ("decisions", "results", "loops", "baseline", "reproducing", "outputs", "recovery")
+DOCS_PAGES = (
+    "decisions", "results", "loops", "baseline", "reproducing", "outputs", "recovery", "cli",
+)  # fmt: skip
 
 
 def test_every_study_imports_and_names_the_docs_page_it_feeds():

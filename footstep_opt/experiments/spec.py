@@ -305,6 +305,10 @@ def _planner_config(s: EpisodeSpec) -> tuple[PlannerOptions, tuple | None]:
     """The checked planner options and ALIP-QP weights of a normalized spec."""
     if s.planner == "mpc":
         check_backend(s.backend)
+        from footstep_opt.limits import MAX_HORIZON
+
+        if isinstance(s.horizon, bool) or not 1 <= s.horizon <= MAX_HORIZON:
+            raise SpecError(f"must be in 1..{MAX_HORIZON}, got {s.horizon}", "--horizon")
     alpha = check_qp_options(s.qp_weights, s.qp_target)
     options = planner_options(
         s.planner,
