@@ -42,7 +42,7 @@ MAX_TIME_LIMIT_S = 86_400.0
 """Largest ``--time-limit`` / ``--scip-time-limit``, s (one day)."""
 
 MAX_FILE_BYTES = 16 * 1024 * 1024
-"""Largest instance, profile or model file read, bytes (16 MiB)."""
+"""Largest instance or profile file read, bytes (16 MiB)."""
 
 MAX_CALIBRATE_STEPS = 1000
 """Largest ``calibrate --steps`` (commanded steps per walk)."""

@@ -102,7 +102,7 @@ def test_no_import_circle_inside_the_package():
 
 ROOT_MODULES = {
     "__init__.py", "alip.py", "terrain.py", "instance.py", "types.py", "episode.py",
-    "closed_loop.py", "planner.py", "provenance.py",
+    "closed_loop.py", "planner.py", "provenance.py", "limits.py",
 }  # fmt: skip
 """The model layer, the records and what both loops share; the rest lives in groups."""
 

@@ -152,6 +152,7 @@ OUT_FOLDER_COMMANDS = (*WRITES, "paper", "tune", "report")
 def _writable_folder(path: Path, option: str) -> None:
     """``path`` is, or can be made, a folder that takes a new file. Nothing is created: a
     new folder is judged by its nearest existing ancestor, which must take a new file."""
+    given = path
     path = Path(os.path.abspath(path))
     try:
         os.stat(path)  # a name too long, a loop of links: one line, not a traceback
@@ -159,20 +160,20 @@ def _writable_folder(path: Path, option: str) -> None:
         pass
     except OSError as exc:
         if exc.errno != errno.ENOTDIR:
-            raise UserError(f"{option}: {path} cannot be used ({exc.strerror or exc})") from None
+            raise UserError(f"{option}: {given} cannot be used ({exc.strerror or exc})") from None
     if path.exists() and not path.is_dir():
-        raise UserError(f"{option}: {path} is a file, not a folder")
+        raise UserError(f"{option}: {given} is a file, not a folder")
     parent = path
     while not parent.exists() and parent.parent != parent:
         parent = parent.parent
     if not parent.is_dir():
-        raise UserError(f"{option}: {parent} is a file, so {path} cannot be a folder")
+        raise UserError(f"{option}: {parent} is a file, so {given} cannot be a folder")
     try:
         fd, probe = tempfile.mkstemp(prefix=".footstep-opt-probe-", dir=parent)
         os.close(fd)
         os.unlink(probe)
     except OSError as exc:
-        raise UserError(f"{option}: {path} cannot be written ({exc.strerror or exc})") from None
+        raise UserError(f"{option}: {given} cannot be written ({exc.strerror or exc})") from None
 
 
 def foreign_files(folder: Path, command: str) -> list[Path]:
