@@ -493,3 +493,17 @@ def test_an_option_given_as_a_bare_double_dash_is_one_error_line(tmp_path, capsy
     empty list, which reached the planner (a TypeError) before."""
     line = _one_error(capsys, ["run", "--beta-base=--", "--out", str(tmp_path / "o")])
     assert "--beta-base" in line
+
+
+def test_run_sweep_itself_refuses_a_foreign_episodes_csv(tmp_path):
+    """The library's :func:`run_sweep` (not only the command line) leaves a foreign
+    ``episodes.csv`` as it was (it rewrote its header and emptied its rows before)."""
+    from footstep_opt.experiments.spec import EpisodeSpec, prepare
+    from footstep_opt.experiments.sweep import ForeignOutput, run_sweep
+
+    (tmp_path / "episodes.csv").write_text("a,b\n1,2\n")
+    ep = prepare(EpisodeSpec(profile="III", steps=1))
+    with pytest.raises(ForeignOutput, match="not written by footstep-opt"):
+        run_sweep([ep], tmp_path, progress=False)
+    assert (tmp_path / "episodes.csv").read_text() == "a,b\n1,2\n"
+    assert not (tmp_path / ".sweep.lock").exists()

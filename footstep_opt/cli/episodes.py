@@ -317,7 +317,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     for note in seed_free_notes(episodes):
         print(note, file=sys.stderr)
     from footstep_opt.episode import write_atomic
-    from footstep_opt.experiments.sweep import EngineError, SweepLocked
+    from footstep_opt.experiments.sweep import EngineError, ForeignOutput, SweepLocked
 
     if args.engine == "dask":
         from footstep_opt.experiments.sweep import check_scheduler
@@ -343,6 +343,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         raise err(f"--engine dask: {exc}") from None
     except EngineError as exc:
         raise err(str(exc)) from None
+    except ForeignOutput as exc:
+        raise err(f"--out: {exc}") from None
     except KeyboardInterrupt:
         from footstep_opt.experiments.sweep import read_rows
 

@@ -324,6 +324,32 @@ def _row_key(row: dict[str, Any]) -> tuple:
     return spec_key({**{n: row.get(f"spec_{n}") for n in SPEC_FIELDS}, "trial": row.get("trial")})
 
 
+IDENTITY_COLUMNS = ("sim", "profile", "planner", "backend", "seed")
+"""Columns every ``episodes.csv`` this tool wrote has (an older layout too)."""
+
+
+class ForeignOutput(RuntimeError):
+    """The output folder holds an ``episodes.csv`` this tool did not write."""
+
+
+def check_own_csv(csv_path: Path) -> None:
+    """Refuse an ``episodes.csv`` without :data:`IDENTITY_COLUMNS` in its header: not this
+    tool's, left untouched (:class:`ForeignOutput`). An empty or missing file passes."""
+    if not csv_path.exists() or csv_path.stat().st_size == 0:
+        return
+    try:
+        with csv_path.open(newline="", encoding="utf-8") as fh:
+            header = next(csv.reader(fh), [])
+    except (UnicodeDecodeError, csv.Error):
+        header = []
+    if not set(IDENTITY_COLUMNS) <= set(header):
+        missing = ", ".join(c for c in IDENTITY_COLUMNS if c not in header)
+        raise ForeignOutput(
+            f"{csv_path} was not written by footstep-opt (its header lacks {missing}); it "
+            "is left untouched"
+        )
+
+
 def _upgrade_header(csv_path: Path) -> None:
     """Rewrite an ``episodes.csv`` whose header lacks columns of :data:`ROW_FIELDS`."""
     if not csv_path.exists() or csv_path.stat().st_size == 0:
@@ -562,6 +588,7 @@ def _run_locked(
     progress: bool,
 ) -> dict[str, Any]:
     csv_path = out / "episodes.csv"
+    check_own_csv(csv_path)  # a foreign file is refused before anything touches it
     repair_csv_tail(csv_path)
     _upgrade_header(csv_path)
     rows = read_rows(csv_path)
