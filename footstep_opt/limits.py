@@ -35,6 +35,9 @@ MAX_EPISODES = 100_000
 MAX_INSTANCES = 100_000
 """Largest ``--instances``, ``--scaling-instances`` and ``--scip-instances``."""
 
+MAX_PARTITIONS = 32
+"""Largest partition count K of a ``mccormick-pw<K>-<qp>`` backend name."""
+
 MAX_WORKERS = 256
 """Largest ``--workers``."""
 

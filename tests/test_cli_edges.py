@@ -507,3 +507,16 @@ def test_run_sweep_itself_refuses_a_foreign_episodes_csv(tmp_path):
         run_sweep([ep], tmp_path, progress=False)
     assert (tmp_path / "episodes.csv").read_text() == "a,b\n1,2\n"
     assert not (tmp_path / ".sweep.lock").exists()
+
+
+@pytest.mark.parametrize("cmd", ["run", "solve"])
+def test_a_partition_count_past_its_limit_is_one_error_line(tmp_path, capsys, cmd,
+                                                             instance_file):  # fmt: skip
+    """Found by ``footstep_studies.hostile_inputs``: ``mccormick-pw999999999-osqp`` ran past
+    30 s (a billion partitions per sigma) before."""
+    name = "mccormick-pw999999999-osqp"
+    argv = {"run": ["run", "--backend", name, "--out", str(tmp_path / "o")],
+            "solve": ["solve", "--instance", str(instance_file), "--backend", name,
+                      "--json", str(tmp_path / "o.json")]}[cmd]  # fmt: skip
+    line = _one_error(capsys, argv)
+    assert f"1..{limits.MAX_PARTITIONS}" in line

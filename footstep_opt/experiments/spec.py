@@ -232,11 +232,12 @@ class Episode:
 
 def check_backend(name: str) -> None:
     """Refuse an unknown MPC backend name (a :class:`SpecError` listing the valid ones)."""
-    from footstep_opt.solvers import is_backend_name
-    from footstep_opt.solvers.names import grammar
+    from footstep_opt.solvers.names import parse_backend_name
 
-    if not is_backend_name(name):
-        raise SpecError(f"unknown backend {name!r}; valid names: {grammar()}", "--backend")
+    try:
+        parse_backend_name(name)
+    except ValueError as exc:
+        raise SpecError(str(exc), "--backend") from None
 
 
 def check_qp_options(weights: str | None, target: str | None) -> tuple | None:

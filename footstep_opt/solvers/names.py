@@ -288,6 +288,13 @@ def parse_backend_name(name: str) -> BackendName:
     for spec in sorted(registry().values(), key=lambda s: -len(s.method)):
         parsed = _match(spec, base, rti, qps)
         if parsed is not None:
+            from footstep_opt.limits import MAX_PARTITIONS
+
+            if parsed.partitions is not None and not 1 <= parsed.partitions <= MAX_PARTITIONS:
+                raise ValueError(
+                    f"backend {name!r}: the partition count K must be in 1..{MAX_PARTITIONS}, "
+                    f"got {parsed.partitions}"
+                )
             return parsed
     raise ValueError(f"unknown backend {name!r}; valid names: {grammar()}")
 
