@@ -70,11 +70,11 @@ def _wait_rows(p: subprocess.Popen, out: Path, n: int) -> set[int]:
     return workers
 
 
-def _interrupt(p: subprocess.Popen, times: int) -> int:
+def _interrupt(p: subprocess.Popen, times: int, gap_s: float) -> int:
     for i in range(times):
         os.killpg(p.pid, signal.SIGINT)  # as a terminal's Ctrl-C: the whole group
         if i + 1 < times:
-            time.sleep(0.3)
+            time.sleep(gap_s)
     try:
         return p.wait(timeout=HANG_S)
     except subprocess.TimeoutExpired:
@@ -83,12 +83,14 @@ def _interrupt(p: subprocess.Popen, times: int) -> int:
         pytest.fail(f"the sweep still ran {HANG_S:.0f} s after SIGINT")
 
 
-@pytest.mark.parametrize("times", [1, 2])
-def test_ctrl_c_ends_every_worker_and_keeps_the_rows(tmp_path: Path, times: int) -> None:
+@pytest.mark.parametrize(("times", "gap_s"), [(1, 0.0), (2, 0.3), (3, 0.05)])
+def test_ctrl_c_ends_every_worker_and_keeps_the_rows(
+    tmp_path: Path, times: int, gap_s: float
+) -> None:
     out = tmp_path / "s"
     p = _start(out)
     workers = _wait_rows(p, out, 2)
-    rc = _interrupt(p, times)
+    rc = _interrupt(p, times, gap_s)
     err = p.stderr.read().decode()
     assert rc == 130, err
     assert "Traceback" not in err, err

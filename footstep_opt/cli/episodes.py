@@ -346,6 +346,11 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     except ForeignOutput as exc:
         raise err(f"--out: {exc}") from None
     except KeyboardInterrupt:
+        import signal
+        import threading
+
+        if threading.current_thread() is threading.main_thread():
+            signal.signal(signal.SIGINT, signal.SIG_IGN)  # a further Ctrl-C: it is ending
         from footstep_opt.experiments.sweep import read_rows
 
         kept = len(read_rows(Path(args.out) / "episodes.csv"))
