@@ -121,17 +121,25 @@ RECOGNISE: dict[str, Callable[[Path], bool]] = {
     "compare.md": _starts(b"rom, ", b"mujoco, "),
     "trials.csv": _csv_with("planner", "trial"),
     "study.json": _json_with("command"),
+    "spec.json": _json_with("sim", "profile", "planner", "backend"),
+    "calls.csv": _csv_with("step", "t"),
+    "shard.json": _json_with("shard", "shards", "sweep_id"),
+    "recover.csv": _csv_with("sim", "profile", "planner", "backend", "seed"),
+    "recover.json": _json_with("from", "groups"),
     **{f"{f}.png": _PNG for f in FIGURES},
     **{f"{f}.pdf": _PDF for f in FIGURES},
 }
 """How an existing output file is recognised as one footstep-opt wrote, by file name."""
 
-RUN_FILES = ("summary.json", "steps.csv", "trace.npz", "episode.mp4") + tuple(
+RUN_FILES = ("summary.json", "steps.csv", "spec.json", "calls.csv", "trace.npz", "episode.mp4")
+RUN_FILES += tuple(
     f"{f}.{e}" for f in ("footprints", "timing", "tracking", "push") for e in ("png", "pdf")
 )
 WRITES: dict[str, tuple[str, ...]] = {
     "run": RUN_FILES,
-    "sweep": ("episodes.csv", "aggregate.json", "aggregate.md"),
+    "sweep": ("episodes.csv", "aggregate.json", "aggregate.md", "shard.json"),
+    "merge": ("episodes.csv", "aggregate.json", "aggregate.md"),
+    "recover": ("recover.csv", "recover.json"),
     "bench": ("bench.json", "bench.txt"),
     "certify": ("certify.json", "certify.txt", "instances.csv"),
     "viability": ("viability.csv", "viability.json"),

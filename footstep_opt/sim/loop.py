@@ -531,14 +531,9 @@ def run_mujoco_episode(
     if o.dcm_height is not None:
         summary["planner_model"]["dcm_height_m"] = [float(h) for h in o.dcm_height]
     _add_loop_fields(summary, walker, res, wall_s, ground_z)
-    return EpisodeResult(
-        summary=summary,
-        steps=mon.records,
-        trace=mon.trace(),
-        errors=adapter.calls.errors,
-        calls=adapter.calls.log,
-        planner_calls=len(adapter.calls.solve_ms),
-    )
+    calls = adapter.calls
+    return EpisodeResult(summary, mon.records, mon.trace(), calls.errors, calls.log,
+                         planner_calls=len(calls.solve_ms))  # fmt: skip
 
 
 def _add_loop_fields(
