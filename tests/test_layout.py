@@ -102,7 +102,7 @@ def test_no_import_circle_inside_the_package():
 
 ROOT_MODULES = {
     "__init__.py", "alip.py", "terrain.py", "instance.py", "types.py", "episode.py",
-    "closed_loop.py", "planner.py", "provenance.py",
+    "closed_loop.py", "planner.py", "provenance.py", "limits.py",
 }  # fmt: skip
 """The model layer, the records and what both loops share; the rest lives in groups."""
 
@@ -135,7 +135,9 @@ def test_documented_public_names_import_from_their_paths():
         assert make_backend(name, 4, "soft", "exact") is not None
 
 
-DOCS_PAGES = ("decisions", "results", "loops", "baseline", "reproducing", "outputs", "recovery")
+DOCS_PAGES = (
+    "decisions", "results", "loops", "baseline", "reproducing", "outputs", "recovery", "cli",
+)  # fmt: skip
 
 
 def test_every_study_imports_and_names_the_docs_page_it_feeds():

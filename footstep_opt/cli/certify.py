@@ -16,7 +16,7 @@ def _add_certify(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "certify", help="certified global optima (bnb) vs local solvers, relaxations, SCIP"
     )
-    p.add_argument("--instances", type=int, default=200, help="random instances")
+    p.add_argument("--instances", type=int, default=200, help="random instances, 1..100000")
     p.add_argument("--seed", type=int, default=11)
     p.add_argument("--horizon", type=int, default=4)
     p.add_argument("--z-bounds", choices=("hard", "soft"), default="hard")
@@ -40,12 +40,11 @@ def _add_certify(sub: argparse._SubParsersAction) -> None:
 def check_certify(args: argparse.Namespace) -> tuple[str, range] | None:
     """The ``(profile, seeds)`` of ``certify``'s ``--episodes`` (None without it); a
     :class:`UserError` when an option is out of range or ``--episodes`` is malformed."""
+    from footstep_opt.cli.solvers import check_sizes
+    from footstep_opt.limits import MAX_SEED, MAX_SEEDS
     from footstep_opt.terrain import ProfileError, make_course
 
-    if args.instances < 1 or args.horizon < 1 or args.time_limit <= 0:
-        raise UserError("--instances/--horizon/--time-limit: must be positive")
-    if args.scip_instances < 0 or args.scip_time_limit <= 0:
-        raise UserError("--scip-instances/--scip-time-limit: must be >= 0 / positive")
+    check_sizes(args)
     if not args.episodes:
         return None
     try:
@@ -55,6 +54,10 @@ def check_certify(args: argparse.Namespace) -> tuple[str, range] | None:
         raise UserError(f"--episodes: expected PROFILE:A:B, got {args.episodes!r}") from None
     if not seeds:
         raise UserError(f"--episodes: {args.episodes!r} selects no seed")
+    if len(seeds) > MAX_SEEDS or seeds[0] < 0 or seeds[-1] > MAX_SEED:
+        raise UserError(
+            f"--episodes: at most {MAX_SEEDS} seeds in 0..{MAX_SEED}, got {args.episodes!r}"
+        )
     try:
         make_course(prof, seed=seeds[0])
     except ProfileError as exc:
@@ -75,7 +78,12 @@ def cmd_certify(args: argparse.Namespace) -> int:
     if episodes is not None:
         prof, seeds = episodes
         insts, starts = [], []
-        for s in seeds:
+        it = seeds
+        if sys.stderr.isatty():
+            from tqdm import tqdm
+
+            it = tqdm(seeds, desc=f"episodes of {prof}", file=sys.stderr, leave=False)
+        for s in it:
             try:
                 got, ws, zb, st = episode_instances(prof, s, args.episode_backend)
             except ValueError as exc:

@@ -10,6 +10,7 @@ from pathlib import Path
 
 from footstep_opt.cli.options import (
     as_user_error,
+    check_sizes,
     episode_from,
     err,
     parse_ankle,
@@ -21,6 +22,15 @@ from footstep_opt.cli.options import (
     trials_option,
     with_qp_solver,
 )
+from footstep_opt.limits import MAX_HORIZON
+
+
+def backend_help() -> str:
+    """The help of ``--backend``: every registered MPC backend name."""
+    from footstep_opt.solvers import backend_patterns
+
+    names = [n for n in backend_patterns() if n != "alip-qp"]
+    return f"MPC backend: {', '.join(names)} (<qp>: a QP solver, <K>: an integer; docs/backends.md)"
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -31,12 +41,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--L", type=float, default=None, help="constant step length (I, flat), m")
     p.add_argument("--W", type=float, default=None, help="constant lateral offset (I, flat), m")
     p.add_argument("--planner", choices=("mpc", "qp"), default="mpc")
-    p.add_argument("--backend", default="ipopt")
+    p.add_argument("--backend", default="ipopt", help=backend_help())
     qp_solver_option(p)
     p.add_argument("--horizon", type=int, default=4)
     p.add_argument("--seed", type=int, default=0)
     trial_option(p)
-    p.add_argument("--steps", type=int, default=None, help="only the first K stones")
+    p.add_argument("--steps", type=int, default=None)
     p.add_argument("--render", action="store_true", help="write DIR/episode.mp4 (MuJoCo)")
     p.add_argument(
         "--viewer",
@@ -55,10 +65,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--L", type=float, default=None)
     p.add_argument("--W", type=float, default=None)
     p.add_argument("--planner", default="mpc", help="comma list of mpc, qp")
-    p.add_argument("--backend", default="ipopt", help="comma list of backends")
+    p.add_argument("--backend", default="ipopt", help="comma list of " + backend_help())
     qp_solver_option(p)
-    p.add_argument("--horizon", default="4", help="comma list of N")
-    p.add_argument("--seeds", default="0:20", help="A:B (B exclusive) or a comma list")
+    p.add_argument(
+        "--horizon", default="4", help=f"comma list of MPC horizons N, each 1..{MAX_HORIZON}"
+    )
+    p.add_argument("--seeds", default="0:20")
     trials_option(p, "every episode")
     p.add_argument("--steps", type=int, default=None)
     planner_options(p, lists=True)
@@ -89,8 +101,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", required=True)
     p.set_defaults(func=cmd_viability)
 
-    p = sub.add_parser("plot", help="figures of a run directory or a sweep aggregate")
-    p.add_argument("dirs", nargs="+", help="run directories (summary.json + steps.csv)")
+    p = sub.add_parser("plot", help="figures of run folders and sweep folders")
+    p.add_argument(
+        "dirs",
+        nargs="+",
+        help="run folders (summary.json, steps.csv: footprints, timing) or sweep folders "
+        "(aggregate.json or episodes.csv: success against N, RMSE per group)",
+    )
     p.add_argument("--out", required=True)
     p.set_defaults(func=cmd_plot)
 
@@ -98,6 +115,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 def cmd_run(args: argparse.Namespace) -> int:
     from footstep_opt.experiments.spec import run_episode
 
+    check_sizes(args)
     if args.planner == "mpc":
         args.backend = with_qp_solver(args.backend, args.qp_solver)
     elif args.qp_solver is not None:
@@ -137,20 +155,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     from footstep_opt.experiments.recover import write_spec
 
     write_spec(episode.spec, out)
-    s = res.summary
-    fail = s["failure"]
-    print(
-        f"{s['sim']} {s['profile']} {s['planner']}/{s['backend']} N={s['horizon']} "
-        f"seed {s['seed']}"
-        + (f" trial {s['trial']}" if s["trial"] else "")
-        + f": {'completed' if s['completed'] else 'FAILED'} "
-        f"{s['steps_completed']}/{s['steps_total']} stones"
-        + (f" (step {fail['step']}: {fail['reason']})" if fail else "")
-        + (f", RMSE {s['rmse_m']:.4f} m" if s["rmse_m"] is not None else "")
-        + f", solve median {s['solve_ms']['median']:.2f} ms"
-        if s["solve_ms"]["median"] is not None
-        else ""
-    )
+    print(summary_line(res.summary, res.planner_calls))
     if args.plots:
         from footstep_opt.analysis import figures
 
@@ -161,6 +166,33 @@ def cmd_run(args: argparse.Namespace) -> int:
             figures.plot_push(res, out / "push", course=course)
     print(f"-> {out / 'summary.json'}, {out / 'steps.csv'}")
     return 0
+
+
+def summary_line(s: dict, planner_calls: int | None = None) -> str:
+    """``run``'s one-line result: outcome, stones, failure, failed planner calls (always
+    named when there are any: a stone can still be reached on a fallback plan), RMSE and
+    the median solve time (ms, two decimals)."""
+    fail = s["failure"]
+    n_fail = int(s.get("solver_failures") or 0)
+    calls = f"/{planner_calls}" if planner_calls else ""
+    if n_fail and planner_calls and n_fail >= planner_calls:
+        failures = f", every planner call failed ({n_fail}{calls} solver failures)"
+    elif n_fail:
+        failures = f", solver failures {n_fail}{calls}"
+    else:
+        failures = ""
+    med = s["solve_ms"]["median"]
+    return (
+        f"{s['sim']} {s['profile']} {s['planner']}/{s['backend']} N={s['horizon']} "
+        f"seed {s['seed']}"
+        + (f" trial {s['trial']}" if s["trial"] else "")
+        + f": {'completed' if s['completed'] else 'FAILED'} "
+        f"{s['steps_completed']}/{s['steps_total']} stones"
+        + (f" (step {fail['step']}: {fail['reason']})" if fail else "")
+        + failures
+        + (f", RMSE {s['rmse_m']:.4f} m" if s["rmse_m"] is not None else "")
+        + (f", solve median {med:.2f} ms" if med is not None else "")
+    )
 
 
 def seed_free_notes(episodes: list) -> list[str]:
@@ -191,7 +223,9 @@ def sweep_specs(args: argparse.Namespace) -> list:
     """The specs of ``sweep``'s parsed arguments: the product of its lists."""
     from footstep_opt.experiments.spec import EpisodeSpec, check_qp_options
     from footstep_opt.experiments.sweep import expand, parse_seeds
+    from footstep_opt.limits import MAX_EPISODES
 
+    check_sizes(args)
     try:
         seeds = parse_seeds(args.seeds)
     except ValueError as exc:
@@ -224,6 +258,13 @@ def sweep_specs(args: argparse.Namespace) -> list:
                 check_qp_options(w, None)
             for t in lists["qp_target"]:
                 check_qp_options(None, t)
+    n = len(seeds) * (args.trials or 1)
+    for v in lists.values():
+        n *= len(v)
+    if n > MAX_EPISODES:
+        raise err(
+            f"sweep: the lists and seeds make {n} episodes, more than the limit {MAX_EPISODES}"
+        )
     base = EpisodeSpec(
         sim=args.sim,
         L=args.L,
@@ -241,6 +282,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     from footstep_opt.experiments.sweep import (
         ShardError,
         WorkerMismatch,
+        errors_note,
         format_aggregate,
         parse_shard,
         run_sweep,
@@ -272,13 +314,23 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     with as_user_error():
         for e in planners.values():
             e.planner()
-    if args.workers < 1:
-        raise err("--workers: must be at least 1")
     for note in seed_free_notes(episodes):
         print(note, file=sys.stderr)
     from footstep_opt.episode import write_atomic
-    from footstep_opt.experiments.sweep import SweepFolderError, SweepLocked
+    from footstep_opt.experiments.sweep import (
+        EngineError,
+        ForeignOutput,
+        SweepFolderError,
+        SweepLocked,
+    )
 
+    if args.engine == "dask":
+        from footstep_opt.experiments.sweep import check_scheduler
+
+        try:
+            check_scheduler(args.scheduler)
+        except EngineError as exc:
+            raise err(str(exc)) from None
     print(f"{len(specs)} episodes -> {args.out}", file=sys.stderr)
     try:
         doc = run_sweep(
@@ -294,10 +346,33 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         raise err(f"--out {exc}") from None
     except WorkerMismatch as exc:
         raise err(f"--engine dask: {exc}") from None
+    except EngineError as exc:
+        raise err(str(exc)) from None
+    except ForeignOutput as exc:
+        raise err(f"--out: {exc}") from None
+    except KeyboardInterrupt:
+        import signal
+        import threading
+
+        if threading.current_thread() is threading.main_thread():
+            signal.signal(signal.SIGINT, signal.SIG_IGN)  # a further Ctrl-C: it is ending
+        from footstep_opt.experiments.sweep import read_rows
+
+        kept = len(read_rows(Path(args.out) / "episodes.csv"))
+        print(
+            f"interrupted: {kept} rows are in {Path(args.out) / 'episodes.csv'}; the same "
+            "command resumes",
+            file=sys.stderr,
+        )
+        return 130
     table = format_aggregate(doc)
     write_atomic(Path(args.out) / "aggregate.md", table + "\n")
     print(table)
     print(f"-> {Path(args.out) / 'episodes.csv'}, {Path(args.out) / 'aggregate.json'}")
+    note = errors_note(doc)
+    if note:
+        print(f"error: {note}", file=sys.stderr)
+        return 1
     return 0
 
 
@@ -321,8 +396,7 @@ def viability_seeds(args: argparse.Namespace) -> list[int]:
     from footstep_opt.experiments.sweep import parse_seeds
     from footstep_opt.terrain import ProfileError, make_course
 
-    if args.workers < 1:
-        raise err("--workers: must be at least 1")
+    check_sizes(args)
     try:
         seeds = parse_seeds(args.seeds)
         make_course(args.profile, seeds[0])
@@ -345,17 +419,59 @@ def cmd_viability(args: argparse.Namespace) -> int:
     return 0
 
 
+def sweep_groups(d: str | Path) -> list[dict]:
+    """The aggregate groups of a sweep folder: its ``aggregate.json``, else aggregated from
+    its ``episodes.csv`` (an interrupted sweep)."""
+    from footstep_opt.experiments.sweep import aggregate, read_rows
+
+    d = Path(d)
+    try:
+        if (d / "aggregate.json").is_file():
+            return list(json.loads((d / "aggregate.json").read_text(encoding="utf-8"))["groups"])
+        rows = [r for r in read_rows(d / "episodes.csv") if r.get("seed") or r.get("spec_seed")]
+        return list(aggregate(rows)["groups"])
+    except (OSError, ValueError, KeyError, TypeError, UnicodeDecodeError) as exc:
+        raise err(f"{d}: not a readable sweep folder ({type(exc).__name__}: {exc})") from None
+
+
 def cmd_plot(args: argparse.Namespace) -> int:
+    """Figures of run folders (footprints, timing) and of sweep folders (success against
+    horizon with Wilson intervals, RMSE median per group)."""
     from footstep_opt.analysis import figures
 
-    results = []
+    results, groups = [], []
     for d in args.dirs:
-        if not (Path(d) / "summary.json").exists():
-            raise err(f"{d}: no summary.json (not a run directory)")
-        results.append(figures.load_episode(d))
+        p = Path(d)
+        if (p / "summary.json").exists():
+            results.append(figures.load_episode(d))
+        elif (p / "aggregate.json").exists() or (p / "episodes.csv").exists():
+            groups += sweep_groups(p)
+        else:
+            raise err(
+                f"{d}: neither a run folder (summary.json) nor a sweep folder "
+                "(aggregate.json or episodes.csv)"
+            )
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    figures.plot_footprints(results, out / "footprints")
-    figures.plot_timing(results, out / "timing")
+    if results:
+        figures.plot_footprints(results, out / "footprints")
+        figures.plot_timing(results, out / "timing")
+    if groups:
+        figures.plot_success_vs_horizon(groups, out / "success")
+        rows = [
+            {
+                "case": f"{g['profile']} N={g['horizon']}"
+                + ("" if g.get("options") in (None, "", "default") else f" {g['options']}"),
+                "planner": f"{g['planner']}/{g['backend']}",
+                "rmse_m": g.get("rmse_median_m"),
+                "completed": g.get("completed", 0) == g.get("episodes"),
+            }
+            for g in groups
+        ]
+        figures.plot_rmse_bars(
+            rows,
+            out / "rmse",
+            title="RMSE median per sweep group (hatched: not every episode completed)",
+        )
     print(json.dumps([str(p) for p in sorted(out.iterdir())]))
     return 0

@@ -53,10 +53,14 @@ def _add_solve(sub: argparse._SubParsersAction) -> None:
 
 def _time_options(method: str, time_limit: float | None) -> dict:
     """``make_backend`` options of ``--time-limit`` for a backend of ``method``."""
+    from footstep_opt.limits import MAX_TIME_LIMIT_S
+
     if time_limit is not None and not (math.isfinite(time_limit) and time_limit > 0):
         raise UserError(
             f"--time-limit: must be a positive finite number of seconds, got {time_limit}"
         )
+    if time_limit is not None and time_limit > MAX_TIME_LIMIT_S:
+        raise UserError(f"--time-limit: at most {MAX_TIME_LIMIT_S:g} s, got {time_limit:g}")
     if method not in TIMED_METHODS:
         if time_limit is not None:
             raise UserError(
@@ -70,11 +74,29 @@ def _time_options(method: str, time_limit: float | None) -> dict:
     return opts
 
 
+def _g(v: float | None) -> str:
+    """A cost for the summary line: 6 significant digits (``-`` when there is none)."""
+    return "-" if v is None else f"{v:.6g}"
+
+
 def cmd_solve(args: argparse.Namespace) -> int:
     from footstep_opt.instance import ProblemInstance
+    from footstep_opt.limits import MAX_FILE_BYTES, MAX_HORIZON
     from footstep_opt.solvers import make_backend, parse_backend_name
 
+    try:
+        size = Path(args.instance).stat().st_size
+    except OSError:
+        size = 0  # ProblemInstance.load names the unreadable file
+    if size > MAX_FILE_BYTES:
+        raise UserError(
+            f"--instance: {args.instance} has {size} bytes, more than the limit {MAX_FILE_BYTES}"
+        )
     inst = ProblemInstance.load(args.instance)
+    if inst.horizon > MAX_HORIZON:
+        raise UserError(
+            f"{args.instance}: 'horizon' must be at most {MAX_HORIZON}, got {inst.horizon}"
+        )
     try:
         method = parse_backend_name(args.backend).method
     except ValueError as exc:
@@ -101,7 +123,7 @@ def cmd_solve(args: argparse.Namespace) -> int:
         Path(args.json).write_text(text)
         gap = "" if sol.gap is None else f", gap {sol.gap:.3g}"
         print(
-            f"{sol.backend}: {sol.status}, cost {sol.cost}{gap}, {sol.solve_ms:.2f} ms "
+            f"{sol.backend}: {sol.status}, cost {_g(sol.cost)}{gap}, {sol.solve_ms:.2f} ms "
             f"-> {args.json}"
         )
     return 0
@@ -125,13 +147,37 @@ def _add_bench(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=cmd_bench)
 
 
+def check_sizes(args: argparse.Namespace) -> None:
+    """The size limits (:mod:`footstep_opt.limits`) of ``bench``'s and ``certify``'s
+    ``--instances``, ``--scaling-instances``, ``--scip-instances``, ``--horizon``,
+    ``--seed`` and time limits (those it has); a :class:`UserError` naming the range."""
+    from footstep_opt.limits import MAX_HORIZON, MAX_INSTANCES, MAX_SEED, MAX_TIME_LIMIT_S
+
+    ranges = {
+        "instances": (1, MAX_INSTANCES),
+        "scaling_instances": (1, MAX_INSTANCES),
+        "scip_instances": (0, MAX_INSTANCES),
+        "horizon": (1, MAX_HORIZON),
+        "seed": (0, MAX_SEED),
+    }
+    for name, (lo, hi) in ranges.items():
+        v = getattr(args, name, None)
+        if v is not None and not lo <= v <= hi:
+            raise UserError(f"--{name.replace('_', '-')}: must be in {lo}..{hi}, got {v}")
+    for name in ("time_limit", "scip_time_limit"):
+        v = getattr(args, name, None)
+        if v is not None and not (math.isfinite(v) and 0 < v <= MAX_TIME_LIMIT_S):
+            raise UserError(
+                f"--{name.replace('_', '-')}: must be in (0, {MAX_TIME_LIMIT_S:g}] s, got {v:g}"
+            )
+
+
 def check_bench(args: argparse.Namespace) -> list[str]:
     """The QP solvers of ``bench``'s parsed arguments (a :class:`UserError` when an option is
     out of range or names a QP solver that is not installed)."""
     from footstep_opt.solvers.engines import qp_solver_names
 
-    if args.instances < 1 or args.horizon < 1 or args.scaling_instances < 1:
-        raise UserError("--instances/--horizon/--scaling-instances: must be positive")
+    check_sizes(args)
     qps = qp_solver_names() if args.qp_solvers == "all" else args.qp_solvers.split(",")
     bad = [q for q in qps if q and q not in qp_solver_names()]
     if bad:

@@ -233,13 +233,12 @@ class Episode:
 
 def check_backend(name: str) -> None:
     """Refuse an unknown MPC backend name (a :class:`SpecError` listing the valid ones)."""
-    from footstep_opt.solvers import BACKENDS, is_backend_name
+    from footstep_opt.solvers.names import parse_backend_name
 
-    if not is_backend_name(name):
-        valid = ", ".join(
-            [*BACKENDS, "sqp-osqp-rti", "sqp-clarabel-rti", "<family>-<qp solver>", "scip"]
-        )
-        raise SpecError(f"unknown backend {name!r}; valid names: {valid}", "--backend")
+    try:
+        parse_backend_name(name)
+    except ValueError as exc:
+        raise SpecError(str(exc), "--backend") from None
 
 
 def check_qp_options(weights: str | None, target: str | None) -> tuple | None:
@@ -308,6 +307,10 @@ def _planner_config(s: EpisodeSpec) -> tuple[PlannerOptions, tuple | None]:
     """The checked planner options and ALIP-QP weights of a normalized spec."""
     if s.planner == "mpc":
         check_backend(s.backend)
+        from footstep_opt.limits import MAX_HORIZON
+
+        if isinstance(s.horizon, bool) or not 1 <= s.horizon <= MAX_HORIZON:
+            raise SpecError(f"must be in 1..{MAX_HORIZON}, got {s.horizon}", "--horizon")
     alpha = check_qp_options(s.qp_weights, s.qp_target)
     options = planner_options(
         s.planner,

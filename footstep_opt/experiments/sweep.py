@@ -48,9 +48,12 @@ import math
 import os
 import platform
 import shutil
+import signal
 import sys
+import threading
 from collections.abc import Iterable, Iterator
 from concurrent.futures import ProcessPoolExecutor, as_completed
+from contextlib import closing
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -103,6 +106,14 @@ class SweepLocked(RuntimeError):
 
 class SweepFolderError(RuntimeError):
     """The output directory's ``episodes.csv`` is not a sweep's (left untouched)."""
+
+
+class EngineError(RuntimeError):
+    """The engine cannot run the sweep (the Dask extra missing, a scheduler out of reach)."""
+
+
+SCHEDULER_TIMEOUT_S = 5.0
+"""How long the dask engine tries to reach a scheduler address before it gives up, s."""
 
 
 def _pid_alive(pid: int) -> bool:
@@ -219,20 +230,35 @@ def format_row(row: dict[str, Any]) -> str:
     return buf.getvalue()
 
 
-def parse_seeds(text: str) -> list[int]:
-    """``"A:B"`` (B exclusive), ``"A"`` or ``"A,B,C"``."""
+def parse_seeds(text: str, option: str = "--seeds") -> list[int]:
+    """``"A:B"`` (B exclusive), ``"A"`` or ``"A,B,C"``: seeds in ``0 .. MAX_SEED``, at most
+    :data:`~footstep_opt.limits.MAX_SEEDS` of them (a ValueError naming ``option``)."""
+    from footstep_opt.limits import MAX_SEED, MAX_SEEDS
+
     try:
         if ":" in text:
-            a, b = text.split(":")
-            seeds = list(range(int(a), int(b)))
+            a, b = (int(v) for v in text.split(":"))
+            if b - a > MAX_SEEDS:
+                raise ValueError(
+                    f"{option}: {text!r} selects {b - a} seeds, more than the limit {MAX_SEEDS}"
+                )
+            seeds = list(range(a, b))
         else:
-            seeds = [int(s) for s in text.split(",")]
-    except ValueError:
+            parts = text.split(",")
+            if len(parts) > MAX_SEEDS:
+                raise ValueError(f"{option}: {len(parts)} seeds, more than the limit {MAX_SEEDS}")
+            seeds = [int(s) for s in parts]
+    except ValueError as exc:
+        if str(exc).startswith(option):
+            raise
         raise ValueError(
-            f"--seeds: expected A:B or a comma list of integers, got {text!r}"
+            f"{option}: expected A:B or a comma list of integers, got {text!r}"
         ) from None
     if not seeds:
-        raise ValueError(f"--seeds: {text!r} selects no seed")
+        raise ValueError(f"{option}: {text!r} selects no seed")
+    bad = [s for s in seeds if not 0 <= s <= MAX_SEED]
+    if bad:
+        raise ValueError(f"{option}: seeds must be in 0..{MAX_SEED}, got {bad[0]}")
     return seeds
 
 
@@ -307,6 +333,32 @@ def _row_key(row: dict[str, Any]) -> tuple:
     return spec_key(spec_values(row))
 
 
+IDENTITY_COLUMNS = ("sim", "profile", "planner", "backend", "seed")
+"""Columns every ``episodes.csv`` this tool wrote has (an older layout too)."""
+
+
+class ForeignOutput(RuntimeError):
+    """The output folder holds an ``episodes.csv`` this tool did not write."""
+
+
+def check_own_csv(csv_path: Path) -> None:
+    """Refuse an ``episodes.csv`` without :data:`IDENTITY_COLUMNS` in its header: not this
+    tool's, left untouched (:class:`ForeignOutput`). An empty or missing file passes."""
+    if not csv_path.exists() or csv_path.stat().st_size == 0:
+        return
+    try:
+        with csv_path.open(newline="", encoding="utf-8") as fh:
+            header = next(csv.reader(fh), [])
+    except (UnicodeDecodeError, csv.Error):
+        header = []
+    if not set(IDENTITY_COLUMNS) <= set(header):
+        missing = ", ".join(c for c in IDENTITY_COLUMNS if c not in header)
+        raise ForeignOutput(
+            f"{csv_path} was not written by footstep-opt (its header lacks {missing}); it "
+            "is left untouched"
+        )
+
+
 def _header(csv_path: Path) -> list[str]:
     with csv_path.open(newline="") as fh:
         return next(csv.reader(fh), [])
@@ -375,15 +427,66 @@ def compact(rows: list[dict[str, str]]) -> list[dict[str, str]]:
     return list(best.values())
 
 
+def _worker_init() -> None:
+    """A pool worker ignores SIGINT (the sweep's process ends the workers itself, so that
+    a Ctrl-C to the whole process group cannot break the pool half-way), and on Linux
+    is sent SIGTERM when the sweep's process dies, so that no worker outlives it."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if sys.platform.startswith("linux"):
+        try:
+            import ctypes
+
+            libc = ctypes.CDLL(None, use_errno=True)
+            libc.prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+            if os.getppid() == 1:  # the parent died before the call
+                os._exit(1)
+        except (OSError, AttributeError):
+            pass
+
+
+def _end_pool(pool: ProcessPoolExecutor, grace_s: float = 2.0) -> None:
+    """End a pool's workers now: SIGTERM, then SIGKILL after ``grace_s``; pending episodes
+    are cancelled. A further SIGINT meanwhile is ignored, so that it cannot leave a worker
+    behind."""
+    import time
+
+    old = None
+    if threading.current_thread() is threading.main_thread():
+        old = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        procs = list((getattr(pool, "_processes", None) or {}).values())
+        for p in procs:
+            if p.is_alive():
+                p.terminate()
+        deadline = time.monotonic() + grace_s
+        for p in procs:
+            p.join(max(0.0, deadline - time.monotonic()))
+            if p.is_alive():
+                p.kill()
+                p.join(1.0)
+        pool.shutdown(wait=False, cancel_futures=True)
+    finally:
+        if old is not None:
+            signal.signal(signal.SIGINT, old)
+
+
 def _iter_local(episodes: list[Episode], workers: int) -> Iterator[dict[str, Any]]:
     if workers <= 1:
         for e in episodes:
             yield _run_row(e)
         return
-    with ProcessPoolExecutor(max_workers=workers) as pool:
+    pool = ProcessPoolExecutor(max_workers=workers, initializer=_worker_init)
+    finished = False
+    try:
         futs = [pool.submit(_run_row, e) for e in episodes]
         for f in as_completed(futs):
             yield f.result()
+        finished = True
+    finally:  # an interrupt (or the consumer closing the iterator) ends every worker
+        if finished:
+            pool.shutdown(wait=True)
+        else:
+            _end_pool(pool)
 
 
 class WorkerMismatch(RuntimeError):
@@ -454,31 +557,66 @@ def check_workers(client: Any) -> int:
     return len(versions)
 
 
-def _iter_dask(episodes: list[Episode], workers: int, address: str) -> Iterator[dict[str, Any]]:
+def _dask() -> tuple[Any, Any, Any]:
+    """``(Client, LocalCluster, as_completed)`` of dask.distributed (EngineError without it)."""
     try:
         from dask.distributed import Client, LocalCluster
         from dask.distributed import as_completed as dask_completed
     except ImportError:
-        raise RuntimeError(
+        raise EngineError(
             "the dask engine needs the 'distributed' extra: pip install 'footstep_opt[distributed]'"
         ) from None
+    return Client, LocalCluster, dask_completed
+
+
+def connect(address: str) -> Any:
+    """A Dask client of the scheduler at ``address``, reached within
+    :data:`SCHEDULER_TIMEOUT_S` (an :class:`EngineError` otherwise)."""
+    Client, _, _ = _dask()
+    try:
+        return Client(address, timeout=SCHEDULER_TIMEOUT_S)
+    except (OSError, TimeoutError, ValueError, TypeError) as exc:
+        msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise EngineError(
+            f"--scheduler: cannot reach the Dask scheduler {address!r} within "
+            f"{SCHEDULER_TIMEOUT_S:g} s ({msg})"
+        ) from None
+
+
+def check_scheduler(address: str) -> None:
+    """Reach the scheduler at ``address`` once (``local-cluster``: only the Dask import)."""
+    if address == "local-cluster":
+        _dask()
+        return
+    connect(address).close()
+
+
+def _iter_dask(episodes: list[Episode], workers: int, address: str) -> Iterator[dict[str, Any]]:
+    """Connect (at once, not on the first row), then the rows as they finish."""
+    _, LocalCluster, dask_completed = _dask()
     cluster = None
     if address == "local-cluster":
+        from dask.distributed import Client
+
         cluster = LocalCluster(
             n_workers=max(workers, 1), threads_per_worker=1, processes=True, dashboard_address=None
         )
         client = Client(cluster)
     else:
-        client = Client(address)
-    try:
-        check_workers(client)
-        futs = client.map(_run_row, episodes, pure=False)
-        for f in dask_completed(futs):
-            yield f.result()
-    finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
+        client = connect(address)
+
+    def rows() -> Iterator[dict[str, Any]]:
+        try:
+            check_workers(client)
+            futs = client.map(_run_row, episodes, pure=False)
+            for f in dask_completed(futs):
+                yield f.result()
+        finally:
+            client.close()
+            if cluster is not None:
+                cluster.close()
+
+    return rows()
 
 
 def run_sweep(
@@ -524,6 +662,7 @@ def _run_locked(
     progress: bool,
 ) -> dict[str, Any]:
     csv_path = out / "episodes.csv"
+    check_own_csv(csv_path)  # a foreign file is refused before anything touches it
     check_header(csv_path)  # before any change to the file
     repair_csv_tail(csv_path)
     _upgrade_header(csv_path)
@@ -546,13 +685,14 @@ def _run_locked(
             from tqdm import tqdm
 
             bar = tqdm(total=len(todo), desc="episodes", file=sys.stderr)
-        for row in it:
-            calls = row.pop(CALLS_KEY, None)
-            if calls:
-                write_calls_csv(calls, calls_path(out, _row_key(row)))
-            _write_all(fd, format_row(row))
-            if bar is not None:
-                bar.update(1)
+        with closing(it):  # closed at once on an interrupt: the workers end with it
+            for row in it:
+                calls = row.pop(CALLS_KEY, None)
+                if calls:
+                    write_calls_csv(calls, calls_path(out, _row_key(row)))
+                _write_row(fd, format_row(row))
+                if bar is not None:
+                    bar.update(1)
         if bar is not None:
             bar.close()
     finally:
@@ -568,6 +708,19 @@ def _run_locked(
     doc["provenance"] = provenance()
     write_atomic(out / "aggregate.json", json.dumps(doc, indent=2))
     return doc
+
+
+def _write_row(fd: int, text: str) -> None:
+    """:func:`_write_all` of one row with SIGINT held back until the row is on disk (a
+    Ctrl-C then never tears a row)."""
+    main = threading.current_thread() is threading.main_thread()
+    if main:
+        signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        _write_all(fd, text)
+    finally:
+        if main:
+            signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
 
 
 def _write_all(fd: int, text: str) -> None:
@@ -688,21 +841,36 @@ def group_stats(rs: list[dict[str, Any]]) -> dict[str, Any]:
 
 
 def format_aggregate(doc: dict[str, Any]) -> str:
-    """The aggregate as a Markdown table."""
+    """The aggregate as a Markdown table; its last columns count the group's failed planner
+    calls (``solver_failures``, summed over its episodes) and its episodes that raised
+    (``errors``: they have no result and count as not completed)."""
     lines = [
         "| planner | backend | profile | N | options | completed k/K [95% CI] | success | "
         "RMSE median (IQR) (m) | failure step median [min, max] | solve median (ms) | "
-        "solve p99 (ms) |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "solve p99 (ms) | solver failures | errors |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for g in doc["groups"]:
         lines.append(
             f"| {g['planner']} | {g['backend']} | {g['profile']} | {g['horizon']} | "
             f"{g['options']} | {rate_label(g)} | {fo(g['success_rate'], '{:.2f}')} | "
             f"{rmse_label(g)} | {failure_label(g.get('failure_step'))} | "
-            f"{fo(g['solve_ms_median'])} | {fo(g['solve_ms_p99'])} |"
+            f"{fo(g['solve_ms_median'], '{:.2f}')} | {fo(g['solve_ms_p99'], '{:.2f}')} | "
+            f"{g.get('solver_failures', 0)} | {g.get('errors', 0)} |"
         )
     return "\n".join(lines)
+
+
+def errors_note(doc: dict[str, Any]) -> str | None:
+    """A line naming the episodes of an aggregate that raised (None when none did)."""
+    n = sum(int(g.get("errors") or 0) for g in doc["groups"])
+    if not n:
+        return None
+    total = sum(int(g["episodes"]) for g in doc["groups"])
+    return (
+        f"{n} of {total} episodes raised an error (the error column of episodes.csv says "
+        "why); they count as not completed, and a rerun of the same command runs them again"
+    )
 
 
 def rate_label(g: dict[str, Any]) -> str:
