@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import argparse
+import csv
 import json
 import shlex
 import sys
@@ -158,9 +159,13 @@ def _recorded(study: Study, out: str | Path, quick: bool) -> bool:
     same = same_command(str(rec.get("command", "")), study.command(out, quick))
     done = d / KINDS[study.kind].output
     if study.kind == "recover" and same and done.exists():
-        # judged again when its sweep gained episodes since
+        # judged again when its sweep has other episodes than those judged
+        from footstep_opt.experiments.sweep import read_rows
+
         src = Path(out) / str(study.options.get("from")) / "episodes.csv"
-        return not src.exists() or src.stat().st_mtime <= done.stat().st_mtime
+        with done.open(newline="", encoding="utf-8") as fh:
+            judged = sum(1 for _ in csv.DictReader(fh))
+        return not src.exists() or len(read_rows(src)) == judged
     return same and done.exists()
 
 
