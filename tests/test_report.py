@@ -270,7 +270,11 @@ def _commands(text: str, label: str) -> list[str]:
     for m in re.finditer(rf"^{label}: `(footstep-opt (?:{kinds}) [^`]*)`", text, re.M):
         argv = shlex.split(m.group(1))
         i = argv.index("--out")
-        out.append(" ".join(argv[:i] + argv[i + 2 :]))
+        argv = argv[:i] + argv[i + 2 :]
+        if "--from" in argv:  # a recover study: its sweep's folder, under the same --out
+            j = argv.index("--from") + 1
+            argv[j] = Path(argv[j]).name
+        out.append(" ".join(argv))
     return out
 
 

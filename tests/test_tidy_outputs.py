@@ -248,7 +248,9 @@ def test_a_file_that_is_not_a_sweeps_is_refused_and_left_untouched(tmp_path, cap
     capsys.readouterr()
     assert main([*argv, "--out", str(out)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert err[-1].startswith("error: --out ") and "not an episodes.csv" in err[-1]
+    # the command line's own check of the folder refuses it before the sweep starts
+    assert err[-1].startswith("error: --out") and "episodes.csv" in err[-1]
+    assert "did not write" in err[-1]
     assert (out / "episodes.csv").read_text() == "a,b\n1,2\n"
 
 

@@ -319,7 +319,6 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     from footstep_opt.episode import write_atomic
     from footstep_opt.experiments.sweep import (
         EngineError,
-        ForeignOutput,
         SweepFolderError,
         SweepLocked,
     )
@@ -348,8 +347,6 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         raise err(f"--engine dask: {exc}") from None
     except EngineError as exc:
         raise err(str(exc)) from None
-    except ForeignOutput as exc:
-        raise err(f"--out: {exc}") from None
     except KeyboardInterrupt:
         import signal
         import threading

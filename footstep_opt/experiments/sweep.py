@@ -108,6 +108,10 @@ class SweepFolderError(RuntimeError):
     """The output directory's ``episodes.csv`` is not a sweep's (left untouched)."""
 
 
+ForeignOutput = SweepFolderError
+"""The same error under the name the output-folder checks use."""
+
+
 class EngineError(RuntimeError):
     """The engine cannot run the sweep (the Dask extra missing, a scheduler out of reach)."""
 
@@ -333,32 +337,6 @@ def _row_key(row: dict[str, Any]) -> tuple:
     return spec_key(spec_values(row))
 
 
-IDENTITY_COLUMNS = ("sim", "profile", "planner", "backend", "seed")
-"""Columns every ``episodes.csv`` this tool wrote has (an older layout too)."""
-
-
-class ForeignOutput(RuntimeError):
-    """The output folder holds an ``episodes.csv`` this tool did not write."""
-
-
-def check_own_csv(csv_path: Path) -> None:
-    """Refuse an ``episodes.csv`` without :data:`IDENTITY_COLUMNS` in its header: not this
-    tool's, left untouched (:class:`ForeignOutput`). An empty or missing file passes."""
-    if not csv_path.exists() or csv_path.stat().st_size == 0:
-        return
-    try:
-        with csv_path.open(newline="", encoding="utf-8") as fh:
-            header = next(csv.reader(fh), [])
-    except (UnicodeDecodeError, csv.Error):
-        header = []
-    if not set(IDENTITY_COLUMNS) <= set(header):
-        missing = ", ".join(c for c in IDENTITY_COLUMNS if c not in header)
-        raise ForeignOutput(
-            f"{csv_path} was not written by footstep-opt (its header lacks {missing}); it "
-            "is left untouched"
-        )
-
-
 def _header(csv_path: Path) -> list[str]:
     with csv_path.open(newline="") as fh:
         return next(csv.reader(fh), [])
@@ -411,8 +389,8 @@ def check_header(csv_path: Path) -> None:
     header = set(_header(csv_path))
     if not is_old_layout(dict.fromkeys(header)) and not set(GROUP_KEYS) | {"error"} <= header:
         raise SweepFolderError(
-            f"{csv_path}: not an episodes.csv of a sweep (its header is not a sweep's), "
-            "left untouched; use another --out"
+            f"{csv_path}: not an episodes.csv of a sweep, not written by footstep-opt (its "
+            "header is not a sweep's); left untouched: use another --out"
         )
 
 
@@ -662,8 +640,7 @@ def _run_locked(
     progress: bool,
 ) -> dict[str, Any]:
     csv_path = out / "episodes.csv"
-    check_own_csv(csv_path)  # a foreign file is refused before anything touches it
-    check_header(csv_path)  # before any change to the file
+    check_header(csv_path)  # a foreign file is refused before anything touches it
     repair_csv_tail(csv_path)
     _upgrade_header(csv_path)
     rows = read_rows(csv_path)
