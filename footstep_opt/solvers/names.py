@@ -26,7 +26,6 @@ import dataclasses
 import importlib
 import importlib.metadata
 import re
-import warnings
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any, Literal
@@ -162,17 +161,9 @@ def load_entry_points() -> list[str]:
     if _ENTRY_POINTS_READ:
         return []
     _ENTRY_POINTS_READ = True
-    added = []
-    for ep in importlib.metadata.entry_points(group=ENTRY_POINT_GROUP):
-        try:
-            if not ep.attr:
-                raise ValueError(f"value {ep.value!r} is not 'module:attribute'")
-            _register(ep.name, f"{ep.module}:{ep.attr}")
-        except ValueError as exc:
-            warnings.warn(f"entry point {ep.name!r} of {ENTRY_POINT_GROUP}: {exc}", stacklevel=2)
-            continue
-        added.append(ep.name)
-    return added
+    from footstep_opt.solvers.entry_points import read_group
+
+    return read_group(ENTRY_POINT_GROUP, lambda name, value: _register(name, value))
 
 _METHOD = re.compile(r"[a-z][a-z0-9]*(?:-[a-z0-9]+)*")
 

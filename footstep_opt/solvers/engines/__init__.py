@@ -12,9 +12,8 @@ the name (``sqp-<name>``, ``--qp-solver <name>``).
 
 from __future__ import annotations
 
-import warnings
 from collections.abc import Callable
-from importlib import import_module, metadata
+from importlib import import_module
 from typing import Any
 
 from footstep_opt.solvers.engines.clarabel import ClarabelEngine
@@ -87,13 +86,9 @@ def _read_entry_points() -> None:
     if _ENTRY_POINTS_READ:
         return
     _ENTRY_POINTS_READ = True
-    for ep in metadata.entry_points(group=QP_ENTRY_POINT_GROUP):
-        try:
-            if not ep.attr:
-                raise ValueError(f"value {ep.value!r} is not 'module:attribute'")
-            _add_qp_solver(ep.name, f"{ep.module}:{ep.attr}")
-        except ValueError as exc:
-            warnings.warn(f"entry point {ep.name!r} of {QP_ENTRY_POINT_GROUP}: {exc}", stacklevel=2)
+    from footstep_opt.solvers.entry_points import read_group
+
+    read_group(QP_ENTRY_POINT_GROUP, _add_qp_solver)
 
 
 def qp_solver_names() -> list[str]:
