@@ -48,13 +48,25 @@ def _rows(out: Path) -> list[dict]:
         return [r for r in csv.DictReader(fh) if r.get("seed")]
 
 
+def _default_sigint() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _start(out: Path) -> subprocess.Popen:
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     cmd = [sys.executable, "-m", "footstep_opt.cli", "sweep", "--sim", "rom", "--profile",
            "III", "--steps", "6", "--seeds", "0:60", "--workers", "2",
            "--out", str(out)]  # fmt: skip
     return subprocess.Popen(
-        cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True
+        cmd,
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        start_new_session=True,
+        # a user's terminal delivers SIGINT; a job started in the background of a
+        # non-interactive shell inherits it ignored (and Python then never raises
+        # KeyboardInterrupt): give the sweep the terminal's default
+        preexec_fn=_default_sigint,
     )
 
 
