@@ -80,7 +80,9 @@ SPLIT_MIN = 0.02
 """A sigma range narrower than this fraction of its upper end is not split further."""
 
 MAX_BOXES = 256
-"""Largest number of sigma boxes the branch and bound of a certificate examines."""
+"""Largest number of sigma boxes the branch and bound of a certificate examines. With
+:data:`CERTIFY_STEPS` and :data:`SPLIT_MIN` it sets the search's effort, which decides only
+how many answers are ``unknown`` (docs/recovery.md, "Answers and certificates")."""
 
 
 @dataclass
