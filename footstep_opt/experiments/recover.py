@@ -32,7 +32,7 @@ from typing import Any
 from footstep_opt.alip import COP_LIMIT
 from footstep_opt.analysis.figures import wilson_interval
 from footstep_opt.analysis.recovery import LOST, EpisodeRecovery, classify_episode
-from footstep_opt.episode import read_calls_csv, write_atomic
+from footstep_opt.episode import read_bool, read_calls_csv, write_atomic
 from footstep_opt.experiments.spec import EpisodeSpec, prepare, run_episode
 
 RECOVER_COLUMNS: tuple[str, ...] = (
@@ -144,7 +144,7 @@ def _parse(text: str, hint: Any, name: str) -> Any:
         raise RecoverError(f"episodes.csv: empty value of spec field {name!r}")
     try:
         if base is bool:
-            return text.strip().lower() in ("true", "1")
+            return bool(read_bool(text))
         if base is int:
             return int(float(text))
         if base is float:
@@ -154,10 +154,6 @@ def _parse(text: str, hint: Any, name: str) -> Any:
             f"episodes.csv: spec field {name!r} = {text!r} is not a {base.__name__}"
         ) from None
     return text
-
-
-def _truthy(v: Any) -> bool:
-    return str(v).strip().lower() in ("true", "1")
 
 
 def jobs_of(folder: str | Path) -> list[_Job]:
@@ -220,7 +216,7 @@ def _row_summary(row: dict[str, str]) -> dict[str, Any]:
     elif row.get("failure_reason"):
         step = row.get("failure_step")
         failure = {"step": int(float(step)) if step else "", "reason": row["failure_reason"]}
-    return {"completed": _truthy(row.get("completed")), "failure": failure}
+    return {"completed": bool(read_bool(row.get("completed"))), "failure": failure}
 
 
 def _recover_one(job: _Job) -> dict[str, Any]:
@@ -244,7 +240,7 @@ def _recover_one(job: _Job) -> dict[str, Any]:
     if calls is None or summary is None:
         res = run_episode(episode)
         summary, calls, source = res.summary, res.calls, "re-run"
-        if "completed" in row and _truthy(row["completed"]) != bool(summary["completed"]):
+        if "completed" in row and bool(read_bool(row["completed"])) != bool(summary["completed"]):
             source = "re-run, differs from the row"
     cop = tuple(COP_LIMIT) if spec.ankle else None  # the loops' ankle strategy's limit
     rec = classify_episode(episode.course, calls, summary, episode.params, cop_limit=cop)
