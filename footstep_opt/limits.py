@@ -2,9 +2,9 @@
 
 Each limit is generous for real use and keeps a run bounded in time and memory: an input
 beyond it is refused with one error line naming the limit, before any work. The horizon
-limit keeps a margin below where the planner stops working: on Profile II (ROM, seed 0,
-``python -m footstep_studies.horizon_limit``) every IPOPT call of N = 16, 24 and 28
-solves, and N = 32 has 12 failed calls of 482.
+limit keeps a margin below where the planner stops working: on Profile II (ROM, tuning
+seed 1000, ``python -m footstep_studies.horizon_limit``) every IPOPT call of N = 16, 24
+and 28 solves, and at N = 32 every call fails.
 """
 
 from __future__ import annotations

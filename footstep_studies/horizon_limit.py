@@ -1,6 +1,6 @@
 """Failed planner calls against the horizon N: where the ``--horizon`` limit comes from.
 
-    python -m footstep_studies.horizon_limit --horizons 16,24,28,32 --profile II --seed 0
+    python -m footstep_studies.horizon_limit --horizons 16,24,28,32 --profile II --seed 1000
 
 Runs the ALIP-MPC (IPOPT, the default options) on one reduced-order episode per N through
 the library (the command line refuses N above ``footstep_opt.limits.MAX_HORIZON``) and
@@ -40,7 +40,9 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--horizons", default="16,24,28,32", help="comma list of N")
     ap.add_argument("--profile", default="II", help="course (default II)")
-    ap.add_argument("--seed", type=int, default=0, help="seed (default 0)")
+    ap.add_argument(
+        "--seed", type=int, default=1000, help="seed (default 1000: a tuning course)"
+    )
     ap.add_argument("--backend", default="ipopt", help="MPC backend (default ipopt)")
     args = ap.parse_args(argv)
     print("| N | failed calls | completed | RMSE (m) | solve median (ms) |")
