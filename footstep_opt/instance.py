@@ -129,7 +129,7 @@ class ProblemInstance:
         self.sigma_max = _scalar_or_steps("sigma_max", self.sigma_max, N)
         self.sigma_min_k = np.broadcast_to(self.sigma_min, (N,)).astype(float)
         self.sigma_max_k = np.broadcast_to(self.sigma_max, (N,)).astype(float)
-        if np.any(self.sigma_min_k <= 1.0):
+        if (self.sigma_min_k <= 1.0).any():
             raise InstanceError(f"'sigma_min' must exceed 1 (T > 0), got {self.sigma_min}")
         bad = np.flatnonzero(self.sigma_min_k > self.sigma_max_k)
         if bad.size:
@@ -140,7 +140,7 @@ class ProblemInstance:
             )
         _ordered("u_min", "u_max", self.u_min, self.u_max)
         _ordered("z_min", "z_max", self.z_min, self.z_max)
-        if np.any(self.alpha < 0) or np.any(self.beta < 0):
+        if (self.alpha < 0).any() or (self.beta < 0).any():
             raise InstanceError("'alpha' and 'beta' must be non-negative")
 
     # -- conversion ------------------------------------------------------------------
@@ -258,17 +258,20 @@ def _array(name: str, v: Any, shape: tuple[int, ...], allow_inf: bool = False) -
         raise InstanceError(f"'{name}' must be numeric with shape {list(shape)}") from None
     if a.shape != shape:
         raise InstanceError(f"'{name}' has shape {list(a.shape)}, expected {list(shape)}")
-    if np.any(np.isnan(a)):
-        raise InstanceError(f"'{name}' contains NaN")
-    if not allow_inf and not np.all(np.isfinite(a)):
-        raise InstanceError(f"'{name}' contains an infinite value")
+    # a sum is finite when every entry is (the element-wise checks run only when it is not:
+    # the planner builds an instance per call)
+    if not math.isfinite(a.sum()):
+        if np.isnan(a).any():
+            raise InstanceError(f"'{name}' contains NaN")
+        if not allow_inf and np.isinf(a).any():
+            raise InstanceError(f"'{name}' contains an infinite value")
     return a
 
 
 def _ordered(lo_name: str, hi_name: str, lo: np.ndarray, hi: np.ndarray) -> None:
-    bad = np.argwhere(lo > hi)
-    if bad.size:
-        k, d = bad[0]
+    above = lo > hi
+    if above.any():
+        k, d = np.argwhere(above)[0]
         raise InstanceError(
             f"'{lo_name}' exceeds '{hi_name}' at step {k + 1}, {'xy'[d]}: {lo[k, d]} > {hi[k, d]}"
         )

@@ -308,3 +308,45 @@ def test_cli_solve_help_lists_every_backend_pattern(capsys):
     text = " ".join(capsys.readouterr().out.split()).replace("- ", "-")  # wrapped at hyphens
     for pattern in backend_patterns():
         assert pattern in text
+
+
+@pytest.mark.parametrize("modes", [("hard", "paper"), ("soft", "exact")])
+def test_ipopt_warm_multipliers_reach_the_cold_optimum_in_fewer_iterations(modes):
+    """Consecutive planner-like calls (the same step, its DCM drifting as between 40 ms
+    calls): starting from the last multipliers gives the optimum of the cold start."""
+    from footstep_opt.solvers.ipopt import IpoptBackend
+
+    warm = IpoptBackend(4, *modes)
+    cold = IpoptBackend(4, *modes, warm_multipliers=False)
+    base = nominal_instance(L=0.3, W=0.05)
+    it_warm = it_cold = 0
+    for k in range(12):
+        inst = nominal_instance(L=0.3, W=0.05)
+        inst.z0 = base.z0 + np.array([0.002, -0.001]) * k
+        sw, sc = warm.solve(inst), cold.solve(inst)
+        assert sw.status == sc.status == "optimal"
+        np.testing.assert_allclose(sw.x, sc.x, atol=1e-6)
+        it_warm, it_cold = it_warm + sw.iterations, it_cold + sc.iterations
+    assert warm.warm_runs == 11 and cold.warm_runs == 0
+    assert it_warm < it_cold
+
+
+def test_ipopt_stale_multipliers_cost_a_retry_never_the_plan():
+    """Multipliers of an unrelated instance (a far DCM, other targets): the call still
+    returns the cold start's optimum, and ``reset`` forgets them."""
+    from footstep_opt.solvers.ipopt import IpoptBackend
+
+    b = IpoptBackend(4, "soft", "exact")
+    ref = IpoptBackend(4, "soft", "exact", warm_multipliers=False)
+    rng = np.random.default_rng(0)
+    from footstep_opt.experiments.instance_gen import random_instance
+
+    for _ in range(15):
+        inst = random_instance(rng, 4, P, z0_noise=(0.05, 0.03))
+        s, r = b.solve(inst), ref.solve(inst)
+        assert s.status == r.status
+        if r.ok:
+            assert s.cost == pytest.approx(r.cost, rel=1e-6, abs=1e-3)
+    assert b.warm_runs + b.cold_retries == 14
+    b.reset()
+    assert b._lam is None

@@ -34,3 +34,7 @@ class FastFunction:
             dst[:] = a
         self._eval()
         return self._outs
+
+    def stats(self) -> dict:
+        """The statistics of the last call (``Function.stats`` of the buffer's memory)."""
+        return self._buf.stats()

@@ -30,6 +30,7 @@ from footstep_opt.alip import (
     plan_cop_offset,
 )
 from footstep_opt.closed_loop import Perturbation, PlannerLike
+from footstep_opt.sim.active_set import equalities_only, state_from_multipliers
 from footstep_opt.sim.estimation import StateEstimator, TouchdownDetector
 from footstep_opt.sim.model import WARNING_NAMES, DigitModel, WarningReader, side_name
 from footstep_opt.sim.phase import PhaseVariable
@@ -714,5 +715,7 @@ def load_kernels() -> None:
     all_finite(dm.data.qpos, dm.data.qvel)
     qp = wbc.qps[(True, True)]
     mark_equalities(qp.bl, qp.bu, qp.sense)  # the relaxed re-solve's
+    equalities_only(qp.sense, qp.work.state)
+    state_from_multipliers(qp.work.lam, qp.sense, qp.nf, qp.work.state)
     SwingTrajectory(p, p[:2] + 0.1).evaluate(0.5, 2.0)
     _KERNELS_LOADED = True

@@ -31,9 +31,12 @@ world acceleration, or (``WBCGains.swing_frame = "pelvis"``) its acceleration re
 the pelvis origin, whose Jacobian has no pelvis-translation columns. The task Jacobians
 are stacked in one preallocated matrix, so the Hessian block is one product a tick.
 
-The QP is solved exactly (to DAQP's primal tolerance) by DAQP's dual active-set method;
-``python -m footstep_studies.wbc_qp_bench`` compares it with OSQP, ProxQP, PIQP and
-quadprog on QPs logged from the loop (docs/loops.md#the-whole-body-qp).
+The QP is solved exactly (to DAQP's primal tolerance). Each tick first solves it on the
+previous tick's active set and keeps that point when it passes the whole QP's optimality
+checks (:mod:`footstep_opt.sim.active_set`); otherwise DAQP's dual active-set method solves
+it, and its active set is the next guess. ``python -m footstep_studies.wbc_qp_bench``
+compares both with OSQP, ProxQP, PIQP and quadprog on QPs logged from the loop
+(docs/loops.md#the-whole-body-qp).
 """
 
 from __future__ import annotations
@@ -45,6 +48,12 @@ import daqp
 import mujoco
 import numpy as np
 
+from footstep_opt.sim.active_set import (
+    ActiveSetWork,
+    equalities_only,
+    solve_on_active_set,
+    state_from_multipliers,
+)
 from footstep_opt.sim.model import FOOT_HALF, SIDES, DigitModel
 from footstep_opt.sim.settings import WBCGains
 from footstep_opt.sim.wbc_kernels import (
@@ -71,6 +80,9 @@ DAQP_STATUS = {
     -6: "overdetermined initial active set",
 }
 """DAQP's exit flags (``>= 1``: a solution)."""
+
+DUAL_TOL = 1e-12
+"""Dual tolerance of the active-set guess's optimality check (DAQP's default)."""
 
 SWING_FRAMES = ("world", "pelvis")
 """Frames of the swing-foot position task (:attr:`WBCGains.swing_frame`)."""
@@ -178,6 +190,8 @@ class _ContactQP:
         self.bu = np.full(nf + m, FREE)
         self.bl = np.full(nf + m, -FREE)
         self.sense = np.zeros(nf + m, dtype=np.intc)
+        self.work = ActiveSetWork(n, nf, m)
+        """The active-set guess (the last solution's active set) and its buffers."""
         A, bu, bl = self.A, self.bu, self.bl
         r = r_fr0
         for k in range(n_corner * nfeet):  # |f_x|, |f_y| <= mu f_z, constant rows
@@ -207,6 +221,9 @@ class WholeBodyController:
         DAQP's primal feasibility tolerance (the constraints' units: N, N m, m/s^2).
     safe_damping : float
         Joint damping of the safe command, N m s/rad (see :meth:`safe_command`).
+    warm_active_set : bool
+        Solve on the last tick's active set first (see :meth:`_solve`); False: DAQP every
+        tick.
 
     Attributes
     ----------
@@ -233,6 +250,7 @@ class WholeBodyController:
         q_nominal: np.ndarray | None = None,
         primal_tol: float = 1e-6,
         safe_damping: float = 10.0,
+        warm_active_set: bool = True,
     ) -> None:
         self.dm = dm
         m = dm.model
@@ -251,6 +269,7 @@ class WholeBodyController:
             )
         self._swing_rel = self.gains.swing_frame == "pelvis"
         self.primal_tol = float(primal_tol)
+        self.warm_active_set = bool(warm_active_set)
 
         self._init_rows()
         self._init_scratch()
@@ -278,6 +297,8 @@ class WholeBodyController:
         self.full_solves = 0
         """Ticks whose core QP's solution broke a torque-limit or friction row, so that the
         whole QP was solved (see :meth:`_solve`)."""
+        self.guess_solves = 0
+        """Ticks solved on the last tick's active set, without DAQP (see :meth:`_solve`)."""
         self.timing = {"build": 0.0, "solve": 0.0, "calls": 0}
         self.qp_log: list[dict] | None = None
 
@@ -503,20 +524,35 @@ class WholeBodyController:
         """Solve the QP: the primal solution (the QP's layout), DAQP's status and whether it
         is usable.
 
-        The core QP (without the other joints' torque-limit rows and the friction rows) is
+        With :attr:`warm_active_set`, the QP is first solved on the active set of the last
+        solution of this contact set (:func:`~footstep_opt.sim.active_set.solve_on_active_set`);
+        a point that passes the whole QP's optimality checks is its optimum and is returned.
+        Otherwise DAQP solves it as follows, and the active set of its solution is the next
+        guess. The core QP (without the other joints' torque-limit rows and the friction rows) is
         solved first. When its solution meets those rows too (within ``primal_tol``), it
         is the whole QP's solution: the whole QP has a smaller feasible set that contains
         it. Otherwise the whole QP is solved; when that fails as well, again with relaxed
         torque limits.
         """
-        x, flag = self._daqp(qp, qp.m_core)
+        w = qp.work
+        if self.warm_active_set and solve_on_active_set(
+            qp.H, qp.f, qp.A, qp.bl, qp.bu, qp.sense, qp.nf, qp.m, w.state, self.primal_tol,
+            DUAL_TOL, w.x, w.lam, w.Lq, w.Y, w.S, w.rhs, w.w, w.v, w.idx,
+        ):  # fmt: skip
+            self.guess_solves += 1
+            self._log(qp, w.x, 1, "guess")
+            return w.x, DAQP_STATUS[1], True
+        x, flag, lam = self._daqp(qp, qp.m_core)
         if flag >= 1 and all_finite(x, self._empty):
             if not rows_violated(qp.A, x, qp.bl, qp.bu, qp.nf, qp.m_core, qp.m, self.primal_tol):
+                state_from_multipliers(lam, qp.sense, qp.nf + qp.m_core, w.state)
                 self._log(qp, x, flag, "core")
                 return x, DAQP_STATUS[flag], True
         self.full_solves += 1
-        x, flag = self._daqp(qp, qp.m)
+        x, flag, lam = self._daqp(qp, qp.m)
         ok = flag >= 1 and all_finite(x, self._empty)
+        if ok:
+            state_from_multipliers(lam, qp.sense, qp.nf + qp.m, w.state)
         if not ok:
             # Usually the torque limits cannot be met together with the contact and
             # zero-ankle equalities: re-solve with the limits relaxed (the torques are
@@ -527,20 +563,21 @@ class WholeBodyController:
             qp.bl[r] = np.minimum(qp.bl[r], -big - h[6:])
             qp.bu[r] = np.maximum(qp.bu[r], big - h[6:])
             mark_equalities(qp.bl, qp.bu, qp.sense)
-            x, flag = self._daqp(qp, qp.m)
+            x, flag, _ = self._daqp(qp, qp.m)
             ok = flag >= 1 and all_finite(x, self._empty)
+            equalities_only(qp.sense, w.state)  # the relaxed QP's active set is no guess
         self._log(qp, x, flag, "whole")
         return x, DAQP_STATUS.get(flag, f"exit flag {flag}"), ok
 
-    def _daqp(self, qp: _ContactQP, rows: int) -> tuple[np.ndarray, int]:
-        """One DAQP solve of ``qp`` with its first ``rows`` rows: the primal solution and
-        DAQP's exit flag."""
+    def _daqp(self, qp: _ContactQP, rows: int) -> tuple[np.ndarray, int, np.ndarray]:
+        """One DAQP solve of ``qp`` with its first ``rows`` rows: the primal solution,
+        DAQP's exit flag and the multipliers (DAQP's sign convention)."""
         k = qp.nf + rows
-        x, _, flag, _ = daqp.solve(
+        x, _, flag, info = daqp.solve(
             qp.H, qp.f, qp.A[:rows], qp.bu[:k], qp.bl[:k], qp.sense[:k],
             primal_tol=self.primal_tol,
         )  # fmt: skip
-        return x, int(flag)
+        return x, int(flag), info["lam"]
 
     def _log(self, qp: _ContactQP, x: np.ndarray, flag: int, stage: str) -> None:
         """Append this tick's whole QP and its solution to :attr:`qp_log` (if a list)."""

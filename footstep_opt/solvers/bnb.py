@@ -375,7 +375,9 @@ class BranchAndBound(Backend):
         if self._nlp is None:
             from footstep_opt.solvers.ipopt import IpoptBackend
 
-            self._nlp = IpoptBackend(self.horizon, self.z_bounds, self.stones)
+            self._nlp = IpoptBackend(
+                self.horizon, self.z_bounds, self.stones, warm_multipliers=False
+            )
         sol = self._nlp.solve(inst, warm_start=x0)
         if not sol.ok or (not self.form.vars.soft and sol.z_violation > HARD_FEAS_TOL):
             return None
