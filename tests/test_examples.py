@@ -87,7 +87,7 @@ def test_small_sweep(tmp_path, reader):
 
 def _gl_available() -> bool:
     """Whether offscreen GL (``MUJOCO_GL``, default EGL, or OSMesa) works here."""
-    probe = "from footstep_opt.sim.loop import _gl_context; _gl_context(32, 32)"
+    probe = "from footstep_opt.sim.video import gl_context; gl_context(32, 32)"
     e = {**os.environ, "PYTHONPATH": str(ROOT)}
     e.setdefault("MUJOCO_GL", "egl")
     r = subprocess.run([sys.executable, "-c", probe], capture_output=True, env=e, timeout=120)

@@ -326,13 +326,18 @@ def run_episode(
         c = course.truncated(min(steps, course.n_stones)) if steps is not None else course
         episode = Episode(replace(base.spec, profile=c.name, steps=steps), c, base.model,
                           base.params, base.options, base.qp_alpha)  # fmt: skip
-    return _run_prepared(
+    result = _run_prepared(
         episode,
         render=str(render) if render is not None else None,
         progress=progress,
         planner=given,
         viewer=viewer,
     )
+    if render is not None:  # the video is written in the background: the file, now
+        from footstep_opt.sim.video import wait_for_videos
+
+        wait_for_videos()
+    return result
 
 
 def step_rows(result: EpisodeResult, stones_only: bool = False) -> list[dict[str, Any]]:

@@ -151,6 +151,10 @@ def cmd_run(args: argparse.Namespace) -> int:
         if not isinstance(exc, ViewerError):
             raise
         raise err(f"--viewer: {exc}") from None
+    if render:
+        from footstep_opt.sim.video import wait_for_videos
+
+        wait_for_videos()
     res.write(out)
     from footstep_opt.experiments.recover import write_spec
 

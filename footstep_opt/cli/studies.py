@@ -92,6 +92,10 @@ def cmd_compare(args: argparse.Namespace) -> int:
         list(results.values()), out / "footprints", course=course, labels=list(results)
     )
     figures.plot_timing(list(results.values()), out / "timing")
+    if args.sim == "mujoco" and not args.no_video:
+        from footstep_opt.sim.video import wait_for_videos
+
+        wait_for_videos()  # rendered in the background while the ALIP-QP walked
     rows = [
         "| planner | completed | stones | failure | RMSE (m) | max err (m) | "
         "solve median (ms) | solve p99 (ms) | real-time factor |",

@@ -159,6 +159,10 @@ def _run_one(
 ) -> tuple[str, str, int, dict[str, Any]]:
     exp, episode, out_dir, video = job
     res = run_episode(episode, render=video)
+    if video is not None:
+        from footstep_opt.sim.video import wait_for_videos
+
+        wait_for_videos()
     res.write(Path(out_dir) / "runs" / run_name(exp, episode.spec.trial))
     return exp.name, exp.spec.planner, episode.spec.trial, res.summary
 

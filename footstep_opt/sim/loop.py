@@ -64,7 +64,6 @@ step's start) are applied at the pelvis origin through ``data.xfrc_applied``.
 
 from __future__ import annotations
 
-import os
 import sys
 import time
 from dataclasses import dataclass, field, replace
@@ -89,6 +88,7 @@ from footstep_opt.planner import PlannerOptions
 from footstep_opt.sim import settings
 from footstep_opt.sim.model import ARM_MODES, FOOT_HALF, SCENE_XML, DigitModel, actuate_arms
 from footstep_opt.sim.settings import WalkerConfig, WBCGains
+from footstep_opt.sim.video import VideoRecorder
 from footstep_opt.sim.walker import Walker, WalkResult, WalkStep, load_kernels
 from footstep_opt.terrain import EXIT_STAND_S, Course
 from footstep_opt.types import PlannerInput, StepPlan
@@ -313,106 +313,6 @@ class _PlannerAdapter:
 # ---------------------------------------------------------------------------------------
 
 
-def _gl_context(width: int, height: int) -> Any:
-    """An offscreen GL context: ``MUJOCO_GL`` if set, else EGL, then OSMesa."""
-    tried: list[str] = []
-    first = os.environ.get("MUJOCO_GL", "egl").lower().strip() or "egl"
-    for backend in dict.fromkeys([first, "egl", "osmesa"]):
-        try:
-            if backend == "egl":
-                os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
-                from mujoco.egl import GLContext
-            elif backend == "osmesa":
-                os.environ.setdefault("PYOPENGL_PLATFORM", "osmesa")
-                from mujoco.osmesa import GLContext
-            elif backend == "glfw":
-                from mujoco.glfw import GLContext
-            else:
-                tried.append(f"{backend}: unknown backend")
-                continue
-            ctx = GLContext(width, height)
-            ctx.make_current()
-            return ctx
-        except Exception as e:  # noqa: BLE001 - report every backend's error below
-            tried.append(f"{backend}: {type(e).__name__}: {e}")
-    raise RuntimeError(
-        "offscreen rendering is unavailable (tried " + "; ".join(tried) + "). Install EGL "
-        "(libegl1) or OSMesa (libosmesa6) and set MUJOCO_GL=egl or MUJOCO_GL=osmesa."
-    )
-
-
-class VideoRecorder:
-    """MP4 of the episode from a camera tracking the pelvis (imageio-ffmpeg, H.264).
-
-    Only the frames the video keeps are rendered (one every ``round(1 / (fps dt))``
-    ticks), without shadows, reflections or multisampling.
-
-    Parameters
-    ----------
-    model : mujoco.MjModel
-    path : path
-        Output ``.mp4`` file (its directory is created).
-    fps : float
-        Frame rate, 1/s (one frame every ``round(1 / (fps dt))`` ticks).
-    width, height : int
-        Pixels.
-    """
-
-    def __init__(
-        self, model: mujoco.MjModel, path: str | Path, fps: float, width: int, height: int
-    ) -> None:
-        import imageio.v2 as imageio
-
-        self.model = model
-        self.width, self.height = int(width), int(height)
-        model.vis.global_.offwidth = max(model.vis.global_.offwidth, self.width)
-        model.vis.global_.offheight = max(model.vis.global_.offheight, self.height)
-        # no multisampling: without a GPU it made a frame about 4x dearer (software GL
-        # rasterizes every sample), for edges a little smoother
-        model.vis.quality.offsamples = 0
-        self.ctx = _gl_context(self.width, self.height)
-        self.scene = mujoco.MjvScene(model, maxgeom=2000)
-        # software GL (no GPU) is slow: no shadows or reflections
-        self.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
-        self.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0
-        self.opt = mujoco.MjvOption()
-        self.cam = mujoco.MjvCamera()
-        self.cam.type = mujoco.mjtCamera.mjCAMERA_TRACKING
-        self.cam.trackbodyid = model.body("pelvis").id
-        self.cam.distance, self.cam.azimuth, self.cam.elevation = 3.2, 120.0, -15.0
-        self.mjr = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_100)
-        mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self.mjr)
-        self.viewport = mujoco.MjrRect(0, 0, self.width, self.height)
-        self.rgb = np.zeros((self.height, self.width, 3), dtype=np.uint8)
-        self.every = max(1, round(1.0 / (fps * model.opt.timestep)))
-        p = Path(path)
-        p.parent.mkdir(parents=True, exist_ok=True)
-        self.path = p
-        self.writer = imageio.get_writer(
-            str(p), fps=fps, codec="libx264", quality=6, macro_block_size=8
-        )
-        self.frames = 0
-
-    def frame(self, data: mujoco.MjData) -> None:
-        """Render and append one frame of ``data``."""
-        mujoco.mjv_updateScene(
-            self.model, data, self.opt, None, self.cam, mujoco.mjtCatBit.mjCAT_ALL, self.scene
-        )
-        mujoco.mjr_render(self.viewport, self.scene, self.mjr)
-        mujoco.mjr_readPixels(self.rgb, None, self.viewport, self.mjr)
-        self.writer.append_data(self.rgb[::-1])
-        self.frames += 1
-
-    def close(self) -> None:
-        """Finish the file and release the GL context."""
-        self.writer.close()
-        self.mjr.free()
-        try:
-            self.ctx.free()
-        except Exception:  # noqa: BLE001 - best effort
-            pass
-
-
 # ---------------------------------------------------------------------------------------
 # Episode
 # ---------------------------------------------------------------------------------------
@@ -623,7 +523,7 @@ class _EpisodeMonitor:
     def close(self) -> None:
         """Finish the video, the viewer and the progress bar."""
         if self.video is not None:
-            self.video.close()
+            self.video.close(wait=False)  # written on in the background: wait_for_videos
         if self.viewer is not None:
             self.viewer.close()
         if self.bar is not None:
