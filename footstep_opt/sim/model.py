@@ -150,7 +150,10 @@ class WarningReader:
 
     def any_above(self, base: np.ndarray) -> bool:
         """True when some warning fired more often than ``base`` (from :meth:`counts`)."""
-        return any(w.number > b for w, b in zip(self._items, base.tolist(), strict=True))
+        for w, b in zip(self._items, base.tolist(), strict=True):  # a loop: no generator
+            if w.number > b:
+                return True
+        return False
 
 
 def side_name(side: int) -> str:

@@ -278,6 +278,8 @@ class Walker:
         s.unstable_tick = None
         s.warnings = WarningReader(d)  # MuJoCo's warnings, read every tick (autoreset off)
         s.warn0 = s.warnings.counts()
+        # MjData's fixed-size arrays, viewed once (each attribute access builds a new view)
+        s.qpos, s.qvel, s.pelvis_xmat = d.qpos, d.qvel, d.xmat[dm.pelvis_body]
 
         # first stance foot and the CoM target of the weight shift
         side = cfg.first_swing  # swing side
@@ -344,7 +346,7 @@ class Walker:
         dm, cmd = self.dm, s.cmd
         cmd.com_xy = 0.5 * (dm.foot_pos("left")[:2] + dm.foot_pos("right")[:2])
         cmd.com_xy_vel = np.zeros(2)
-        cmd.f_max = np.array([2000.0, 2000.0])
+        cmd.f_max = _F_MAX_FREE
         cmd.f_min[:] = 0.0
         cmd.contact[:] = True
         cmd.zero_ankle[:] = False
@@ -420,7 +422,7 @@ class Walker:
             cmd.cop_active[ist] = True
             cmd.cop[ist] = cop
             self.ankle_ticks += 1
-        cmd.f_max = np.array([2000.0, 2000.0])
+        cmd.f_max = _F_MAX_FREE
         cmd.f_min[:] = 0.0
         cmd.f_min[ist] = s.f_load
         if cfg.long_step_drop > 0.0:
@@ -498,7 +500,7 @@ class Walker:
         t, ticks, walking = s.t, s.ticks, s.walking
 
         # torso tilt from the pelvis z axis (logged, and a fall criterion below)
-        tilt = math.acos(min(max(float(d.xmat[dm.pelvis_body, 8]), -1.0), 1.0))
+        tilt = math.acos(min(max(float(s.pelvis_xmat[8]), -1.0), 1.0))
         if ticks % cfg.log_every == 0:
             logs = s.logs
             logs["t"].append(t)
@@ -510,10 +512,10 @@ class Walker:
             logs["cop"].append(s.cop.copy() if walking else np.zeros(2))
 
         # ---------------- events ----------------
-        hz = d.qpos[2] - dm.ground_z
+        qpos = s.qpos
+        hz = qpos[2] - dm.ground_z
         warnings, warn0, est = s.warnings, s.warn0, s.est
-        # a sum is finite exactly when every term is (short of overflow at ~1e308)
-        if warnings.any_above(warn0) or not all_finite(d.qpos, d.qvel):
+        if warnings.any_above(warn0) or not all_finite(qpos, s.qvel):
             warn = warnings.counts()
             names = [WARNING_NAMES[i] for i in np.flatnonzero(warn > warn0)]
             s.fell, s.unstable_tick = True, ticks
@@ -669,12 +671,21 @@ class _WalkState:
     unstable_tick: int | None
     warnings: WarningReader
     warn0: np.ndarray
+    qpos: np.ndarray
+    qvel: np.ndarray
+    pelvis_xmat: np.ndarray
+    """Views of MjData's ``qpos``, ``qvel`` and the pelvis row of ``xmat``."""
     ticks: int
     phase_id: int
     wall0: float
 
 
 _KERNELS_LOADED = False
+
+
+_F_MAX_FREE = np.array([2000.0, 2000.0])
+"""The foot force bounds of a command that does not unload a foot (N; never written: a
+read-only flag would give numba's kernels another signature to compile)."""
 
 
 def load_kernels() -> None:

@@ -327,6 +327,14 @@ class WholeBodyController:
         """Sole-centre site Jacobians (translation, rotation rows; world axes)."""
         self.Jdqd = {s: self._Jdqd[i] for i, s in enumerate(SIDES)}
         self._foot_sites = np.array([dm.legs[s].foot_site for s in SIDES])
+        d = dm.data
+        self._foot_args = [
+            (self._Jfoot[i][:3], self._Jfoot[i][3:], dm.legs[s].foot_site, self._Jdot[i][:3],
+             self._Jdot[i][3:], d.site_xpos[dm.legs[s].foot_site], dm.legs[s].foot_body)
+            for i, s in enumerate(SIDES)
+        ]  # fmt: skip
+        """``mj_jacSite``/``mj_jacDot`` arguments per foot: views made once."""
+        self._Rfoot_buf = np.zeros((2, 9))
         self._ankle_dofs = np.array([self.ankle_dofs[s] for s in SIDES], dtype=np.intp)
         self._act_dof = np.asarray(dm.act_dof, dtype=np.intp)
         self._torque_limit = np.asarray(dm.torque_limit, dtype=float)
@@ -433,11 +441,10 @@ class WholeBodyController:
         """6D Jacobians of both sole-centre sites and their time derivatives (world axes);
         ``fill_constraints`` forms ``Jdot qd``."""
         m, d = self.dm.model, self.dm.data
-        for i, s in enumerate(SIDES):
-            leg = self.dm.legs[s]
-            J, Jd = self._Jfoot[i], self._Jdot[i]
-            mujoco.mj_jacSite(m, d, J[:3], J[3:], leg.foot_site)
-            mujoco.mj_jacDot(m, d, Jd[:3], Jd[3:], d.site_xpos[leg.foot_site], leg.foot_body)
+        jac_site, jac_dot = mujoco.mj_jacSite, mujoco.mj_jacDot
+        for Jp, Jr, site, Jdp, Jdr, point, body in self._foot_args:
+            jac_site(m, d, Jp, Jr, site)
+            jac_dot(m, d, Jdp, Jdr, point, body)
 
     def compute(self, cmd: WBCCommand) -> np.ndarray:
         """Torques (N m, actuator order) for the current MuJoCo state and ``cmd``.
@@ -457,7 +464,7 @@ class WholeBodyController:
         qp = self.qps[(bool(cmd.contact[0]), bool(cmd.contact[1]))]
         mujoco.mj_fullM(m, d, self.M)
         self._foot_terms()
-        self._Rfoot = self._site_xmat[self._foot_sites]
+        self._Rfoot = np.take(self._site_xmat, self._foot_sites, axis=0, out=self._Rfoot_buf)
         fill_constraints(
             qp.A, qp.bl, qp.bu, qp.sense, qp.nf, qp.feet_idx, qp.dof_row, qp.m_core,
             self.M, h, self.tau_max_dof,
