@@ -10,8 +10,12 @@ controller's QP log on (:attr:`footstep_opt.sim.wbc.WholeBodyController.qp_log`)
 first ``--ticks`` ticks' QPs (single and double support, in DAQP's form: simple bounds
 on the force variables, then the rows), and solves every one with each candidate:
 
-* ``daqp, core first``: the controller's own solve (the core QP, then the whole QP when
-  the core's solution breaks a torque-limit or friction row);
+* ``daqp, core first``: DAQP on the core QP, then on the whole QP when the core's solution
+  breaks a torque-limit or friction row;
+* ``last active set, else daqp``: the controller's own solve: the QP solved on the last
+  solution's active set (per contact set, in the log's order) and kept when it passes the
+  whole QP's optimality checks, else ``daqp, core first``
+  (:mod:`footstep_opt.sim.active_set`);
 * ``daqp, whole QP``: DAQP on the whole QP every tick;
 * ``osqp, warm``: OSQP as the controller ran it before (sparse, one instance per contact
   set updated in place every tick, warm-started, tolerances 1e-4, at most 400
@@ -46,8 +50,13 @@ import footstep_opt.sim.loop as loop
 from footstep_opt.alip import ALIPParams
 from footstep_opt.experiments.spec import EpisodeSpec, course_for
 from footstep_opt.planner import make_planner
+from footstep_opt.sim.active_set import (
+    ActiveSetWork,
+    solve_on_active_set,
+    state_from_multipliers,
+)
 from footstep_opt.sim.calibration import MASS, load_model
-from footstep_opt.sim.wbc import FREE
+from footstep_opt.sim.wbc import DUAL_TOL, FREE
 from footstep_opt.sim.wbc_kernels import rows_violated
 
 
@@ -108,6 +117,44 @@ class DaqpCoreFirst:
             return x
         x, _, flag, _ = daqp.solve(*whole)
         return x if flag >= 1 else None
+
+
+class ActiveSetGuess:
+    """The controller's solve: the last solution's active set (per contact set) first,
+    accepted when it passes the optimality checks; else DAQP, core first, whose active set
+    is the next guess."""
+
+    name = "last active set, else daqp (the controller's)"
+
+    def __init__(self) -> None:
+        self.work: dict[tuple[int, int], ActiveSetWork] = {}
+        self.fallback = DaqpCoreFirst()
+
+    def prepare(self, rec: dict) -> tuple:
+        key = (rec["nf"], rec["A"].shape[0])
+        if key not in self.work:
+            self.work[key] = ActiveSetWork(rec["H"].shape[0], rec["nf"], rec["A"].shape[0])
+        return rec, self.work[key], self.fallback.prepare(rec)
+
+    def solve(self, data: tuple) -> np.ndarray | None:
+        rec, w, fb = data
+        nf, m = rec["nf"], rec["A"].shape[0]
+        if solve_on_active_set(
+            rec["H"], rec["f"], rec["A"], rec["bl"], rec["bu"], rec["sense"], nf, m, w.state,
+            1e-6, DUAL_TOL, w.x, w.lam, w.Lq, w.Y, w.S, w.rhs, w.w, w.v, w.idx,
+        ):  # fmt: skip
+            return w.x
+        core, whole, (_, m_core, _) = fb
+        x, _, flag, info = daqp.solve(*core)
+        _, _, A, bu, bl, sense = whole
+        if flag >= 1 and not rows_violated(A, x, bl, bu, nf, m_core, m, 1e-6):
+            state_from_multipliers(info["lam"], sense, nf + m_core, w.state)
+            return x
+        x, _, flag, info = daqp.solve(*whole)
+        if flag < 1:
+            return None
+        state_from_multipliers(info["lam"], sense, nf + m, w.state)
+        return x
 
 
 class DaqpWhole:
@@ -225,7 +272,9 @@ def qp_cost(rec: dict, x: np.ndarray) -> float:
     return float(0.5 * x @ rec["H"] @ x + rec["f"] @ x)
 
 
-CANDIDATES = (DaqpCoreFirst, DaqpWhole, OsqpWarm, ProxqpWarm, PiqpDense, Quadprog)
+CANDIDATES = (
+    DaqpCoreFirst, ActiveSetGuess, DaqpWhole, OsqpWarm, ProxqpWarm, PiqpDense, Quadprog,
+)  # fmt: skip
 
 
 def bench(log: list[dict], every: int) -> list[dict]:

@@ -92,7 +92,8 @@ def test_wbc_double_failure_gives_the_safe_command_not_the_previous_torque():
     # next tick: left stance, zero ankle; both QP solves fail
     d.qvel[dm.act_dof] = np.linspace(-1.0, 1.0, dm.nu)
     mujoco.mj_forward(m, d)
-    wbc._daqp = lambda qp, rows: (np.full(qp.n, np.nan), -1)  # every DAQP solve fails
+    wbc.warm_active_set = False  # the last tick's active set would solve it: DAQP must
+    wbc._daqp = lambda qp, rows: (np.full(qp.n, np.nan), -1, np.zeros(0))  # ... and fails
     ss = WBCCommand(
         contact=np.array([True, False]),
         zero_ankle=np.array([True, True]),
@@ -306,7 +307,7 @@ def test_zero_stance_ankle_torque_through_run_spec_and_fallbacks(monkeypatch):
             if self._mode == "both" or (
                 self._mode == "first" and self.relaxed_count == self._relaxed0
             ):
-                return np.full(qp.n, np.nan), -1
+                return np.full(qp.n, np.nan), -1, np.zeros(0)
             return solve(qp, rows)
 
         self._daqp = flaky
@@ -324,7 +325,9 @@ def test_zero_stance_ankle_torque_through_run_spec_and_fallbacks(monkeypatch):
             self._mode = "first"
             self._relaxed0 = self.relaxed_count
             seen["relaxed"] += 1
+        self.warm_active_set = self._mode is None  # a forced failure reaches DAQP
         tau = real_compute(self, cmd)
+        self.warm_active_set = True
         self._mode = None
         for i, s in enumerate(SIDES):
             if cmd.contact[i] and cmd.zero_ankle[i] and not cmd.cop_active[i]:
