@@ -32,6 +32,8 @@ import math
 import numpy as np
 from numba import njit
 
+from footstep_opt.sim.wbc_kernels import rows_violated
+
 INACTIVE, UPPER, LOWER, EQUAL = 0, 1, -1, 2
 """States of a constraint in the active-set guess."""
 
@@ -216,7 +218,6 @@ def _primal(H, nf, Lq, w, Y, mu, k, v, x):  # pragma: no cover
 def _optimal(A, bl, bu, nf, m, state, primal_tol, dual_tol, x, mu, k, idx, lam):  # pragma: no cover
     """The multipliers into ``lam``; True when the active inequalities' multipliers have the
     right sign and every constraint holds (the tolerances)."""
-    n = x.shape[0]
     for c in range(nf + m):
         lam[c] = 0.0
     for i in range(k):
@@ -229,13 +230,7 @@ def _optimal(A, bl, bu, nf, m, state, primal_tol, dual_tol, x, mu, k, idx, lam):
     for c in range(nf):
         if x[c] > bu[c] + primal_tol or x[c] < bl[c] - primal_tol:
             return False
-    for r in range(m):
-        t = 0.0
-        for j in range(n):
-            t += A[r, j] * x[j]
-        if t > bu[nf + r] + primal_tol or t < bl[nf + r] - primal_tol:
-            return False
-    return True
+    return not rows_violated(A, x, bl, bu, nf, 0, m, primal_tol)
 
 
 @njit(cache=True)
