@@ -126,23 +126,37 @@ STONES_AFTER_THE_PUSH = 1
     ("backend", "completes"), [("ipopt", True), ("sqp-osqp", False), ("sqp-osqp-rti", False)]
 )
 def test_mujoco_digit_survives_the_backward_push_with_the_ankle(
-    backend: str, completes: bool
+    backend: str, completes: bool, monkeypatch
 ) -> None:
     """MuJoCo Digit, push test up to stone 13: the +150 N push at stone 5 and the -150 N push
     at stone 10 (which the point-foot ALIP cannot recover) are both survived, and the robot
     crosses at least ``STONES_AFTER_THE_PUSH`` stones after the second on every backend;
     IPOPT's MPC completes the course and its exit. On OSQP the SQP's post-push QPs stop at
-    OSQP's iteration limit; their iterates must still be used (no solver failure). (Without
-    the model's ``placement_margin`` the +150 N push puts the plan on the lateral box edge
-    and the foot lands 2.5 mm outside the stone, docs/loops.md.)"""
+    OSQP's iteration limit; their iterates must still be used (no solver failure). The
+    whole-body QP never fails while the robot walks the stones; a run that falls on its exit
+    steps, after the last stone (sqp-osqp-rti under some kernels), may meet infeasible QPs
+    in that fall. (Without the model's ``placement_margin`` the +150 N push puts the plan on
+    the lateral box edge and the foot lands 2.5 mm outside the stone, docs/loops.md.)"""
     spec = EpisodeSpec(
         sim="mujoco", profile="push", planner="mpc", backend=backend, steps=13, ankle=True
     )
     last_push = max(p.step for p in course_for(spec).pushes)  # stone number
     assert last_push == 10
-    s = run_spec(spec).summary
+    failed_at: list[float] = []  # episode times of the controller's safe commands, s
+    safe = WholeBodyController.safe_command
+
+    def recorded(self, cmd):
+        failed_at.append(float(self.dm.data.time))
+        return safe(self, cmd)
+
+    monkeypatch.setattr(WholeBodyController, "safe_command", recorded)
+    res = run_spec(spec)
+    s = res.summary
     assert s["steps_completed"] >= last_push + STONES_AFTER_THE_PUSH, s["failure"]
     if completes:
         assert s["completed"] and s["steps_completed"] == 13, s["failure"]
-    assert s["wbc_failures"] == 0
+        assert s["wbc_failures"] == 0
+    on_stones = [r for r in res.steps if r.stone is not None and not r.failed]
+    last_stone = on_stones[-1].t_start + on_stones[-1].actual_T  # its touchdown, s
+    assert all(t > last_stone for t in failed_at), (failed_at, last_stone, s["failure"])
     assert s["solver_failures"] == 0
