@@ -26,7 +26,10 @@ _SOLVED = {"Solve_Succeeded", "Solved_To_Acceptable_Level"}
 _INFEASIBLE = {"Infeasible_Problem_Detected", "Restoration_Failed"}
 
 WARM_MU = 1e-6
-"""Initial barrier parameter of a warm-started call (IPOPT's ``mu_init``; cold: 0.1)."""
+"""Initial barrier parameter of a warm-started call (IPOPT's ``mu_init``; cold: 0.1).
+This and :data:`WARM_PUSH` were chosen on the planner calls of a flat-ground MuJoCo walk
+(``footstep-opt run --sim mujoco --profile flat``, no scored course): 1e-6 and 1e-9 took the
+calls from 4.7 to 2.5 iterations against IPOPT's warm-start defaults, to the same points."""
 WARM_PUSH = 1e-9
 """IPOPT's ``warm_start_bound_push``, ``_bound_frac``, ``_slack_bound_push``,
 ``_slack_bound_frac`` and ``_mult_bound_push`` of a warm-started call: how far the start is
