@@ -110,13 +110,19 @@ class DaqpCoreFirst:
         return core, (H, f, A, bu, bl, sense), (rec["nf"], rec["m_core"], A.shape[0])
 
     def solve(self, data: tuple) -> np.ndarray | None:
+        return self.solve_with_multipliers(data)[0]
+
+    @staticmethod
+    def solve_with_multipliers(data: tuple) -> tuple[np.ndarray | None, np.ndarray, int]:
+        """The solution (None: failed), DAQP's multipliers and how many constraints they
+        cover (the core's, or the whole QP's)."""
         core, whole, (nf, m_core, m) = data
-        x, _, flag, _ = daqp.solve(*core)
+        x, _, flag, info = daqp.solve(*core)
         _, _, A, bu, bl, _ = whole
         if flag >= 1 and not rows_violated(A, x, bl, bu, nf, m_core, m, 1e-6):
-            return x
-        x, _, flag, _ = daqp.solve(*whole)
-        return x if flag >= 1 else None
+            return x, info["lam"], nf + m_core
+        x, _, flag, info = daqp.solve(*whole)
+        return (x if flag >= 1 else None), info["lam"], nf + m
 
 
 class ActiveSetGuess:
@@ -144,16 +150,9 @@ class ActiveSetGuess:
             1e-6, DUAL_TOL, w.x, w.lam, w.Lq, w.Y, w.S, w.rhs, w.w, w.v, w.idx,
         ):  # fmt: skip
             return w.x
-        core, whole, (_, m_core, _) = fb
-        x, _, flag, info = daqp.solve(*core)
-        _, _, A, bu, bl, sense = whole
-        if flag >= 1 and not rows_violated(A, x, bl, bu, nf, m_core, m, 1e-6):
-            state_from_multipliers(info["lam"], sense, nf + m_core, w.state)
-            return x
-        x, _, flag, info = daqp.solve(*whole)
-        if flag < 1:
-            return None
-        state_from_multipliers(info["lam"], sense, nf + m, w.state)
+        x, lam, k = self.fallback.solve_with_multipliers(fb)
+        if x is not None:
+            state_from_multipliers(lam, rec["sense"], k, w.state)
         return x
 
 

@@ -27,7 +27,8 @@ import numpy as np
 _PENDING: list[VideoRecorder] = []
 """Videos closed without waiting, not yet finished."""
 
-_GL_CHECKED: dict[tuple[int, int], bool] = {}
+_GL_CHECKED: set[tuple[int, int]] = set()
+"""Frame sizes for which an offscreen GL context was opened in this process."""
 
 
 def gl_context(width: int, height: int) -> Any:
@@ -166,15 +167,14 @@ class VideoRecorder:
         self.frames = 0
         self._inline: FrameRenderer | None = None
         self._proc: Any = None
-        self.error: str | None = None
+        self._ended = False
         if _inline():
             self._inline = FrameRenderer(model, path, fps, width, height)
             return
         key = (int(width), int(height))
         if key not in _GL_CHECKED:  # fail here, not after the walk, without offscreen GL
             gl_context(*key).free()
-            _GL_CHECKED[key] = True
-        self.path.parent.mkdir(parents=True, exist_ok=True)
+            _GL_CHECKED.add(key)
         ctx = mp.get_context("spawn")  # a fresh process: no state of the loop's libraries
         self._frames, self._done = ctx.Queue(), ctx.Queue()
         self._proc = ctx.Process(
@@ -201,7 +201,7 @@ class VideoRecorder:
             return
         if self._proc is None:
             return
-        if not getattr(self, "_ended", False):
+        if not self._ended:
             self._frames.put(None)
             self._ended = True
         if not wait:
@@ -224,7 +224,6 @@ class VideoRecorder:
         if self in _PENDING:
             _PENDING.remove(self)
         if status != "ok":
-            self.error = str(info)
             raise RuntimeError(f"video {self.path} failed: {info}")
 
 

@@ -118,7 +118,7 @@ class IpoptBackend(Backend):
         return out, fn.stats()
 
     def _solve(self, inst: ProblemInstance, p: np.ndarray, x0: np.ndarray) -> RawResult:
-        lbx, ubx, lbg, ubg = (a.copy() for a in self._bounds(p))
+        lbx, ubx, lbg, ubg = self._bounds(p)  # buffers, valid until the next bounds call
         x0 = np.clip(x0, lbx, ubx)
         status, out, iters = "", None, 0
         if self._warm is not None and self._lam is not None:
