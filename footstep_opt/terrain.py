@@ -96,7 +96,7 @@ MIN_LATERAL = 0.1
 
 It equals ``w + W_l_min`` of the paper's limits (23), so the legs never cross."""
 
-PROFILE_NAMES = ("I", "II", "III", "IV", "push", "flat")
+PROFILE_NAMES = ("I", "II", "III", "IV", "push", "flat", "field")
 """Built-in profile names accepted by :func:`make_course`."""
 
 PROFILE_I_L = (0.2, 0.4, 0.55)
@@ -292,6 +292,20 @@ class Course:
         if step == 0:
             return np.array(self.initial_stance, dtype=float)
         return np.array(self.targets[step - 1].center, dtype=float)
+
+    def landing(self, step: int, td: np.ndarray, tol: float) -> tuple[np.ndarray, bool]:
+        """``(reference point, failed)`` of the touchdown ``td`` (world, m) of course step
+        ``step``: the target's centre (the step position error is measured to it), failed
+        when a stone's box enlarged by ``tol`` (m) does not hold ``td`` (approach and exit
+        targets, and every target of a flat course, are not checked)."""
+        tgt = self.targets[step]
+        failed = bool(tgt.is_stone and not self.flat and not tgt.contains(td, tol))
+        return tgt.center, failed
+
+    def goal_failure(self, touchdowns: list[np.ndarray]) -> str | None:
+        """A failure reason once every step is taken, or None: a course of stones has none
+        (stone fields check that the goal was reached)."""
+        return None
 
     def truncated(self, n_stones: int) -> Course:
         """A copy with only the first ``n_stones`` stones (pushes beyond them dropped), the
@@ -520,6 +534,12 @@ def make_course(name: str, seed: int = 0, L: float | None = None, W: float | Non
             raise ProfileError("L/W: constant L and W only apply to profiles I and flat")
         return load_profile(path)
 
+    if key == "field":
+        from footstep_opt.stone_field import random_field
+
+        if L is not None or W is not None:
+            raise ProfileError("L/W: constant L and W only apply to profiles I and flat")
+        return random_field(seed)
     if key not in ("I", "flat") and (L is not None or W is not None):
         raise ProfileError(f"L/W: profile {key} does not take constant L and W (only I, flat)")
     if key in ("I", "flat"):
@@ -584,6 +604,13 @@ def load_profile(path: str | Path) -> Course:
     except tomllib.TOMLDecodeError as e:
         raise ProfileError(f"{where}: TOML syntax error: {e}") from None
     try:
+        if isinstance(data, dict) and data.get("kind") == "field":
+            from footstep_opt.stone_field import field_from_dict
+
+            return field_from_dict(data)
+        if "kind" in data and data["kind"] != "stones":
+            raise ProfileError(f"kind: must be \"stones\" or \"field\", got {data['kind']!r}")
+        data = {k: v for k, v in data.items() if k != "kind"}
         return _course_from_dict(data)
     except ProfileError as e:
         raise ProfileError(f"{where}: {e}") from None
@@ -699,7 +726,7 @@ def _scalar(v: Any, fieldname: str) -> float:
 def _builtin_key(name: str) -> str | None:
     if name.upper() in ("I", "II", "III", "IV"):
         return name.upper()
-    if name.lower() in ("push", "flat"):
+    if name.lower() in ("push", "flat", "field"):
         return name.lower()
     return None
 

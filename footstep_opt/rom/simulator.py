@@ -237,6 +237,9 @@ class ROMSimulator:
         if ep.failure is None and course.exit_steps > 0:
             # the exit: after the last exit step the DCM must still be inside its bounds
             reason = self._check_initial(self.dcm(ep.state), ep.side)
+            if reason is None:
+                tds = [np.array([r.touchdown_x, r.touchdown_y]) for r in ep.records]
+                reason = course.goal_failure(tds)
             if reason is not None:
                 ep.failure = {"step": course.failure_step(course.n_steps), "reason": reason}
         if self._trace_ticks is not None and ep.failure is None:
@@ -346,20 +349,19 @@ class ROMSimulator:
         """Land the swing foot (plus tracking noise), record the step, check the stone and
         reset the state (5) to the new stance foot; False when the foot missed its stone."""
         o = self.options
-        target = course.targets[step]
         td = td_plan.copy()
         if ep.rng is not None:
             td = td + ep.rng.normal(0.0, o.touchdown_noise_std, 2)
-        err = float(np.hypot(*(td - target.center)))
-        failed = bool(target.is_stone and not course.flat and not target.contains(td, o.box_tol))
+        ref, failed = course.landing(step, td, o.box_tol)
+        err = float(np.hypot(*(td - ref)))
         stance = ep.stance
         ep.records.append(
             StepRecord(
                 course_step=step,
                 stone=course.stone_index(step),
                 side=ep.side,
-                stone_x=float(target.center[0]),
-                stone_y=float(target.center[1]),
+                stone_x=float(ref[0]),
+                stone_y=float(ref[1]),
                 touchdown_x=float(td[0]),
                 touchdown_y=float(td[1]),
                 planned_x=float(td_plan[0]),

@@ -213,6 +213,21 @@ def build_scene(
         type=mujoco.mjtGeom.mjGEOM_BOX, contype=1, conaffinity=2, condim=3,
         friction=[0.8, 0.01, 0.005],
     )  # fmt: skip
+    regions = getattr(course, "regions", None)
+    if regions is not None:  # a stone field: every stone and both strips
+        for r in regions:
+            half = np.asarray(r.half, dtype=float) + fh
+            name = "approach_strip" if r.id == 0 else (
+                "exit_strip" if r is regions[-1] else f"stone_{r.id}"
+            )  # fmt: skip
+            wb.add_geom(
+                name=name,
+                size=[half[0], half[1], 0.5 * h],
+                pos=[r.center[0], r.center[1], 0.5 * h],
+                rgba=[0.45 + 0.1 * (r.id % 2), 0.42, 0.35, 1.0],
+                **common,
+            )
+        return spec.compile(), h
     k = 0
     for tgt in course.targets:
         if not tgt.is_stone:
@@ -570,16 +585,15 @@ class _EpisodeMonitor:
         """Record the step; ``"outside stone"`` when the foot missed its stone."""
         course = self.course
         i = rec.step
-        tgt = course.targets[i]
         td = np.asarray(rec.touchdown_world, dtype=float)[:2]
-        failed = bool(tgt.is_stone and not course.flat and not tgt.contains(td, self.o.box_tol))
+        ref, failed = course.landing(i, td, self.o.box_tol)
         self.records.append(
             StepRecord(
                 course_step=i,
                 stone=course.stone_index(i),
                 side=int(rec.swing_side),
-                stone_x=float(tgt.center[0]),
-                stone_y=float(tgt.center[1]),
+                stone_x=float(ref[0]),
+                stone_y=float(ref[1]),
                 touchdown_x=float(td[0]),
                 touchdown_y=float(td[1]),
                 planned_x=float(rec.planned_world[0]),
@@ -588,7 +602,7 @@ class _EpisodeMonitor:
                 actual_T=float(rec.actual_T),
                 z0_x=float(rec.z0[0]),
                 z0_y=float(rec.z0[1]),
-                err_m=float(np.hypot(*(td - tgt.center))),
+                err_m=float(np.hypot(*(td - ref))),
                 failed=failed,
                 stance_x=float(rec.stance_world[0]),
                 stance_y=float(rec.stance_world[1]),
@@ -603,6 +617,11 @@ class _EpisodeMonitor:
         """``summary["failure"]``: the reason and the stone number of the step in progress."""
         course = self.course
         reason = self.failure if self.failure is not None else res.failure
+        if reason is None and course.exit_steps > 0:
+            tds = [np.array([r.touchdown_x, r.touchdown_y]) for r in self.records]
+            reason = course.goal_failure(tds)
+            if reason is not None:
+                return {"step": int(course.failure_step(course.n_steps)), "reason": reason}
         if reason is None:
             return None
         if reason == "outside stone":
