@@ -59,6 +59,9 @@ from typing import Literal
 import numpy as np
 
 from footstep_opt import alip
+from footstep_opt import field_planning
+from footstep_opt.field_instance import FieldInstance
+from footstep_opt.stone_field import FieldCourse
 from footstep_opt.instance import PAPER_ALPHA, PAPER_BETA_BASE, ProblemInstance
 from footstep_opt.solvers import make_backend
 from footstep_opt.solvers.base import Backend, Solution
@@ -361,6 +364,8 @@ class MPCPlanner:
     def reset(self, course: Course) -> None:
         """Start an episode on ``course`` (clears plans and warm starts)."""
         self.course = course
+        self._field = course if isinstance(course, FieldCourse) else None
+        self._choice: tuple[int, list[int]] | None = None  # (step, stone ids) of the last plan
         self.backend.reset(full=True)
         self._targets = list(course.targets)
         self._last: Solution | None = None
@@ -496,12 +501,57 @@ class MPCPlanner:
         u = np.vstack([u[k:], np.repeat(u[-1:], k, axis=0)])
         return V.pack(z, sig, u)
 
+    # -- stone fields ------------------------------------------------------------------
+    def field_instance(self, inp: PlannerInput, inst: ProblemInstance) -> FieldInstance:
+        """The region-choice instance of this call on a stone field (or, on a course of
+        stones, the one box per step of ``inst``): the candidates of each field and exit
+        step (:func:`footstep_opt.field_planning.candidates`), the approach's own box."""
+        return field_planning.field_instance(self, inp, inst)
+
+    def _plan_field(self, inp: PlannerInput) -> tuple[ProblemInstance, Solution]:
+        """Choose the stones and plan: jointly with timing (a region-choice backend), or
+        the greedy stones then the backend."""
+        inst = self.build_instance(inp)
+        finst = self.field_instance(inp, inst)
+        warm = self._warm_start(inp)
+        search = field_planning.field_search(self.backend)
+        if search is not None:
+            sol = search.solve(finst, warm_start=warm, warm_choice=self._warm_choice(inp, finst))
+            choice = sol.info.get("choice")
+        else:
+            choice = field_planning.greedy_choice(finst)
+            sol = self.backend.solve(finst.assign(choice), warm_start=warm, certify=False)
+        if choice is None:
+            return finst.assign([0] * finst.horizon), sol
+        sol.info["stones"] = [int(finst.ids[k][j]) for k, j in enumerate(choice)]
+        return finst.assign(choice), sol
+
+    def _warm_choice(self, inp: PlannerInput, finst: FieldInstance) -> list[int] | None:
+        """The last plan's stones, shifted to this call's steps, as candidate indices
+        (the warm start of the choice; None where a stone is no longer a candidate)."""
+        if self._choice is None:
+            return None
+        step0, ids = self._choice
+        ids = ids[inp.step - step0 :]
+        out = []
+        for k in range(finst.horizon):
+            if k < len(ids) and ids[k] in finst.ids[k]:
+                out.append(finst.ids[k].index(ids[k]))
+            else:
+                out.append(0)
+        return out
+
     # -- the call ----------------------------------------------------------------------
     def plan(self, inp: PlannerInput) -> StepPlan:
         """Solve the MPC for the current state; never raises for a finite state."""
         self.calls += 1
-        inst = self.build_instance(inp)
-        sol = self.backend.solve(inst, warm_start=self._warm_start(inp), certify=False)
+        if self._field is not None:
+            inst, sol = self._plan_field(inp)
+        else:
+            inst = self.build_instance(inp)
+            sol = self.backend.solve(inst, warm_start=self._warm_start(inp), certify=False)
+        if sol.ok and "stones" in sol.info:
+            self._choice = (inp.step, list(sol.info["stones"]))
         if sol.ok:
             self._last, self._last_step = sol, inp.step
             self._last_stance = np.asarray(inp.stance_world, float).copy()
@@ -529,6 +579,8 @@ class MPCPlanner:
             + inst.z_offset
         )
         plan.extra["z_des"] = inst.z_des[0].copy()
+        if "stones" in sol.info:
+            plan.extra["stones"] = list(sol.info["stones"])
         return plan
 
     def _fallback(self, inp: PlannerInput, sol: Solution) -> StepPlan:

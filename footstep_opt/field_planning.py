@@ -1,0 +1,121 @@
+"""Planning on stone fields: the candidate stones of each step, and who chooses among them.
+
+At every planner call on a :class:`~footstep_opt.stone_field.FieldCourse` the planner
+builds its ordinary instance on the course's gait (the targets toward the goal) and then
+the region-choice instance (:class:`~footstep_opt.field_instance.FieldInstance`):
+
+* **candidates** of a field or exit step k (:func:`candidates`): every region (stone, start
+  or exit strip) within :data:`CANDIDATE_RADIUS` of the gait's k-th foothold, nearest first
+  (box distance), at most :data:`MAX_CANDIDATES`; none so near: the nearest one alone.
+  Each box is shrunk by the step model's placement margin (as stone boxes are) and the
+  strips are cut to a window of :data:`STRIP_WINDOW` about the foothold. An approach step
+  keeps its own box.
+* **who chooses** (:func:`field_search`): a ``bnb`` backend chooses stones and timing in
+  one certified tree (:mod:`footstep_opt.solvers.field_bnb`); ``miqp-fixed`` and
+  ``miqp-t1`` (timing fixed at nominal, or free for the first step only) choose stones in
+  the same tree on a convex MIQP; every other backend plans on the **greedy** stones: each
+  step's candidate nearest to its gait foothold (the one-step ALIP-QP too).
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from footstep_opt.field_instance import FieldInstance
+from footstep_opt.instance import ProblemInstance
+from footstep_opt.types import PlannerInput
+
+if TYPE_CHECKING:  # pragma: no cover
+    from footstep_opt.planner import MPCPlanner
+
+MAX_CANDIDATES = 4
+"""Largest number of candidate regions per step."""
+
+CANDIDATE_RADIUS = 0.35
+"""Largest box distance (m) from the gait foothold of a candidate region."""
+
+STRIP_WINDOW = (0.3, 0.2)
+"""Half sizes (m) of the window about a gait foothold to which a strip is cut."""
+
+
+def candidates(
+    course: Any, goal: np.ndarray, margin: np.ndarray
+) -> list[tuple[int, np.ndarray, np.ndarray]]:
+    """``[(stone id, lower, upper), ...]`` (world, m) of the regions a foot aiming at the
+    world point ``goal`` may take, nearest first (module docstring)."""
+    goal = np.asarray(goal, float)
+    out = []
+    win = np.asarray(STRIP_WINDOW, float)
+    strips = {course.start_strip.id, course.exit_strip.id}
+    for r in course.regions:
+        lo = r.lower + margin
+        hi = r.upper - margin
+        if r.id in strips:
+            lo = np.maximum(lo, goal - win)
+            hi = np.minimum(hi, goal + win)
+        bad = lo > hi
+        if np.any(bad):
+            if r.id in strips:
+                continue  # the strip does not reach the window
+            # a stone smaller than the margin: its centre on that axis
+            lo, hi = np.where(bad, r.center, lo), np.where(bad, r.center, hi)
+        d = np.maximum(np.maximum(lo - goal, goal - hi), 0.0)
+        out.append((float(np.hypot(*d)), r.id, lo, hi))
+    out.sort(key=lambda t: (t[0], t[1]))
+    near = [t for t in out if t[0] <= CANDIDATE_RADIUS][:MAX_CANDIDATES]
+    if not near and out:
+        near = out[:1]
+    return [(i, lo, hi) for _, i, lo, hi in near]
+
+
+def field_instance(planner: MPCPlanner, inp: PlannerInput, inst: ProblemInstance) -> FieldInstance:
+    """The region-choice instance of a planner call (module docstring)."""
+    N = inst.horizon
+    course = planner._field
+    anchor = np.cumsum(inst.u_des, axis=0)
+    stance = np.asarray(inp.stance_world, float)
+    margin = np.asarray(getattr(planner.step_model, "placement_margin", (0.0, 0.0)), float)
+    lo: list[np.ndarray] = []
+    hi: list[np.ndarray] = []
+    ids: list[list[int]] = []
+    side = np.zeros(N)
+    for k in range(N):
+        i = inp.step + k
+        tgt = planner._target(i)
+        side[k] = tgt.side
+        field_step = course is not None and i >= course.approach_steps and i < course.n_steps
+        if not field_step:
+            lo.append(inst.u_min[k : k + 1].copy())
+            hi.append(inst.u_max[k : k + 1].copy())
+            ids.append([-1])
+            continue
+        goal = stance + anchor[k]
+        cands = candidates(course, goal, margin)
+        # exact mode's box offsets: u_des^k + (box - gait foothold)
+        lo.append(np.array([c[1] - goal for c in cands]) + inst.u_des[k])
+        hi.append(np.array([c[2] - goal for c in cands]) + inst.u_des[k])
+        ids.append([c[0] for c in cands])
+    return FieldInstance(inst, lo, hi, ids, anchor=anchor, side=side)
+
+
+def field_search(backend: Any):
+    """The region-choice search of ``backend`` (a ``bnb``-family backend), or None: the
+    backend then plans on the greedy stones."""
+    from footstep_opt.solvers.bnb import BranchAndBound
+    from footstep_opt.solvers.field_bnb import FieldSearch
+
+    if not isinstance(backend, BranchAndBound):
+        return None
+    search = getattr(backend, "_field_search", None)
+    if search is None:
+        search = FieldSearch(backend, getattr(backend, "field_timing", "free"))
+        backend._field_search = search
+    return search
+
+
+def greedy_choice(finst: FieldInstance) -> list[int]:
+    """The greedy baseline: each step's candidate nearest to its gait foothold (index 0,
+    :func:`candidates` orders them so)."""
+    return [0] * finst.horizon
