@@ -251,7 +251,8 @@ def cached_backend(name: str, horizon: int, z_bounds: str, stones: str) -> Backe
     key = (name, horizon, z_bounds, stones)
     if key not in _BACKEND_CACHE:
         # bnb is anytime: in the loop it returns its best plan within one planner period.
-        extra = {"time_limit": BNB_BUDGET_S} if name.split("-")[0] == "bnb" else {}
+        anytime = name.split("-")[0] in ("bnb", "miqp")
+        extra = {"time_limit": BNB_BUDGET_S} if anytime else {}
         _BACKEND_CACHE[key] = make_backend(name, horizon, z_bounds, stones, **extra)
     b = _BACKEND_CACHE[key]
     b.reset(full=True)
@@ -518,6 +519,11 @@ class MPCPlanner:
         if search is not None:
             sol = search.solve(finst, warm_start=warm, warm_choice=self._warm_choice(inp, finst))
             choice = sol.info.get("choice")
+            if not sol.ok and sol.status == "infeasible":
+                # No choice of stones is a step the legs can take (a gap wider than the
+                # reach): the greedy stones, as the other backends would plan.
+                choice = field_planning.greedy_choice(finst)
+                sol = self.backend.solve(finst.assign(choice), warm_start=warm, certify=False)
         else:
             choice = field_planning.greedy_choice(finst)
             sol = self.backend.solve(finst.assign(choice), warm_start=warm, certify=False)

@@ -290,6 +290,19 @@ class BranchAndBound(Backend):
         self._cb_idx = np.array(idx)[keep]
         self._cb_tgt = np.array(tgt)[keep]
         self._cb_w = np.array(wts)[keep]
+        # Soft bounds: rho (s + c s^2) <= UB for every slack, so s <= UB / rho, and each z
+        # lies within UB / rho of its bounds (17): as tight as hard bounds once UB is small.
+        self._soft_rho = None
+        if V.soft:
+            rho = float(p[self.form.params.slices()["rho"]][0])
+            zi = V.z.ravel()
+            zmin, zmax = inst.z_min.ravel(), inst.z_max.ravel()
+            if rho > 0:
+                self._soft_rho = rho
+                self._soft_s = V.s.ravel()
+                fin_lo, fin_hi = np.isfinite(zmin), np.isfinite(zmax)
+                self._soft_zlo = (zi[fin_lo], zmin[fin_lo])
+                self._soft_zhi = (zi[fin_hi], zmax[fin_hi])
         del N
 
     def _tighten(self, lo: np.ndarray, hi: np.ndarray, ub: float):
@@ -303,6 +316,14 @@ class BranchAndBound(Backend):
             i = self._cb_idx
             lo[i] = np.maximum(lo[i], self._cb_tgt - r)
             hi[i] = np.minimum(hi[i], self._cb_tgt + r)
+            if self._soft_rho is not None:
+                smax = max(ub, 0.0) / self._soft_rho
+                si = self._soft_s
+                hi[si] = np.minimum(hi[si], smax)
+                zi, zb = self._soft_zlo
+                lo[zi] = np.maximum(lo[zi], zb - smax)
+                zi, zb = self._soft_zhi
+                hi[zi] = np.minimum(hi[zi], zb + smax)
             if np.any(lo > hi + 1e-12):
                 return None
         L, H = lo.tolist(), hi.tolist()

@@ -39,9 +39,12 @@ import numpy as np
 from footstep_opt.field_instance import FieldInstance
 from footstep_opt.instance import ProblemInstance
 from footstep_opt.solvers.base import RawResult, Solution
-from footstep_opt.solvers.bnb import BranchAndBound
+from footstep_opt.solvers.bnb import IPOPT_POLISH_S, BranchAndBound
 
 TIMINGS = ("free", "first", "fixed")
+
+MAX_IPOPT_POLISH = 3
+"""IPOPT polishes of improved incumbents per solve (each on its own choice of stones)."""
 
 
 def timing_instance(inst: ProblemInstance, timing: str) -> ProblemInstance:
@@ -133,6 +136,7 @@ class FieldSearch:
         # incumbent: cost, x, multipliers, choice
         inc: list = [math.inf, None, None, None]
         polishes = [0]
+        ipopt_done: set[tuple] = set()
 
         def offer(cand, choice, polish=True):
             if cand is None or cand[0] >= inc[0]:
@@ -150,6 +154,15 @@ class FieldSearch:
             ):
                 polishes[0] += 1
                 offer(b._sqp(inst_c, p_c, inc[1]), choice, polish=False)
+                # The SQP can stall short of the local optimum (seen with soft bounds, 1 %
+                # above it); IPOPT from the incumbent ends on it, once per choice.
+                if (
+                    choice not in ipopt_done
+                    and len(ipopt_done) < MAX_IPOPT_POLISH
+                    and deadline - time.perf_counter() > IPOPT_POLISH_S
+                ):
+                    ipopt_done.add(choice)
+                    offer(b._ipopt(inst_c, inc[1]), choice, polish=False)
 
         def best():
             return inc
@@ -275,3 +288,35 @@ def _box_dist(finst: FieldInstance, k: int, j: int, p: np.ndarray) -> float:
     d = np.maximum(np.maximum(finst.lo[k][j] - rel, rel - finst.hi[k][j]), 0.0)
     return float(d @ d)
 
+
+
+class _TimingMIQP(BranchAndBound):
+    """``bnb`` with the timing restricted (:func:`timing_instance`): on an instance of one
+    stone per step a certified QP; on a stone field a convex MIQP over the stones."""
+
+    field_timing = "fixed"
+    method = "miqp-fixed"
+
+    @property
+    def name(self) -> str:  # type: ignore[override]
+        return self.method if self.qp_solver == "daqp" else f"{self.method}-{self.qp_solver}"
+
+    def solve(self, inst, warm_start=None, certify=True):  # type: ignore[override]
+        return super().solve(timing_instance(inst, self.field_timing), warm_start, certify)
+
+
+class FixedTimingMIQP(_TimingMIQP):
+    """``miqp-fixed``: every step at the nominal timing (``sigma_des``); the stones chosen
+    by branch and bound on a convex MIQP."""
+
+    field_timing = "fixed"
+    method = "miqp-fixed"
+
+
+class FirstStepTimingMIQP(_TimingMIQP):
+    """``miqp-t1``: the first step's timing free, the others nominal (the first-step timing
+    adaptation of ALIP-MPFC; exact here, since z^1 is linear in sigma^1); the stones chosen
+    by branch and bound on a convex MIQP."""
+
+    field_timing = "first"
+    method = "miqp-t1"

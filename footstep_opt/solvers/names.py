@@ -336,6 +336,8 @@ def _register_builtins() -> None:
     )  # fmt: skip
     _register("fixed-timing", s + "fixed_timing:FixedTimingOSQP", qp="required")
     _register("bnb", s + "bnb:BranchAndBound", qp="optional", via="option")
+    _register("miqp-fixed", s + "field_bnb:FixedTimingMIQP", qp="optional", via="option")
+    _register("miqp-t1", s + "field_bnb:FirstStepTimingMIQP", qp="optional", via="option")
     _register("mccormick-polished", s + "bnb:PolishedMcCormick", qp="required")
     _register(
         "mccormick-obbt", s + "relaxations:McCormickOBBT", qp="required", via="option"
