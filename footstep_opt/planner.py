@@ -58,13 +58,12 @@ from typing import Literal
 
 import numpy as np
 
-from footstep_opt import alip
-from footstep_opt import field_planning
+from footstep_opt import alip, field_planning
 from footstep_opt.field_instance import FieldInstance
-from footstep_opt.stone_field import FieldCourse
 from footstep_opt.instance import PAPER_ALPHA, PAPER_BETA_BASE, ProblemInstance
 from footstep_opt.solvers import make_backend
 from footstep_opt.solvers.base import Backend, Solution
+from footstep_opt.stone_field import FieldCourse
 from footstep_opt.terrain import APPROACH_HALF_SIZE, Course, Target
 from footstep_opt.types import PlannerInput, StepPlan
 

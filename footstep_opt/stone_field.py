@@ -220,7 +220,9 @@ def field_course(
         )
     goal_x = _scalar(goal_x, "goal_x")
     if goal_x <= start_x:
-        raise ProfileError(f"goal_x: must lie beyond the start strip ({start_x:.2f} m), got {goal_x}")
+        raise ProfileError(
+            f"goal_x: must lie beyond the start strip ({start_x:.2f} m), got {goal_x}"
+        )
     out: list[Stone] = []
     for j, (c, h) in enumerate(stones):
         c = _float_array(c, f"stone[{j}].center")
@@ -256,8 +258,10 @@ def field_course(
         )
         prev, side = c, -side
     for j in range(FIELD_EXIT_STEPS):
-        x = max(prev[0] + gait_length, goal_x + 0.15) if j == 0 else prev[0] + (
-            gait_length if j < FIELD_EXIT_STEPS - 1 else 0.0
+        x = (
+            max(prev[0] + gait_length, goal_x + 0.15)
+            if j == 0
+            else prev[0] + (gait_length if j < FIELD_EXIT_STEPS - 1 else 0.0)
         )
         c = np.array([x, side * half_w])
         targets.append(
@@ -352,7 +356,8 @@ def field_from_dict(data: dict[str, Any]) -> FieldCourse:
     unknown = sorted(set(data) - _FIELD_KEYS)
     if unknown:
         raise ProfileError(
-            f"{unknown[0]}: unknown field of a stone field (allowed: {', '.join(sorted(_FIELD_KEYS))})"
+            f"{unknown[0]}: unknown field of a stone field "
+            f"(allowed: {', '.join(sorted(_FIELD_KEYS))})"
         )
     for key in ("name", "goal_x", "stone"):
         if key not in data:

@@ -199,9 +199,7 @@ class FieldSearch:
             if all(len(m) == 1 for m in masks):
                 choice = tuple(m[0] for m in masks)
                 inst_c, p_c = leaf(choice)
-                got = b._node(
-                    inst_c, p_c, lo, hi, parent_lb, lambda c: offer(c, choice), best
-                )
+                got = b._node(inst_c, p_c, lo, hi, parent_lb, lambda c: offer(c, choice), best)
                 if got is None:
                     return None
                 lb, lo2, hi2, k, s = got
@@ -287,7 +285,6 @@ def _box_dist(finst: FieldInstance, k: int, j: int, p: np.ndarray) -> float:
     rel = np.asarray(p, float) - finst.shift[k]
     d = np.maximum(np.maximum(finst.lo[k][j] - rel, rel - finst.hi[k][j]), 0.0)
     return float(d @ d)
-
 
 
 class _TimingMIQP(BranchAndBound):
