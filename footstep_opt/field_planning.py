@@ -19,16 +19,14 @@ the region-choice instance (:class:`~footstep_opt.field_instance.FieldInstance`)
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
-from footstep_opt.field_instance import FieldInstance
+from footstep_opt.field_instance import MAX_LATERAL, FieldInstance
 from footstep_opt.instance import ProblemInstance
+from footstep_opt.terrain import MIN_LATERAL, REACH_L
 from footstep_opt.types import PlannerInput
-
-if TYPE_CHECKING:  # pragma: no cover
-    from footstep_opt.planner import MPCPlanner
 
 MAX_CANDIDATES = 4
 """Largest number of candidate regions per step."""
@@ -70,7 +68,29 @@ def candidates(
     return [(i, lo, hi) for _, i, lo, hi in near]
 
 
-def field_instance(planner: MPCPlanner, inp: PlannerInput, inst: ProblemInstance) -> FieldInstance:
+def within_reach(
+    cands: list[tuple[int, np.ndarray, np.ndarray]], stance: np.ndarray, side: int
+) -> list[tuple[int, np.ndarray, np.ndarray]]:
+    """The candidates of the first step cut to the footholds the legs reach from the stance
+    foot (world, m): forward :data:`~footstep_opt.terrain.REACH_L`, lateral toward the swing
+    side ``side`` in ``[MIN_LATERAL, MAX_LATERAL]``; a candidate out of reach is dropped.
+    The first step is a box about the stance foot, so this is exact (later steps are
+    checked pairwise on their boxes, :meth:`FieldInstance.compatible`)."""
+    if side > 0:
+        ylo, yhi = MIN_LATERAL, MAX_LATERAL
+    else:
+        ylo, yhi = -MAX_LATERAL, -MIN_LATERAL
+    rlo = np.asarray(stance, float) + np.array([REACH_L[0], ylo])
+    rhi = np.asarray(stance, float) + np.array([REACH_L[1], yhi])
+    out = []
+    for i, lo, hi in cands:
+        lo2, hi2 = np.maximum(lo, rlo), np.minimum(hi, rhi)
+        if np.all(lo2 <= hi2):
+            out.append((i, lo2, hi2))
+    return out
+
+
+def field_instance(planner: Any, inp: PlannerInput, inst: ProblemInstance) -> FieldInstance:
     """The region-choice instance of a planner call (module docstring)."""
     N = inst.horizon
     course = planner._field
@@ -93,6 +113,8 @@ def field_instance(planner: MPCPlanner, inp: PlannerInput, inst: ProblemInstance
             continue
         goal = stance + anchor[k]
         cands = candidates(course, goal, margin)
+        if k == 0:
+            cands = within_reach(cands, stance, tgt.side) or cands
         # exact mode's box offsets: u_des^k + (box - gait foothold)
         lo.append(np.array([c[1] - goal for c in cands]) + inst.u_des[k])
         hi.append(np.array([c[2] - goal for c in cands]) + inst.u_des[k])
@@ -116,6 +138,15 @@ def field_search(backend: Any):
 
 
 def greedy_choice(finst: FieldInstance) -> list[int]:
-    """The greedy baseline: each step's candidate nearest to its gait foothold (index 0,
-    :func:`candidates` orders them so)."""
-    return [0] * finst.horizon
+    """The greedy baseline: step by step, the candidate nearest to the gait foothold
+    (:func:`candidates` orders them so) that the legs can reach from the one chosen before
+    (the nearest one when none can)."""
+    choice: list[int] = []
+    for n in finst.counts:
+        pick = 0
+        for j in range(n):
+            if finst.compatible([[c] for c in choice] + [[j]]):
+                pick = j
+                break
+        choice.append(pick)
+    return choice

@@ -386,13 +386,16 @@ class MPCPlanner:
         center = prev.center + np.array([last.L, side * self.params.step_width + last.W])
         return Target(i, center, np.array(APPROACH_HALF_SIZE), side, False, last.L, last.W)
 
+    def _horizon_targets(self, inp: PlannerInput) -> list[Target]:
+        """The targets of steps ``inp.step .. + N`` (on a stone field, its gait)."""
+        return [self._target(inp.step + k) for k in range(self.horizon + 1)]
+
     # -- instance ----------------------------------------------------------------------
     def build_instance(self, inp: PlannerInput) -> ProblemInstance:
         """The problem instance of this planner call (contact frame of the stance foot)."""
         P, opt, N = self.params, self.options, self.horizon
         lam, sd = P.lam, P.sigma_des
-        s0 = inp.step
-        tg = [self._target(s0 + k) for k in range(N + 1)]
+        tg = self._horizon_targets(inp)
         centers = np.array([t.center for t in tg[:N]])
         free_half = np.asarray(opt.approach_half_size, float)
         # An identified robot model may state the touchdown tracking error of its

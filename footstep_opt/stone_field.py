@@ -54,9 +54,11 @@ import numpy as np
 from footstep_opt.limits import MAX_FILE_BYTES, MAX_PUSHES, MAX_STONES
 from footstep_opt.terrain import (
     APPROACH_HALF_SIZE,
+    COURSE_KINDS,
     STEP_WIDTH,
     STONE_HALF_SIZE,
     Course,
+    CourseKind,
     ProfileError,
     Push,
     Target,
@@ -223,20 +225,7 @@ def field_course(
         raise ProfileError(
             f"goal_x: must lie beyond the start strip ({start_x:.2f} m), got {goal_x}"
         )
-    out: list[Stone] = []
-    for j, (c, h) in enumerate(stones):
-        c = _float_array(c, f"stone[{j}].center")
-        h = _float_array(h, f"stone[{j}].half")
-        if c.shape != (2,) or h.shape != (2,):
-            raise ProfileError(f"stone[{j}]: center and half must be [x, y]")
-        if np.any(h <= 0) or np.any(h > 1.0):
-            raise ProfileError(f"stone[{j}].half: must be in (0, 1] m, got {h.tolist()}")
-        if c[0] + h[0] > goal_x + 1e-9 or c[0] - h[0] < start_x - 1e-9:
-            raise ProfileError(
-                f"stone[{j}]: must lie between the start strip ({start_x:.2f} m) and goal_x "
-                f"({goal_x:.2f} m), spans x {c[0] - h[0]:.3f}..{c[0] + h[0]:.3f}"
-            )
-        out.append(Stone(j + 1, c, h))
+    out = _stones(stones, start_x, goal_x)
     lo_start = -0.5
     start = Stone(
         0,
@@ -294,6 +283,25 @@ def field_course(
         goal_x=float(goal_x),
         gait_length=float(gait_length),
     )
+
+
+def _stones(stones: Any, start_x: float, goal_x: float) -> list[Stone]:
+    """The field's stones, checked (ids 1..n in the given order)."""
+    out: list[Stone] = []
+    for j, (c, h) in enumerate(stones):
+        c = _float_array(c, f"stone[{j}].center")
+        h = _float_array(h, f"stone[{j}].half")
+        if c.shape != (2,) or h.shape != (2,):
+            raise ProfileError(f"stone[{j}]: center and half must be [x, y]")
+        if np.any(h <= 0) or np.any(h > 1.0):
+            raise ProfileError(f"stone[{j}].half: must be in (0, 1] m, got {h.tolist()}")
+        if c[0] + h[0] > goal_x + 1e-9 or c[0] - h[0] < start_x - 1e-9:
+            raise ProfileError(
+                f"stone[{j}]: must lie between the start strip ({start_x:.2f} m) and goal_x "
+                f"({goal_x:.2f} m), spans x {c[0] - h[0]:.3f}..{c[0] + h[0]:.3f}"
+            )
+        out.append(Stone(j + 1, c, h))
+    return out
 
 
 def random_field(
@@ -445,3 +453,6 @@ def load_field(path: str | Path) -> FieldCourse:
         return field_from_dict(data)
     except ProfileError as e:
         raise ProfileError(f"{where}: {e}") from None
+
+
+COURSE_KINDS["field"] = CourseKind(random=random_field, from_dict=field_from_dict)

@@ -107,6 +107,21 @@ class ProfileError(ValueError):
     """An invalid profile or profile file; the message names the offending field."""
 
 
+@dataclass(frozen=True)
+class CourseKind:
+    """Another kind of course than a sequence of stones (stone fields,
+    :mod:`footstep_opt.stone_field`, register ``"field"`` when the package is imported):
+    ``random(seed)`` builds the profile of the kind's name, ``from_dict(table)`` a course
+    from a profile file whose ``kind`` is that name."""
+
+    random: Any
+    from_dict: Any
+
+
+COURSE_KINDS: dict[str, CourseKind] = {}
+"""Course kinds by name: a profile name and a profile file's ``kind``."""
+
+
 # ---------------------------------------------------------------------------------------
 # Data classes
 # ---------------------------------------------------------------------------------------
@@ -534,12 +549,10 @@ def make_course(name: str, seed: int = 0, L: float | None = None, W: float | Non
             raise ProfileError("L/W: constant L and W only apply to profiles I and flat")
         return load_profile(path)
 
-    if key == "field":
-        from footstep_opt.stone_field import random_field
-
+    if key in COURSE_KINDS:
         if L is not None or W is not None:
             raise ProfileError("L/W: constant L and W only apply to profiles I and flat")
-        return random_field(seed)
+        return COURSE_KINDS[key].random(seed)
     if key not in ("I", "flat") and (L is not None or W is not None):
         raise ProfileError(f"L/W: profile {key} does not take constant L and W (only I, flat)")
     if key in ("I", "flat"):
@@ -604,12 +617,12 @@ def load_profile(path: str | Path) -> Course:
     except tomllib.TOMLDecodeError as e:
         raise ProfileError(f"{where}: TOML syntax error: {e}") from None
     try:
-        if isinstance(data, dict) and data.get("kind") == "field":
-            from footstep_opt.stone_field import field_from_dict
-
-            return field_from_dict(data)
-        if "kind" in data and data["kind"] != "stones":
-            raise ProfileError(f"kind: must be \"stones\" or \"field\", got {data['kind']!r}")
+        kind = data.get("kind", "stones")
+        if kind in COURSE_KINDS:
+            return COURSE_KINDS[kind].from_dict(data)
+        if kind != "stones":
+            kinds = ", ".join(repr(k) for k in ("stones", *COURSE_KINDS))
+            raise ProfileError(f"kind: must be one of {kinds}, got {kind!r}")
         data = {k: v for k, v in data.items() if k != "kind"}
         return _course_from_dict(data)
     except ProfileError as e:
