@@ -101,10 +101,12 @@ def test_no_import_circle_inside_the_package():
 
 
 ROOT_MODULES = {
-    "__init__.py", "alip.py", "terrain.py", "instance.py", "types.py", "episode.py",
-    "closed_loop.py", "planner.py", "provenance.py", "limits.py",
+    "__init__.py", "alip.py", "terrain.py", "stone_field.py", "instance.py",
+    "field_instance.py", "types.py", "episode.py", "closed_loop.py", "planner.py",
+    "field_planning.py", "provenance.py", "limits.py",
 }  # fmt: skip
-"""The model layer, the records and what both loops share; the rest lives in groups."""
+"""The model layer (courses, stone fields, instances), the records, the planners and what
+both loops share; the rest lives in groups."""
 
 
 def test_the_root_keeps_only_the_model_layer():
