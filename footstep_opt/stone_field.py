@@ -55,6 +55,9 @@ from footstep_opt.limits import MAX_FILE_BYTES, MAX_PUSHES, MAX_STONES
 from footstep_opt.terrain import (
     APPROACH_HALF_SIZE,
     COURSE_KINDS,
+    MIN_LATERAL,
+    REACH_L,
+    REACH_W_OUT,
     STEP_WIDTH,
     STONE_HALF_SIZE,
     Course,
@@ -142,26 +145,37 @@ class FieldCourse(Course):
     def label(self) -> str:
         return f"field_seed{self.seed}" if self.seed is not None else self.name
 
-    def landing(self, step: int, td: np.ndarray, tol: float) -> tuple[np.ndarray, bool]:
-        """``(reference point, failed)`` of a touchdown ``td`` (world, m) of course step
-        ``step``: the centre of the stone it landed on (the touchdown itself on a strip),
-        failed when it lies on no region. Approach steps are not checked."""
+    def landing(
+        self, step: int, td: np.ndarray, tol: float, stance: np.ndarray | None = None
+    ) -> tuple[np.ndarray, str | None]:
+        """``(reference point, failure reason or None)`` of a touchdown ``td`` (world, m) of
+        course step ``step``: the centre of the stone it landed on (the touchdown itself on
+        a strip). ``"outside stone"`` when it lies on no region (boxes enlarged by ``tol``,
+        m); ``"beyond reach"`` when, from the stance foot ``stance``, it is no step the legs
+        can take (forward :data:`~footstep_opt.terrain.REACH_L`, lateral toward the swing
+        side ``[MIN_LATERAL, w + REACH_W_OUT]``, each widened by ``tol``). Approach steps are
+        not checked."""
         td = np.asarray(td, float)
         if step < self.approach_steps:
-            return self.targets[step].center, False
+            return self.targets[step].center, None
         best, dbest = None, math.inf
         for s in self.stones_field:
             if s.contains(td, tol):
                 d = float(np.hypot(*(td - s.center)))
                 if d < dbest:
                     best, dbest = s, d
-        if best is not None:
-            return best.center, False
-        for strip in (self.exit_strip, self.start_strip):
-            if strip.contains(td, tol):
-                return td.copy(), False
-        near = min(self.stones_field, key=lambda s: float(np.hypot(*(td - s.center))))
-        return near.center, True
+        ref = None if best is None else best.center
+        if ref is None:
+            for strip in (self.exit_strip, self.start_strip):
+                if strip.contains(td, tol):
+                    ref = td.copy()
+                    break
+        if ref is None:
+            near = min(self.stones_field, key=lambda s: float(np.hypot(*(td - s.center))))
+            return near.center, "outside stone"
+        if stance is not None and not reachable(stance, td, self.swing_side(step), tol):
+            return ref, "beyond reach"
+        return ref, None
 
     def goal_failure(self, touchdowns: list[np.ndarray]) -> str | None:
         """None when the last two touchdowns (world, m) lie beyond ``goal_x``, else the
@@ -172,6 +186,19 @@ class FieldCourse(Course):
 
     def truncated(self, n_stones: int) -> Course:
         raise ProfileError("steps: a stone field is crossed whole (no --steps)")
+
+
+def reachable(stance: np.ndarray, td: np.ndarray, side: int, tol: float = 0.0) -> bool:
+    """Whether a touchdown ``td`` is a step the legs can take from the stance foot
+    ``stance`` (world, m) with swing side ``side`` (+1 left): forward in
+    :data:`~footstep_opt.terrain.REACH_L`, ``side * dy`` in
+    ``[MIN_LATERAL, STEP_WIDTH + REACH_W_OUT]``, each widened by ``tol`` (m)."""
+    d = np.asarray(td, float) - np.asarray(stance, float)
+    lat = side * d[1]
+    return bool(
+        REACH_L[0] - tol <= d[0] <= REACH_L[1] + tol
+        and MIN_LATERAL - tol <= lat <= STEP_WIDTH + REACH_W_OUT + tol
+    )
 
 
 def field_course(

@@ -308,14 +308,17 @@ class Course:
             return np.array(self.initial_stance, dtype=float)
         return np.array(self.targets[step - 1].center, dtype=float)
 
-    def landing(self, step: int, td: np.ndarray, tol: float) -> tuple[np.ndarray, bool]:
-        """``(reference point, failed)`` of the touchdown ``td`` (world, m) of course step
-        ``step``: the target's centre (the step position error is measured to it), failed
-        when a stone's box enlarged by ``tol`` (m) does not hold ``td`` (approach and exit
-        targets, and every target of a flat course, are not checked)."""
+    def landing(
+        self, step: int, td: np.ndarray, tol: float, stance: np.ndarray | None = None
+    ) -> tuple[np.ndarray, str | None]:
+        """``(reference point, failure reason or None)`` of the touchdown ``td`` (world, m)
+        of course step ``step`` from the stance foot ``stance``: the target's centre (the
+        step position error is measured to it), ``"outside stone"`` when a stone's box
+        enlarged by ``tol`` (m) does not hold ``td`` (approach and exit targets, and every
+        target of a flat course, are not checked)."""
         tgt = self.targets[step]
-        failed = bool(tgt.is_stone and not self.flat and not tgt.contains(td, tol))
-        return tgt.center, failed
+        failed = tgt.is_stone and not self.flat and not tgt.contains(td, tol)
+        return tgt.center, "outside stone" if failed else None
 
     def goal_failure(self, touchdowns: list[np.ndarray]) -> str | None:
         """A failure reason once every step is taken, or None: a course of stones has none

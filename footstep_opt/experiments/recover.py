@@ -374,9 +374,7 @@ def write_recover_json(rows: list[dict[str, Any]], path: Path, source: str) -> P
 
 def format_table(rows: list[dict[str, Any]]) -> str:
     """A plain-text table of :func:`group_counts` for the terminal."""
-    lines = [
-        f"{'group':56s}pushed  recov.  unrec.  unknown  completed/recov.  lost  disagree"
-    ]
+    lines = [f"{'group':56s}pushed  recov.  unrec.  unknown  completed/recov.  lost  disagree"]
     for g in group_counts(rows):
         name = f"{g['sim']} {g['profile']} {g['planner']}/{g['backend']} N={g['horizon']}"
         if g["options"] not in ("", "default"):

@@ -945,9 +945,7 @@ def _write_manifest(out: Path, manifest: dict[str, Any]) -> None:
         if not isinstance(old, dict) or any(
             old.get(k) != manifest[k] for k in ("shard", "shards", "sweep_id")
         ):
-            raise ShardError(
-                f"{out}: holds another shard or sweep ({path}); use another --out"
-            )
+            raise ShardError(f"{out}: holds another shard or sweep ({path}); use another --out")
     elif (out / "episodes.csv").exists():
         raise ShardError(f"{out}: holds an unsharded sweep; use another --out for a shard")
     write_atomic(path, json.dumps(manifest))

@@ -224,9 +224,7 @@ class MPCFormulation:
                 pos_des.append(acc_des)
         return pos, pos_des
 
-    def _build_cost(
-        self, P: SimpleNamespace, z: list, sig: list, pos: list, pos_des: list
-    ) -> None:
+    def _build_cost(self, P: SimpleNamespace, z: list, sig: list, pos: list, pos_des: list) -> None:
         """The cost (13) ``f_track`` and ``f`` (with the soft-bound penalty)."""
         N, V, x = self.N, self.vars, self.x
         alpha, beta, z_des, sigma_des, rho = P.alpha, P.beta, P.z_des, P.sigma_des, P.rho

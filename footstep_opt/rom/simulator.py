@@ -36,7 +36,9 @@ failure there has ``step = n_stones + j`` (exit step ``j``). ``summary["exit"]``
 ``steps``, ``reached`` (exit touchdowns) and ``ok``.
 
 Failures: a stone touchdown outside its box beyond 1 mm (``"outside stone"``;
-not checked on approach targets nor on continuous ground), a non-finite state
+not checked on approach targets nor on continuous ground; on a stone field, outside every
+stone and strip, or ``"beyond reach"`` of the legs from the stance foot:
+:meth:`FieldCourse.landing <footstep_opt.stone_field.FieldCourse.landing>`), a non-finite state
 (``"non-finite state"``), an initial DCM outside ``viability_factor`` times the viability
 bounds (24)-(26) expanded about their centre (``"DCM outside viability bound"``), the CoM
 farther than ``max_com_distance`` from the stance foot (``"fell: ..."``), or a step longer
@@ -352,7 +354,8 @@ class ROMSimulator:
         td = td_plan.copy()
         if ep.rng is not None:
             td = td + ep.rng.normal(0.0, o.touchdown_noise_std, 2)
-        ref, failed = course.landing(step, td, o.box_tol)
+        ref, reason = course.landing(step, td, o.box_tol, ep.stance)
+        failed = reason is not None
         err = float(np.hypot(*(td - ref)))
         stance = ep.stance
         ep.records.append(
@@ -378,7 +381,7 @@ class ROMSimulator:
             )
         )
         if failed:
-            ep.failure = {"step": course.failure_step(step), "reason": "outside stone"}
+            ep.failure = {"step": course.failure_step(step), "reason": reason}
             return False
         ep.state = touchdown_reset(ep.state, stance, td)
         ep.stance = td

@@ -582,11 +582,13 @@ class _EpisodeMonitor:
         return self.failure is not None
 
     def on_touchdown(self, w: Walker, rec: WalkStep) -> str | None:
-        """Record the step; ``"outside stone"`` when the foot missed its stone."""
+        """Record the step; the failure reason of :meth:`Course.landing` (``"outside
+        stone"`` when the foot missed its stone; on a field also ``"beyond reach"``)."""
         course = self.course
         i = rec.step
         td = np.asarray(rec.touchdown_world, dtype=float)[:2]
-        ref, failed = course.landing(i, td, self.o.box_tol)
+        ref, reason = course.landing(i, td, self.o.box_tol, rec.stance_world[:2])
+        failed = reason is not None
         self.records.append(
             StepRecord(
                 course_step=i,
@@ -611,7 +613,7 @@ class _EpisodeMonitor:
         )
         if self.bar is not None:
             self.bar.update(1)
-        return "outside stone" if failed else None
+        return reason
 
     def failure_record(self, walker: Walker, res: WalkResult) -> dict[str, Any] | None:
         """``summary["failure"]``: the reason and the stone number of the step in progress."""
@@ -624,7 +626,7 @@ class _EpisodeMonitor:
                 return {"step": int(course.failure_step(course.n_steps)), "reason": reason}
         if reason is None:
             return None
-        if reason == "outside stone":
+        if reason in ("outside stone", "beyond reach"):
             k = course.failure_step(self.records[-1].course_step)
         elif walker.walking:
             k = course.failure_step(walker.step_idx)

@@ -165,6 +165,7 @@ def load_entry_points() -> list[str]:
 
     return read_group(ENTRY_POINT_GROUP, lambda name, value: _register(name, value))
 
+
 _METHOD = re.compile(r"[a-z][a-z0-9]*(?:-[a-z0-9]+)*")
 
 
@@ -339,9 +340,7 @@ def _register_builtins() -> None:
     _register("miqp-fixed", s + "field_bnb:FixedTimingMIQP", qp="optional", via="option")
     _register("miqp-t1", s + "field_bnb:FirstStepTimingMIQP", qp="optional", via="option")
     _register("mccormick-polished", s + "bnb:PolishedMcCormick", qp="required")
-    _register(
-        "mccormick-obbt", s + "relaxations:McCormickOBBT", qp="required", via="option"
-    )
+    _register("mccormick-obbt", s + "relaxations:McCormickOBBT", qp="required", via="option")
     _register(
         "mccormick-pw", s + "relaxations:PiecewiseMcCormick", qp="required", partitions=True,
         via="option",
@@ -350,9 +349,7 @@ def _register_builtins() -> None:
     _register("alip-qp", s + "alip_qp:ALIPQP")
     _register("scip", s + "scip:SCIPBackend", via="name")  # no QP: ignores qp_solver
     # The SDP's conic solver: Clarabel, or SCS (``shor-scs``).
-    _register(
-        "shor", s + "shor:shor_backend", qp="optional", qp_solvers=("scs",), via="name"
-    )
+    _register("shor", s + "shor:shor_backend", qp="optional", qp_solvers=("scs",), via="name")
 
 
 _register_builtins()
