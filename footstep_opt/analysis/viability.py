@@ -208,6 +208,8 @@ class _Problem:
     push: np.ndarray | None = None  # (n, 2) DCM offsets of known pushes, see push_offsets
     cop: np.ndarray | None = None  # (2,) centre-of-pressure limit of an ankle (None: point foot)
     a0: float = 1.0  # the first step's CoP coefficient (exp(-lambda t) inside a step)
+    ulo: np.ndarray | None = None  # (n, 2) bounds of the steps p_i - p_(i-1) (None: free)
+    uhi: np.ndarray | None = None
 
     def v_max(self, smax: np.ndarray | None = None) -> np.ndarray:
         """(n, 2) bound of ``|v_i|``, the DCM the CoP can move in step i (0: point foot)."""
@@ -250,11 +252,16 @@ class _Solver:
     over the step) moves the step's final DCM by at most ``(exp(lambda (T - t)) - 1) c``;
     ``a_0`` (parameter) is ``exp(-lambda t)`` for a state at step time ``t``, ``a_i = 1``
     after. The parameters end with ``[c (2), a_0]``.
+
+    With ``steps`` (the legs' reach, :attr:`_Problem.ulo`), every step
+    ``u_i = p_i - p_(i-1)`` is bounded, ``ulo_i <= u_i <= uhi_i`` (rows ``<= 0``), and the
+    parameters end with ``[ulo (n, 2), uhi (n, 2)]`` (row-major).
     """
 
-    def __init__(self, n: int, max_iter: int = 300, cop: bool = False):
+    def __init__(self, n: int, max_iter: int = 300, cop: bool = False, steps: bool = False):
         self.n = n
         self.cop = cop
+        self.steps = steps
         sig = ca.SX.sym("sigma", n)
         d = ca.SX.sym("d", n, 2)
         z = ca.SX.sym("z", n, 2)
@@ -266,6 +273,8 @@ class _Solver:
         v = ca.SX.sym("v", n, 2)
         cl = ca.SX.sym("c", 1, 2)
         a0 = ca.SX.sym("a0")
+        ul = ca.SX.sym("ulo", n, 2)
+        uh = ca.SX.sym("uhi", n, 2)
         g = []
         h = []  # ankle rows, <= 0
         f = 0
@@ -279,6 +288,9 @@ class _Solver:
                 reach = ((a0 if i == 0 else 1.0) * sig[i] - 1.0) * cl
                 h.append((v[i, :] - reach).T)
                 h.append((-v[i, :] - reach).T)
+            if steps:
+                h.append((u - uh[i, :]).T)
+                h.append((ul[i, :] - u).T)
             g.append((z[i, :] - rhs).T)
             f = f + wt[i] * ca.sumsqr(d[i, :]) + REG_SIGMA * (sig[i] - sdes) ** 2
             z_prev = z[i, :]
@@ -288,10 +300,12 @@ class _Solver:
         if cop:
             xs.append(ca.reshape(v.T, -1, 1))
             ps += [cl.T, a0]
+        if steps:
+            ps += [ca.reshape(ul.T, -1, 1), ca.reshape(uh.T, -1, 1)]
         x = ca.vertcat(*xs)
         p = ca.vertcat(*ps)
         self.n_eq = 2 * n
-        self.n_in = 4 * n if cop else 0
+        self.n_in = (4 * n if cop else 0) + (4 * n if steps else 0)
         nlp = {"x": x, "p": p, "f": 1e2 * f, "g": ca.vertcat(*g, *h)}
         opts = {
             "ipopt.print_level": 0,
@@ -304,7 +318,8 @@ class _Solver:
             "ipopt.linear_solver": "mumps",
             "error_on_fail": False,
         }
-        self.solver = ca.nlpsol(f"viability_{n}{'_cop' if cop else ''}", "ipopt", nlp, opts)
+        tag = ("_cop" if cop else "") + ("_steps" if steps else "")
+        self.solver = ca.nlpsol(f"viability_{n}{tag}", "ipopt", nlp, opts)
         self.lbg = np.concatenate([np.zeros(self.n_eq), np.full(self.n_in, -np.inf)])
         self.ubg = np.zeros(self.n_eq + self.n_in)
 
@@ -317,13 +332,13 @@ class _Solver:
         return status, np.asarray(res["x"]).ravel()
 
 
-_SOLVERS: dict[tuple[int, bool], _Solver] = {}
+_SOLVERS: dict[tuple[int, bool, bool], _Solver] = {}
 
 
-def _solver(n: int, cop: bool = False) -> _Solver:
-    s = _SOLVERS.get((n, cop))
+def _solver(n: int, cop: bool = False, steps: bool = False) -> _Solver:
+    s = _SOLVERS.get((n, cop, steps))
     if s is None:
-        s = _SOLVERS[(n, cop)] = _Solver(n, cop=cop)
+        s = _SOLVERS[(n, cop, steps)] = _Solver(n, cop=cop, steps=steps)
     return s
 
 
@@ -461,6 +476,8 @@ def _params_vec(prob: _Problem, sigma_des: float) -> np.ndarray:
     pv = [prob.z0, dc.ravel(), prob.weight, [sigma_des], push.ravel()]
     if prob.cop is not None:
         pv += [prob.cop, [prob.a0]]
+    if prob.ulo is not None:
+        pv += [np.asarray(prob.ulo, float).ravel(), np.asarray(prob.uhi, float).ravel()]
     return np.concatenate(pv)
 
 
@@ -482,6 +499,10 @@ def _verify(prob: _Problem, x: np.ndarray) -> _Plan:
         v = np.clip(v, -reach, reach)
         u = u - v
     p = prob.p0 + np.cumsum(u, axis=0)
+    if prob.ulo is not None:
+        du = np.diff(np.vstack([prob.p0, p]), axis=0)
+        if np.any(du < prob.ulo - tol) or np.any(du > prob.uhi + tol):
+            return _Plan(False, status="verification failed")
     ok = bool(
         np.all(sigma >= prob.smin * (1 - 1e-9))
         and np.all(sigma <= prob.smax * (1 + 1e-9))
@@ -503,7 +524,7 @@ def _solve_nlp(
     extra_starts: Sequence[np.ndarray] = (),
     first_only: bool = False,
 ) -> tuple[_Plan, int]:
-    solver = _solver(prob.n, prob.cop is not None)
+    solver = _solver(prob.n, prob.cop is not None, prob.ulo is not None)
     lbx, ubx = _bounds(prob)
     pv = _params_vec(prob, params.sigma_des)
     best = _Plan(False, status="no start converged")
@@ -555,6 +576,10 @@ def _intervals(prob: _Problem, passes: int = 20) -> tuple[np.ndarray, np.ndarray
     prev_lo = np.vstack([prob.p0, plo[:-1]])
     prev_hi = np.vstack([prob.p0, phi[:-1]])
     ulo, uhi = plo - prev_hi, phi - prev_lo
+    if prob.ulo is not None:  # the legs' reach
+        ulo, uhi = np.maximum(ulo, prob.ulo), np.minimum(uhi, prob.uhi)
+        if np.any(ulo > uhi + 1e-12):
+            return None
     vm = prob.v_max()  # the CoP's reach (0: point foot)
     ulo, uhi = ulo - vm, uhi + vm  # u + v: the step and the CoP's share of the DCM
     for _ in range(passes):
@@ -652,6 +677,16 @@ def _relaxation_infeasible(prob: _Problem, lo: np.ndarray, hi: np.ndarray) -> bo
                     rhs -= sgn * sa * fixed
                 in_rows.append(r)
                 in_b.append(rhs)
+            if prob.ulo is not None:
+                # the legs' reach: ulo <= p_i - p_(i-1) <= uhi
+                r = {i_p[i, a]: 1.0}
+                base = prob.p0[a] if i == 0 else 0.0
+                if i > 0:
+                    r[i_p[i - 1, a]] = -1.0
+                in_rows.append(r)
+                in_b.append(float(prob.uhi[i, a]) + base)
+                in_rows.append({j: -c for j, c in r.items()})
+                in_b.append(-float(prob.ulo[i, a]) - base)
 
     def mat(rows: list[dict[int, float]]) -> sp.csc_matrix:
         ii, jj, vv = [], [], []
@@ -846,9 +881,15 @@ def run_viability(
     out_dir: str | Path,
     workers: int = 1,
     progress: bool = True,
-) -> list[ViabilityResult]:
+    budget_s: float | None = None,
+) -> list[ViabilityResult] | list:
     """Oracle verdict for every seed of a profile; writes ``out_dir/viability.csv`` and
     ``out_dir/viability.json`` (:func:`write_viability_json`).
+
+    A stone field (profile ``field`` or a field TOML file) is answered by the field oracle
+    instead (:func:`footstep_opt.analysis.field_oracle.run_field_viability`, its own
+    columns), with ``budget_s`` seconds per field (default
+    :data:`~footstep_opt.analysis.field_oracle.DEFAULT_BUDGET_S`).
 
     Parameters
     ----------
@@ -863,15 +904,29 @@ def run_viability(
         solver cache).
     progress : bool
         tqdm progress bar on stderr.
+    budget_s : float, optional
+        Wall-time budget per field, s (stone fields only).
 
     Returns
     -------
     list[ViabilityResult]
-        In seed order.
+        In seed order (:class:`~footstep_opt.analysis.field_oracle.FieldViability` for a
+        stone field).
     """
+    from footstep_opt.stone_field import FieldCourse
+
     seeds = [int(s) for s in seeds]
     jobs = [(str(profile), s) for s in seeds]
-    make_course(str(profile), seed=seeds[0] if seeds else 0)  # fail early on a bad profile
+    first = make_course(str(profile), seed=seeds[0] if seeds else 0)  # fail early
+    if isinstance(first, FieldCourse):
+        from footstep_opt.analysis.field_oracle import DEFAULT_BUDGET_S, run_field_viability
+
+        return run_field_viability(
+            str(profile), seeds, out_dir, workers=workers, progress=progress,
+            budget_s=DEFAULT_BUDGET_S if budget_s is None else budget_s,
+        )  # fmt: skip
+    if budget_s is not None:
+        raise ValueError("budget: applies to stone fields only (profile field or a field file)")
     bar = None
     if progress:
         from tqdm import tqdm

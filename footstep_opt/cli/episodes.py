@@ -5,7 +5,9 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
+import time
 from pathlib import Path
 
 from footstep_opt.cli.options import (
@@ -98,6 +100,14 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--profile", default="II")
     p.add_argument("--seeds", default="0:200")
     p.add_argument("--workers", type=int, default=1)
+    p.add_argument(
+        "--budget",
+        type=float,
+        default=None,
+        metavar="SECONDS",
+        help="stone fields only: wall-time budget of the search per field, s (default 60); "
+        "a field not decided within it is unknown",
+    )
     p.add_argument("--out", required=True)
     p.set_defaults(func=cmd_viability)
 
@@ -397,20 +407,48 @@ def viability_seeds(args: argparse.Namespace) -> list[int]:
     from footstep_opt.experiments.sweep import parse_seeds
     from footstep_opt.terrain import ProfileError, make_course
 
+    from footstep_opt.stone_field import FieldCourse
+
     check_sizes(args)
     try:
         seeds = parse_seeds(args.seeds)
-        make_course(args.profile, seeds[0])
+        course = make_course(args.profile, seeds[0])
     except (ProfileError, ValueError) as exc:
         raise err(str(exc)) from None
+    budget = getattr(args, "budget", None)
+    if budget is not None:
+        if not isinstance(course, FieldCourse):
+            raise err(
+                f"--budget: applies to stone fields only (profile field or a field file), "
+                f"not {args.profile!r}"
+            )
+        if not (math.isfinite(budget) and 0 < budget <= MAX_FIELD_BUDGET_S):
+            raise err(f"--budget: must be in (0, {MAX_FIELD_BUDGET_S:g}] s, got {budget:g}")
     return seeds
+
+
+MAX_FIELD_BUDGET_S = 86400.0
+"""Largest ``viability --budget`` per field, s."""
 
 
 def cmd_viability(args: argparse.Namespace) -> int:
     from footstep_opt.analysis.viability import run_viability
 
     seeds = viability_seeds(args)
-    res = run_viability(args.profile, seeds, args.out, workers=args.workers, progress=True)
+    t0 = time.perf_counter()
+    res = run_viability(
+        args.profile, seeds, args.out, workers=args.workers, progress=True, budget_s=args.budget
+    )
+    if res and not hasattr(res[0], "viable_strict"):  # a stone field's verdicts
+        from collections import Counter
+
+        c = Counter(r.verdict for r in res)
+        print(
+            f"{args.profile}: {c['crossable']}/{len(res)} crossable, {c['not crossable']} not "
+            f"crossable (certified), {c['unknown']} unknown, in {time.perf_counter() - t0:.1f} s "
+            f"-> {Path(args.out) / 'viability.csv'}"
+        )
+        return 0
     n_v = sum(r.viable for r in res)
     n_s = sum(r.viable_strict for r in res)
     print(
