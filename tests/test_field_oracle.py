@@ -66,8 +66,8 @@ def _check_rom_rules(course: FieldCourse, r: F.FieldViability) -> None:
         if i < course.approach_steps:
             assert reg.id == 0
         else:
-            _, failed = course.landing(i, td, ROMOptions().box_tol)
-            assert not failed, (i, td)
+            _, reason = course.landing(i, td, ROMOptions().box_tol, prev)
+            assert reason is None, (i, td, reason)
         u = td - prev
         side = course.swing_side(i)
         assert REACH_L[0] - 1e-6 <= u[0] <= REACH_L[1] + 1e-6
@@ -210,8 +210,8 @@ def test_stone_courses_keep_their_columns(tmp_path: Path) -> None:
     V.run_viability("I", [0], tmp_path, progress=False)
     with (tmp_path / "viability.csv").open() as f:
         assert tuple(next(csv.reader(f))) == V.VIABILITY_COLUMNS
-    with pytest.raises(ValueError, match="budget"):
-        V.run_viability("I", [0], tmp_path, progress=False, budget_s=5.0)
+    with pytest.raises(ValueError, match="run_field_viability"):
+        V.run_viability("field", [0], tmp_path, progress=False)
 
 
 @pytest.mark.parametrize(
@@ -234,3 +234,18 @@ def test_viability_command_refuses_a_bad_field_file(tmp_path: Path, capsys) -> N
     path.write_text('name = "bad"\nkind = "field"\ngoal_x = 3.0\n')
     code = main(["viability", "--profile", str(path), "--out", str(tmp_path / "o")])
     assert code == 2 and "stone" in capsys.readouterr().err
+
+
+def test_dcm_certificates_prune_prefixes_no_plan_exists_for() -> None:
+    """With the bounds narrowed (factor 0.4 instead of the ROM's 3) the DCM decides: the
+    interval and relaxation proofs prune prefixes, and no IPOPT start finds a plan for them."""
+    c = random_field(0)
+    s = F._Search(c, P, 0.4, budget_s=600.0, max_nodes=120)
+    s.proofs = []
+    assert s.run() is None and s.out_of_budget == "nodes"
+    proven = [(reg, st) for reg, st in s.proofs if st in ("pruned:interval", "pruned:relaxation")]
+    assert {st for _, st in proven} == {"pruned:interval", "pruned:relaxation"}
+    for regions, _ in proven[:6]:
+        prob = s._problem(regions, s._boxes(regions))
+        plan, _ = V._solve_nlp(prob, P)
+        assert not plan.ok

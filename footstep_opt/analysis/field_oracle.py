@@ -306,6 +306,7 @@ class _Search:
         self.pruned: dict[str, int] = {}
         self.uncertified = 0
         self.out_of_budget = ""
+        self.proofs: list[tuple[tuple[int, ...], str]] | None = None  # set to a list: kept
 
     # ---- region graph -----------------------------------------------------------------
 
@@ -606,6 +607,8 @@ class _Search:
             status, plan = self.evaluate(regions, node.plan)
             if status != "feasible":
                 self._record(status)
+                if self.proofs is not None:
+                    self.proofs.append((regions, status))
                 continue
             stack.append(_Node(regions, plan, self._fwd(node.fwd, len(node.regions), r)))
         return None

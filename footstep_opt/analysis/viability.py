@@ -881,15 +881,13 @@ def run_viability(
     out_dir: str | Path,
     workers: int = 1,
     progress: bool = True,
-    budget_s: float | None = None,
-) -> list[ViabilityResult] | list:
+) -> list[ViabilityResult]:
     """Oracle verdict for every seed of a profile; writes ``out_dir/viability.csv`` and
     ``out_dir/viability.json`` (:func:`write_viability_json`).
 
-    A stone field (profile ``field`` or a field TOML file) is answered by the field oracle
-    instead (:func:`footstep_opt.analysis.field_oracle.run_field_viability`, its own
-    columns), with ``budget_s`` seconds per field (default
-    :data:`~footstep_opt.analysis.field_oracle.DEFAULT_BUDGET_S`).
+    A stone field (profile ``field`` or a field TOML file) is refused with a ValueError:
+    its oracle is :func:`footstep_opt.analysis.field_oracle.run_field_viability` (the
+    ``viability`` command chooses it).
 
     Parameters
     ----------
@@ -904,14 +902,11 @@ def run_viability(
         solver cache).
     progress : bool
         tqdm progress bar on stderr.
-    budget_s : float, optional
-        Wall-time budget per field, s (stone fields only).
 
     Returns
     -------
     list[ViabilityResult]
-        In seed order (:class:`~footstep_opt.analysis.field_oracle.FieldViability` for a
-        stone field).
+        In seed order.
     """
     from footstep_opt.stone_field import FieldCourse
 
@@ -919,14 +914,10 @@ def run_viability(
     jobs = [(str(profile), s) for s in seeds]
     first = make_course(str(profile), seed=seeds[0] if seeds else 0)  # fail early
     if isinstance(first, FieldCourse):
-        from footstep_opt.analysis.field_oracle import DEFAULT_BUDGET_S, run_field_viability
-
-        return run_field_viability(
-            str(profile), seeds, out_dir, workers=workers, progress=progress,
-            budget_s=DEFAULT_BUDGET_S if budget_s is None else budget_s,
-        )  # fmt: skip
-    if budget_s is not None:
-        raise ValueError("budget: applies to stone fields only (profile field or a field file)")
+        raise ValueError(
+            f"profile {profile}: a stone field, whose oracle is "
+            "footstep_opt.analysis.field_oracle.run_field_viability"
+        )
     bar = None
     if progress:
         from tqdm import tqdm

@@ -405,9 +405,8 @@ def viability_seeds(args: argparse.Namespace) -> list[int]:
     """The seeds of ``viability``'s parsed arguments (a user error for a bad profile, seed
     list or worker count)."""
     from footstep_opt.experiments.sweep import parse_seeds
-    from footstep_opt.terrain import ProfileError, make_course
-
     from footstep_opt.stone_field import FieldCourse
+    from footstep_opt.terrain import ProfileError, make_course
 
     check_sizes(args)
     try:
@@ -427,28 +426,37 @@ def viability_seeds(args: argparse.Namespace) -> list[int]:
     return seeds
 
 
+def _field_viability(args: argparse.Namespace, seeds: list[int]) -> int:
+    """``viability`` on a stone field: the field oracle."""
+    from collections import Counter
+
+    from footstep_opt.analysis.field_oracle import DEFAULT_BUDGET_S, run_field_viability
+
+    t0 = time.perf_counter()
+    budget = DEFAULT_BUDGET_S if args.budget is None else args.budget
+    res = run_field_viability(args.profile, seeds, args.out, args.workers, budget)
+    c = Counter(r.verdict for r in res)
+    print(
+        f"{args.profile}: {c['crossable']}/{len(res)} crossable, {c['not crossable']} not "
+        f"crossable (certified), {c['unknown']} unknown, in {time.perf_counter() - t0:.1f} s "
+        f"-> {Path(args.out) / 'viability.csv'}"
+    )
+    return 0
+
+
 MAX_FIELD_BUDGET_S = 86400.0
 """Largest ``viability --budget`` per field, s."""
 
 
 def cmd_viability(args: argparse.Namespace) -> int:
     from footstep_opt.analysis.viability import run_viability
+    from footstep_opt.stone_field import FieldCourse
+    from footstep_opt.terrain import make_course
 
     seeds = viability_seeds(args)
-    t0 = time.perf_counter()
-    res = run_viability(
-        args.profile, seeds, args.out, workers=args.workers, progress=True, budget_s=args.budget
-    )
-    if res and not hasattr(res[0], "viable_strict"):  # a stone field's verdicts
-        from collections import Counter
-
-        c = Counter(r.verdict for r in res)
-        print(
-            f"{args.profile}: {c['crossable']}/{len(res)} crossable, {c['not crossable']} not "
-            f"crossable (certified), {c['unknown']} unknown, in {time.perf_counter() - t0:.1f} s "
-            f"-> {Path(args.out) / 'viability.csv'}"
-        )
-        return 0
+    if isinstance(make_course(args.profile, seeds[0]), FieldCourse):
+        return _field_viability(args, seeds)
+    res = run_viability(args.profile, seeds, args.out, workers=args.workers, progress=True)
     n_v = sum(r.viable for r in res)
     n_s = sum(r.viable_strict for r in res)
     print(
