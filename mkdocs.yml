@@ -37,6 +37,7 @@ nav:
   - Courses: courses.md
   - Closed loops: loops.md
   - Recoverability of pushes: recovery.md
+  - Field oracle: field_oracle.md
   - Sweeps on a cluster: cluster.md
   - Design decisions: decisions.md
   - Results: results.md
