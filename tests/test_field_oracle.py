@@ -249,3 +249,21 @@ def test_dcm_certificates_prune_prefixes_no_plan_exists_for() -> None:
         prob = s._problem(regions, s._boxes(regions))
         plan, _ = V._solve_nlp(prob, P)
         assert not plan.ok
+
+
+def test_an_uncertified_branch_makes_a_negative_verdict_unknown(monkeypatch) -> None:
+    c = field_course("late gap", _lanes([1.8 + 0.3 * k for k in range(4)]), 3.6)
+    assert F.field_viability(c).verdict == F.NOT_CROSSABLE
+    original = F._Search.evaluate
+    calls = []
+
+    def evaluate(self, regions, parent):
+        calls.append(regions)
+        if len(calls) == 1:  # the approach: neither shown feasible nor proven infeasible
+            return "uncertified", None
+        return original(self, regions, parent)
+
+    monkeypatch.setattr(F._Search, "evaluate", evaluate)
+    r = F.field_viability(c)
+    assert r.verdict == F.UNKNOWN and not r.certified
+    assert r.uncertified == 1 and r.status == "uncertified branches: 1"
