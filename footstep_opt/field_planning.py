@@ -19,6 +19,7 @@ the region-choice instance (:class:`~footstep_opt.field_instance.FieldInstance`)
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -119,6 +120,12 @@ def field_instance(planner: Any, inp: PlannerInput, inst: ProblemInstance) -> Fi
         lo.append(np.array([c[1] - goal for c in cands]) + inst.u_des[k])
         hi.append(np.array([c[2] - goal for c in cands]) + inst.u_des[k])
         ids.append([c[0] for c in cands])
+    # the legs' reach on every step (the `field` stone mode applies it)
+    ylo = np.where(side > 0, MIN_LATERAL, -MAX_LATERAL)
+    yhi = np.where(side > 0, MAX_LATERAL, -MIN_LATERAL)
+    step_min = np.column_stack([np.full(N, REACH_L[0]), ylo])
+    step_max = np.column_stack([np.full(N, REACH_L[1]), yhi])
+    inst = replace(inst, u_step_min=step_min, u_step_max=step_max)
     return FieldInstance(inst, lo, hi, ids, anchor=anchor, side=side)
 
 

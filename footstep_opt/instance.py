@@ -7,6 +7,9 @@ The JSON schema is documented in docs/outputs.md (arrays have N rows)::
      "z_max": [[x, y]...], "sigma_min": s, "sigma_max": s,
      "alpha": [[a1, a2, a3, a4, a5]...], "beta": [...]}
 
+with optional keys ``"z_offset"``, ``"z_u_gain"``, and ``"u_step_min"``, ``"u_step_max"``
+(bounds on every step ``u^k`` itself, used by the ``field`` stone mode; default unbounded).
+
 All positions are in the current contact frame (world-aligned, origin at the stance foot),
 metres; ``u^k`` is the k-th touchdown relative to the stance foot of step k.
 """
@@ -73,6 +76,10 @@ class ProblemInstance:
         default 0: the ALIP map (10)). An identified robot model's prediction of what the
         current step adds from the planner call to touchdown beyond the ALIP
         (``footstep_opt.sim.calibration``); optional key ``"z_offset"`` in JSON.
+    u_step_min, u_step_max : (N, 2) arrays
+        Bounds on each step ``u^k`` (the touchdown relative to the previous one, m): the
+        legs' reach. Only the ``field`` stone mode applies them (default -/+inf; optional
+        JSON keys ``"u_step_min"``, ``"u_step_max"``).
     z_u_gain : (2,) array
         Gain ``g`` of the first step's map on its own step, per axis:
         ``z^1 = sigma^1 z^0 - (1 - g) u^1 + z_offset`` (default 0; optional JSON key
@@ -96,6 +103,8 @@ class ProblemInstance:
     meta: dict[str, Any] = field(default_factory=dict)
     z_offset: np.ndarray = field(default_factory=lambda: np.zeros(2))
     z_u_gain: np.ndarray = field(default_factory=lambda: np.zeros(2))
+    u_step_min: np.ndarray | None = None
+    u_step_max: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         self.validate()
@@ -125,6 +134,10 @@ class ProblemInstance:
             setattr(self, name, _array(name, getattr(self, name), shape))
         for name in ("z_min", "z_max"):
             setattr(self, name, _array(name, getattr(self, name), (N, 2), allow_inf=True))
+        for name, fill in (("u_step_min", -math.inf), ("u_step_max", math.inf)):
+            v = getattr(self, name)
+            v = np.full((N, 2), fill) if v is None else _array(name, v, (N, 2), allow_inf=True)
+            setattr(self, name, v)
         self.sigma_min = _scalar_or_steps("sigma_min", self.sigma_min, N)
         self.sigma_max = _scalar_or_steps("sigma_max", self.sigma_max, N)
         self.sigma_min_k = np.broadcast_to(self.sigma_min, (N,)).astype(float)
@@ -140,6 +153,7 @@ class ProblemInstance:
             )
         _ordered("u_min", "u_max", self.u_min, self.u_max)
         _ordered("z_min", "z_max", self.z_min, self.z_max)
+        _ordered("u_step_min", "u_step_max", self.u_step_min, self.u_step_max)
         if (self.alpha < 0).any() or (self.beta < 0).any():
             raise InstanceError("'alpha' and 'beta' must be non-negative")
 
@@ -160,6 +174,9 @@ class ProblemInstance:
             d["z_offset"] = lst(self.z_offset)
         if np.any(self.z_u_gain != 0.0):
             d["z_u_gain"] = lst(self.z_u_gain)
+        if np.isfinite(self.u_step_min).any() or np.isfinite(self.u_step_max).any():
+            d["u_step_min"] = lst(self.u_step_min)
+            d["u_step_max"] = lst(self.u_step_max)
         return d
 
     @classmethod
@@ -186,7 +203,8 @@ class ProblemInstance:
         missing = [k for k in required if k not in d]
         if missing:
             raise InstanceError(f"missing key(s): {', '.join(repr(k) for k in missing)}")
-        unknown = sorted(set(d) - set(required) - {"meta", "z_offset", "z_u_gain"})
+        optional = {"meta", "z_offset", "z_u_gain", "u_step_min", "u_step_max"}
+        unknown = sorted(set(d) - set(required) - optional)
         if unknown:
             raise InstanceError(f"unknown key(s): {', '.join(repr(k) for k in unknown)}")
         return cls(
@@ -207,6 +225,8 @@ class ProblemInstance:
             meta=dict(d.get("meta") or {}),
             z_offset=d.get("z_offset", [0.0, 0.0]),
             z_u_gain=d.get("z_u_gain", [0.0, 0.0]),
+            u_step_min=d.get("u_step_min"),
+            u_step_max=d.get("u_step_max"),
         )
 
     @classmethod

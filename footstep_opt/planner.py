@@ -365,6 +365,13 @@ class MPCPlanner:
         """Start an episode on ``course`` (clears plans and warm starts)."""
         self.course = course
         self._field = course if isinstance(course, FieldCourse) else None
+        # A stone field plans in the `field` stone mode (exact boxes and the legs' reach on
+        # every step); a course of stones in the options' mode.
+        mode = "field" if self._field is not None else self.options.stones
+        if self.backend.form.stones != mode:
+            self.backend = cached_backend(
+                self.backend_name, self.horizon, self.options.z_bounds, mode
+            )
         self._choice: tuple[int, list[int]] | None = None  # (step, stone ids) of the last plan
         self.backend.reset(full=True)
         self._targets = list(course.targets)
@@ -408,7 +415,7 @@ class MPCPlanner:
         # Desired steps (11).
         u_des = np.empty((N, 2))
         u_des[0] = centers[0] - inp.stance_world
-        if opt.stones == "exact" or self._last is None:
+        if opt.stones == "exact" or self._field is not None or self._last is None:
             u_des[1:] = centers[1:] - centers[:-1]
         else:
             prev_td = self._previous_touchdowns(inp)

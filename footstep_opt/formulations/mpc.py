@@ -28,6 +28,9 @@ Stone modes
 must lie in the k-th box placed at ``sum_{j<=k} u_des^j`` (so ``u_des`` must be the
 stone-to-stone increments); the position cost is on that cumulative position too. For
 k = 1 both modes coincide.
+``field``: ``exact``, and every step ``u^k`` within the instance's ``u_step_min`` /
+``u_step_max`` (the legs' reach from the previous foothold: stone fields, where the
+chosen stones need not be a step apart).
 """
 
 from __future__ import annotations
@@ -44,7 +47,7 @@ from footstep_opt.formulations.fastcall import FastFunction
 from footstep_opt.instance import ProblemInstance
 
 ZBounds = Literal["hard", "soft"]
-Stones = Literal["paper", "exact"]
+Stones = Literal["paper", "exact", "field"]
 
 SOFT_PENALTY_FACTOR = 10.0
 """Exact-penalty weight per metre of z-bound violation, relative to the largest z weight."""
@@ -99,11 +102,13 @@ class ParamLayout:
             ("scale", 1),
             ("z_offset", 2),
             ("z_u_gain", 2),
+            ("u_step_min", 2 * N),
+            ("u_step_max", 2 * N),
         ]
 
     @property
     def size(self) -> int:
-        return 21 * self.N + 8
+        return 25 * self.N + 8
 
     def slices(self) -> dict[str, slice]:
         out, i = {}, 0
@@ -134,6 +139,8 @@ class ParamLayout:
                 (rho, scale),
                 inst.z_offset,
                 inst.z_u_gain,
+                np.maximum(inst.u_step_min.ravel(), -1e10),
+                np.minimum(inst.u_step_max.ravel(), 1e10),
             )
         )
 
@@ -168,8 +175,8 @@ class MPCFormulation:
     def __init__(self, horizon: int, z_bounds: ZBounds = "hard", stones: Stones = "paper"):
         if z_bounds not in ("hard", "soft"):
             raise ValueError(f"z_bounds must be 'hard' or 'soft', got {z_bounds!r}")
-        if stones not in ("paper", "exact"):
-            raise ValueError(f"stones must be 'paper' or 'exact', got {stones!r}")
+        if stones not in ("paper", "exact", "field"):
+            raise ValueError(f"stones must be 'paper', 'exact' or 'field', got {stones!r}")
         if int(horizon) < 1:
             raise ValueError(f"horizon must be >= 1, got {horizon}")
         N = self.N = int(horizon)
@@ -207,6 +214,7 @@ class MPCFormulation:
         P.alpha, P.beta = pm("alpha", 5), pm("beta")
         P.rho, P.scale = p[sl["rho"]], p[sl["scale"]]
         P.z_off, P.z_ug = pm("z_offset"), pm("z_u_gain")
+        P.step_min, P.step_max = pm("u_step_min", 2), pm("u_step_max", 2)
         return P
 
     def _stone_positions(self, P: SimpleNamespace, u: list) -> tuple[list, list]:
@@ -282,7 +290,7 @@ class MPCFormulation:
         N, V, x, stones = self.N, self.vars, self.x, self.stones
         u_des, u_min, u_max, z_min, z_max = P.u_des, P.u_min, P.u_max, P.z_min, P.z_max
         g_lin, lbg, ubg = [], [], []
-        if stones == "exact":
+        if stones != "paper":
             for k in range(N):
                 off = pos_des[k] - u_des[k, :].T  # box of step k placed at cumulative target
                 g_lin.append(pos[k])
@@ -315,6 +323,9 @@ class MPCFormulation:
                 paper = stones == "paper"
                 lbx[V.u[k, d]] = u_min[k, d] if paper else -inf
                 ubx[V.u[k, d]] = u_max[k, d] if paper else inf
+                if stones == "field":  # the legs' reach on every step
+                    lbx[V.u[k, d]] = P.step_min[k, d]
+                    ubx[V.u[k, d]] = P.step_max[k, d]
                 if V.soft:
                     lbx[V.s[k, d]] = 0.0
                     ubx[V.s[k, d]] = inf

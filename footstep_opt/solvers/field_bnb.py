@@ -73,8 +73,8 @@ class FieldSearch:
     """
 
     def __init__(self, bnb: BranchAndBound, timing: str = "free"):
-        if bnb.form.stones != "exact":
-            raise ValueError("region choice needs exact stone mode (stones='exact')")
+        if bnb.form.stones == "paper":
+            raise ValueError("region choice needs the exact or field stone mode, not 'paper'")
         if timing not in TIMINGS:
             raise ValueError(f"timing: must be one of {TIMINGS}, got {timing!r}")
         self.bnb, self.timing = bnb, timing
