@@ -146,14 +146,27 @@ def field_search(backend: Any):
 
 def greedy_choice(finst: FieldInstance) -> list[int]:
     """The greedy baseline: step by step, the candidate nearest to the gait foothold
-    (:func:`candidates` orders them so) that the legs can reach from the one chosen before
-    (the nearest one when none can)."""
+    (:func:`candidates` orders them so) that the legs can reach from the footholds the
+    steps before can take (the nearest one when none can).
+
+    The footholds a step can take are propagated exactly for boxes: step k's set is its
+    chosen box intersected with step k-1's set plus the step bounds ``u_step_min`` /
+    ``u_step_max`` (per axis), so the chosen boxes always admit a plan of positions."""
+    base = finst.base
+    reach_lo, reach_hi = base.u_step_min, base.u_step_max
+    lo_prev = hi_prev = np.zeros(2)  # the stance foot, relative to itself
     choice: list[int] = []
-    for n in finst.counts:
-        pick = 0
+    for k, n in enumerate(finst.counts):
+        pick, box = 0, None
         for j in range(n):
-            if finst.compatible([[c] for c in choice] + [[j]]):
-                pick = j
+            blo, bhi = finst.world_boxes(k, [j])
+            lo = np.maximum(blo, lo_prev + reach_lo[k])
+            hi = np.minimum(bhi, hi_prev + reach_hi[k])
+            if np.all(lo <= hi):
+                pick, box = j, (lo, hi)
                 break
+        if box is None:  # none reachable: the nearest, and the positions start over
+            box = finst.world_boxes(k, [0])
         choice.append(pick)
+        lo_prev, hi_prev = box
     return choice
