@@ -1,16 +1,41 @@
 """Region choice with ``bnb``: one tree over the stones of every step and the timing.
 
 A node is a set of allowed candidates per step (:class:`~footstep_opt.field_instance.FieldInstance`)
-and a sigma box. Its bound is ``bnb``'s McCormick bound (after bound tightening) on the
-instance whose step boxes are the bounding boxes of the allowed candidates: that set holds
-every choice of the node, so the bound is valid for each of them. Once every step has one
-candidate the node is an ordinary ``bnb`` node (McCormick and Lagrangian bounds, sigma
-branching). Branching takes the stones first: the earliest step with more than one
-candidate is split into one child per candidate (in the order of the candidates' distance
-to the relaxed touchdown); then sigma, as ``bnb`` does. Every node also gives an
-incumbent: the fixed-sigma QP at the relaxed timing, on the candidates nearest to the
-relaxed touchdowns. Nodes whose boxes admit no step the legs can take are dropped
-(:meth:`FieldInstance.compatible`).
+and a sigma box; nodes whose sets hold no choice of stones the legs can take (consecutive
+candidates within the legs' reach, :func:`~footstep_opt.field_instance.step_possible`,
+checked exactly over the choices of the node) are dropped.
+
+Bounds (all valid lower bounds of every choice of the node over its sigma box):
+
+* **Lagrangian bound** (the one that closes the gap): for any multipliers ``lam`` of the
+  dynamics (14), ``f(x) + lam' g(x) + sum_k alpha_k (sigma_k - lo_k)(sigma_k - hi_k)``,
+  with ``alpha`` making each block ``{sigma^k, z^(k-1)}`` positive semidefinite
+  (``bnb``'s ``lagrangian_qp``), minimised over the node's sigma box and the linear rows (the
+  other variables unbounded: a larger set, so still a bound) is a convex QP whose value
+  is below the node's optimum. On a stone node the step boxes are the bounding boxes of
+  the allowed candidates (a set holding every choice of the node). It is taken with the
+  incumbent's multipliers, the multipliers of the choice's own local optimum (leaves) and
+  those of the fixed-sigma QP at the box centre (leaves); the largest counts.
+* ``bnb``'s McCormick bound (after bound tightening) where no Lagrangian bound is
+  available (a QP failure, or no incumbent yet at a stone node).
+
+The Lagrangian bound at a local optimum's multipliers is exact when that point is a
+stationary point of the reduced cost ``V(sigma)`` (the fixed-sigma QP's value) and the
+Lagrangian is convex there (``alpha = 0``, the usual case); a point a thousandth of a unit
+of gradient away from stationarity loses ``|grad V| * width`` instead, linearly in the box
+widths, and leaves the search splitting sigma for seconds (seen: 5000 nodes at a 1.5e-4
+gap). Every choice's local optimum is therefore polished to stationarity
+(:meth:`FieldSearch._stationary`: projected Newton steps on ``V(sigma)``, its gradient from
+the fixed-sigma QP's multipliers by the envelope theorem, its Hessian by finite
+differences), after the converged SQP.
+
+Branching takes the stones first: the earliest step with more than one candidate is split
+into one child per candidate (nearest to the relaxed touchdown first); a node of one
+candidate per step (a leaf) splits sigma, at the box centre, on the sigma with the
+largest bound error (``alpha_k w_k^2 + |dV/dsigma_k| w_k`` at the box centre). Incumbents:
+the previous plan's stones and the nearest candidates (index 0) before the root, then at
+every stone node the candidates nearest to the relaxed touchdowns, and every leaf's local
+optimum and box centre.
 
 The search is best-first and stops as ``bnb`` does: certified (``optimal``) when the
 incumbent is within ``max(atol, rtol |UB|)`` of the smallest open bound, else at the node or
@@ -34,17 +59,22 @@ import time
 from collections.abc import Sequence
 from dataclasses import replace
 
+import casadi as ca
 import numpy as np
 
-from footstep_opt.field_instance import FieldInstance
+from footstep_opt.field_instance import FieldInstance, step_possible
+from footstep_opt.formulations.fastcall import FastFunction
 from footstep_opt.instance import ProblemInstance
 from footstep_opt.solvers.base import RawResult, Solution
-from footstep_opt.solvers.bnb import IPOPT_POLISH_S, BranchAndBound
+from footstep_opt.solvers.bnb import MIN_SPLIT_WIDTH, BranchAndBound
 
 TIMINGS = ("free", "first", "fixed")
 
-MAX_IPOPT_POLISH = 3
-"""IPOPT polishes of improved incumbents per solve (each on its own choice of stones)."""
+NEWTON_ITERS = 6
+"""Newton steps on ``V(sigma)`` per polish of a choice's local optimum."""
+
+FD_STEP = 1e-6
+"""Finite-difference step of the Hessian of ``V(sigma)``, relative to ``max(1, |sigma|)``."""
 
 
 def timing_instance(inst: ProblemInstance, timing: str) -> ProblemInstance:
@@ -78,6 +108,18 @@ class FieldSearch:
         if timing not in TIMINGS:
             raise ValueError(f"timing: must be one of {TIMINGS}, got {timing!r}")
         self.bnb, self.timing = bnb, timing
+        F = bnb.form
+        lam = ca.SX.sym("lam", F.g_bil.shape[0])
+        lagr = F.f / F.scale + ca.dot(lam, F.g_bil)
+        # dV/dsigma of the fixed-sigma QP's value (scaled), by the envelope theorem
+        self._grad = FastFunction(
+            ca.Function("field_sigma_grad", [F.x, F.p, lam], [ca.gradient(lagr, F.x)[F.vars.sigma]])
+        )
+        sl = F.params.slices()
+        self._sl_umin, self._sl_umax = sl["u_min"], sl["u_max"]
+        self._xlo = np.full(F.n_x, -np.inf)
+        self._xhi = np.full(F.n_x, np.inf)
+        self.stats: dict = {}
 
     @property
     def name(self) -> str:
@@ -92,6 +134,8 @@ class FieldSearch:
         """Choose a candidate per step and the timing; the chosen instance's solution."""
         t0 = time.perf_counter()
         b = self.bnb
+        if not isinstance(finst, FieldInstance):
+            raise TypeError(f"a FieldInstance is needed, got {type(finst).__name__}")
         if finst.horizon != b.horizon:
             raise ValueError(f"instance horizon {finst.horizon} != backend horizon {b.horizon}")
         base = timing_instance(finst.base, self.timing)
@@ -110,8 +154,100 @@ class FieldSearch:
         if choice is not None:
             sol.info["choice"] = [int(j) for j in choice]
             sol.info["stones"] = [int(finst.ids[k][j]) for k, j in enumerate(choice)]
+        sol.info.update(self.stats)
         sol.solve_ms = (time.perf_counter() - t0) * 1e3
         return sol
+
+    # -- pieces -------------------------------------------------------------------------
+    def _lagrangian(self, p, lam, slo, shi):
+        """``(bound, alpha, x)`` of the Lagrangian bound (module docstring) with
+        multipliers ``lam`` on the sigma box ``[slo, shi]``; ``(None, None, None)`` when
+        the QP fails or no alpha convexifies it."""
+        b = self.bnb
+        tpl = b.lag_tpl
+        lo, hi = self._xlo.copy(), self._xhi.copy()
+        lo[b._sig], hi[b._sig] = slo, shi
+        P0, *_ = tpl._fast(lam, b._zero_alpha, lo, hi, p)
+        alpha = np.zeros(b.form.N)
+        v = P0.tolist()
+        for k, (ia, ib, ic, id_, ie, if_) in zip(
+            b._blk_sigma, tpl.meta["blocks"]["flat"], strict=True
+        ):
+            a, bb, d = v[ia], v[ib] if ib >= 0 else 0.0, v[id_]
+            c, e, s = v[ic] if ic >= 0 else 0.0, v[ie] if ie >= 0 else 0.0, v[if_]
+            det = a * d - bb * bb
+            if a <= 0 or det <= 0:
+                return None, None, None
+            need = (d * c * c - 2 * bb * c * e + a * e * e) / det - s
+            if need > 0:
+                alpha[k] = 0.5 * need * (1 + 1e-6) + 1e-12
+        P_nz, q, A_nz, l_, u_ = tpl.evaluate(lam, alpha, lo, hi, p)
+        res = b.lag_engine.solve(P_nz, q, A_nz, l_, u_)
+        self.stats["lagrangian_qps"] = self.stats.get("lagrangian_qps", 0) + 1
+        if res.status != "optimal":
+            return None, None, None
+        const = float(tpl.meta["const"](lam, alpha, lo, hi, p)[0][0])
+        return (res.obj + const) * b._scale, alpha, res.x
+
+    def _dV(self, p, x, lam) -> np.ndarray:
+        """Gradient of the fixed-sigma QP's (scaled) value in sigma at its solution."""
+        return self._grad(x, p, lam)[0].copy()
+
+    def _stationary(self, inst, p, cand, lo, hi, deadline):
+        """Projected Newton steps on ``V(sigma)`` from ``cand = (cost, x, lam)`` until its
+        projected gradient is negligible for the bound (module docstring); the best point
+        found as ``(cost, x, lam)``."""
+        b = self.bnb
+        s = np.clip(cand[1][b._sig], lo, hi)
+        cur = b._upper(inst, p, s)
+        if cur is None:
+            return cand
+        if cur[0] > cand[0]:
+            return cand
+        g = self._dV(p, cur[1], cur[2])
+        width = float(np.max(hi - lo)) if len(lo) else 0.0
+        for _ in range(NEWTON_ITERS):
+            gtol = 0.05 * b._tol(cur[0]) / (b._scale * max(width, 1e-9))
+            at_lo, at_hi = s <= lo + 1e-12, s >= hi - 1e-12
+            free = ~((at_lo & (g > 0)) | (at_hi & (g < 0)) | (hi - lo < 1e-12))
+            if not np.any(free) or float(np.max(np.abs(g[free]))) <= gtol:
+                break
+            if time.perf_counter() > deadline:
+                break
+            idx = np.flatnonzero(free)
+            H = np.zeros((len(idx), len(idx)))
+            ok = True
+            for c, k in enumerate(idx):
+                h = FD_STEP * max(1.0, abs(s[k]))
+                if s[k] + h > hi[k]:
+                    h = -h
+                e = s.copy()
+                e[k] += h
+                out = b.fixed.solve_at(p, e)
+                if out is None:
+                    ok = False
+                    break
+                H[:, c] = (self._dV(p, *out)[idx] - g[idx]) / h
+            if not ok:
+                break
+            H = 0.5 * (H + H.T)
+            w, Q = np.linalg.eigh(H)
+            w = np.maximum(np.abs(w), 1e-8 * max(1.0, float(np.max(np.abs(w)))))
+            d = np.zeros_like(s)
+            d[idx] = -(Q @ ((Q.T @ g[idx]) / w))
+            t, moved = 1.0, False
+            while t > 1e-3:
+                sn = np.clip(s + t * d, lo, hi)
+                up = b._upper(inst, p, sn)
+                if up is not None and up[0] <= cur[0] + 1e-13 * abs(cur[0]):
+                    gn = self._dV(p, up[1], up[2])
+                    s, cur, g, moved = sn, up, gn, True
+                    break
+                t *= 0.5
+            if not moved:
+                break
+        self.stats["newton_polishes"] = self.stats.get("newton_polishes", 0) + 1
+        return cur
 
     # -- the search ---------------------------------------------------------------------
     def _search(self, finst, warm_start, warm_choice, t0):
@@ -119,68 +255,69 @@ class FieldSearch:
         N = finst.horizon
         deadline = t0 + b.time_limit
         search_end = deadline - min(0.25 * b.time_limit, 0.03)
+        self.stats = {}
         base = finst.base
         lo0 = np.asarray(base.sigma_min_k, float).copy()
         hi0 = np.asarray(base.sigma_max_k, float).copy()
         pack = b.form.params.pack
         V = b.form.vars
+        comp = _Compatibility(finst)
+        p_all = pack(finst.relaxed([range(n) for n in finst.counts]))
+        b._prepare(base, p_all)
+        b._scale = float(p_all[b.form.params.slices()["scale"]][0])
+        b._count = b._failed = 0
+        sl_lo, sl_hi = self._sl_umin, self._sl_umax
         cache: dict[tuple, tuple[ProblemInstance, np.ndarray]] = {}
+
+        def p_masks(masks) -> np.ndarray:
+            p = p_all.copy()
+            lo = np.array([finst.lo[k][list(m)].min(axis=0) for k, m in enumerate(masks)])
+            hi = np.array([finst.hi[k][list(m)].max(axis=0) for k, m in enumerate(masks)])
+            p[sl_lo], p[sl_hi] = lo.ravel(), hi.ravel()
+            return p
 
         def leaf(choice: tuple) -> tuple[ProblemInstance, np.ndarray]:
             hit = cache.get(choice)
             if hit is None:
                 inst = finst.assign(choice)
-                hit = cache[choice] = (inst, pack(inst))
+                hit = cache[choice] = (inst, p_masks([[j] for j in choice]))
             return hit
 
-        # incumbent: cost, x, multipliers, choice
+        # incumbent: cost, x, multipliers, choice; loc: each choice's polished local optimum
         inc: list = [math.inf, None, None, None]
-        polishes = [0]
-        ipopt_done: set[tuple] = set()
+        loc: dict[tuple, tuple | None] = {}
 
-        def offer(cand, choice, polish=True):
+        def offer(cand, choice):
             if cand is None or cand[0] >= inc[0]:
                 return
-            gain = inc[0] - cand[0]
             inst_c, p_c = leaf(choice)
             inc[0], inc[1], inc[3] = cand[0], cand[1], choice
             inc[2] = cand[2] if len(cand) > 2 else b._lam_at(p_c, cand[1])
-            if (
-                polish
-                and b.polish
-                and polishes[0] < 8
-                and gain > b._tol(inc[0])
-                and time.perf_counter() < deadline
-            ):
-                polishes[0] += 1
-                offer(b._sqp(inst_c, p_c, inc[1]), choice, polish=False)
-                # The SQP can stall short of the local optimum (seen with soft bounds, 1 %
-                # above it); IPOPT from the incumbent ends on it, once per choice.
-                if (
-                    choice not in ipopt_done
-                    and len(ipopt_done) < MAX_IPOPT_POLISH
-                    and deadline - time.perf_counter() > IPOPT_POLISH_S
-                ):
-                    ipopt_done.add(choice)
-                    offer(b._ipopt(inst_c, inc[1]), choice, polish=False)
 
-        def best():
-            return inc
-
-        p_base = pack(finst.relaxed([range(n) for n in finst.counts]))
-        b._prepare(base, p_base)
-        b._scale = float(p_base[b.form.params.slices()["scale"]][0])
-        b._count = b._failed = 0
+        def local(choice, sigma):
+            """The choice's local optimum from ``sigma`` (once per choice), offered."""
+            if choice in loc:
+                return loc[choice]
+            inst_c, p_c = leaf(choice)
+            best = b._upper(inst_c, p_c, np.clip(sigma, lo0, hi0))
+            if best is None:
+                best = b._upper(inst_c, p_c, np.clip(base.sigma_des, lo0, hi0))
+            if best is not None and b.polish and time.perf_counter() < deadline:
+                sq = b._sqp(inst_c, p_c, best[1])
+                if sq is not None and sq[0] < best[0]:
+                    lam = b._lam_at(p_c, sq[1])
+                    if lam is not None:
+                        best = (sq[0], sq[1], lam)
+                best = self._stationary(inst_c, p_c, best, lo0, hi0, deadline)
+            loc[choice] = best
+            offer(best, choice)
+            return best
 
         def try_choice(choice, sigma):
             choice = tuple(int(j) for j in choice)
-            if not finst.compatible([[j] for j in choice]):
-                return
-            inst_c, p_c = leaf(choice)
-            offer(b._upper(inst_c, p_c, np.clip(sigma, lo0, hi0)), choice)
+            if comp.choice_ok(choice):
+                local(choice, sigma)
 
-        # Incumbents before the root: the previous plan's stones at its timing, and the
-        # nearest candidates (index 0) at the desired timing.
         s_warm = (
             warm_start[V.sigma]
             if warm_start is not None and np.all(np.isfinite(warm_start))
@@ -192,56 +329,111 @@ class FieldSearch:
                 try_choice(warm_choice, s_warm)
         try_choice([0] * N, s_warm)
 
-        def node(masks, lo, hi, parent_lb):
-            """``(lb, masks, lo, hi, kind, k, split)`` or None (pruned)."""
-            if not finst.compatible(masks):
+        pruned = [math.inf]
+
+        def prunable(lb):
+            if inc[1] is not None and inc[0] - lb <= b._tol(inc[0]):
+                pruned[0] = min(pruned[0], lb)
+                return True
+            return False
+
+        def stone_node(masks, parent_lb):
+            if not comp.any_ok(masks):
                 return None
-            if all(len(m) == 1 for m in masks):
-                choice = tuple(m[0] for m in masks)
-                inst_c, p_c = leaf(choice)
-                got = b._node(inst_c, p_c, lo, hi, parent_lb, lambda c: offer(c, choice), best)
-                if got is None:
-                    return None
-                lb, lo2, hi2, k, s = got
-                return lb, masks, lo2, hi2, "sigma", k, s
-            inst_r = finst.relaxed(masks)
-            p_r = pack(inst_r)
-            st, mc_lb, xr, _w, box = b._relax(inst_r, p_r, lo, hi, inc[0])
+            p_r = p_masks(masks)
             b._count += 1
+            lb, xr = parent_lb, None
+            if inc[2] is not None:
+                got, _al, _x = self._lagrangian(p_r, inc[2], lo0, hi0)
+                if got is not None:
+                    lb = max(lb, got)
+                    if prunable(lb):
+                        return None
+            st, mc_lb, x, _w, _box = b._relax(base, p_r, lo0, hi0, inc[0])
             if st == "infeasible":
                 return None
-            k_split = next(k for k, m in enumerate(masks) if len(m) > 1)
             if st != "optimal":
                 b._failed += 1
-                return parent_lb, masks, lo, hi, "stone", k_split, None
-            lo2 = np.maximum(lo, box[0][b._sig])
-            hi2 = np.minimum(hi, box[1][b._sig])
-            td = np.cumsum(xr[V.u], axis=0)
-            choice = tuple(finst.nearest(k, m, td[k]) for k, m in enumerate(masks))
-            sig = np.clip(xr[b._sig], lo2, hi2)
-            try_choice(choice, sig)
-            order = sorted(
-                masks[k_split],
-                key=lambda j: _box_dist(finst, k_split, j, td[k_split]),
-            )
-            return max(parent_lb, mc_lb), masks, lo2, hi2, "stone", k_split, tuple(order)
+            else:
+                lb, xr = max(lb, mc_lb), x
+            if prunable(lb):
+                return None
+            k_split = next(k for k, m in enumerate(masks) if len(m) > 1)
+            order = tuple(masks[k_split])
+            if xr is not None:
+                td = np.cumsum(xr[V.u], axis=0)
+                near = tuple(finst.nearest(k, m, td[k]) for k, m in enumerate(masks))
+                try_choice(near, np.clip(xr[b._sig], lo0, hi0))
+                order = tuple(
+                    sorted(masks[k_split], key=lambda j: _box_dist(finst, k_split, j, td[k_split]))
+                )
+            if prunable(lb):
+                return None
+            return lb, masks, lo0, hi0, "stone", k_split, order
+
+        def leaf_node(masks, lo, hi, parent_lb):
+            choice = tuple(m[0] for m in masks)
+            if not comp.choice_ok(choice):
+                return None
+            inst_c, p_c = leaf(choice)
+            b._count += 1
+            lb = parent_lb
+            if inc[2] is not None:
+                got, _al, _ = self._lagrangian(p_c, inc[2], lo, hi)
+                if got is not None:
+                    lb = max(lb, got)
+            if prunable(lb):
+                return None
+            mine = local(choice, 0.5 * (lo + hi))
+            if mine is not None and mine[2] is not None:
+                got, _al, _ = self._lagrangian(p_c, mine[2], lo, hi)
+                if got is not None:
+                    lb = max(lb, got)
+            if prunable(lb):
+                return None
+            # bnb's node (McCormick after tightening, the fixed-sigma QP at the relaxed
+            # sigma, the Lagrangian bounds on the tightened box with that point's and the
+            # choice's own polished multipliers) for what the cheap bounds left
+            own = [inc[0], inc[1], mine[2] if mine is not None else inc[2]]
+            got = b._node(inst_c, p_c, lo, hi, lb, lambda c: offer(c, choice), lambda: own)
+            b._count -= 1
+            if got is None:
+                return None
+            lb2, lo2, hi2, k, s = got
+            lb2 = max(lb, lb2)
+            if prunable(lb2):
+                return None
+            if not np.any(hi2 - lo2 >= MIN_SPLIT_WIDTH):
+                return lb2, masks, lo2, hi2, "stuck", -1, None
+            return lb2, masks, lo2, hi2, "sigma", k, s
+
+        def node(masks, lo, hi, parent_lb):
+            if all(len(m) == 1 for m in masks):
+                return leaf_node(masks, lo, hi, parent_lb)
+            return stone_node(masks, parent_lb)
 
         masks0 = tuple(tuple(range(n)) for n in finst.counts)
         heap: list = []
         counter = 0
+        stuck_lb = math.inf
         root = node(masks0, lo0, hi0, -math.inf)
         if root is not None:
             heap.append((root[0], counter, root))
-        pruned_lb = math.inf
         while heap:
             if inc[1] is not None and inc[0] - heap[0][0] <= b._tol(inc[0]):
                 break
             if b._count >= b.max_nodes or time.perf_counter() > search_end:
                 break
             _, _, (nlb, masks, lo, hi, kind, k, s) = heapq.heappop(heap)
+            if inc[1] is not None and inc[0] - nlb <= b._tol(inc[0]):
+                pruned[0] = min(pruned[0], nlb)
+                continue
+            if kind == "stuck":
+                stuck_lb = min(stuck_lb, nlb)
+                continue
             children = []
             if kind == "stone":
-                for j in s if s is not None else masks[k]:
+                for j in s:
                     m2 = list(masks)
                     m2[k] = (j,)
                     children.append((tuple(m2), lo, hi))
@@ -257,12 +449,10 @@ class FieldSearch:
                 child = node(m2, clo, chi, nlb)
                 if child is None:
                     continue
-                if inc[1] is not None and inc[0] - child[0] <= b._tol(inc[0]):
-                    pruned_lb = min(pruned_lb, child[0])
-                    continue
                 counter += 1
                 heapq.heappush(heap, (child[0], counter, child))
         nodes = b._count
+        self.stats["choices_solved"] = len(loc)
         limit = "node_limit" if nodes >= b.max_nodes else "time_limit"
         if inc[1] is None:
             info = {"nodes": nodes}
@@ -272,13 +462,42 @@ class FieldSearch:
                 return RawResult("infeasible", iterations=nodes, info=info), None
             info["error"] = f"the relaxation QP failed at {b._failed} of {nodes} nodes"
             return RawResult("failed", iterations=nodes, info=info), None
-        choice = inc[3]
-        if b.polish and deadline - time.perf_counter() > 0.002:
-            inst_c, p_c = leaf(choice)
-            offer(b._sqp(inst_c, p_c, inc[1]), choice, polish=False)
-        lower = min(pruned_lb, heap[0][0] if heap else math.inf, inc[0])
+        lower = min(pruned[0], stuck_lb, heap[0][0] if heap else math.inf, inc[0])
         raw = b._result(inc[0], inc[1], lower, nodes, t0, limit, failed=b._failed)
         return raw, inc[3]
+
+
+class _Compatibility:
+    """Which choices of stones are steps the legs can take: the pairwise
+    :func:`~footstep_opt.field_instance.step_possible` of consecutive candidates (and of the
+    stance foot and step 1's), and whether a node's candidate sets hold such a choice."""
+
+    def __init__(self, finst: FieldInstance):
+        N = finst.horizon
+        boxes = [[finst.world_boxes(k, [j]) for j in range(finst.counts[k])] for k in range(N)]
+        z = np.zeros(2)
+        self.first = [step_possible(z, z, lo, hi, float(finst.side[0])) for lo, hi in boxes[0]]
+        self.pair = [
+            [
+                [step_possible(a[0], a[1], c[0], c[1], float(finst.side[k])) for c in boxes[k]]
+                for a in boxes[k - 1]
+            ]
+            for k in range(1, N)
+        ]
+
+    def choice_ok(self, choice: Sequence[int]) -> bool:
+        if not self.first[choice[0]]:
+            return False
+        return all(self.pair[k - 1][choice[k - 1]][choice[k]] for k in range(1, len(choice)))
+
+    def any_ok(self, masks: Sequence[Sequence[int]]) -> bool:
+        reach = {j for j in masks[0] if self.first[j]}
+        for k in range(1, len(masks)):
+            if not reach:
+                return False
+            tab = self.pair[k - 1]
+            reach = {j for j in masks[k] if any(tab[i][j] for i in reach)}
+        return bool(reach)
 
 
 def _box_dist(finst: FieldInstance, k: int, j: int, p: np.ndarray) -> float:
