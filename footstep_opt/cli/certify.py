@@ -32,6 +32,16 @@ def _add_certify(sub: argparse._SubParsersAction) -> None:
         help="instead of random instances: the planner calls of ROM episodes of PROFILE, "
         "seeds A..B-1 (their planner's z-bound and stone modes)",
     )
+    p.add_argument(
+        "--fields",
+        action="store_true",
+        help="instead: the region-choice search (FieldSearch) on random stone-field instances "
+        "(footstep_opt.experiments.field_instances), with SCIP and Gurobi beside it",
+    )
+    p.add_argument(
+        "--gurobi-instances", type=int, default=20, help="--fields: Gurobi's instances, 0 skips"
+    )
+    p.add_argument("--gurobi-time-limit", type=float, default=10.0)
     p.add_argument("--episode-backend", default="ipopt", help="backend that drives the episodes")
     p.add_argument("--out", required=True, help="output directory (certify.json, .txt, .csv)")
     p.set_defaults(func=cmd_certify)
@@ -74,6 +84,8 @@ def cmd_certify(args: argparse.Namespace) -> int:
     )
 
     episodes = check_certify(args)
+    if args.fields:
+        return _cmd_fields(args)
     insts, zb, st, starts = None, args.z_bounds, args.stones, None
     if episodes is not None:
         prof, seeds = episodes
@@ -117,6 +129,41 @@ def cmd_certify(args: argparse.Namespace) -> int:
         )
     path = write_certify(doc, rows, args.out)
     print(format_report(doc))
+    print(f"-> {path}")
+    return 0
+
+
+def _cmd_fields(args: argparse.Namespace) -> int:
+    import json
+    from pathlib import Path
+
+    from footstep_opt.experiments.certify_fields import format_fields, run_certify_fields
+
+    if args.episodes:
+        raise UserError("--fields: not with --episodes")
+    for name in ("scip_instances", "gurobi_instances"):
+        if getattr(args, name) < 0:
+            raise UserError(f"--{name.replace('_', '-')}: must be >= 0")
+    doc, rows = run_certify_fields(
+        args.instances,
+        args.seed,
+        time_limit=args.time_limit,
+        scip_instances=args.scip_instances,
+        gurobi_instances=args.gurobi_instances,
+        scip_time_limit=args.scip_time_limit,
+        gurobi_time_limit=args.gurobi_time_limit,
+        progress=sys.stderr.isatty(),
+    )
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / "certify.json"
+    path.write_text(json.dumps(doc, indent=2))
+    text = format_fields(doc)
+    (out / "certify.txt").write_text(text + "\n")
+    from footstep_opt.experiments.certify import write_rows
+
+    write_rows(rows, out / "instances.csv")
+    print(text)
     print(f"-> {path}")
     return 0
 

@@ -370,11 +370,16 @@ def write_certify(doc: dict[str, Any], rows: list[dict[str, Any]], out_dir: str 
     path = out / "certify.json"
     path.write_text(json.dumps(doc, indent=2))
     (out / "certify.txt").write_text(format_report(doc) + "\n")
+    write_rows(rows, out / "instances.csv")
+    return path
+
+
+def write_rows(rows: list[dict[str, Any]], path: str | Path) -> None:
+    """One CSV row per instance (the union of the rows' keys; booleans 0/1)."""
     keys: list[str] = []
     for r in rows:
         keys += [k for k in r if k not in keys]
-    with open(out / "instances.csv", "w", newline="") as fh:
+    with open(path, "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=keys)
         w.writeheader()
         w.writerows(map(csv_cells, rows))  # booleans 0/1, as every CSV of the project
-    return path

@@ -64,7 +64,8 @@ def _bnd(v: float) -> float | None:
 
 def _moved(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Where two bound vectors differ (infinite entries equal to themselves)."""
-    same = (a == b) | (np.isfinite(a) & np.isfinite(b) & (np.abs(a - b) <= 1e-12))
+    with np.errstate(invalid="ignore"):
+        same = (a == b) | (np.isfinite(a) & np.isfinite(b) & (np.abs(a - b) <= 1e-12))
     return ~same
 
 
