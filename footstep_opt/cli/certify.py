@@ -141,9 +141,6 @@ def _cmd_fields(args: argparse.Namespace) -> int:
 
     if args.episodes:
         raise UserError("--fields: not with --episodes")
-    for name in ("scip_instances", "gurobi_instances"):
-        if getattr(args, name) < 0:
-            raise UserError(f"--{name.replace('_', '-')}: must be >= 0")
     doc, rows = run_certify_fields(
         args.instances,
         args.seed,

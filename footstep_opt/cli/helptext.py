@@ -62,6 +62,9 @@ HELP: dict[str, str] = {
     "--horizon": f"MPC horizon N (steps of preview), 1..{L.MAX_HORIZON}",
     "--scaling-instances": f"instances per N of the time-vs-N table, 1..{L.MAX_INSTANCES}",
     "--scip-time-limit": f"SCIP time limit per instance, s (at most {L.MAX_TIME_LIMIT_S:g})",
+    "--gurobi-time-limit": (
+        f"--fields: Gurobi's time limit per instance, s (at most {L.MAX_TIME_LIMIT_S:g})"
+    ),
     "--sim": "closed loop: reduced-order ALIP (`rom`) or MuJoCo Digit (`mujoco`)",
     "--planner": "`mpc` (the N-step ALIP-MPC) or `qp` (the one-step ALIP-QP baseline)",
     "--backend": "MPC backend (see Backends)",

@@ -157,6 +157,7 @@ def check_sizes(args: argparse.Namespace) -> None:
         "instances": (1, MAX_INSTANCES),
         "scaling_instances": (1, MAX_INSTANCES),
         "scip_instances": (0, MAX_INSTANCES),
+        "gurobi_instances": (0, MAX_INSTANCES),
         "horizon": (1, MAX_HORIZON),
         "seed": (0, MAX_SEED),
     }
@@ -164,7 +165,7 @@ def check_sizes(args: argparse.Namespace) -> None:
         v = getattr(args, name, None)
         if v is not None and not lo <= v <= hi:
             raise UserError(f"--{name.replace('_', '-')}: must be in {lo}..{hi}, got {v}")
-    for name in ("time_limit", "scip_time_limit"):
+    for name in ("time_limit", "scip_time_limit", "gurobi_time_limit"):
         v = getattr(args, name, None)
         if v is not None and not (math.isfinite(v) and 0 < v <= MAX_TIME_LIMIT_S):
             raise UserError(

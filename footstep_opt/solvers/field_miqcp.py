@@ -52,9 +52,10 @@ docs/backends.md)."""
 SOLVERS = ("scip", "gurobi")
 INF_BOUND = 1e9
 
-GUROBI_STATUS = {2: "optimal", 3: "infeasible", 8: "node_limit", 9: "time_limit"}
-"""Gurobi's status codes (OPTIMAL, INFEASIBLE, NODE_LIMIT, TIME_LIMIT) to ours; any other
-is ``"failed"``."""
+GUROBI_STATUS = {2: "optimal", 3: "infeasible", 4: "infeasible", 8: "node_limit", 9: "time_limit"}
+"""Gurobi's status codes (OPTIMAL, INFEASIBLE, INF_OR_UNBD, NODE_LIMIT, TIME_LIMIT) to ours
+(INF_OR_UNBD is infeasible here: the cost (13) is bounded below by 0); any other is
+``"failed"``."""
 
 
 def _bnd(v: float) -> float | None:
