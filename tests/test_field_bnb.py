@@ -24,7 +24,7 @@ def _tol(c):
 
 @pytest.fixture(scope="module")
 def bnb():
-    return make_backend("bnb", 4, "soft", "exact", time_limit=5.0)
+    return make_backend("bnb", 4, "soft", "field", time_limit=5.0)
 
 
 def test_random_field_instance_is_seeded_and_planner_built():
@@ -91,12 +91,12 @@ def test_baselines_never_beat_the_joint_optimum(bnb, seed):
 
 def test_statuses_at_the_limits():
     f = random_field_instance(SEEDS[0])
-    b = make_backend("bnb", 4, "soft", "exact", time_limit=5.0, max_nodes=1)
+    b = make_backend("bnb", 4, "soft", "field", time_limit=5.0, max_nodes=1)
     s = FieldSearch(b).solve(f)
     assert s.status in ("node_limit", "optimal")
     if s.status == "node_limit":
         assert s.ok and s.gap is not None and s.gap > 0
-    b2 = make_backend("bnb", 4, "soft", "exact", time_limit=1e-4)
+    b2 = make_backend("bnb", 4, "soft", "field", time_limit=1e-4)
     s2 = FieldSearch(b2).solve(random_field_instance(3))
     assert s2.status in ("time_limit", "optimal")
     assert s2.status != "time_limit" or s2.gap is None or s2.gap >= 0
@@ -104,14 +104,14 @@ def test_statuses_at_the_limits():
 
 def test_bad_input_raises(bnb):
     f = random_field_instance(SEEDS[0])
-    b3 = make_backend("bnb", 3, "soft", "exact")
+    b3 = make_backend("bnb", 3, "soft", "field")
     with pytest.raises(ValueError, match="horizon"):
         FieldSearch(b3).solve(f)
     with pytest.raises(ValueError, match="at least one candidate"):
         FieldInstance(f.base, [np.zeros((0, 2))] * 4, [np.zeros((0, 2))] * 4, [[]] * 4)
     with pytest.raises(ValueError, match="each of its 4 steps"):
         FieldInstance(f.base, f.lo[:3], f.hi[:3], f.ids[:3])
-    with pytest.raises(ValueError, match="exact stone mode"):
+    with pytest.raises(ValueError, match="exact or field stone mode"):
         FieldSearch(make_backend("bnb", 4, "soft", "paper"))
     with pytest.raises(ValueError, match="timing"):
         FieldSearch(bnb, "late")

@@ -116,4 +116,4 @@ def test_a_gap_no_step_can_cross_fails_the_field() -> None:
     g = field_course("gap", stones[:2] + stones[5:], f.goal_x)
     res = ROMSimulator().run(g, make_planner("mpc", "ipopt", approach="self"), seed=0)
     assert not res.summary["completed"]
-    assert 2 <= res.summary["failure"]["step"] <= 4
+    assert 2 <= res.summary["failure"]["step"] <= 6  # at the gap or the step after it

@@ -88,7 +88,7 @@ def run_certify_fields(
         insts = [random_field_instance(seed + i) for i in range(instances)]
     n = len(insts)
     N = insts[0].horizon
-    b = make_backend("bnb", N, "soft", "exact", time_limit=time_limit)
+    b = make_backend("bnb", N, "soft", "field", time_limit=time_limit)
     joint = FieldSearch(b, "free")
     fixed = FieldSearch(b, "fixed")
     first = FieldSearch(b, "first")

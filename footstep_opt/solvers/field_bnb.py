@@ -251,208 +251,233 @@ class FieldSearch:
 
     # -- the search ---------------------------------------------------------------------
     def _search(self, finst, warm_start, warm_choice, t0):
-        b = self.bnb
-        N = finst.horizon
-        deadline = t0 + b.time_limit
-        search_end = deadline - min(0.25 * b.time_limit, 0.03)
-        self.stats = {}
-        base = finst.base
-        lo0 = np.asarray(base.sigma_min_k, float).copy()
-        hi0 = np.asarray(base.sigma_max_k, float).copy()
-        pack = b.form.params.pack
-        V = b.form.vars
-        comp = _Compatibility(finst)
-        p_all = pack(finst.relaxed([range(n) for n in finst.counts]))
-        b._prepare(base, p_all)
-        b._scale = float(p_all[b.form.params.slices()["scale"]][0])
+        tree = _FieldTree(self, finst, warm_start, warm_choice, t0)
+        out = tree.run()
+        self.stats = tree.stats
+        return out
+
+
+class _FieldTree:
+    """One region-choice search (the state :meth:`FieldSearch.solve` keeps per call)."""
+
+    def __init__(self, search: FieldSearch, finst, warm_start, warm_choice, t0):
+        self.search = search
+        b = self.b = search.bnb
+        self.finst = finst
+        self.t0 = t0
+        self.deadline = t0 + b.time_limit
+        self.search_end = self.deadline - min(0.25 * b.time_limit, 0.03)
+        self.stats: dict = {}
+        base = self.base = finst.base
+        self.lo0 = np.asarray(base.sigma_min_k, float).copy()
+        self.hi0 = np.asarray(base.sigma_max_k, float).copy()
+        self.V = b.form.vars
+        self.comp = _Compatibility(finst)
+        self.p_all = b.form.params.pack(finst.relaxed([range(n) for n in finst.counts]))
+        b._prepare(base, self.p_all)
+        b._scale = float(self.p_all[b.form.params.slices()["scale"]][0])
         b._count = b._failed = 0
-        sl_lo, sl_hi = self._sl_umin, self._sl_umax
-        cache: dict[tuple, tuple[ProblemInstance, np.ndarray]] = {}
-
-        def p_masks(masks) -> np.ndarray:
-            p = p_all.copy()
-            lo = np.array([finst.lo[k][list(m)].min(axis=0) for k, m in enumerate(masks)])
-            hi = np.array([finst.hi[k][list(m)].max(axis=0) for k, m in enumerate(masks)])
-            p[sl_lo], p[sl_hi] = lo.ravel(), hi.ravel()
-            return p
-
-        def leaf(choice: tuple) -> tuple[ProblemInstance, np.ndarray]:
-            hit = cache.get(choice)
-            if hit is None:
-                inst = finst.assign(choice)
-                hit = cache[choice] = (inst, p_masks([[j] for j in choice]))
-            return hit
-
+        self.cache: dict[tuple, tuple[ProblemInstance, np.ndarray]] = {}
         # incumbent: cost, x, multipliers, choice; loc: each choice's polished local optimum
-        inc: list = [math.inf, None, None, None]
-        loc: dict[tuple, tuple | None] = {}
-
-        def offer(cand, choice):
-            if cand is None or cand[0] >= inc[0]:
-                return
-            inst_c, p_c = leaf(choice)
-            inc[0], inc[1], inc[3] = cand[0], cand[1], choice
-            inc[2] = cand[2] if len(cand) > 2 else b._lam_at(p_c, cand[1])
-
-        def local(choice, sigma):
-            """The choice's local optimum from ``sigma`` (once per choice), offered."""
-            if choice in loc:
-                return loc[choice]
-            inst_c, p_c = leaf(choice)
-            best = b._upper(inst_c, p_c, np.clip(sigma, lo0, hi0))
-            if best is None:
-                best = b._upper(inst_c, p_c, np.clip(base.sigma_des, lo0, hi0))
-            if best is not None and b.polish and time.perf_counter() < deadline:
-                sq = b._sqp(inst_c, p_c, best[1])
-                if sq is not None and sq[0] < best[0]:
-                    lam = b._lam_at(p_c, sq[1])
-                    if lam is not None:
-                        best = (sq[0], sq[1], lam)
-                best = self._stationary(inst_c, p_c, best, lo0, hi0, deadline)
-            loc[choice] = best
-            offer(best, choice)
-            return best
-
-        def try_choice(choice, sigma):
-            choice = tuple(int(j) for j in choice)
-            if comp.choice_ok(choice):
-                local(choice, sigma)
-
+        self.inc: list = [math.inf, None, None, None]
+        self.loc: dict[tuple, tuple | None] = {}
+        self.pruned = math.inf
+        N = finst.horizon
         s_warm = (
-            warm_start[V.sigma]
+            warm_start[self.V.sigma]
             if warm_start is not None and np.all(np.isfinite(warm_start))
             else np.asarray(base.sigma_des, float)
         )
         if warm_choice is not None and len(warm_choice) == N:
             ok = all(0 <= int(j) < n for j, n in zip(warm_choice, finst.counts, strict=True))
             if ok:
-                try_choice(warm_choice, s_warm)
-        try_choice([0] * N, s_warm)
+                self.try_choice(warm_choice, s_warm)
+        self.try_choice([0] * N, s_warm)
 
-        pruned = [math.inf]
+    # -- pieces -------------------------------------------------------------------------
+    def p_masks(self, masks) -> np.ndarray:
+        finst = self.finst
+        p = self.p_all.copy()
+        lo = np.array([finst.lo[k][list(m)].min(axis=0) for k, m in enumerate(masks)])
+        hi = np.array([finst.hi[k][list(m)].max(axis=0) for k, m in enumerate(masks)])
+        p[self.search._sl_umin], p[self.search._sl_umax] = lo.ravel(), hi.ravel()
+        return p
 
-        def prunable(lb):
-            if inc[1] is not None and inc[0] - lb <= b._tol(inc[0]):
-                pruned[0] = min(pruned[0], lb)
-                return True
-            return False
+    def leaf(self, choice: tuple) -> tuple[ProblemInstance, np.ndarray]:
+        hit = self.cache.get(choice)
+        if hit is None:
+            inst = self.finst.assign(choice)
+            hit = self.cache[choice] = (inst, self.p_masks([[j] for j in choice]))
+        return hit
 
-        def stone_node(masks, parent_lb):
-            if not comp.any_ok(masks):
-                return None
-            p_r = p_masks(masks)
-            b._count += 1
-            lb, xr = parent_lb, None
-            if inc[2] is not None:
-                got, _al, _x = self._lagrangian(p_r, inc[2], lo0, hi0)
-                if got is not None:
-                    lb = max(lb, got)
-                    if prunable(lb):
-                        return None
-            st, mc_lb, x, _w, _box = b._relax(base, p_r, lo0, hi0, inc[0])
-            if st == "infeasible":
-                return None
-            if st != "optimal":
-                b._failed += 1
-            else:
-                lb, xr = max(lb, mc_lb), x
-            if prunable(lb):
-                return None
-            k_split = next(k for k, m in enumerate(masks) if len(m) > 1)
-            order = tuple(masks[k_split])
-            if xr is not None:
-                td = np.cumsum(xr[V.u], axis=0)
-                near = tuple(finst.nearest(k, m, td[k]) for k, m in enumerate(masks))
-                try_choice(near, np.clip(xr[b._sig], lo0, hi0))
-                order = tuple(
-                    sorted(masks[k_split], key=lambda j: _box_dist(finst, k_split, j, td[k_split]))
-                )
-            if prunable(lb):
-                return None
-            return lb, masks, lo0, hi0, "stone", k_split, order
+    def offer(self, cand, choice) -> None:
+        inc = self.inc
+        if cand is None or cand[0] >= inc[0]:
+            return
+        _inst_c, p_c = self.leaf(choice)
+        inc[0], inc[1], inc[3] = cand[0], cand[1], choice
+        inc[2] = cand[2] if len(cand) > 2 else self.b._lam_at(p_c, cand[1])
 
-        def leaf_node(masks, lo, hi, parent_lb):
-            choice = tuple(m[0] for m in masks)
-            if not comp.choice_ok(choice):
-                return None
-            inst_c, p_c = leaf(choice)
-            b._count += 1
-            lb = parent_lb
-            if inc[2] is not None:
-                got, _al, _ = self._lagrangian(p_c, inc[2], lo, hi)
-                if got is not None:
-                    lb = max(lb, got)
-            if prunable(lb):
-                return None
-            mine = local(choice, 0.5 * (lo + hi))
-            if mine is not None and mine[2] is not None:
-                got, _al, _ = self._lagrangian(p_c, mine[2], lo, hi)
-                if got is not None:
-                    lb = max(lb, got)
-            if prunable(lb):
-                return None
-            # bnb's node (McCormick after tightening, the fixed-sigma QP at the relaxed
-            # sigma, the Lagrangian bounds on the tightened box with that point's and the
-            # choice's own polished multipliers) for what the cheap bounds left
-            own = [inc[0], inc[1], mine[2] if mine is not None else inc[2]]
-            got = b._node(inst_c, p_c, lo, hi, lb, lambda c: offer(c, choice), lambda: own)
-            b._count -= 1
-            if got is None:
-                return None
-            lb2, lo2, hi2, k, s = got
-            lb2 = max(lb, lb2)
-            if prunable(lb2):
-                return None
-            if not np.any(hi2 - lo2 >= MIN_SPLIT_WIDTH):
-                return lb2, masks, lo2, hi2, "stuck", -1, None
-            return lb2, masks, lo2, hi2, "sigma", k, s
+    def local(self, choice, sigma):
+        """The choice's local optimum from ``sigma`` (once per choice), offered."""
+        if choice in self.loc:
+            return self.loc[choice]
+        b, lo0, hi0 = self.b, self.lo0, self.hi0
+        inst_c, p_c = self.leaf(choice)
+        best = b._upper(inst_c, p_c, np.clip(sigma, lo0, hi0))
+        if best is None:
+            best = b._upper(inst_c, p_c, np.clip(self.base.sigma_des, lo0, hi0))
+        if best is not None and b.polish and time.perf_counter() < self.deadline:
+            sq = b._sqp(inst_c, p_c, best[1])
+            if sq is not None and sq[0] < best[0]:
+                lam = b._lam_at(p_c, sq[1])
+                if lam is not None:
+                    best = (sq[0], sq[1], lam)
+            best = self.search._stationary(inst_c, p_c, best, lo0, hi0, self.deadline)
+        self.loc[choice] = best
+        self.offer(best, choice)
+        return best
 
-        def node(masks, lo, hi, parent_lb):
-            if all(len(m) == 1 for m in masks):
-                return leaf_node(masks, lo, hi, parent_lb)
-            return stone_node(masks, parent_lb)
+    def try_choice(self, choice, sigma) -> None:
+        choice = tuple(int(j) for j in choice)
+        if self.comp.choice_ok(choice):
+            self.local(choice, sigma)
 
-        masks0 = tuple(tuple(range(n)) for n in finst.counts)
+    def prunable(self, lb) -> bool:
+        inc = self.inc
+        if inc[1] is not None and inc[0] - lb <= self.b._tol(inc[0]):
+            self.pruned = min(self.pruned, lb)
+            return True
+        return False
+
+    # -- nodes --------------------------------------------------------------------------
+    def stone_node(self, masks, parent_lb):
+        b, finst, inc, V = self.b, self.finst, self.inc, self.V
+        lo0, hi0 = self.lo0, self.hi0
+        if not self.comp.any_ok(masks):
+            return None
+        p_r = self.p_masks(masks)
+        b._count += 1
+        lb, xr = parent_lb, None
+        if inc[2] is not None:
+            got, _al, _x = self.search._lagrangian(p_r, inc[2], lo0, hi0)
+            if got is not None:
+                lb = max(lb, got)
+                if self.prunable(lb):
+                    return None
+        st, mc_lb, x, _w, _box = b._relax(self.base, p_r, lo0, hi0, inc[0])
+        if st == "infeasible":
+            return None
+        if st != "optimal":
+            b._failed += 1
+        else:
+            lb, xr = max(lb, mc_lb), x
+        if self.prunable(lb):
+            return None
+        k_split = next(k for k, m in enumerate(masks) if len(m) > 1)
+        order = tuple(masks[k_split])
+        if xr is not None:
+            td = np.cumsum(xr[V.u], axis=0)
+            near = tuple(finst.nearest(k, m, td[k]) for k, m in enumerate(masks))
+            self.try_choice(near, np.clip(xr[b._sig], lo0, hi0))
+            order = tuple(
+                sorted(masks[k_split], key=lambda j: _box_dist(finst, k_split, j, td[k_split]))
+            )
+        if self.prunable(lb):
+            return None
+        return lb, masks, lo0, hi0, "stone", k_split, order
+
+    def leaf_node(self, masks, lo, hi, parent_lb):
+        b, inc = self.b, self.inc
+        choice = tuple(m[0] for m in masks)
+        if not self.comp.choice_ok(choice):
+            return None
+        inst_c, p_c = self.leaf(choice)
+        b._count += 1
+        lb = parent_lb
+        if inc[2] is not None:
+            got, _al, _ = self.search._lagrangian(p_c, inc[2], lo, hi)
+            if got is not None:
+                lb = max(lb, got)
+        if self.prunable(lb):
+            return None
+        mine = self.local(choice, 0.5 * (lo + hi))
+        if mine is not None and mine[2] is not None:
+            got, _al, _ = self.search._lagrangian(p_c, mine[2], lo, hi)
+            if got is not None:
+                lb = max(lb, got)
+        if self.prunable(lb):
+            return None
+        # bnb's node (McCormick after tightening, the fixed-sigma QP at the relaxed
+        # sigma, the Lagrangian bounds on the tightened box with that point's and the
+        # choice's own polished multipliers) for what the cheap bounds left
+        own = [inc[0], inc[1], mine[2] if mine is not None else inc[2]]
+        got = b._node(inst_c, p_c, lo, hi, lb, lambda c: self.offer(c, choice), lambda: own)
+        b._count -= 1
+        if got is None:
+            return None
+        lb2, lo2, hi2, k, s = got
+        lb2 = max(lb, lb2)
+        if self.prunable(lb2):
+            return None
+        if not np.any(hi2 - lo2 >= MIN_SPLIT_WIDTH):
+            return lb2, masks, lo2, hi2, "stuck", -1, None
+        return lb2, masks, lo2, hi2, "sigma", k, s
+
+    def node(self, masks, lo, hi, parent_lb):
+        if all(len(m) == 1 for m in masks):
+            return self.leaf_node(masks, lo, hi, parent_lb)
+        return self.stone_node(masks, parent_lb)
+
+    # -- the search ---------------------------------------------------------------------
+    @staticmethod
+    def children(masks, lo, hi, kind, k, s) -> list:
+        if kind == "stone":
+            out = []
+            for j in s:
+                m2 = list(masks)
+                m2[k] = (j,)
+                out.append((tuple(m2), lo, hi))
+            return out
+        clo, chi = lo.copy(), hi.copy()
+        chi[k] = s
+        lo2, hi2 = lo.copy(), hi.copy()
+        lo2[k] = s
+        return [(masks, clo, chi), (masks, lo2, hi2)]
+
+    def run(self):
+        b, inc = self.b, self.inc
+        masks0 = tuple(tuple(range(n)) for n in self.finst.counts)
         heap: list = []
         counter = 0
         stuck_lb = math.inf
-        root = node(masks0, lo0, hi0, -math.inf)
+        root = self.node(masks0, self.lo0, self.hi0, -math.inf)
         if root is not None:
             heap.append((root[0], counter, root))
         while heap:
             if inc[1] is not None and inc[0] - heap[0][0] <= b._tol(inc[0]):
                 break
-            if b._count >= b.max_nodes or time.perf_counter() > search_end:
+            if b._count >= b.max_nodes or time.perf_counter() > self.search_end:
                 break
             _, _, (nlb, masks, lo, hi, kind, k, s) = heapq.heappop(heap)
             if inc[1] is not None and inc[0] - nlb <= b._tol(inc[0]):
-                pruned[0] = min(pruned[0], nlb)
+                self.pruned = min(self.pruned, nlb)
                 continue
             if kind == "stuck":
                 stuck_lb = min(stuck_lb, nlb)
                 continue
-            children = []
-            if kind == "stone":
-                for j in s:
-                    m2 = list(masks)
-                    m2[k] = (j,)
-                    children.append((tuple(m2), lo, hi))
-            else:
-                for side in (0, 1):
-                    clo, chi = lo.copy(), hi.copy()
-                    if side == 0:
-                        chi[k] = s
-                    else:
-                        clo[k] = s
-                    children.append((masks, clo, chi))
-            for m2, clo, chi in children:
-                child = node(m2, clo, chi, nlb)
+            for m2, clo, chi in self.children(masks, lo, hi, kind, k, s):
+                child = self.node(m2, clo, chi, nlb)
                 if child is None:
                     continue
                 counter += 1
                 heapq.heappush(heap, (child[0], counter, child))
+        return self.result(heap, stuck_lb)
+
+    def result(self, heap, stuck_lb):
+        b, inc = self.b, self.inc
         nodes = b._count
-        self.stats["choices_solved"] = len(loc)
+        self.stats["choices_solved"] = len(self.loc)
         limit = "node_limit" if nodes >= b.max_nodes else "time_limit"
         if inc[1] is None:
             info = {"nodes": nodes}
@@ -462,8 +487,8 @@ class FieldSearch:
                 return RawResult("infeasible", iterations=nodes, info=info), None
             info["error"] = f"the relaxation QP failed at {b._failed} of {nodes} nodes"
             return RawResult("failed", iterations=nodes, info=info), None
-        lower = min(pruned[0], stuck_lb, heap[0][0] if heap else math.inf, inc[0])
-        raw = b._result(inc[0], inc[1], lower, nodes, t0, limit, failed=b._failed)
+        lower = min(self.pruned, stuck_lb, heap[0][0] if heap else math.inf, inc[0])
+        raw = b._result(inc[0], inc[1], lower, nodes, self.t0, limit, failed=b._failed)
         return raw, inc[3]
 
 

@@ -99,7 +99,7 @@ class FieldMIQCP(Backend):
         time_limit: float = 10.0,
         gap: float = 1e-6,
     ):
-        super().__init__(horizon, z_bounds, "exact")
+        super().__init__(horizon, z_bounds, "field")
         if solver not in SOLVERS:
             raise ValueError(f"solver: must be one of {SOLVERS}, got {solver!r}")
         if form not in FORMS:
@@ -180,7 +180,7 @@ class FieldMIQCP(Backend):
         from footstep_opt.solvers.bnb import BranchAndBound
 
         if self._bnb is None:
-            self._bnb = BranchAndBound(self.horizon, self.z_bounds, "exact")
+            self._bnb = BranchAndBound(self.horizon, self.z_bounds, "field")
         b = self._bnb
         b._prepare(inst, p)
         got = b.relax.bounds(p)
