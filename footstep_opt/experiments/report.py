@@ -421,7 +421,11 @@ def study_table(doc: dict[str, Any], rmse_values: dict[tuple, list[float]]) -> s
 
 
 def _sweep_body(study: Study, d: Path) -> list[str]:
-    from footstep_opt.experiments.report_kinds import trials_table
+    from footstep_opt.experiments.report_kinds import (
+        FIELD_ORACLE_STUDY,
+        crossable_table,
+        trials_table,
+    )
     from footstep_opt.experiments.sweep import read_rows
 
     doc = json.loads((d / "aggregate.json").read_text())
@@ -430,6 +434,9 @@ def _sweep_body(study: Study, d: Path) -> list[str]:
     trials = trials_table(rows)
     if trials:
         lines += [trials, ""]
+    crossable = crossable_table(rows, d.parent / FIELD_ORACLE_STUDY / "viability.csv")
+    if crossable:
+        lines += [crossable, ""]
     return lines + machine_lines(row_provenance(rows), doc.get("provenance")) + [""]
 
 

@@ -188,13 +188,36 @@ def viability_table(profile: str, rows: list[dict[str, str]]) -> list[str]:
     ]
 
 
+def field_viability_table(profile: str, rows: list[dict[str, str]]) -> list[str]:
+    """The one-row table of a stone-field ``viability.csv`` (the field oracle's verdicts)."""
+    n = len(rows)
+    verdicts = [r.get("verdict", "") for r in rows]
+    seeds = [int(r["seed"]) for r in rows if r.get("seed")]
+    span = f"{min(seeds)}-{max(seeds)}" if seeds else "-"
+    steps = [int(r["steps"]) for r in rows if r.get("steps") and r.get("verdict") == "crossable"]
+    solve = [float(r["solve_s"]) for r in rows if r.get("solve_s")]
+    blocked = [r["seed"] for r in rows if r.get("verdict") == "not crossable"]
+    return [
+        "| profile | seeds | crossable | not crossable (certified) | unknown | "
+        "steps after the approach, median [min, max] | solve median (s) | not crossable |",
+        "|---|---|---|---|---|---|---|---|",
+        f"| {profile} | {span} | {verdicts.count('crossable')}/{n} | "
+        f"{verdicts.count('not crossable')}/{n} | {verdicts.count('unknown')}/{n} | "
+        + (f"{int(np.median(steps))} [{min(steps)}, {max(steps)}]" if steps else "-")
+        + f" | {_g(float(np.median(solve)) if solve else None, '{:.2g}')} | "
+        + (", ".join(f"seed {s}" for s in blocked) or "none")
+        + " |",
+    ]
+
+
 def viability_body(study: Study, d: Path) -> list[str]:
     """A viability study's section body (``d/viability.csv``, ``d/viability.json``)."""
     rows = _read_csv(d / "viability.csv")
     meta = d / "viability.json"
     doc = json.loads(meta.read_text()) if meta.exists() else {}
     profile = doc.get("profile") or str(study.options.get("profile"))
-    return [*viability_table(profile, rows), "", *_machine(doc, "verdicts"), ""]
+    table = field_viability_table if doc.get("kind") == "field" else viability_table
+    return [*table(profile, rows), "", *_machine(doc, "verdicts"), ""]
 
 
 # ---------------------------------------------------------------------------------------
@@ -311,5 +334,52 @@ def trials_table(rows: list[dict[str, str]]) -> str | None:
         lines.append(
             f"| {label} | {c['seeds']} | {n} | {c['same_outcome']}/{n} | {c['same_step']}/{n} | "
             f"{c['step_within_1']}/{n} | {c['seeds_all_agree']}/{c['seeds']} |"
+        )
+    return "\n".join(lines)
+
+
+# ---------------------------------------------------------------------------------------
+# stone fields: success among the crossable fields
+# ---------------------------------------------------------------------------------------
+
+FIELD_ORACLE_STUDY = "field_viability"
+"""The study whose ``viability.csv`` says which fields can be crossed (its folder sits
+beside the sweep's in the report's output folder)."""
+
+
+def crossable_table(rows: list[dict[str, str]], viability_csv: Path) -> str | None:
+    """Per planner group of a sweep on stone fields: the episodes completed among the
+    fields the oracle found crossable (Wilson 95% interval), and the not crossable ones
+    it completed (which must be 0: the oracle's certificate); None without the oracle's
+    file or field rows."""
+    from footstep_opt.analysis.figures import wilson_interval
+    from footstep_opt.experiments.sweep import GROUP_KEYS
+
+    if not viability_csv.exists():
+        return None
+    verdict = {r["seed"]: r.get("verdict", "") for r in _read_csv(viability_csv)}
+    groups: dict[tuple, list[tuple[str, bool]]] = {}
+    for r in rows:
+        if r.get("profile") != "field" or str(r.get("seed")) not in verdict:
+            continue
+        key = tuple(str(r.get(k, "")) for k in GROUP_KEYS)
+        groups.setdefault(key, []).append(
+            (verdict[str(r["seed"])], bool(read_bool(r.get("completed"))))
+        )
+    if not groups:
+        return None
+    lines = [
+        "Among the fields the [field oracle](field_oracle.md) found crossable:",
+        "",
+        "| planner | backend | crossable fields completed | 95% CI | not crossable completed |",
+        "|---|---|---|---|---|",
+    ]
+    for key, eps in groups.items():
+        ok = [c for v, c in eps if v == "crossable"]
+        bad = [c for v, c in eps if v == "not crossable"]
+        lo, hi = wilson_interval(sum(ok), len(ok)) if ok else (0.0, 0.0)
+        lines.append(
+            f"| {key[0]} | {key[1]} | {sum(ok)}/{len(ok)} | [{lo:.2f}, {hi:.2f}] | "
+            f"{sum(bad)}/{len(bad)} |"
         )
     return "\n".join(lines)
