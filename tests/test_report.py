@@ -557,3 +557,23 @@ def test_a_moved_report_folder_is_still_finished(
     text = (moved / "results.md").read_text()
     assert f"--out {moved}/tiny_bench`" in text  # rendered from the moved folder
     assert "Wall time: " in _block(text, "Bench, three instances")
+
+
+def test_a_field_sweep_counts_its_success_among_the_crossable_fields(tmp_path: Path) -> None:
+    from footstep_opt.experiments.report_kinds import crossable_table, field_viability_table
+
+    (tmp_path / "viability.csv").write_text(
+        "seed,viable,rmse_m,verdict,certified,steps,solve_s\n"
+        "0,1,0.05,crossable,1,16,0.4\n1,0,,not crossable,1,,0.1\n2,1,0.04,crossable,1,17,0.5\n"
+    )
+    rows = [
+        {"planner": "mpc", "backend": "bnb", "profile": "field", "horizon": "4",
+         "options": "default", "seed": s, "completed": c}
+        for s, c in (("0", "1"), ("1", "0"), ("2", "0"))
+    ]  # fmt: skip
+    table = crossable_table(rows, tmp_path / "viability.csv")
+    assert "| mpc | bnb | 1/2 |" in table and table.rstrip().endswith("| 0/1 |")
+    assert crossable_table(rows, tmp_path / "missing.csv") is None
+    vrows = [dict(zip(("seed", "verdict", "steps", "solve_s"), r, strict=True))
+             for r in (("0", "crossable", "16", "0.4"), ("1", "not crossable", "", "0.1"))]  # fmt: skip
+    assert "| 1/2 | 1/2 | 0/2 | 16 [16, 16] |" in "\n".join(field_viability_table("field", vrows))
