@@ -39,7 +39,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     """Add the episode sub-commands to the ``footstep-opt`` parser."""
     p = sub.add_parser("run", help="one closed-loop episode")
     p.add_argument("--sim", choices=("rom", "mujoco"), default="rom")
-    p.add_argument("--profile", default="II", help="I, II, III, IV, push, flat or FILE.toml")
+    p.add_argument(
+        "--profile", default="II", help="I, II, III, IV, push, flat, field or FILE.toml"
+    )
     p.add_argument("--L", type=float, default=None, help="constant step length (I, flat), m")
     p.add_argument("--W", type=float, default=None, help="constant lateral offset (I, flat), m")
     p.add_argument("--planner", choices=("mpc", "qp"), default="mpc")

@@ -71,7 +71,8 @@ HELP: dict[str, str] = {
     "--workers": f"worker processes, 1..{L.MAX_WORKERS}",
     "--out": "output directory",
     "--seeds": f"seeds `A:B` (B exclusive) or a comma list; at most {L.MAX_SEEDS} seeds",
-    "--profile": "course: I, II, III, IV, push, flat, a shipped profile name or FILE.toml",
+    "--profile": "course: I, II, III, IV, push, flat, field (a random stone field), a shipped "
+    "profile name or FILE.toml",
     "--L": "constant step length (I, flat), m",
     "--W": "constant lateral offset (I, flat), m",
     "--steps": f"only the first K stones, 1..{L.MAX_STONES}",
