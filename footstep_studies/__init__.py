@@ -16,7 +16,8 @@ Results (docs/results.md)
     ``rom_study.sh`` (the reduced-order study) with :mod:`~footstep_studies.plot_horizon`,
     ``mujoco_study.sh`` (every MuJoCo result; ``push_no150.toml``: the push test without its
     -150 N push), :mod:`~footstep_studies.residual_table`,
-    :mod:`~footstep_studies.rom_reach_audit`, :mod:`~footstep_studies.kill_resume` (sweeps
+    :mod:`~footstep_studies.rom_reach_audit`, :mod:`~footstep_studies.field_footprints`
+    (the footprint figure of a stone field), :mod:`~footstep_studies.kill_resume` (sweeps
     under crashes).
 The loops (docs/loops.md)
     :mod:`~footstep_studies.loop_speed` (real-time factor against another code tree),

@@ -9,7 +9,8 @@ records every planner call's chosen stones and draws them side by side
 
 ``bnb`` chooses stones and timing jointly; ``ipopt`` plans on the greedy stones. Writes
 ``DIR/field_footprints.png`` / ``.pdf`` and prints each episode's outcome and its number of
-plan switches.
+plan switches. Feeds the stone-field figure of docs/results.md
+(``docs/img/field_footprints.png``).
 """
 
 from __future__ import annotations

@@ -6,8 +6,10 @@ Instance ``i`` of a run with seed ``S`` is ``random_field_instance(S + i)``
 
 * ``FieldSearch`` (``bnb``, timing free) with the time limit: status, cost, bound, gap,
   nodes, time;
-* the **greedy** baseline: each step's nearest candidate (index 0), then ``bnb`` on that
-  one choice (the same search with one candidate per step), and its cost gap to the joint
+* the **greedy** baseline: the planner's greedy stones
+  (:func:`footstep_opt.field_planning.greedy_choice`: step by step the candidate nearest
+  to the gait within reach of what the steps before can take), then ``bnb`` on that one
+  choice (the same search with one candidate per step), and its cost gap to the joint
   optimum;
 * ``miqp-fixed`` and ``miqp-t1`` (``FieldSearch`` with the timing at nominal, or free for
   step 1 only): their optimum's cost gap to the joint optimum (what choosing the timing
@@ -46,12 +48,15 @@ def _pct(v, q):
 
 
 def greedy_instance(finst: FieldInstance) -> FieldInstance:
-    """The instance of the greedy stones only (each step's candidate 0)."""
+    """The instance of the planner's greedy stones only (one candidate per step)."""
+    from footstep_opt.field_planning import greedy_choice
+
+    g = greedy_choice(finst)
     return FieldInstance(
         finst.base,
-        [a[:1] for a in finst.lo],
-        [a[:1] for a in finst.hi],
-        [i[:1] for i in finst.ids],
+        [a[j : j + 1] for a, j in zip(finst.lo, g, strict=True)],
+        [a[j : j + 1] for a, j in zip(finst.hi, g, strict=True)],
+        [i[j : j + 1] for i, j in zip(finst.ids, g, strict=True)],
         anchor=finst.anchor,
         side=finst.side,
     )
@@ -164,8 +169,44 @@ def run_certify_fields(
         got = _reference_block(solver, insts, rows, count, limit, progress)
         if got is not None:
             block[solver] = got
+    roots = _root_bounds_block(insts, rows, max(scip_instances, gurobi_instances))
+    if roots is not None:
+        block["root_bounds"] = roots
     doc = {"kind": "fields", "provenance": provenance(), "fields": block}
     return doc, rows
+
+
+def _root_bounds_block(insts, rows, count) -> dict[str, Any] | None:
+    """The two MIQCP forms' root bounds (their continuous relaxations with McCormick
+    envelopes, :func:`~footstep_opt.solvers.field_miqcp.root_bound`) as fractions of the
+    certified optimum, on the certified ones of the first ``count`` instances (None
+    without gurobipy or with ``count`` 0): which form gives the tighter bound."""
+    if count <= 0:
+        return None
+    try:
+        import gurobipy  # noqa: F401
+
+        from footstep_opt.solvers.field_miqcp import root_bound
+    except ImportError:
+        return None
+    ratio: dict[str, list[float]] = {"hull": [], "bigm": []}
+    for f, r in zip(insts[:count], rows[:count], strict=True):
+        if not r["certified"] or not r["bnb_cost"]:
+            continue
+        got = {form: root_bound(f, form) for form in ratio}
+        if any(v is None for v in got.values()):
+            continue
+        for form, v in got.items():
+            ratio[form].append(v / r["bnb_cost"])
+    h, m = np.array(ratio["hull"]), np.array(ratio["bigm"])
+    return {
+        "compared": len(h),
+        "hull_median": _pct(h, 50),
+        "bigm_median": _pct(m, 50),
+        "hull_tighter": int(np.sum(h > m + 1e-6)),
+        "equal": int(np.sum(np.abs(h - m) <= 1e-6)),
+        "bigm_tighter": int(np.sum(m > h + 1e-6)),
+    }
 
 
 def _reference_block(solver, insts, rows, count, limit, progress):
@@ -233,7 +274,7 @@ def format_fields(doc: dict[str, Any]) -> str:
         f"{_n(f['nodes_p99'], '{:.0f}')}, max {f['nodes_max']}",
     ]
     for key, label in (
-        ("greedy", "greedy (nearest stones, then bnb)"),
+        ("greedy", "greedy (the greedy stones, then bnb)"),
         ("miqp_fixed", "miqp-fixed (timing nominal)"),
         ("miqp_t1", "miqp-t1 (step 1 timing free)"),
     ):
@@ -256,5 +297,13 @@ def format_fields(doc: dict[str, Any]) -> str:
             f"{_n(s['gap_median'], '{:.2e}')}; bnb above its best point {s['bnb_above_best_point']}"
             f", its bound above bnb {s['bound_above_bnb']} (of {s['compared']}; bnb median "
             f"{s['bnb_median_ms_same_instances']:.1f} ms on them)"
+        )
+    if "root_bounds" in f:
+        r = f["root_bounds"]
+        lines.append(
+            f"root bounds / optimum on {r['compared']} certified instances: hull median "
+            f"{_n(r['hull_median'], '{:.4f}')}, big-M median {_n(r['bigm_median'], '{:.4f}')};"
+            f" hull tighter on {r['hull_tighter']}, equal on {r['equal']}, big-M tighter on "
+            f"{r['bigm_tighter']}"
         )
     return "\n".join(lines)

@@ -14,7 +14,7 @@
   (``xi = z^0 exp(lambda t)``, so the planner's estimate (12) gives it back).
 
 The instance is then built exactly as the planner of ``make_planner("mpc", "bnb")``
-builds it in the ROM loop (N = 4, soft z bounds, exact stone mode, the default weights and
+builds it in the ROM loop (N = 4, soft z bounds, the field stone mode, the default weights and
 no step model): an :class:`~footstep_opt.planner.MPCPlanner` is ``reset`` on the field, a
 :class:`~footstep_opt.types.PlannerInput` is filled in as the ROM simulator fills it
 (``step``, ``t``, ``stance_world``, ``xi``, ``swing_side``), and
