@@ -24,6 +24,7 @@ def test_plan_switches_compare_the_same_planned_step() -> None:
     assert plan_switches(calls) == [(6, 0.04, 8, 5, 7), (7, 0.08, 7, 4, 2)]
 
 
+@pytest.mark.closed_loop
 def test_the_figure_of_a_field_episode_is_written(tmp_path: Path) -> None:
     course = random_field(2)
     rec = PlanRecorder(make_planner("mpc", "ipopt", approach="self"))
