@@ -65,7 +65,6 @@ the strict bounds there) and in the leg reach (checked here, not there).
 
 from __future__ import annotations
 
-import csv
 import json
 import math
 import sys
@@ -87,6 +86,7 @@ from footstep_opt.analysis.viability import (
     _z_box,
     initial_dcm,
     push_offsets,
+    write_result_rows,
 )
 from footstep_opt.field_instance import MAX_LATERAL, step_possible
 from footstep_opt.stone_field import FieldCourse
@@ -798,14 +798,7 @@ def run_field_viability(
 
 def write_field_csv(results: Sequence[FieldViability], path: str | Path) -> Path:
     """Write a field's ``viability.csv`` (:data:`FIELD_COLUMNS`)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with path.open("w", encoding="utf-8", newline="") as f:
-        wr = csv.writer(f)
-        wr.writerow(FIELD_COLUMNS)
-        for r in results:
-            wr.writerow(r.csv_row())
-    return path
+    return write_result_rows(FIELD_COLUMNS, results, path)
 
 
 def write_field_json(

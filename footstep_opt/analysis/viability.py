@@ -65,6 +65,7 @@ import time
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -969,11 +970,16 @@ def write_viability_json(
 
 def write_viability_csv(results: Sequence[ViabilityResult], path: str | Path) -> Path:
     """Write ``viability.csv`` (:data:`VIABILITY_COLUMNS`)."""
+    return write_result_rows(VIABILITY_COLUMNS, results, path)
+
+
+def write_result_rows(columns: Sequence[str], results: Sequence[Any], path: str | Path) -> Path:
+    """Write ``columns`` and each result's ``csv_row()`` as a CSV file (folders made)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     with path.open("w", encoding="utf-8", newline="") as f:
         wr = csv.writer(f)
-        wr.writerow(VIABILITY_COLUMNS)
+        wr.writerow(columns)
         for r in results:
             wr.writerow(r.csv_row())
     return path
