@@ -154,7 +154,7 @@ def test_soft_bounds_always_answer():
 
 def test_unknown_backend_lists_valid_names():
     with pytest.raises(ValueError, match="valid names: ipopt"):
-        make_backend("gurobi", 4)
+        make_backend("nosuch-nlp", 4)
 
 
 def test_formulation_is_built_once():
@@ -206,7 +206,7 @@ def test_bnb_on_another_qp_solver_says_so():
     b = make_backend("bnb-osqp", 2)
     assert b.qp_solver == "osqp" and b.name == "bnb-osqp"
     assert make_backend("bnb", 2).name == "bnb"
-    for bad in ("ipopt", "scip", "bnb-rti"):
+    for bad in ("ipopt", "scip", "gurobi", "bnb-rti"):
         with pytest.raises(ValueError):
             from footstep_opt.solvers import on_qp_solver
 
@@ -217,7 +217,7 @@ def _every_name() -> list[str]:
     """One canonical name of every form the grammar accepts, on every installed QP solver."""
     from footstep_opt.solvers.engines import qp_solver_names
 
-    names = ["ipopt", "bnb", "alip-qp", "scip", "shor", "shor-scs"]
+    names = ["ipopt", "bnb", "alip-qp", "scip", "gurobi", "shor", "shor-scs"]
     for q in qp_solver_names():
         names += [f"sqp-{q}", f"sqp-{q}-rti", f"mccormick-{q}", f"fixed-timing-{q}", f"bnb-{q}"]
         names += [f"mccormick-polished-{q}", f"mccormick-obbt-{q}", f"lagrangian-{q}"]
@@ -246,7 +246,7 @@ def test_parsed_backend_name_fields():
 
 @pytest.mark.parametrize(
     "bad",
-    ["gurobi", "", "sqp", "sqp-nosuch", "sqp-osqp-rti-rti", "mccormick-osqp-rti", "bnb-rti",
+    ["cplex", "", "sqp", "sqp-nosuch", "sqp-osqp-rti-rti", "mccormick-osqp-rti", "bnb-rti",
      "ipopt-osqp", "alip-qp-rti", "shor-clarabel", "mccormick-pw-osqp", "mccormick-pw3",
      "mccormick-pw3-osqp-rti", "SQP-OSQP", "sqp--osqp"],
 )  # fmt: skip

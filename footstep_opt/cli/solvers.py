@@ -11,10 +11,10 @@ from pathlib import Path
 from footstep_opt.cli.errors import UserError
 
 SOLVE_TIME_LIMIT_S = 60.0
-"""``solve``'s default wall-time limit of the global backends (``bnb``, ``scip``), s: they
-run until certified, at most this long."""
+"""``solve``'s default wall-time limit of the global backends (``bnb``, ``scip``,
+``gurobi``), s: they run until certified, at most this long."""
 
-TIMED_METHODS = ("bnb", "scip")
+TIMED_METHODS = ("bnb", "scip", "gurobi")
 """The backend methods that take ``--time-limit`` (the global solvers)."""
 
 
@@ -43,8 +43,9 @@ def _add_solve(sub: argparse._SubParsersAction) -> None:
         "--time-limit",
         type=float,
         metavar="SECONDS",
-        help=f"bnb and scip: wall-time limit of the solve, s (default {SOLVE_TIME_LIMIT_S:g}: "
-        "until certified, at most that long; bnb has no node limit here). Stopped by it, "
+        help="bnb, scip and gurobi: wall-time limit of the solve, s "
+        f"(default {SOLVE_TIME_LIMIT_S:g}: until certified, at most that long; bnb has no "
+        "node limit here). Stopped by it, "
         'the solve reports "status": "time_limit" with its best plan, lower_bound and gap',
     )
     p.add_argument("--json", required=True, help="output JSON file ('-' for stdout)")
@@ -65,7 +66,7 @@ def _time_options(method: str, time_limit: float | None) -> dict:
         if time_limit is not None:
             raise UserError(
                 f"--time-limit: backend {method!r} takes no time limit "
-                f"(only {' and '.join(TIMED_METHODS)} do)"
+                f"(only {', '.join(TIMED_METHODS)} do)"
             )
         return {}
     opts = {"time_limit": SOLVE_TIME_LIMIT_S if time_limit is None else time_limit}

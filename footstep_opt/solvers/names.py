@@ -347,6 +347,7 @@ def _register_builtins() -> None:
     _register("lagrangian", s + "relaxations:LagrangianBound", qp="required", via="option")
     _register("alip-qp", s + "alip_qp:ALIPQP")
     _register("scip", s + "scip:SCIPBackend", via="name")  # no QP: ignores qp_solver
+    _register("gurobi", s + "gurobi:GurobiBackend", via="name")
     # The SDP's conic solver: Clarabel, or SCS (``shor-scs``).
     _register(
         "shor", s + "shor:shor_backend", qp="optional", qp_solvers=("scs",), via="name"
