@@ -68,6 +68,15 @@ narrow holds no more timing information, and splitting it only repeats the node)
 MAX_POLISH = 8
 """SQP descents from improved incumbents per solve (each about 0.5 ms)."""
 
+POLISH_SQP_MAX_ITER = 15
+"""Iterations of each SQP descent from an incumbent (a QP each). Where the SQP crawls
+along a flat valley it would take its 50 and still end short of the KKT point (seen: 50
+QPs, 15 ms, per descent on the loop's planner calls); IPOPT then ends the descent."""
+
+MAX_IPOPT = 3
+"""IPOPT descents per solve: from the root incumbent when the root does not certify, then
+after SQP descents that do not converge (each 2-10 ms)."""
+
 HARD_FEAS_TOL = 1e-6
 """Largest z-bound violation (m) of a fixed-sigma QP point accepted as an incumbent in hard
 mode (the QP solver's own tolerance)."""
@@ -232,7 +241,10 @@ class BranchAndBound(Backend):
         self.relax = relax(horizon, z_bounds, stones, **mc_settings)
         self.fixed = fixed(horizon, z_bounds, stones, **engine_settings)
         self.local = local(horizon, z_bounds, stones, **engine_settings)
-        self._nlp = None
+        from footstep_opt.solvers.ipopt import IpoptBackend
+
+        # Compiled here (about 50 ms), not in the first solve that needs it.
+        self._nlp = IpoptBackend(horizon, z_bounds, stones, warm_multipliers=False)
         self._sqp_converged = False
         self.lag_tpl = lagrangian_qp(self.form)
         self.lag_tpl.evaluate(
@@ -371,14 +383,11 @@ class BranchAndBound(Backend):
         return (res.obj + const) * self._scale, alpha
 
     def _ipopt(self, inst, x0):
-        """IPOPT from ``x0`` (compiled on first use): ``(cost, x)`` or None."""
-        if self._nlp is None:
-            from footstep_opt.solvers.ipopt import IpoptBackend
-
-            self._nlp = IpoptBackend(
-                self.horizon, self.z_bounds, self.stones, warm_multipliers=False
-            )
-        sol = self._nlp.solve(inst, warm_start=x0)
+        """IPOPT from ``x0``: ``(cost, x)`` or None."""
+        try:
+            sol = self._nlp.solve(inst, warm_start=x0)
+        except Exception:  # a local polish must never spoil the search
+            return None
         if not sol.ok or (not self.form.vars.soft and sol.z_violation > HARD_FEAS_TOL):
             return None
         return sol.cost, sol.x
@@ -474,6 +483,21 @@ class BranchAndBound(Backend):
         hi0 = np.asarray(inst.sigma_max_k, float).copy()
         inc = [math.inf, None, None]
         polishes = [0]
+        ipopt_from: list = []  # the incumbent costs IPOPT has descended from
+
+        def ipopt():
+            """IPOPT from the incumbent (at most MAX_IPOPT per solve, once per incumbent),
+            with time for it left; whether it was run."""
+            if (
+                not self.polish
+                or len(ipopt_from) >= MAX_IPOPT
+                or inc[0] in ipopt_from
+                or deadline - time.perf_counter() <= IPOPT_POLISH_S
+            ):
+                return False
+            ipopt_from.append(inc[0])
+            offer(self._ipopt(inst, inc[1] if inc[1] is not None else x0), polish=False)
+            return True
 
         def offer(cand, polish=True):
             if cand is None or cand[0] >= inc[0]:
@@ -482,7 +506,9 @@ class BranchAndBound(Backend):
             inc[0], inc[1] = cand[0], cand[1]
             inc[2] = cand[2] if len(cand) > 2 else self._lam_at(p, inc[1])
             # A clearly better timing: descend from it to its local optimum (a few times per
-            # solve), so the incumbent is a KKT point and prunes as much as it can.
+            # solve), so the incumbent is a KKT point and prunes as much as it can. The SQP
+            # has POLISH_SQP_MAX_ITER iterations; where it does not converge, IPOPT ends the
+            # descent.
             if (
                 polish
                 and self.polish
@@ -492,6 +518,8 @@ class BranchAndBound(Backend):
             ):
                 polishes[0] += 1
                 offer(self._sqp(inst, p, inc[1]), polish=False)
+                if not self._sqp_converged:
+                    ipopt()
 
         def best():
             return inc
@@ -503,6 +531,15 @@ class BranchAndBound(Backend):
         if x0 is not None and np.all(np.isfinite(x0)):
             offer(self._upper(inst, p, np.clip(x0[self._sig], lo0, hi0)))
         root = self._node(inst, p, lo0, hi0, -math.inf, offer, best)
+        if root is not None and (inc[1] is None or inc[0] - root[0] > self._tol(inc[0])):
+            # The root does not certify: IPOPT from its incumbent (from the start point if
+            # it has none) finds the better local optimum that the fixed-sigma QPs and the
+            # SQP miss on flat valleys; the root is then bounded again with that
+            # incumbent's multipliers (each bound is valid for the box: the larger one is).
+            before = inc[0]
+            if ipopt() and inc[0] < before:
+                again = self._node(inst, p, lo0, hi0, root[0], offer, best)
+                root = again
         heap: list = []
         if root is not None:
             heap.append((root[0], 0, root))
@@ -545,7 +582,9 @@ class BranchAndBound(Backend):
             if not self._sqp_converged and deadline - time.perf_counter() > IPOPT_POLISH_S:
                 # The SQP crawls along flat valleys (linear steps on a convexified
                 # Hessian); IPOPT from the incumbent ends on the KKT point instead.
-                offer(self._ipopt(inst, inc[1]), polish=False)
+                if inc[0] not in ipopt_from:
+                    ipopt_from.append(inc[0])
+                    offer(self._ipopt(inst, inc[1]), polish=False)
         lower = min(pruned_lb, heap[0][0] if heap else math.inf, inc[0])
         # ``limit``: the limit that ended the search, if it ended before its certificate (a
         # tree searched to the end is certified: costs are nonnegative and the incumbent
