@@ -33,7 +33,8 @@ MAX_EPISODES = 100_000
 """Largest number of episodes of one ``sweep`` (the product of its lists and seeds)."""
 
 MAX_INSTANCES = 100_000
-"""Largest ``--instances``, ``--scaling-instances`` and ``--scip-instances``."""
+"""Largest ``--instances``, ``--scaling-instances``, ``--scip-instances`` and
+``--gurobi-instances``."""
 
 MAX_PARTITIONS = 32
 """Largest partition count K of a ``mccormick-pw<K>-<qp>`` backend name."""
@@ -42,7 +43,7 @@ MAX_WORKERS = 256
 """Largest ``--workers``."""
 
 MAX_TIME_LIMIT_S = 86_400.0
-"""Largest ``--time-limit`` / ``--scip-time-limit``, s (one day)."""
+"""Largest ``--time-limit`` / ``--scip-time-limit`` / ``--gurobi-time-limit``, s (one day)."""
 
 MAX_FILE_BYTES = 16 * 1024 * 1024
 """Largest instance or profile file read, bytes (16 MiB)."""

@@ -14,18 +14,33 @@ def _names(text: str | None) -> list[str] | None:
 
 def _add_certify(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
-        "certify", help="certified global optima (bnb) vs local solvers, relaxations, SCIP"
+        "certify",
+        help="certified global optima (bnb) vs local solvers, relaxations, SCIP, Gurobi",
     )
+    from footstep_opt.experiments.instance_gen import GENERATORS
+
     p.add_argument("--instances", type=int, default=200, help="random instances, 1..100000")
     p.add_argument("--seed", type=int, default=11)
-    p.add_argument("--horizon", type=int, default=4)
-    p.add_argument("--z-bounds", choices=("hard", "soft"), default="hard")
-    p.add_argument("--stones", choices=("paper", "exact"), default="paper")
+    p.add_argument(
+        "--generator",
+        choices=GENERATORS,
+        default="paper",
+        help="random instances: paper (Profile II-like, N = --horizon) or wide (wider gait "
+        "parameters, weights, boxes and states; N and both modes drawn per instance unless "
+        "given; docs/outputs.md)",
+    )
+    p.add_argument("--horizon", type=int, default=None)
+    p.add_argument("--z-bounds", choices=("hard", "soft"), default=None)
+    p.add_argument("--stones", choices=("paper", "exact"), default=None)
     p.add_argument("--time-limit", type=float, default=1.0, help="bnb limit per instance, s")
     p.add_argument("--local", help="comma-separated local backends (default: ipopt, SQPs, RTI)")
     p.add_argument("--relaxations", help="comma-separated relaxation backends")
     p.add_argument("--scip-instances", type=int, default=20, help="0 skips SCIP")
     p.add_argument("--scip-time-limit", type=float, default=10.0)
+    p.add_argument(
+        "--gurobi-instances", type=int, default=0, help="Gurobi on the first K instances; 0 skips"
+    )
+    p.add_argument("--gurobi-time-limit", type=float, default=10.0)
     p.add_argument(
         "--episodes",
         metavar="PROFILE:A:B",
@@ -75,6 +90,9 @@ def cmd_certify(args: argparse.Namespace) -> int:
 
     episodes = check_certify(args)
     insts, zb, st, starts = None, args.z_bounds, args.stones, None
+    horizon = args.horizon
+    if args.generator == "paper" and not args.episodes:
+        zb, st, horizon = zb or "hard", st or "paper", horizon or 4
     if episodes is not None:
         prof, seeds = episodes
         insts, starts = [], []
@@ -96,7 +114,7 @@ def cmd_certify(args: argparse.Namespace) -> int:
         doc, rows = run_certify(
             args.instances,
             args.seed,
-            args.horizon,
+            horizon,
             zb,
             st,
             time_limit=args.time_limit,
@@ -104,6 +122,9 @@ def cmd_certify(args: argparse.Namespace) -> int:
             relaxations=_names(args.relaxations),
             scip_instances=args.scip_instances,
             scip_time_limit=args.scip_time_limit,
+            gurobi_instances=args.gurobi_instances,
+            gurobi_time_limit=args.gurobi_time_limit,
+            generator=args.generator,
             insts=insts,
             starts=starts,
             progress=sys.stderr.isatty(),

@@ -150,7 +150,8 @@ def _add_bench(sub: argparse._SubParsersAction) -> None:
 
 def check_sizes(args: argparse.Namespace) -> None:
     """The size limits (:mod:`footstep_opt.limits`) of ``bench``'s and ``certify``'s
-    ``--instances``, ``--scaling-instances``, ``--scip-instances``, ``--horizon``,
+    ``--instances``, ``--scaling-instances``, ``--scip-instances``, ``--gurobi-instances``,
+    ``--horizon``,
     ``--seed`` and time limits (those it has); a :class:`UserError` naming the range."""
     from footstep_opt.limits import MAX_HORIZON, MAX_INSTANCES, MAX_SEED, MAX_TIME_LIMIT_S
 
@@ -158,6 +159,7 @@ def check_sizes(args: argparse.Namespace) -> None:
         "instances": (1, MAX_INSTANCES),
         "scaling_instances": (1, MAX_INSTANCES),
         "scip_instances": (0, MAX_INSTANCES),
+        "gurobi_instances": (0, MAX_INSTANCES),
         "horizon": (1, MAX_HORIZON),
         "seed": (0, MAX_SEED),
     }
@@ -165,7 +167,7 @@ def check_sizes(args: argparse.Namespace) -> None:
         v = getattr(args, name, None)
         if v is not None and not lo <= v <= hi:
             raise UserError(f"--{name.replace('_', '-')}: must be in {lo}..{hi}, got {v}")
-    for name in ("time_limit", "scip_time_limit"):
+    for name in ("time_limit", "scip_time_limit", "gurobi_time_limit"):
         v = getattr(args, name, None)
         if v is not None and not (math.isfinite(v) and 0 < v <= MAX_TIME_LIMIT_S):
             raise UserError(

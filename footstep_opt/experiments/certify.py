@@ -9,12 +9,15 @@ same instance:
 * local backends: the fraction of certified instances on which their cost is within
   ``1e-6`` relative of the global optimum, and their worst relative gap;
 * relaxations: their lower bound divided by the global optimum (median, min) and time;
-* SCIP (when pyscipopt is installed), on the first ``scip_instances`` with a time limit:
-  its time, statuses and gap (computed as ``bnb``'s), and the two cross-checks (``bnb``
-  above SCIP's best point, SCIP's bound above ``bnb``'s optimum), which must both be zero.
+* SCIP and Gurobi (when pyscipopt / gurobipy is installed), on the first
+  ``scip_instances`` / ``gurobi_instances`` with a time limit: their time, statuses and
+  gap (computed as ``bnb``'s), and the cross-checks (``bnb`` above the reference's best
+  point, the reference's bound above ``bnb``'s optimum, a reference point where ``bnb``
+  proved infeasibility), which must all be zero.
 
-Instances are the random Profile II-like ones of :mod:`.instance_gen` or the planner calls
-of a ROM episode (:func:`episode_instances`). The ``certify.json`` schema is documented in
+Instances are random ones of :mod:`.instance_gen` (the Profile II-like ``paper``
+generator or the ``wide`` one) or the planner calls of a ROM episode
+(:func:`episode_instances`). The ``certify.json`` schema is documented in
 docs/outputs.md.
 """
 
@@ -30,7 +33,7 @@ from typing import Any
 import numpy as np
 
 from footstep_opt.episode import csv_cells
-from footstep_opt.experiments.instance_gen import random_instance
+from footstep_opt.experiments.instance_gen import generate
 from footstep_opt.instance import ProblemInstance
 from footstep_opt.provenance import provenance
 from footstep_opt.solvers import make_backend
@@ -96,15 +99,40 @@ def _rel_gap(cost: float, ref: float) -> float:
     return (cost - ref) / max(abs(ref), 1e-9)
 
 
-def _solve_all(insts, bnb, backs, starts, progress) -> list[dict[str, Any]]:
+class _Backends:
+    """Backends of one name per ``(N, z_bounds, stones)``, built on first use (an instance
+    of the wide generator has its own horizon and modes)."""
+
+    def __init__(self, make):
+        self._make = make
+        self._built: dict = {}
+
+    def __call__(self, key):
+        if key not in self._built:
+            self._built[key] = self._make(*key)
+        return self._built[key]
+
+
+def _key(inst: ProblemInstance, z_bounds: str, stones: str) -> tuple[int, str, str]:
+    """``(N, z_bounds, stones)`` of an instance: its own modes (``meta``) where it has them."""
+    m = inst.meta or {}
+    return inst.horizon, m.get("z_bounds", z_bounds), m.get("stones", stones)
+
+
+def _solve_all(insts, bnb, backs, starts, progress, z_bounds, stones) -> list[dict[str, Any]]:
     """One row per instance: ``bnb``'s result, then every other backend's on it."""
     rows: list[dict[str, Any]] = []
     for i, inst in enumerate(_progress(insts, len(insts), "certify", progress)):
         ws = starts[i] if starts is not None else None
-        bnb.reset()
-        g = bnb.solve(inst, warm_start=ws)
+        key = _key(inst, z_bounds, stones)
+        b0 = bnb(key)
+        b0.reset()
+        g = b0.solve(inst, warm_start=ws)
         row: dict[str, Any] = {
             "instance": i,
+            "horizon": key[0],
+            "z_bounds": key[1],
+            "stones": key[2],
             "bnb_status": g.status,
             "bnb_cost": g.cost,
             "bnb_lb": g.lower_bound,
@@ -113,7 +141,8 @@ def _solve_all(insts, bnb, backs, starts, progress) -> list[dict[str, Any]]:
             "bnb_ms": g.solve_ms,
             "certified": g.status == "optimal",
         }
-        for name, b in backs.items():
+        for name, make in backs.items():
+            b = make(key)
             b.reset()
             s = b.solve(inst, warm_start=ws)
             row[f"{name}_status"] = s.status
@@ -180,9 +209,9 @@ def _relaxation_summary(relaxations, cert, rows) -> dict[str, Any]:
 def run_certify(
     instances: int,
     seed: int,
-    horizon: int = 4,
-    z_bounds: str = "hard",
-    stones: str = "paper",
+    horizon: int | None = 4,
+    z_bounds: str | None = "hard",
+    stones: str | None = "paper",
     time_limit: float = 1.0,
     local: list[str] | None = None,
     relaxations: list[str] | None = None,
@@ -191,34 +220,48 @@ def run_certify(
     insts: list[ProblemInstance] | None = None,
     progress: bool = True,
     starts: list[np.ndarray | None] | None = None,
+    generator: str = "paper",
+    gurobi_instances: int = 0,
+    gurobi_time_limit: float = 10.0,
 ) -> tuple[dict[str, Any], list[dict[str, Any]]]:
     """The whole study; returns ``(certify.json document, per-instance rows)``.
 
+    ``generator``: ``"paper"`` or ``"wide"`` (:func:`~.instance_gen.generate`); with
+    ``"wide"``, a None ``horizon``, ``z_bounds`` or ``stones`` is drawn per instance.
     ``starts``: one warm start per instance (the planner's, for logged planner calls),
     given to ``bnb`` and every local backend as the loop gives it; default: cold starts.
     """
     local = list(LOCAL_BACKENDS if local is None else local)
     relaxations = list(RELAXATIONS if relaxations is None else relaxations)
+    given = insts is not None
     if insts is None:
-        rng = np.random.default_rng(seed)
-        insts = [random_instance(rng, horizon) for _ in range(instances)]
-    horizon = insts[0].horizon
+        insts = generate(generator, instances, seed, horizon, z_bounds, stones)
+    zb0, st0 = z_bounds or "hard", stones or "paper"
     n = len(insts)
-    bnb = make_backend("bnb", horizon, z_bounds, stones, time_limit=time_limit)
-    backs = {name: make_backend(name, horizon, z_bounds, stones) for name in local + relaxations}
-    rows = _solve_all(insts, bnb, backs, starts, progress)
+    bnb = _Backends(lambda *k: make_backend("bnb", *k, time_limit=time_limit))
+    backs = {
+        name: _Backends(lambda *k, name=name: make_backend(name, *k))
+        for name in local + relaxations
+    }
+    rows = _solve_all(insts, bnb, backs, starts, progress, zb0, st0)
 
     cert = [r for r in rows if r["certified"]]
     # Instances with a plan: certified, or the incumbent of a search stopped at a limit.
     feasible = [r for r in rows if r["bnb_cost"] is not None]
     bnb_ms = [r["bnb_ms"] for r in rows]
     local_doc, hist = _local_summary(local, cert, rows)
+    horizons = sorted({r["horizon"] for r in rows})
+    modes = sorted({(r["z_bounds"], r["stones"]) for r in rows})
     doc: dict[str, Any] = {
         "instances": n,
         "seed": seed,
-        "horizon": horizon,
-        "z_bounds": z_bounds,
-        "stones": stones,
+        "generator": None if given else generator,
+        "horizon": horizons[0] if len(horizons) == 1 else None,
+        "z_bounds": modes[0][0] if len({m[0] for m in modes}) == 1 else "mixed",
+        "stones": modes[0][1] if len({m[1] for m in modes}) == 1 else "mixed",
+        "horizons": {str(N): sum(r["horizon"] == N for r in rows) for N in horizons},
+        "modes": {f"{a}/{b}": sum((r["z_bounds"], r["stones"]) == (a, b) for r in rows)
+                  for a, b in modes},  # fmt: skip
         "bnb_time_limit_s": time_limit,
         "provenance": provenance(),
         "infeasible": sum(r["bnb_status"] == "infeasible" for r in rows),
@@ -229,10 +272,14 @@ def run_certify(
             "backend": "bnb",
             "certified": len(cert) / max(len(feasible), 1),
             "certified_of_all": len(cert) / n,
+            "feasible": len(feasible),
             "time_limit": sum(r["bnb_status"] == "time_limit" for r in rows),
             "node_limit": sum(r["bnb_status"] == "node_limit" for r in rows),
+            "failed": sum(r["bnb_status"] == "failed" for r in rows),
             "median_ms": float(np.median(bnb_ms)),
+            "p90_ms": float(np.percentile(bnb_ms, 90)),
             "p99_ms": float(np.percentile(bnb_ms, 99)),
+            "max_ms": float(np.max(bnb_ms)),
             "nodes_median": float(np.median([r["bnb_nodes"] or 0 for r in rows])),
             "gap_median": _med([r["bnb_gap"] for r in feasible]),
             "gap_max": _max([r["bnb_gap"] for r in feasible]),
@@ -241,60 +288,91 @@ def run_certify(
         "relaxations": _relaxation_summary(relaxations, cert, rows),
     }
     doc["gap_histogram"] = {"edges": [str(e) for e in HIST_EDGES], "counts": hist}
-    scip = _scip_block(insts, rows, z_bounds, stones, scip_instances, scip_time_limit, progress)
+    scip = _reference_block(
+        "scip", insts, rows, zb0, st0, scip_instances, scip_time_limit, progress
+    )
     if scip is not None:
         doc["scip"] = scip
+    gurobi = _reference_block(
+        "gurobi", insts, rows, zb0, st0, gurobi_instances, gurobi_time_limit, progress
+    )
+    if gurobi is not None:
+        doc["gurobi"] = gurobi
     return doc, rows
 
 
-def _scip_block(insts, rows, z_bounds, stones, count, limit, progress):
-    """SCIP beside bnb on the first ``count`` instances (None without pyscipopt)."""
-    try:
-        from footstep_opt.solvers.scip import SCIPBackend
-    except ImportError:
-        return None
+def _reference_block(name, insts, rows, z_bounds, stones, count, limit, progress):
+    """A global reference solver (``scip`` or ``gurobi``) beside bnb on the first ``count``
+    instances (None without its package, or with ``count`` 0).
+
+    Cross-checks, on the instances bnb certified: ``bnb_above_<name>``, where bnb's cost
+    exceeds the reference's best point (beyond 1e-6 relative for SCIP, as it always was;
+    beyond bnb's certification tolerance ``max(1e-6, 1e-4 |cost|)`` for Gurobi, the most a
+    certified incumbent may be above the optimum), a point that violates a z bound by more
+    than :data:`SCIP_FEAS_M` counted apart (``<name>_lower_by_z_violation``); and
+    ``<name>_bound_above_bnb``, where the reference's bound exceeds bnb's optimum (beyond
+    ``max(1e-6, 1e-6 |cost|)`` for SCIP, the certification tolerance for Gurobi). Also
+    ``<name>_feasible_bnb_infeasible``: instances bnb proved infeasible on which the
+    reference found a point within 1e-6 m of every z bound.
+    """
     if count <= 0:
         return None
-    b = SCIPBackend(insts[0].horizon, z_bounds, stones, time_limit=limit)
-    times, gaps, above, bound_above, solved, scip_infeasible = [], [], 0, 0, 0, 0
+    try:
+        if name == "scip":
+            from footstep_opt.solvers.scip import SCIPBackend as cls
+        else:
+            from footstep_opt.solvers.gurobi import GurobiBackend as cls
+    except ImportError:
+        return None
+    make = _Backends(lambda *k: cls(*k, time_limit=limit))
+    times, gaps, above, bound_above, solved, lower_by_z, wrong_infeasible = [], [], 0, 0, 0, 0, 0
     statuses: dict[str, int] = {}
     certified = 0
+    tol_rel = GLOBAL_REL if name == "scip" else RTOL
     sub = list(zip(insts[:count], rows[:count], strict=True))
-    for inst, r in _progress(sub, len(sub), "scip", progress):
-        s = b.solve(inst)
+    for inst, r in _progress(sub, len(sub), name, progress):
+        s = make(_key(inst, z_bounds, stones)).solve(inst)
         times.append(s.solve_ms)
-        r["scip_status"], r["scip_cost"], r["scip_lb"] = s.status, s.cost, s.lower_bound
-        r["scip_ms"], r["scip_gap"] = s.solve_ms, s.gap
-        r["scip_certified"] = bool(s.ok and s.info.get("certified"))
-        r["scip_z_violation"] = s.z_violation if s.ok else None
+        r[f"{name}_status"], r[f"{name}_cost"], r[f"{name}_lb"] = s.status, s.cost, s.lower_bound
+        r[f"{name}_ms"], r[f"{name}_gap"] = s.solve_ms, s.gap
+        r[f"{name}_certified"] = bool(s.ok and s.info.get("certified"))
+        r[f"{name}_z_violation"] = s.z_violation if s.ok else None
         statuses[s.status] = statuses.get(s.status, 0) + 1
-        certified += r["scip_certified"]
+        certified += r[f"{name}_certified"]
         if s.gap is not None:
             gaps.append(s.gap)
+        if s.ok and r["bnb_status"] == "infeasible" and s.z_violation <= 1e-6:
+            wrong_infeasible += 1
         if s.ok and r["bnb_cost"] is not None:
             solved += 1
             # Only a certified bnb answer claims to be global (an incumbent at a limit may
-            # well be above SCIP's point).
-            lower = r["certified"] and r["bnb_cost"] > s.cost + GLOBAL_REL * abs(s.cost)
-            # SCIP accepts points within its feasibility tolerance (1e-6): a z bound
-            # violated by 1e-6 m can buy a 1e-6 relative lower cost. Counted apart.
+            # well be above the reference's point).
+            tol = max(ATOL, tol_rel * abs(s.cost)) if name != "scip" else tol_rel * abs(s.cost)
+            lower = r["certified"] and r["bnb_cost"] > s.cost + tol
+            # The references accept points within their feasibility tolerance (1e-6): a z
+            # bound violated by 1e-6 m can buy a 1e-6 relative lower cost. Counted apart.
             if lower and s.z_violation > SCIP_FEAS_M:
-                scip_infeasible += 1
+                lower_by_z += 1
             else:
                 above += lower
         if s.lower_bound is not None and r["bnb_cost"] is not None and r["certified"]:
-            bound_above += s.lower_bound > r["bnb_cost"] + max(ATOL, 1e-6 * abs(r["bnb_cost"]))
+            btol = 1e-6 if name == "scip" else RTOL
+            bound_above += s.lower_bound > r["bnb_cost"] + max(ATOL, btol * abs(r["bnb_cost"]))
     return {
         "instances": len(sub),
         "time_limit_s": limit,
         "median_ms": float(np.median(times)),
+        "p90_ms": float(np.percentile(times, 90)),
+        "max_ms": float(np.max(times)),
         "gap_median": _med(gaps),
         "statuses": statuses,
         "certified": certified,
         "solved": solved,
-        "bnb_above_scip": int(above),
-        "scip_lower_by_z_violation": int(scip_infeasible),
-        "scip_bound_above_bnb": int(bound_above),
+        f"bnb_above_{name}": int(above),
+        f"{name}_lower_by_z_violation": int(lower_by_z),
+        f"{name}_bound_above_bnb": int(bound_above),
+        f"{name}_feasible_bnb_infeasible": int(wrong_infeasible),
+        "bnb_certified_same_instances": sum(r["certified"] for _, r in sub),
         "bnb_median_ms_same_instances": float(np.median([r["bnb_ms"] for _, r in sub])),
     }
 
@@ -317,13 +395,17 @@ def _min(v):
 def format_report(doc: dict[str, Any]) -> str:
     """Human-readable summary of a ``certify.json`` document (with the gap histogram)."""
     g = doc["global"]
+    hz = doc.get("horizons") or {}
+    N = doc["horizon"] if doc["horizon"] is not None else f"{min(hz, key=int)}..{max(hz, key=int)}"
+    gen = f"{doc['generator']} generator, " if doc.get("generator") else ""
     lines = [
-        f"{doc['instances']} instances (seed {doc['seed']}, N = {doc['horizon']}, "
+        f"{doc['instances']} instances ({gen}seed {doc['seed']}, N = {N}, "
         f"z bounds {doc['z_bounds']}, stones {doc['stones']}; {doc['infeasible']} infeasible)",
         f"bnb: certified {g['certified']:.3f} of feasible (gap <= 1e-4 rel or 1e-6 abs, "
         f"limit {doc['bnb_time_limit_s']} s; not certified: {g['time_limit']} at the time "
         f"limit, {g['node_limit']} at the node limit), median {g['median_ms']:.1f} ms, "
-        f"p99 {g['p99_ms']:.1f} ms, nodes median {g['nodes_median']:.0f}",
+        f"p90 {_num(g.get('p90_ms'), '{:.1f}')} ms, p99 {g['p99_ms']:.1f} ms, max "
+        f"{_num(g.get('max_ms'), '{:.1f}')} ms, nodes median {g['nodes_median']:.0f}",
         f"ipopt median {_num(doc['ipopt_median_ms'], '{:.2f}')} ms",
         "",
         f"{'local backend':18s} {'global':>7s} {'not':>5s} {'worst gap':>10s} {'ms':>8s}",
@@ -342,15 +424,19 @@ def format_report(doc: dict[str, Any]) -> str:
             f"{name:18s} {med if med is None else f'{med:10.4f}'} "
             f"{mn if mn is None else f'{mn:8.4f}'} {e['median_ms']:8.3f}"
         )
-    if "scip" in doc:
-        s = doc["scip"]
+    for name in ("scip", "gurobi"):
+        if name not in doc:
+            continue
+        s = doc[name]
         lines += [
             "",
-            f"scip: {s['instances']} instances, limit {s['time_limit_s']} s: certified "
-            f"{s['certified']}, statuses {s['statuses']}, median "
-            f"{s['median_ms']:.0f} ms, gap median {_num(s['gap_median'], '{:.3g}')}, "
-            f"bnb above scip {s['bnb_above_scip']}, scip bound above bnb "
-            f"{s['scip_bound_above_bnb']} "
+            f"{name}: {s['instances']} instances, limit {s['time_limit_s']} s: certified "
+            f"{s['certified']}, statuses {s['statuses']}, median {s['median_ms']:.0f} ms, "
+            f"p90 {_num(s.get('p90_ms'), '{:.0f}')} ms, max {_num(s.get('max_ms'), '{:.0f}')} "
+            f"ms, gap median {_num(s['gap_median'], '{:.3g}')}, bnb above {name} "
+            f"{s[f'bnb_above_{name}']}, {name} bound above bnb {s[f'{name}_bound_above_bnb']}"
+            f", {name} feasible where bnb infeasible "
+            f"{_num(s.get(f'{name}_feasible_bnb_infeasible'), '{}')} "
             f"(bnb median {s['bnb_median_ms_same_instances']:.1f} ms on them)",
         ]
     h = doc["gap_histogram"]
