@@ -102,8 +102,9 @@ def test_bnb_anytime_limit_returns_a_plan_with_its_gap(instances):
 
 @pytest.fixture(scope="module")
 def uncertified_at_root():
-    """An instance whose root node leaves a 0.9% gap (bnb certifies it in about 500 nodes,
-    0.3-0.7 s)."""
+    """An instance whose root node leaves a 0.9% gap without local descents (``polish``
+    off; bnb certified it in about 500 nodes, 0.3-0.7 s, before IPOPT ran from the root
+    incumbent: now at the root)."""
     rng = np.random.default_rng(11)
     return [random_instance(rng, 4) for _ in range(20)][19]
 
@@ -122,8 +123,9 @@ def test_bnb_stopped_by_its_time_limit_says_so(uncertified_at_root):
 
 def test_bnb_stopped_by_its_node_limit_says_so(uncertified_at_root):
     """One node (the root) with time to spare: status ``node_limit`` (a node limit does not
-    depend on the machine's speed)."""
-    b = make_backend("bnb", 4, "hard", "paper", time_limit=60.0, max_nodes=1)
+    depend on the machine's speed). Without the local descents (which certify this
+    instance at the root), the root leaves its gap."""
+    b = make_backend("bnb", 4, "hard", "paper", time_limit=60.0, max_nodes=1, polish=False)
     sol = b.solve(uncertified_at_root)
     assert sol.status == "node_limit" and sol.ok and sol.nodes == 1
     assert sol.gap > 1e-4 and sol.lower_bound < sol.cost
@@ -142,16 +144,19 @@ def test_bnb_with_time_to_spare_certifies(uncertified_at_root):
 
 def test_bnb_limit_before_any_plan_is_a_limit_without_a_point():
     """Hard bounds, cold start, one node: the fixed-sigma QP at the root relaxation's timing
-    is infeasible here, so the search stops at its node limit without a feasible point. The
+    is infeasible here, so without the local descents (IPOPT from the start point finds a
+    plan at the root) the search stops at its node limit without a feasible point. The
     status is the limit's (it was ``failed``), with no plan (not ``ok``)."""
     rng = np.random.default_rng(11)
     inst = [random_instance(rng, 4) for _ in range(26)][25]
-    b = make_backend("bnb", 4, "hard", "paper", time_limit=60.0, max_nodes=1)
+    b = make_backend("bnb", 4, "hard", "paper", time_limit=60.0, max_nodes=1, polish=False)
     sol = b.solve(inst)
     assert sol.status == "node_limit" and sol.nodes == 1
     assert not sol.ok and sol.cost is None and sol.x is None
     full = make_backend("bnb", 4, "hard", "paper", time_limit=60.0).solve(inst)
     assert full.status == "optimal"  # feasible after all: the limit, not the instance
+    root = make_backend("bnb", 4, "hard", "paper", time_limit=60.0, max_nodes=1).solve(inst)
+    assert root.ok and root.cost >= full.cost - max(1e-6, 1e-4 * full.cost)
 
 
 def test_bnb_runs_on_every_persistent_qp_solver(small_instances):

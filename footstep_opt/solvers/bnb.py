@@ -73,6 +73,10 @@ POLISH_SQP_MAX_ITER = 15
 along a flat valley it would take its 50 and still end short of the KKT point (seen: 50
 QPs, 15 ms, per descent on the loop's planner calls); IPOPT then ends the descent."""
 
+PROP_PASSES = 3
+"""Forward-backward passes of interval propagation through (14) per node (8 closed no
+more gaps than 3 on the wide generator's uncertified instances)."""
+
 MAX_IPOPT = 3
 """IPOPT descents per solve: from the root incumbent when the root does not certify, then
 after SQP descents that do not converge (each 2-10 ms)."""
@@ -318,7 +322,7 @@ class BranchAndBound(Backend):
             if np.any(lo > hi + 1e-12):
                 return None
         L, H = lo.tolist(), hi.tolist()
-        for _ in range(3):
+        for _ in range(PROP_PASSES):
             changed = False
             for row in self._rows:
                 got = _propagate_row(*row, L, H)
@@ -537,9 +541,8 @@ class BranchAndBound(Backend):
             # SQP miss on flat valleys; the root is then bounded again with that
             # incumbent's multipliers (each bound is valid for the box: the larger one is).
             before = inc[0]
-            if ipopt() and inc[0] < before:
-                again = self._node(inst, p, lo0, hi0, root[0], offer, best)
-                root = again
+            if ipopt() and inc[0] < before and self._count < self.max_nodes:
+                root = self._node(inst, p, lo0, hi0, root[0], offer, best)
         heap: list = []
         if root is not None:
             heap.append((root[0], 0, root))

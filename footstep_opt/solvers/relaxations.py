@@ -39,6 +39,9 @@ class _TightenedRelaxation(BranchAndBound):
 
     def __init__(self, horizon: int, z_bounds="hard", stones="paper", qp_solver="daqp", **kw):
         super().__init__(horizon, z_bounds, stones, qp_solver=qp_solver, **kw)
+        # The incumbent's SQP runs to its own limit (50 iterations), as it always did:
+        # these bounds have no IPOPT to end a descent that bnb caps.
+        self.local.max_iter = 50
 
     @property
     def name(self) -> str:  # type: ignore[override]
