@@ -143,3 +143,65 @@ def test_episode_instances_are_the_planner_calls_with_their_warm_starts():
     assert all(i.horizon == 4 for i in insts)
     # Later calls are warm-started by the loop (its previous plan).
     assert any(s is not None for s in starts[1:])
+
+
+def test_wide_generator_is_seeded_and_covers_its_ranges():
+    from footstep_opt.experiments.instance_gen import WIDE_HORIZONS, generate
+
+    a = generate("wide", 120, 5)
+    b = generate("wide", 30, 5)
+    assert [i.to_dict() for i in a[:30]] == [i.to_dict() for i in b]  # one stream per index
+    assert [i.to_dict() for i in generate("wide", 3, 6)] != [i.to_dict() for i in a[:3]]
+    assert {i.horizon for i in a} == set(range(WIDE_HORIZONS[0], WIDE_HORIZONS[1] + 1))
+    assert {(i.meta["z_bounds"], i.meta["stones"]) for i in a} == {
+        ("hard", "paper"), ("hard", "exact"), ("soft", "paper"), ("soft", "exact")}  # fmt: skip
+    assert any((i.z0 == 0).any() for i in a)
+    assert any((i.z_offset != 0).any() for i in a) and any((i.z_u_gain != 0).any() for i in a)
+    assert any(not np.isfinite(i.z_max).all() for i in a)
+    assert any(i.beta[-1] > i.beta[0] for i in a) and any(i.beta[-1] < i.beta[0] for i in a)
+    fixed = generate("wide", 10, 5, horizon=3, z_bounds="soft", stones="exact")
+    assert all(i.horizon == 3 and i.meta["z_bounds"] == "soft" for i in fixed)
+    with pytest.raises(ValueError, match="generator"):
+        generate("nosuch", 1, 0)
+    # the paper generator is the one certify always drew
+    rng = np.random.default_rng(2)
+    assert generate("paper", 2, 2, horizon=3)[1].to_dict() == [
+        random_instance(rng, 3) for _ in range(2)][1].to_dict()  # fmt: skip
+
+
+def test_certify_on_the_wide_generator_with_gurobi(tmp_path, capsys):
+    """Mixed horizons and modes: every instance is solved by backends of its own N and
+    modes; bnb's certified optima agree with Gurobi's points and bounds."""
+    have_gurobi = True
+    try:
+        import gurobipy  # noqa: F401
+    except ImportError:
+        have_gurobi = False
+    out = tmp_path / "w"
+    rc = main(
+        [
+            "certify", "--generator", "wide", "--instances", "8", "--seed", "1",
+            "--time-limit", "2", "--local", "ipopt", "--relaxations", "mccormick-daqp",
+            "--scip-instances", "0", "--gurobi-instances", "8", "--gurobi-time-limit", "20",
+            "--out", str(out),
+        ]
+    )  # fmt: skip
+    assert rc == 0
+    doc = json.loads((out / "certify.json").read_text())
+    assert doc["generator"] == "wide" and doc["instances"] == 8
+    assert sum(doc["horizons"].values()) == 8 and sum(doc["modes"].values()) == 8
+    g = doc["global"]
+    assert {"p90_ms", "max_ms", "feasible", "failed"} <= set(g)
+    rows = list(__import__("csv").DictReader(open(out / "instances.csv")))
+    assert {r["horizon"] for r in rows} <= {str(n) for n in range(2, 9)}
+    for r in rows:
+        if r["bnb_status"] == "optimal":
+            assert float(r["bnb_gap"]) <= 1e-4 or float(r["bnb_cost"]) - float(r["bnb_lb"]) <= 1e-6
+    if have_gurobi:
+        s = doc["gurobi"]
+        assert s["instances"] == 8 and sum(s["statuses"].values()) == 8
+        assert s["bnb_above_gurobi"] == 0 and s["gurobi_bound_above_bnb"] == 0
+        assert s["gurobi_feasible_bnb_infeasible"] == 0
+        assert "gurobi:" in (out / "certify.txt").read_text()
+    else:
+        assert "gurobi" not in doc

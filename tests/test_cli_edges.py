@@ -264,6 +264,7 @@ SIZE_OPTIONS = [
     ("bench", "--instances", 1, limits.MAX_INSTANCES),
     ("bench", "--horizon", 1, limits.MAX_HORIZON),
     ("certify", "--scip-instances", 0, limits.MAX_INSTANCES),
+    ("certify", "--gurobi-instances", 0, limits.MAX_INSTANCES),
     ("calibrate", "--rounds", 1, limits.MAX_CALIBRATE_WALKS),
     ("tune", "--confirm", 1, limits.MAX_CONFIRM),
 ]
