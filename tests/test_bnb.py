@@ -250,3 +250,19 @@ def test_bnb_at_a_zero_dcm_is_below_ipopt():
     assert ref.ok and sol.status == "optimal" and sol.info["certified"]
     assert sol.cost <= ref.cost * (1 + 1e-6)
     assert sol.z_violation <= 1e-6
+
+
+def test_bnb_never_calls_a_soft_bound_instance_infeasible():
+    """Soft z bounds (every plan is feasible), sigma up to 18 over 6 steps: the DCM runs
+    10 km past its bounds and DAQP called the root relaxation infeasible, which bnb took
+    as a proof. A relaxation the QP solver calls infeasible in soft mode is now a failed
+    node (no bound), so the answer is a plan with an honest gap, never ``infeasible``."""
+    from pathlib import Path
+
+    from footstep_opt.instance import ProblemInstance
+
+    inst = ProblemInstance.load(Path(__file__).parent / "data" / "soft_dcm_far_past_bounds.json")
+    sol = make_backend("bnb", inst.horizon, "soft", "exact", time_limit=0.5).solve(inst)
+    assert sol.status != "infeasible"
+    assert sol.ok and sol.status in ("optimal", "time_limit")
+    assert sol.lower_bound is None or sol.lower_bound <= sol.cost

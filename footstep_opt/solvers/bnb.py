@@ -343,6 +343,18 @@ class BranchAndBound(Backend):
         if b is None:
             return "infeasible", None, None, None, None
         raw = self.relax.solve_in_box(pn, *b)
+        if raw.status == "infeasible" and math.isfinite(ub):
+            # The QP solver's word alone prunes nothing: the box again without the
+            # cost-based bounds, whose relaxation then gives a bound (that prunes by cost).
+            b = self._tighten(*(v.copy() for v in self.relax.bounds(pn)), math.inf)
+            if b is None:
+                return "infeasible", None, None, None, None
+            raw = self.relax.solve_in_box(pn, *b)
+        if raw.status == "infeasible" and self.form.vars.soft:
+            # With soft z bounds the relaxation of a box that interval propagation keeps is
+            # never infeasible: the QP solver lost its accuracy (seen with the DCM 1e4 m
+            # past its bounds). No bound, no proof: the node counts as failed.
+            return "failed", None, None, None, None
         if raw.status != "optimal":
             return raw.status, None, None, None, None
         return "optimal", raw.certify(), raw.x, raw.info["w"], b
