@@ -87,6 +87,21 @@ def _log_uniform(rng: np.random.Generator, lo: float, hi: float, size=None):
     return 10.0 ** rng.uniform(np.log10(lo), np.log10(hi), size)
 
 
+def _wide_weights(rng: np.random.Generator, N: int) -> tuple[np.ndarray, np.ndarray]:
+    """The wide generator's ``(alpha (N, 5), beta (N,))`` (see :func:`wide_instance`)."""
+    rows = N if rng.uniform() < 0.3 else 1
+    a_z = _log_uniform(rng, 1e2, 1e5, (rows, 2))
+    a_s = _log_uniform(rng, 1e-2, 1e2, (rows, 1))
+    a_u = _log_uniform(rng, 1e2, 1e5, (rows, 2))
+    if rng.uniform() < 0.1:
+        a_s[:] = 0.0
+    if rng.uniform() < 0.1:
+        a_u[:] = 0.0
+    alpha = np.broadcast_to(np.hstack([a_z, a_s, a_u]), (N, 5)).copy()
+    base = _log_uniform(rng, 10**-0.5, 10**1.5)
+    return alpha, base ** -np.arange(N, dtype=float)
+
+
 def wide_instance(
     rng: np.random.Generator,
     horizon: int | None = None,
@@ -183,18 +198,7 @@ def wide_instance(
     hi0 = np.where(np.isfinite(z_max[0]), v_hi, nominal0 + 0.3)
     z0 = rng.uniform(lo0, hi0)
     z0[rng.uniform(size=2) < 0.15] = 0.0
-    per_step = rng.uniform() < 0.3
-    rows = N if per_step else 1
-    a_z = _log_uniform(rng, 1e2, 1e5, (rows, 2))
-    a_s = _log_uniform(rng, 1e-2, 1e2, (rows, 1))
-    a_u = _log_uniform(rng, 1e2, 1e5, (rows, 2))
-    if rng.uniform() < 0.1:
-        a_s[:] = 0.0
-    if rng.uniform() < 0.1:
-        a_u[:] = 0.0
-    alpha = np.broadcast_to(np.hstack([a_z, a_s, a_u]), (N, 5)).copy()
-    base = _log_uniform(rng, 10**-0.5, 10**1.5)
-    beta = base ** -np.arange(N, dtype=float)
+    alpha, beta = _wide_weights(rng, N)
     z_offset = rng.uniform(-0.05, 0.05, 2) if rng.uniform() < 0.3 else np.zeros(2)
     z_u_gain = rng.uniform(-0.2, 0.3, 2) if rng.uniform() < 0.3 else np.zeros(2)
     return ProblemInstance(
