@@ -313,7 +313,7 @@ def _reference_block(name, insts, rows, z_bounds, stones, count, limit, progress
     ``<name>_bound_above_bnb``, where the reference's bound exceeds bnb's optimum (beyond
     ``max(1e-6, 1e-6 |cost|)`` for SCIP, the certification tolerance for Gurobi). Also
     ``<name>_feasible_bnb_infeasible``: instances bnb proved infeasible on which the
-    reference found a point within 1e-6 m of every z bound.
+    reference found a point (with hard z bounds, within 1e-6 m of every one).
     """
     if count <= 0:
         return None
@@ -341,7 +341,10 @@ def _reference_block(name, insts, rows, z_bounds, stones, count, limit, progress
         certified += r[f"{name}_certified"]
         if s.gap is not None:
             gaps.append(s.gap)
-        if s.ok and r["bnb_status"] == "infeasible" and s.z_violation <= 1e-6:
+        # A point of the reference where bnb proved infeasibility: any point with soft z
+        # bounds (every plan is feasible there), one within 1e-6 m of them with hard ones.
+        soft = r["z_bounds"] == "soft"
+        if s.ok and r["bnb_status"] == "infeasible" and (soft or s.z_violation <= 1e-6):
             wrong_infeasible += 1
         if s.ok and r["bnb_cost"] is not None:
             solved += 1
