@@ -15,6 +15,9 @@ EFFECTIVE: dict[tuple[str, str], str] = {
     ("certify", "--local"): "ipopt, sqp-osqp, sqp-clarabel, sqp-daqp, sqp-osqp-rti",
     ("certify", "--relaxations"): "mccormick-osqp, mccormick-clarabel, mccormick-daqp",
     ("certify", "--episodes"): "random instances",
+    ("certify", "--horizon"): "4 (paper generator); drawn in 2..8 (wide)",
+    ("certify", "--z-bounds"): "hard (paper generator); drawn per instance (wide)",
+    ("certify", "--stones"): "paper (paper generator); drawn per instance (wide)",
     ("run", "--L"): "the profile's (I: 0.4, flat: 0.3)",
     ("run", "--W"): "the profile's (I: 0.15, flat: 0)",
     ("run", "--qp-solver"): "the backend's own",
@@ -62,9 +65,7 @@ HELP: dict[str, str] = {
     "--horizon": f"MPC horizon N (steps of preview), 1..{L.MAX_HORIZON}",
     "--scaling-instances": f"instances per N of the time-vs-N table, 1..{L.MAX_INSTANCES}",
     "--scip-time-limit": f"SCIP time limit per instance, s (at most {L.MAX_TIME_LIMIT_S:g})",
-    "--gurobi-time-limit": (
-        f"--fields: Gurobi's time limit per instance, s (at most {L.MAX_TIME_LIMIT_S:g})"
-    ),
+    "--gurobi-time-limit": f"Gurobi time limit per instance, s (at most {L.MAX_TIME_LIMIT_S:g})",
     "--sim": "closed loop: reduced-order ALIP (`rom`) or MuJoCo Digit (`mujoco`)",
     "--planner": "`mpc` (the N-step ALIP-MPC) or `qp` (the one-step ALIP-QP baseline)",
     "--backend": "MPC backend (see Backends)",
