@@ -574,6 +574,7 @@ def test_a_field_sweep_counts_its_success_among_the_crossable_fields(tmp_path: P
     table = crossable_table(rows, tmp_path / "viability.csv")
     assert "| mpc | bnb | 1/2 |" in table and table.rstrip().endswith("| 0/1 |")
     assert crossable_table(rows, tmp_path / "missing.csv") is None
-    vrows = [dict(zip(("seed", "verdict", "steps", "solve_s"), r, strict=True))
-             for r in (("0", "crossable", "16", "0.4"), ("1", "not crossable", "", "0.1"))]  # fmt: skip
+    keys = ("seed", "verdict", "steps", "solve_s")
+    vals = (("0", "crossable", "16", "0.4"), ("1", "not crossable", "", "0.1"))
+    vrows = [dict(zip(keys, r, strict=True)) for r in vals]
     assert "| 1/2 | 1/2 | 0/2 | 16 [16, 16] |" in "\n".join(field_viability_table("field", vrows))
