@@ -392,12 +392,12 @@ class BranchAndBound(Backend):
             return None
         return self.form.cost(xt, p, with_penalty=self.form.vars.soft), xt, lam
 
-    def _lagrangian(self, p, lam, lo, hi):
-        """Lower bound of the box from the convexified Lagrangian (``lagrangian_qp``) and
-        the alpha of each sigma (None if the QP fails)."""
+    def convexifying_alpha(self, p, lam, lo, hi) -> np.ndarray | None:
+        """The smallest alpha of each sigma that makes the Lagrangian's block
+        ``{z^(k-1), sigma^k}`` positive semidefinite (``lagrangian_qp``), or None when a
+        block's z part is not positive definite."""
         tpl = self.lag_tpl
-        zero = self._zero_alpha
-        P0, *_ = tpl._fast(lam, zero, lo, hi, p)
+        P0, *_ = tpl._fast(lam, self._zero_alpha, lo, hi, p)
         alpha = np.zeros(self.form.N)
         v = P0.tolist()
         for k, (ia, ib, ic, id_, ie, if_) in zip(
@@ -408,10 +408,19 @@ class BranchAndBound(Backend):
             c, e, s = v[ic] if ic >= 0 else 0.0, v[ie] if ie >= 0 else 0.0, v[if_]
             det = a * d - b * b
             if a <= 0 or det <= 0:
-                return None, None
+                return None
             need = (d * c * c - 2 * b * c * e + a * e * e) / det - s
             if need > 0:
                 alpha[k] = 0.5 * need * (1 + 1e-6) + 1e-12
+        return alpha
+
+    def _lagrangian(self, p, lam, lo, hi):
+        """Lower bound of the box from the convexified Lagrangian (``lagrangian_qp``) and
+        the alpha of each sigma (None if the QP fails)."""
+        tpl = self.lag_tpl
+        alpha = self.convexifying_alpha(p, lam, lo, hi)
+        if alpha is None:
+            return None, None
         P_nz, q, A_nz, l_, u_ = tpl.evaluate(lam, alpha, lo, hi, p)
         res = self.lag_engine.solve(P_nz, q, A_nz, l_, u_)
         if res.status != "optimal":

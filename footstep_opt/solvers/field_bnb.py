@@ -167,20 +167,9 @@ class FieldSearch:
         tpl = b.lag_tpl
         lo, hi = self._xlo.copy(), self._xhi.copy()
         lo[b._sig], hi[b._sig] = slo, shi
-        P0, *_ = tpl._fast(lam, b._zero_alpha, lo, hi, p)
-        alpha = np.zeros(b.form.N)
-        v = P0.tolist()
-        for k, (ia, ib, ic, id_, ie, if_) in zip(
-            b._blk_sigma, tpl.meta["blocks"]["flat"], strict=True
-        ):
-            a, bb, d = v[ia], v[ib] if ib >= 0 else 0.0, v[id_]
-            c, e, s = v[ic] if ic >= 0 else 0.0, v[ie] if ie >= 0 else 0.0, v[if_]
-            det = a * d - bb * bb
-            if a <= 0 or det <= 0:
-                return None, None, None
-            need = (d * c * c - 2 * bb * c * e + a * e * e) / det - s
-            if need > 0:
-                alpha[k] = 0.5 * need * (1 + 1e-6) + 1e-12
+        alpha = b.convexifying_alpha(p, lam, lo, hi)
+        if alpha is None:
+            return None, None, None
         P_nz, q, A_nz, l_, u_ = tpl.evaluate(lam, alpha, lo, hi, p)
         res = b.lag_engine.solve(P_nz, q, A_nz, l_, u_)
         self.stats["lagrangian_qps"] = self.stats.get("lagrangian_qps", 0) + 1
