@@ -37,12 +37,12 @@ from __future__ import annotations
 import math
 import time
 
-import casadi as ca
 import numpy as np
 
 from footstep_opt.field_instance import FieldInstance
 from footstep_opt.solvers.base import Backend, RawResult, Solution
 from footstep_opt.solvers.bnb import certified_gap
+from footstep_opt.solvers.qcqp import qcqp_data
 
 FORMS = ("hull", "bigm")
 DEFAULT_FORM = "hull"
@@ -110,29 +110,6 @@ class FieldMIQCP(Backend):
             import gurobipy  # noqa: F401
         self.solver, self.formulation = solver, form
         self.time_limit, self.gap_limit = float(time_limit), float(gap)
-        F = self.form
-        x, p = F.x, F.p
-        zero = ca.SX.zeros(F.n_x)
-        Hf, gf = ca.hessian(F.f, x)
-        outs = [
-            ca.densify(Hf),
-            ca.densify(ca.substitute(gf, x, zero)),
-            ca.substitute(F.f, x, zero),
-            ca.densify(ca.jacobian(F.g_lin, x)) if F.g_lin.shape[0] else ca.SX(0, F.n_x),
-            F.lbg_lin,
-            F.ubg_lin,
-            F.lbx,
-            F.ubx,
-        ]
-        self._n_bil = F.g_bil.shape[0]
-        for r in range(self._n_bil):
-            H, g = ca.hessian(F.g_bil[r], x)
-            outs += [
-                ca.densify(H),
-                ca.densify(ca.substitute(g, x, zero)),
-                ca.substitute(F.g_bil[r], x, zero),
-            ]
-        self._fn = ca.Function("field_miqcp_data", [p], outs)
         self._bnb = None
 
     @property
@@ -146,9 +123,8 @@ class FieldMIQCP(Backend):
         sl = F.params.slices()
         inst = finst.relaxed([range(n) for n in finst.counts])
         p = F.params.pack(inst)
-        out = [np.array(v) for v in self._fn(p)]
-        Hf, gf, f0, Jl, lbg, ubg, lbx, ubx = out[:8]
-        lbg, ubg = lbg.ravel().copy(), ubg.ravel().copy()
+        q = qcqp_data(F, p)
+        lbg, ubg = q.lbg.copy(), q.ubg.copy()
         # touchdown rows: which row bounds move with u_min / u_max of step k, axis d
         rows = {}
         for k in range(finst.horizon):
@@ -156,23 +132,22 @@ class FieldMIQCP(Backend):
                 pp = p.copy()
                 pp[sl["u_min"].start + 2 * k + d] -= 0.125
                 pp[sl["u_max"].start + 2 * k + d] += 0.25
-                o2 = self._fn(pp)
-                dl = np.flatnonzero(_moved(np.array(o2[4]).ravel(), lbg))
-                du = np.flatnonzero(_moved(np.array(o2[5]).ravel(), ubg))
+                q2 = qcqp_data(F, pp)
+                dl = np.flatnonzero(_moved(q2.lbg, lbg))
+                du = np.flatnonzero(_moved(q2.ubg, ubg))
                 if len(dl) != 1 or len(du) != 1 or dl[0] != du[0]:
                     raise ValueError("field MIQCP: touchdown rows not found in the formulation")
                 r = int(dl[0])
                 rows[(k, d)] = (r, float(lbg[r] - inst.u_min[k, d]))
         # bounds bnb's propagation proves on the bounding-box instance (valid for all)
-        blo, bhi = lbx.ravel().copy(), ubx.ravel().copy()
+        blo, bhi = q.lbx.copy(), q.ubx.copy()
         got = self._propagated(inst, p)
         if got is not None:
             blo, bhi = np.maximum(blo, got[0]), np.minimum(bhi, got[1])
-        bil = [out[8 + 3 * r : 11 + 3 * r] for r in range(self._n_bil)]
         return {
-            "inst": inst, "p": p, "Hf": Hf, "gf": gf.ravel(), "f0": float(np.ravel(f0)[0]),
-            "Jl": Jl, "lbg": lbg, "ubg": ubg, "lbx": blo, "ubx": bhi, "rows": rows,
-            "bil": [(H, g.ravel(), float(np.ravel(c)[0])) for H, g, c in bil],
+            "inst": inst, "p": p, "Hf": q.Hf, "gf": q.gf, "f0": q.f0,
+            "Jl": q.Jl, "lbg": lbg, "ubg": ubg, "lbx": blo, "ubx": bhi, "rows": rows,
+            "bil": q.bil,
             "scale": float(p[sl["scale"]][0]),
         }  # fmt: skip
 
