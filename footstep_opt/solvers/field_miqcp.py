@@ -42,7 +42,7 @@ import numpy as np
 from footstep_opt.field_instance import FieldInstance
 from footstep_opt.solvers.base import Backend, RawResult, Solution
 from footstep_opt.solvers.bnb import certified_gap
-from footstep_opt.solvers.qcqp import qcqp_data
+from footstep_opt.solvers.qcqp import qcqp_data, quad_expr
 
 FORMS = ("hull", "bigm")
 DEFAULT_FORM = "hull"
@@ -273,16 +273,7 @@ class _SCIP:
         return self.m.addVar(name, vtype="C" if relax else "B", lb=0.0, ub=1.0)
 
     def _quad(self, H, g, c, xs):
-        e = float(c)
-        n = len(xs)
-        for i in range(n):
-            if g[i] != 0:
-                e = e + float(g[i]) * xs[i]
-            for j in range(i, n):
-                h = H[i, j] if i == j else H[i, j] + H[j, i]
-                if h != 0:
-                    e = e + 0.5 * float(h) * xs[i] * xs[j]
-        return e
+        return quad_expr(H, g, c, xs)
 
     def objective(self, H, g, c, xs):
         t = self.m.addVar("t", lb=None, ub=None)
@@ -351,7 +342,6 @@ class _Gurobi:
 
     def _quad(self, H, g, c, xs):
         e = self.gp.QuadExpr(float(c))
-        n = len(xs)
         nz_g = np.flatnonzero(g)
         if len(nz_g):
             e.addTerms([float(g[i]) for i in nz_g], [xs[i] for i in nz_g])
@@ -359,7 +349,6 @@ class _Gurobi:
         for i, j in zip(ii, jj, strict=True):
             h = H[i, j] if i == j else H[i, j] + H[j, i]
             e.addTerms(0.5 * float(h), xs[i], xs[j])
-        del n
         return e
 
     def objective(self, H, g, c, xs):

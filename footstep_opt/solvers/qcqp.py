@@ -121,3 +121,18 @@ def handles(form: MPCFormulation, xs) -> dict:
         xs_ = xs
     s = xs_[V.s] if V.soft else None
     return {"x": xs, "z": xs_[V.z], "sigma": xs_[V.sigma], "u": xs_[V.u], "s": s}
+
+
+def quad_expr(H: np.ndarray, g: np.ndarray, c: float, xs) -> object:
+    """``c + g' x + x' H x / 2`` as an expression of the modelling variables ``xs`` (any
+    package whose variables support ``+`` and ``*``, e.g. pyscipopt), the zero terms left out."""
+    e = float(c)
+    n = len(xs)
+    for i in range(n):
+        if g[i] != 0:
+            e = e + float(g[i]) * xs[i]
+        for j in range(i, n):
+            h = H[i, j] if i == j else H[i, j] + H[j, i]
+            if h != 0:
+                e = e + 0.5 * float(h) * xs[i] * xs[j]
+    return e

@@ -40,7 +40,7 @@ from footstep_opt.formulations.mpc import MPCFormulation
 from footstep_opt.instance import ProblemInstance
 from footstep_opt.solvers.base import Backend, RawResult
 from footstep_opt.solvers.bnb import certified_gap
-from footstep_opt.solvers.qcqp import INF_BOUND, handles, qcqp_data
+from footstep_opt.solvers.qcqp import INF_BOUND, handles, qcqp_data, quad_expr
 
 try:
     import pyscipopt
@@ -135,15 +135,7 @@ def build_model(form: MPCFormulation, inst: ProblemInstance, p: np.ndarray):
     xs = [m.addVar(f"x{i}", lb=bnd(d.lbx[i]), ub=bnd(d.ubx[i])) for i in range(n)]
 
     def quad(H, g, c):
-        e = float(c)
-        for i in range(n):
-            if g[i] != 0:
-                e = e + float(g[i]) * xs[i]
-            for j in range(i, n):
-                h = H[i, j] if i == j else H[i, j] + H[j, i]
-                if h != 0:
-                    e = e + 0.5 * float(h) * xs[i] * xs[j]
-        return e
+        return quad_expr(H, g, c, xs)
 
     t = m.addVar("t", lb=None, ub=None)
     m.addCons(quad(d.Hf, d.gf, d.f0) <= t)
